@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Installs the system packages bodyschema needs on Debian 12, and nothing else.
+# Idempotent and quiet: when everything is present it prints nothing and exits 0.
+# Called by `make demo` and `make test`; safe to run by hand.
+set -euo pipefail
+
+# OpenCV dev files + clang/libclang: the `opencv` crate's bindings generator.
+# mesa-vulkan-drivers + libvulkan1: lavapipe, the software Vulkan adapter used without a GPU.
+# pkg-config: how the opencv crate finds libopencv. protoc is vendored (protoc-bin-vendored).
+packages=(
+  build-essential pkg-config
+  clang libclang-dev
+  libopencv-dev
+  libvulkan1 mesa-vulkan-drivers
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if ((${#missing[@]})); then
+  echo "install-deps: installing ${missing[*]}" >&2
+  sudo=()
+  if [ "$(id -u)" -ne 0 ]; then
+    command -v sudo >/dev/null || { echo "install-deps: need root or sudo to install ${missing[*]}" >&2; exit 1; }
+    sudo=(sudo)
+  fi
+  export DEBIAN_FRONTEND=noninteractive
+  "${sudo[@]}" apt-get update -qq
+  "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+if ! command -v cargo >/dev/null; then
+  echo "install-deps: cargo not found; install the Rust toolchain (rustup, Rust >= 1.89) first" >&2
+  exit 1
+fi
