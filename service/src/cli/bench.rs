@@ -1,0 +1,124 @@
+//! `bodyschema bench fk`: forward-kinematics throughput of the hot path, as JSON.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use bodyschema_calib::model::{Chain, Robot};
+use nalgebra::{Isometry3, Matrix6xX};
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use serde_json::json;
+
+use crate::robot_args::RobotArgs;
+
+#[derive(Debug, clap::Subcommand)]
+pub enum BenchCommand {
+    /// Forward kinematics and Jacobians per second on one chain, one thread and all threads
+    Fk {
+        #[command(flatten)]
+        robot: RobotArgs,
+        #[arg(long, default_value = "root_link")]
+        from: String,
+        #[arg(long, default_value = "r_hand")]
+        to: String,
+        /// Seconds spent on each measurement
+        #[arg(long, default_value_t = 1.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        #[arg(long, value_name = "FILE", default_value = "-")]
+        json: PathBuf,
+    },
+}
+
+pub(super) fn run(command: BenchCommand) -> Result<()> {
+    let BenchCommand::Fk { robot, from, to, seconds, seed, json } = command;
+    let loaded = robot.load(false)?;
+    let robot = &loaded.robot;
+    let chain = Chain::new(robot, &from, &to)?;
+    let configurations = random_configurations(robot, 1024, seed);
+    let budget = Duration::from_secs_f64(seconds.clamp(0.05, 60.0));
+
+    let fk_per_s = rate(budget, |i| {
+        black_box(chain.forward(&configurations[i % configurations.len()]).map(|p| p.translation.x).unwrap_or(0.0));
+    });
+    let mut jacobian = Matrix6xX::zeros(chain.len());
+    let jacobian_per_s = rate(budget, |i| {
+        let _ = chain.jacobian_into(&configurations[i % configurations.len()], &mut jacobian);
+        black_box(&jacobian);
+    });
+    let mut poses = vec![Isometry3::identity(); robot.body_count()];
+    let tree_per_s = rate(budget, |i| {
+        let _ = robot.body_poses(&configurations[i % configurations.len()], &mut poses);
+        black_box(&poses);
+    });
+    // Many particles per frame: the chain is shared read-only by every rayon thread.
+    let batch = 100_000;
+    let start = Instant::now();
+    let mut batches = 0usize;
+    while start.elapsed() < budget {
+        let sum: f64 = (0..batch)
+            .into_par_iter()
+            .map(|i| chain.forward(&configurations[i % configurations.len()]).map(|p| p.translation.x).unwrap_or(0.0))
+            .sum();
+        black_box(sum);
+        batches += 1;
+    }
+    let parallel_fk_per_s = (batches * batch) as f64 / start.elapsed().as_secs_f64();
+
+    let report = json!({
+        "benchmark": "fk",
+        "machine": machine(),
+        "threads": rayon::current_num_threads(),
+        "chain": format!("{} -> {}", chain.base(), chain.end()),
+        "chain_joints": chain.len(),
+        "robot_bodies": robot.body_count(),
+        "fk_per_s": fk_per_s.round(),
+        "jacobian_per_s": jacobian_per_s.round(),
+        "whole_tree_per_s": tree_per_s.round(),
+        "parallel_fk_per_s": parallel_fk_per_s.round(),
+        "parallel_speedup": parallel_fk_per_s / fk_per_s,
+    });
+    super::write_json(&json, &report)
+}
+
+/// Random configurations inside the joint limits (±π for unlimited joints).
+fn random_configurations(robot: &Robot, count: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..count)
+        .map(|_| {
+            (0..robot.dof())
+                .map(|v| {
+                    let l = robot.variable_joint(v).limits;
+                    let (lo, hi) = (l.lower.max(-std::f64::consts::PI), l.upper.min(std::f64::consts::PI));
+                    if lo < hi { rng.random_range(lo..hi) } else { lo }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Calls per second of `f` over about `budget`, timed in blocks to keep clock reads rare.
+fn rate(budget: Duration, mut f: impl FnMut(usize)) -> f64 {
+    let start = Instant::now();
+    let mut calls = 0usize;
+    while start.elapsed() < budget {
+        for _ in 0..1000 {
+            f(calls);
+            calls += 1;
+        }
+    }
+    calls as f64 / start.elapsed().as_secs_f64()
+}
+
+/// The CPU model and core count, so every figure says where it was measured.
+pub(crate) fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| info.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|s| s.trim().to_owned()))
+        .unwrap_or_else(|| std::env::consts::ARCH.to_owned());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    format!("{cpu}, {cores} cores")
+}

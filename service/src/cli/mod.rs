@@ -1,0 +1,43 @@
+//! Subcommands of `bodyschema`. Each writes its human-readable report to stdout and, with
+//! `--json FILE`, the same facts as JSON.
+
+mod bench;
+mod model;
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+#[derive(Debug, clap::Parser)]
+#[command(name = "bodyschema", version, about = "Keeps a humanoid robot's model of its own body true")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum Command {
+    /// Inspect robot descriptions
+    #[command(subcommand)]
+    Model(model::ModelCommand),
+    /// Benchmarks that print JSON
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Model(command) => model::run(command),
+        Command::Bench(command) => bench::run(command),
+    }
+}
+
+/// Writes pretty JSON to `path` ("-" for stdout).
+fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)? + "\n";
+    if path == Path::new("-") {
+        print!("{text}");
+        return Ok(());
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}

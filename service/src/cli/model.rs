@@ -1,0 +1,240 @@
+//! `bodyschema model info` and `bodyschema model fk`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use bodyschema_calib::model::{Chain, Joint, JointKind};
+use nalgebra::{Isometry3, Point3};
+use serde_json::json;
+
+use crate::robot_args::{LoadedRobot, RobotArgs};
+
+#[derive(Debug, clap::Subcommand)]
+pub enum ModelCommand {
+    /// Links, joints with limits, meshes, cameras and encoder ports of a robot
+    Info {
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// Also write the report as JSON ("-" for stdout)
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+    },
+    /// The pose of one frame in another (and its Jacobian) at a joint configuration
+    Fk {
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// Base frame: a link name or camera:NAME
+        #[arg(long, default_value = "camera:left")]
+        from: String,
+        /// End frame: a link name
+        #[arg(long, default_value = "r_hand")]
+        to: String,
+        /// Joint position in degrees (metres for prismatic), repeatable; others stay at home
+        #[arg(long = "joint", value_name = "NAME=VALUE")]
+        joints: Vec<String>,
+        /// Encoder readings of one port in degrees, repeatable: PORT=v1,v2,...
+        #[arg(long = "encoders", value_name = "PORT=VALUES")]
+        encoders: Vec<String>,
+        /// Print the geometric Jacobian too
+        #[arg(long)]
+        jacobian: bool,
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+    },
+}
+
+pub(super) fn run(command: ModelCommand) -> Result<()> {
+    match command {
+        ModelCommand::Info { robot, json } => {
+            let loaded = robot.load(true)?;
+            print!("{}", info_text(&loaded));
+            if let Some(path) = json {
+                super::write_json(&path, &info_json(&loaded))?;
+            }
+            Ok(())
+        }
+        ModelCommand::Fk { robot, from, to, joints, encoders, jacobian, json } => {
+            let loaded = robot.load(false)?;
+            let q = configuration(&loaded, &joints, &encoders)?;
+            fk(&loaded, &from, &to, &q, jacobian, json)
+        }
+    }
+}
+
+fn limits_deg(joint: &Joint) -> (Option<f64>, Option<f64>) {
+    let scale = if joint.kind == JointKind::Prismatic { 1.0 } else { 180.0 / std::f64::consts::PI };
+    let finite = |v: f64| v.is_finite().then_some(v * scale);
+    (finite(joint.limits.lower), finite(joint.limits.upper))
+}
+
+fn info_text(loaded: &LoadedRobot) -> String {
+    let LoadedRobot { robot, profile } = loaded;
+    let moving: Vec<_> = robot.joints().iter().filter(|j| j.variable.is_some()).collect();
+    let triangles: usize = robot.meshes().iter().map(|m| m.mesh.triangles.len()).sum();
+    let mut out = format!("robot '{}' from {}\n", robot.name(), robot.source().display());
+    out += &format!(
+        "  {} links, {} joints ({} moving, {} fixed), {} moving bodies after collapsing fixed joints\n",
+        robot.links().len(),
+        robot.joints().len(),
+        moving.len(),
+        robot.joints().len() - moving.len(),
+        robot.body_count()
+    );
+    out += &format!("  {} meshes, {} triangles\n", robot.meshes().len(), triangles);
+    out += "joints (limits in degrees; metres for prismatic):\n";
+    for joint in &moving {
+        let (lo, hi) = limits_deg(joint);
+        let show = |v: Option<f64>| v.map_or("none".to_owned(), |v| format!("{v:.1}"));
+        out += &format!("  {:<22} {:<10} {:>8} .. {:<8}\n", joint.name, joint.kind.as_str(), show(lo), show(hi));
+    }
+    out += "cameras:\n";
+    if profile.cameras.is_empty() {
+        out += "  none (add a profile with [[cameras]], or --camera NAME=LINK@x,y,z,r,p,y)\n";
+    }
+    for c in &profile.cameras {
+        let k = c.intrinsics;
+        out += &format!(
+            "  {:<8} on {:<14} {}x{} fx {} fy {} cx {} cy {}\n",
+            c.name, robot.links()[c.link].name, k.width, k.height, k.fx, k.fy, k.cx, k.cy
+        );
+    }
+    out += "encoder ports:\n";
+    for port in profile.encoders.port_names() {
+        let values = profile.encoders.port_values(port).map(|v| v.join(", ")).unwrap_or_default();
+        out += &format!("  {port:<10} [{values}]\n");
+    }
+    if !profile.calibrated_joints.is_empty() {
+        out += &format!("calibrated joints by default: {}\n", profile.calibrated_joints.names().join(", "));
+    }
+    out
+}
+
+fn info_json(loaded: &LoadedRobot) -> serde_json::Value {
+    let LoadedRobot { robot, profile } = loaded;
+    let joints: Vec<_> = robot
+        .joints()
+        .iter()
+        .filter(|j| j.variable.is_some())
+        .map(|j| {
+            let (lower, upper) = limits_deg(j);
+            json!({
+                "name": j.name,
+                "type": j.kind.as_str(),
+                "parent": robot.links()[j.parent_link].name,
+                "child": robot.links()[j.child_link].name,
+                "lower_deg": lower,
+                "upper_deg": upper,
+                "velocity_deg_s": j.limits.velocity.to_degrees(),
+            })
+        })
+        .collect();
+    let meshes: Vec<_> = robot
+        .meshes()
+        .iter()
+        .map(|m| json!({"link": robot.links()[m.link].name, "vertices": m.mesh.vertices.len(), "triangles": m.mesh.triangles.len()}))
+        .collect();
+    let cameras: Vec<_> = profile
+        .cameras
+        .iter()
+        .map(|c| {
+            let k = c.intrinsics;
+            json!({
+                "name": c.name,
+                "link": robot.links()[c.link].name,
+                "width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
+            })
+        })
+        .collect();
+    let ports: Vec<_> = profile
+        .encoders
+        .port_names()
+        .map(|p| json!({"name": p, "values": profile.encoders.port_values(p).unwrap_or_default()}))
+        .collect();
+    json!({
+        "robot": robot.name(),
+        "source": robot.source().display().to_string(),
+        "links": robot.links().iter().map(|l| l.name.as_str()).collect::<Vec<_>>(),
+        "joints": joints,
+        "fixed_joints": robot.joints().len() - robot.dof(),
+        "bodies": robot.body_count(),
+        "meshes": meshes,
+        "triangles": robot.meshes().iter().map(|m| m.mesh.triangles.len()).sum::<usize>(),
+        "cameras": cameras,
+        "encoder_ports": ports,
+        "calibrated_joints": profile.calibrated_joints.names(),
+    })
+}
+
+/// Home positions, then encoder readings, then single joints, in that order.
+fn configuration(loaded: &LoadedRobot, joints: &[String], encoders: &[String]) -> Result<Vec<f64>> {
+    let robot = &loaded.robot;
+    let mut q = robot.home_positions();
+    for reading in encoders {
+        let (port, values) = reading.split_once('=').context("--encoders expects PORT=v1,v2,...")?;
+        let values: Vec<f64> = values
+            .split(',')
+            .map(|v| v.trim().parse().with_context(|| format!("--encoders {port}: '{v}' is not a number")))
+            .collect::<Result<_>>()?;
+        loaded.profile.encoders.apply(port, &values, &mut q)?;
+    }
+    for assignment in joints {
+        let (name, value) = assignment.split_once('=').context("--joint expects NAME=VALUE")?;
+        let value: f64 = value.trim().parse().with_context(|| format!("--joint {name}: '{value}' is not a number"))?;
+        let v = robot.variable_index(name)?;
+        let joint = robot.variable_joint(v);
+        q[v] = if joint.kind == JointKind::Prismatic { value } else { value.to_radians() };
+        let limits = joint.limits;
+        if !(limits.lower..=limits.upper).contains(&q[v]) {
+            tracing::warn!("--joint {name}={value} is outside the joint's limits");
+        }
+    }
+    robot.check_positions(&q)?;
+    Ok(q)
+}
+
+fn fk(loaded: &LoadedRobot, from: &str, to: &str, q: &[f64], with_jacobian: bool, json_path: Option<PathBuf>) -> Result<()> {
+    let robot = &loaded.robot;
+    let camera = match from.strip_prefix("camera:") {
+        Some(name) => Some(loaded.profile.camera(name)?),
+        None => None,
+    };
+    let chain = match camera {
+        Some(camera) => Chain::from_camera(robot, camera, to)?,
+        None => Chain::new(robot, from, to)?,
+    };
+    let pose: Isometry3<f64> = chain.forward(q)?;
+    let (roll, pitch, yaw) = pose.rotation.euler_angles();
+    let t = pose.translation.vector;
+    println!("{} -> {}: {} joints on the chain", chain.base(), chain.end(), chain.len());
+    println!("  position [m]   {:+.5} {:+.5} {:+.5}", t.x, t.y, t.z);
+    println!("  rpy [deg]      {:+.3} {:+.3} {:+.3}", roll.to_degrees(), pitch.to_degrees(), yaw.to_degrees());
+    let pixel = camera.and_then(|c| c.intrinsics.project(&Point3::from(t)).map(|p| (p, c.intrinsics.contains(&p))));
+    if let Some((p, inside)) = pixel {
+        println!("  projects to    ({:.2}, {:.2}) px{}", p.x, p.y, if inside { "" } else { ", outside the image" });
+    }
+    let jacobian = if with_jacobian { Some(chain.jacobian(q)?) } else { None };
+    if let Some(j) = &jacobian {
+        let names: Vec<&str> = chain.variables().map(|v| robot.variable_joint(v).name.as_str()).collect();
+        println!("  Jacobian [v; w] in the base frame, columns: {}", names.join(", "));
+        for row in j.row_iter() {
+            let cells: Vec<String> = row.iter().map(|v| format!("{v:+.4}")).collect();
+            println!("    {}", cells.join(" "));
+        }
+    }
+    if let Some(path) = json_path {
+        if !t.iter().all(|v| v.is_finite()) {
+            bail!("the pose is not finite");
+        }
+        let value = json!({
+            "from": chain.base(), "to": chain.end(),
+            "joints": chain.variables().map(|v| robot.variable_joint(v).name.clone()).collect::<Vec<_>>(),
+            "position_m": [t.x, t.y, t.z],
+            "rpy_deg": [roll.to_degrees(), pitch.to_degrees(), yaw.to_degrees()],
+            "matrix": pose.to_homogeneous().row_iter().map(|r| r.iter().copied().collect::<Vec<_>>()).collect::<Vec<_>>(),
+            "pixel": pixel.map(|(p, _)| [p.x, p.y]),
+            "jacobian": jacobian.map(|j| j.row_iter().map(|r| r.iter().copied().collect::<Vec<_>>()).collect::<Vec<_>>()),
+        });
+        super::write_json(&path, &value)?;
+    }
+    Ok(())
+}
