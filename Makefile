@@ -1,0 +1,18 @@
+# The two commands of the README. Both install what is missing first (scripts/install-deps.sh
+# is idempotent and silent when everything is there).
+
+CARGO ?= cargo
+
+.PHONY: deps demo test
+
+deps:
+	@bash scripts/install-deps.sh
+
+demo: deps
+	$(CARGO) build --release -p bodyschema
+	./target/release/bodyschema model info
+	./target/release/bodyschema model fk --from camera:left --to r_hand \
+		--encoders right_arm=-40,30,20,60,0,-10,0,10,30,10,20,30,20,30,20,40 --jacobian
+
+test: deps
+	$(CARGO) test --workspace --no-fail-fast
