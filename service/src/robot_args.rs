@@ -3,9 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::model::{
-    BUNDLED_URDF, CameraSpec, Intrinsics, LoadOptions, PackagePath, Robot, RobotProfile,
-};
+use bodyschema_calib::model::{BUNDLED_URDF, CameraSpec, Intrinsics, LoadOptions, PackagePath, Robot, RobotProfile};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct RobotArgs {

@@ -107,7 +107,8 @@ fn eye_chains_equal_the_ikin_dh_product() {
     for (side, tilt_d, seed) in [("l", -0.034, 3), ("r", 0.034, 4)] {
         let all: Vec<Row> = TORSO.iter().chain(eye_rows(tilt_d).iter()).copied().collect();
         let pan = format!("{side}_eye_pan");
-        let names = ["torso_pitch", "torso_roll", "torso_yaw", "neck_pitch", "neck_roll", "neck_yaw", "eyes_tilt", &pan];
+        let names =
+            ["torso_pitch", "torso_roll", "torso_yaw", "neck_pitch", "neck_roll", "neck_yaw", "eyes_tilt", &pan];
         assert_matches_dh(&robot, &format!("{side}_eye_camera"), &all, &names, seed);
     }
 }
@@ -116,7 +117,8 @@ fn eye_chains_equal_the_ikin_dh_product() {
 fn eyes_at_zero_sit_where_icub_has_them_68_mm_apart() {
     let robot = bundled_robot(false);
     let q = vec![0.0; robot.dof()];
-    let eye = |name: &str| Chain::new(&robot, "root_link", name).and_then(|c| c.forward(&q)).expect("fk").translation.vector;
+    let eye =
+        |name: &str| Chain::new(&robot, "root_link", name).and_then(|c| c.forward(&q)).expect("fk").translation.vector;
     let (left, right) = (eye("l_eye_camera"), eye("r_eye_camera"));
     assert!(((left - right).norm() - 0.068).abs() < 1e-9, "baseline {}", (left - right).norm());
     for (p, y) in [(left, -0.034), (right, 0.034)] {
@@ -134,7 +136,10 @@ fn left_arm_mirrors_the_right_arm_for_equal_joint_angles() {
     let mut rng = rng(5);
     let right = Chain::new(&robot, "root_link", "r_hand").expect("chain");
     let left = Chain::new(&robot, "root_link", "l_hand").expect("chain");
-    let (r_vars, l_vars) = (variables(&robot, &side_joints("r").iter().map(String::as_str).collect::<Vec<_>>()), variables(&robot, &side_joints("l").iter().map(String::as_str).collect::<Vec<_>>()));
+    let (r_vars, l_vars) = (
+        variables(&robot, &side_joints("r").iter().map(String::as_str).collect::<Vec<_>>()),
+        variables(&robot, &side_joints("l").iter().map(String::as_str).collect::<Vec<_>>()),
+    );
     let torso = variables(&robot, &["torso_pitch", "torso_roll", "torso_yaw"]);
     for _ in 0..200 {
         let mut q = random_positions(&robot, &mut rng);
@@ -144,7 +149,8 @@ fn left_arm_mirrors_the_right_arm_for_equal_joint_angles() {
         for (&r, &l) in r_vars.iter().zip(&l_vars) {
             q[l] = q[r];
         }
-        let (pr, pl) = (right.forward(&q).expect("fk").translation.vector, left.forward(&q).expect("fk").translation.vector);
+        let (pr, pl) =
+            (right.forward(&q).expect("fk").translation.vector, left.forward(&q).expect("fk").translation.vector);
         assert!((pl - Vector3::new(pr.x, -pr.y, pr.z)).norm() < 1e-9, "right {pr:?} left {pl:?}");
     }
 }
@@ -172,7 +178,12 @@ fn assert_jacobian_close(analytic: &nalgebra::Matrix6xX<f64>, numeric: &[[f64; 6
     for (k, column) in numeric.iter().enumerate() {
         for r in 0..6 {
             let error = (analytic[(r, k)] - column[r]).abs();
-            assert!(error < 1e-6, "{what}: J[{r},{k}] = {} but finite differences give {}", analytic[(r, k)], column[r]);
+            assert!(
+                error < 1e-6,
+                "{what}: J[{r},{k}] = {} but finite differences give {}",
+                analytic[(r, k)],
+                column[r]
+            );
         }
     }
 }
@@ -194,8 +205,16 @@ fn jacobians_equal_central_differences_in_the_base_and_camera_frames() {
     let mut rng = rng(6);
     for _ in 0..100 {
         let q = random_positions(&robot, &mut rng);
-        assert_jacobian_close(&root_to_hand.jacobian(&q).expect("J"), &numeric_jacobian(&root_to_hand, &q), "root -> r_hand");
-        assert_jacobian_close(&camera_to_hand.jacobian(&q).expect("J"), &numeric_jacobian(&camera_to_hand, &q), "camera -> r_hand");
+        assert_jacobian_close(
+            &root_to_hand.jacobian(&q).expect("J"),
+            &numeric_jacobian(&root_to_hand, &q),
+            "root -> r_hand",
+        );
+        assert_jacobian_close(
+            &camera_to_hand.jacobian(&q).expect("J"),
+            &numeric_jacobian(&camera_to_hand, &q),
+            "camera -> r_hand",
+        );
 
         // The root-based Jacobian re-expressed in the camera frame gives the camera-frame
         // velocity of the hand due to the arm joints (the camera does not move with them).

@@ -5,7 +5,8 @@ use bodyschema_calib::model::RobotProfile;
 use bodyschema_tests::{bundled_robot, workspace_root};
 
 fn profile(robot: &bodyschema_calib::model::Robot) -> RobotProfile {
-    RobotProfile::load(&workspace_root().join("meshes/icub-like/profile.toml"), robot).expect("the bundled profile loads")
+    RobotProfile::load(&workspace_root().join("meshes/icub-like/profile.toml"), robot)
+        .expect("the bundled profile loads")
 }
 
 #[test]
@@ -45,7 +46,14 @@ fn the_torso_and_arm_ports_follow_icub_order_and_the_hand_values_drive_the_finge
     let left_alone = robot.home_positions();
     let hand_joints: Vec<&str> = robot
         .variable_names()
-        .filter(|n| n.starts_with("r_") && (n.contains("thumb") || n.contains("index") || n.contains("middle") || n.contains("ring") || n.contains("little")))
+        .filter(|n| {
+            n.starts_with("r_")
+                && (n.contains("thumb")
+                    || n.contains("index")
+                    || n.contains("middle")
+                    || n.contains("ring")
+                    || n.contains("little"))
+        })
         .collect();
     assert!(hand_joints.len() >= 12, "hand joints: {hand_joints:?}");
     for joint in &hand_joints {

@@ -194,9 +194,15 @@ fn load_error(xml: &str) -> String {
 #[test]
 fn broken_descriptions_give_errors_that_name_the_file_link_or_joint() {
     let missing = load_error(&robot_xml("package://my_robot/meshes/missing.stl"));
-    assert!(missing.contains("broken.urdf") && missing.contains("'upper'") && missing.contains("missing.stl"), "{missing}");
+    assert!(
+        missing.contains("broken.urdf") && missing.contains("'upper'") && missing.contains("missing.stl"),
+        "{missing}"
+    );
     let unknown_package = load_error(&robot_xml("package://other_robot/meshes/upper.stl"));
-    assert!(unknown_package.contains("package 'other_robot'") && unknown_package.contains("--package-path"), "{unknown_package}");
+    assert!(
+        unknown_package.contains("package 'other_robot'") && unknown_package.contains("--package-path"),
+        "{unknown_package}"
+    );
     let relative = load_error(&robot_xml("meshes/nowhere.stl"));
     assert!(relative.contains("nowhere.stl") && relative.contains("does not exist"), "{relative}");
 
@@ -224,13 +230,15 @@ fn broken_descriptions_give_errors_that_name_the_file_link_or_joint() {
            <joint name="j2" type="fixed"><parent link="b"/><child link="c"/></joint>"#,
     ));
     assert!(zero_axis.contains("'no_axis'") && zero_axis.contains("axis"), "{zero_axis}");
-    let two_roots = load_error(&two_link(r#"<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint>"#));
+    let two_roots =
+        load_error(&two_link(r#"<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint>"#));
     assert!(two_roots.contains("2 root links") && two_roots.contains("a, c"), "{two_roots}");
     let two_parents = load_error(&two_link(
         r#"<joint name="j1" type="fixed"><parent link="a"/><child link="b"/></joint><joint name="j2" type="fixed"><parent link="c"/><child link="b"/></joint>"#,
     ));
     assert!(two_parents.contains("'b'") && two_parents.contains("j1") && two_parents.contains("j2"), "{two_parents}");
-    let unknown_link = load_error(&two_link(r#"<joint name="j" type="fixed"><parent link="a"/><child link="zz"/></joint>"#));
+    let unknown_link =
+        load_error(&two_link(r#"<joint name="j" type="fixed"><parent link="a"/><child link="zz"/></joint>"#));
     assert!(unknown_link.contains("'j'") && unknown_link.contains("'zz'"), "{unknown_link}");
     let floating = load_error(&two_link(
         r#"<joint name="free" type="floating"><parent link="a"/><child link="b"/></joint><joint name="j2" type="fixed"><parent link="b"/><child link="c"/></joint>"#,
@@ -272,16 +280,26 @@ fn bad_runtime_input_is_an_error_naming_the_joint_port_or_value() {
 
     let encoders = EncoderMap::new(
         &robot,
-        &[PortSpec { name: "head".into(), values: ["neck_pitch", "neck_roll", "neck_yaw", "eyes_tilt", "_", "_"].map(String::from).to_vec() }],
+        &[PortSpec {
+            name: "head".into(),
+            values: ["neck_pitch", "neck_roll", "neck_yaw", "eyes_tilt", "_", "_"].map(String::from).to_vec(),
+        }],
         &[],
     )
     .expect("map");
     let error = encoders.apply("head", &[0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0], &mut q).expect_err("NaN encoder");
     assert!(error.to_string().contains("port 'head' value 2 ('neck_yaw')"), "{error}");
     assert!(encoders.apply("head", &[0.0; 5], &mut q).expect_err("short").to_string().contains("expected 6"));
-    assert!(encoders.apply("torso", &[0.0; 3], &mut q).expect_err("port").to_string().contains("unknown encoder port 'torso'"));
-    let unknown_value = EncoderMap::new(&robot, &[PortSpec { name: "p".into(), values: vec!["not_a_joint".into()] }], &[])
-        .expect_err("value that drives nothing");
+    assert!(
+        encoders
+            .apply("torso", &[0.0; 3], &mut q)
+            .expect_err("port")
+            .to_string()
+            .contains("unknown encoder port 'torso'")
+    );
+    let unknown_value =
+        EncoderMap::new(&robot, &[PortSpec { name: "p".into(), values: vec!["not_a_joint".into()] }], &[])
+            .expect_err("value that drives nothing");
     assert!(unknown_value.to_string().contains("'not_a_joint'"), "{unknown_value}");
 }
 
@@ -292,15 +310,22 @@ fn package_references_resolve_through_the_search_path_and_the_enclosing_package(
     let expected = packages.join("my_robot/meshes/upper.stl");
     let elsewhere = dir.path().join("elsewhere");
     // A folder holding packages, and a folder that is the package itself (ROS_PACKAGE_PATH style).
-    for path in [PackagePath { dirs: vec![elsewhere.clone(), packages.clone()] }, PackagePath { dirs: vec![packages.join("my_robot")] }] {
+    for path in [
+        PackagePath { dirs: vec![elsewhere.clone(), packages.clone()] },
+        PackagePath { dirs: vec![packages.join("my_robot")] },
+    ] {
         assert_eq!(path.resolve("package://my_robot/meshes/upper.stl", &elsewhere), Ok(expected.clone()));
     }
     // With nothing on the path, a URDF inside the package still finds its meshes.
     let urdf_dir = packages.join("my_robot/urdf");
+    std::fs::create_dir_all(&urdf_dir).expect("mkdir");
     assert_eq!(PackagePath::default().resolve("package://my_robot/meshes/upper.stl", &urdf_dir), Ok(expected.clone()));
     assert_eq!(PackagePath::default().resolve("../meshes/upper.stl", &urdf_dir).map(|p| p.is_file()), Ok(true));
     let absolute = format!("file://{}", expected.display());
     assert_eq!(PackagePath::default().resolve(&absolute, &elsewhere), Ok(expected));
     assert!(PackagePath::default().resolve("package://my_robot", &elsewhere).is_err());
-    assert_eq!(PackagePath::parse_list("/a:/b::/c"), vec![PathBuf::from("/a"), PathBuf::from("/b"), PathBuf::from("/c")]);
+    assert_eq!(
+        PackagePath::parse_list("/a:/b::/c"),
+        vec![PathBuf::from("/a"), PathBuf::from("/b"), PathBuf::from("/c")]
+    );
 }

@@ -16,7 +16,8 @@ pub struct Intrinsics {
 
 impl Intrinsics {
     /// The bundled robot's eyes: 320 × 240, fx = fy = 257.34, principal point at the centre.
-    pub const ICUB_320X240: Intrinsics = Intrinsics { width: 320, height: 240, fx: 257.34, fy: 257.34, cx: 160.0, cy: 120.0 };
+    pub const ICUB_320X240: Intrinsics =
+        Intrinsics { width: 320, height: 240, fx: 257.34, fy: 257.34, cx: 160.0, cy: 120.0 };
 
     /// The pixel where a point in the camera frame projects, or `None` behind the camera.
     pub fn project(&self, p_camera: &Point3<f64>) -> Option<Point2<f64>> {

@@ -136,7 +136,11 @@ impl Chain {
     pub fn jacobian_into(&self, q: &[f64], out: &mut Matrix6xX<f64>) -> Result<(), ModelError> {
         self.check(q)?;
         if out.ncols() != self.steps.len() {
-            return Err(ModelError::Length { what: "Jacobian columns".into(), expected: self.steps.len(), got: out.ncols() });
+            return Err(ModelError::Length {
+                what: "Jacobian columns".into(),
+                expected: self.steps.len(),
+                got: out.ncols(),
+            });
         }
         let end = self.forward(q)?.translation.vector;
         let mut pose = Isometry3::identity();

@@ -66,9 +66,9 @@ impl EncoderMap {
             let mut terms = Vec::new();
             for (value, &gain) in &coupling.terms {
                 ensure_finite(|| format!("gain of '{value}' in the coupling of '{}'", coupling.joint), gain)?;
-                let &(p, slot) = value_slot
-                    .get(value.as_str())
-                    .ok_or_else(|| bad(format!("coupling of '{}' uses '{value}', which no port reports", coupling.joint)))?;
+                let &(p, slot) = value_slot.get(value.as_str()).ok_or_else(|| {
+                    bad(format!("coupling of '{}' uses '{value}', which no port reports", coupling.joint))
+                })?;
                 if *port_of_terms.get_or_insert(p) != p {
                     return Err(bad(format!("coupling of '{}' mixes values of two ports", coupling.joint)));
                 }
@@ -92,7 +92,10 @@ impl EncoderMap {
                     ))
                 })?;
                 if let Some(other) = driven.insert(variable, format!("port '{}'", port.name)) {
-                    return Err(bad(format!("joint '{value}' is driven both by port '{}' and by the {other}", port.name)));
+                    return Err(bad(format!(
+                        "joint '{value}' is driven both by port '{}' and by the {other}",
+                        port.name
+                    )));
                 }
                 writes[p].push(JointWrite { variable, unit: unit_of(variable), terms: vec![(slot, 1.0)] });
             }
@@ -126,7 +129,11 @@ impl EncoderMap {
     pub fn apply(&self, port: &str, values_deg: &[f64], q: &mut [f64]) -> Result<(), ModelError> {
         let port = self.port(port)?;
         if values_deg.len() != port.values.len() {
-            return Err(ModelError::Length { what: format!("encoder port '{}'", port.name), expected: port.values.len(), got: values_deg.len() });
+            return Err(ModelError::Length {
+                what: format!("encoder port '{}'", port.name),
+                expected: port.values.len(),
+                got: values_deg.len(),
+            });
         }
         for (slot, &v) in values_deg.iter().enumerate() {
             ensure_finite(|| format!("encoder port '{}' value {slot} ('{}')", port.name, port.values[slot]), v)?;

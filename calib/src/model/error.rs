@@ -48,11 +48,7 @@ fn suggestion_text(suggestion: &Option<String>) -> String {
 
 /// Fails with [`ModelError::NotFinite`] naming `field` unless `value` is finite.
 pub(crate) fn ensure_finite(field: impl FnOnce() -> String, value: f64) -> Result<f64, ModelError> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(ModelError::NotFinite { field: field(), value })
-    }
+    if value.is_finite() { Ok(value) } else { Err(ModelError::NotFinite { field: field(), value }) }
 }
 
 /// The closest of `candidates` to `name` by edit distance, if it is close enough to be a typo.

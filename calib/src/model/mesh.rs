@@ -14,19 +14,14 @@ impl TriMesh {
     pub fn append(&mut self, other: &TriMesh) {
         let base = self.vertices.len() as u32;
         self.vertices.extend_from_slice(&other.vertices);
-        self.triangles
-            .extend(other.triangles.iter().map(|t| [t[0] + base, t[1] + base, t[2] + base]));
+        self.triangles.extend(other.triangles.iter().map(|t| [t[0] + base, t[1] + base, t[2] + base]));
     }
 
     /// Scales every vertex per axis (URDF `<mesh scale>`). A negative scale mirrors the mesh,
     /// so the winding is flipped to keep triangles facing outwards.
     pub fn scale(&mut self, scale: Vector3<f64>) {
         for v in &mut self.vertices {
-            *v = [
-                (v[0] as f64 * scale.x) as f32,
-                (v[1] as f64 * scale.y) as f32,
-                (v[2] as f64 * scale.z) as f32,
-            ];
+            *v = [(v[0] as f64 * scale.x) as f32, (v[1] as f64 * scale.y) as f32, (v[2] as f64 * scale.z) as f32];
         }
         if scale.x * scale.y * scale.z < 0.0 {
             for t in &mut self.triangles {
@@ -53,10 +48,7 @@ impl TriMesh {
     pub fn bounds(&self) -> Option<([f32; 3], [f32; 3])> {
         let first = *self.vertices.first()?;
         Some(self.vertices.iter().fold((first, first), |(lo, hi), v| {
-            (
-                [lo[0].min(v[0]), lo[1].min(v[1]), lo[2].min(v[2])],
-                [hi[0].max(v[0]), hi[1].max(v[1]), hi[2].max(v[2])],
-            )
+            ([lo[0].min(v[0]), lo[1].min(v[1]), lo[2].min(v[2])], [hi[0].max(v[0]), hi[1].max(v[1]), hi[2].max(v[2])])
         }))
     }
 
@@ -93,12 +85,7 @@ pub fn cuboid(size: [f64; 3]) -> TriMesh {
 /// A frustum along +z from z = 0 to z = `length` whose cross-section is an ellipse with
 /// semi-axes `start_radii` (x, y) at the start and `end_radii` at the end; both ends capped.
 /// Elliptic sections let a silhouette show rotation about the long axis.
-pub fn elliptic_frustum(
-    length: f64,
-    start_radii: [f64; 2],
-    end_radii: [f64; 2],
-    segments: usize,
-) -> TriMesh {
+pub fn elliptic_frustum(length: f64, start_radii: [f64; 2], end_radii: [f64; 2], segments: usize) -> TriMesh {
     let segments = segments.max(3);
     let mut mesh = TriMesh::default();
     let ring = |mesh: &mut TriMesh, z: f64, r: [f64; 2]| -> u32 {
@@ -127,8 +114,11 @@ pub fn elliptic_frustum(
 
 /// A cylinder centred on the origin along z (URDF `<cylinder>`).
 pub fn cylinder(radius: f64, length: f64, segments: usize) -> TriMesh {
-    elliptic_frustum(length, [radius; 2], [radius; 2], segments)
-        .transformed(&Isometry3::translation(0.0, 0.0, -length / 2.0))
+    elliptic_frustum(length, [radius; 2], [radius; 2], segments).transformed(&Isometry3::translation(
+        0.0,
+        0.0,
+        -length / 2.0,
+    ))
 }
 
 /// A UV sphere centred on the origin (URDF `<sphere>`).

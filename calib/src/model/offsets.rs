@@ -49,7 +49,11 @@ impl JointOffsets {
     /// `q[j] += offsets[k]` for the k-th joint of the set, in place. Allocation-free.
     pub fn apply(&self, q: &mut [f64], offsets: &[f64]) -> Result<(), ModelError> {
         if offsets.len() != self.variables.len() {
-            return Err(ModelError::Length { what: "joint offsets".into(), expected: self.variables.len(), got: offsets.len() });
+            return Err(ModelError::Length {
+                what: "joint offsets".into(),
+                expected: self.variables.len(),
+                got: offsets.len(),
+            });
         }
         if q.len() != self.dof {
             return Err(ModelError::Length { what: "joint positions".into(), expected: self.dof, got: q.len() });

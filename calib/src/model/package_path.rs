@@ -32,30 +32,23 @@ impl PackagePath {
     /// anything else relative to the URDF's folder.
     pub fn resolve(&self, reference: &str, urdf_dir: &Path) -> Result<PathBuf, String> {
         if let Some(rest) = reference.strip_prefix("package://") {
-            let (package, relative) = rest
-                .split_once('/')
-                .ok_or_else(|| format!("'{reference}' has no path after the package name"))?;
+            let (package, relative) =
+                rest.split_once('/').ok_or_else(|| format!("'{reference}' has no path after the package name"))?;
             let candidates = self.dirs.iter().flat_map(|dir| {
                 let inside = dir.join(package).join(relative);
                 let is_package = dir.file_name().is_some_and(|n| n == package);
                 [Some(inside), is_package.then(|| dir.join(relative))]
             });
-            let enclosing = urdf_dir
-                .ancestors()
-                .find(|a| a.file_name().is_some_and(|n| n == package))
-                .map(|a| a.join(relative));
-            return candidates
-                .flatten()
-                .chain(enclosing)
-                .find(|p| p.is_file())
-                .ok_or_else(|| {
-                    let searched: Vec<String> = self.dirs.iter().map(|d| d.display().to_string()).collect();
-                    format!(
-                        "package '{package}' with '{relative}' not found in the package path [{}] \
+            let enclosing =
+                urdf_dir.ancestors().find(|a| a.file_name().is_some_and(|n| n == package)).map(|a| a.join(relative));
+            return candidates.flatten().chain(enclosing).find(|p| p.is_file()).ok_or_else(|| {
+                let searched: Vec<String> = self.dirs.iter().map(|d| d.display().to_string()).collect();
+                format!(
+                    "package '{package}' with '{relative}' not found in the package path [{}] \
                          (add its parent folder with --package-path or BODYSCHEMA_PACKAGE_PATH)",
-                        searched.join(", ")
-                    )
-                });
+                    searched.join(", ")
+                )
+            });
         }
         let path = match reference.strip_prefix("file://") {
             Some(absolute) => PathBuf::from(absolute),

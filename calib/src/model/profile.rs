@@ -146,7 +146,10 @@ fn camera_from_spec(spec: &CameraSpec, robot: &Robot) -> Result<Camera, ModelErr
         ensure_finite(|| field(name), v)?;
     }
     if spec.fx <= 0.0 || spec.fy <= 0.0 {
-        return Err(ModelError::NotFinite { field: field("focal length (fx and fy must be > 0)"), value: spec.fx.min(spec.fy) });
+        return Err(ModelError::NotFinite {
+            field: field("focal length (fx and fy must be > 0)"),
+            value: spec.fx.min(spec.fy),
+        });
     }
     let [x, y, z] = spec.xyz.unwrap_or([0.0; 3]);
     let [r, p, w] = spec.rpy_deg.unwrap_or([0.0; 3]);
@@ -160,6 +163,13 @@ fn camera_from_spec(spec: &CameraSpec, robot: &Robot) -> Result<Camera, ModelErr
             Translation3::new(x, y, z),
             UnitQuaternion::from_euler_angles(r.to_radians(), p.to_radians(), w.to_radians()),
         ),
-        intrinsics: Intrinsics { width: spec.width, height: spec.height, fx: spec.fx, fy: spec.fy, cx: spec.cx, cy: spec.cy },
+        intrinsics: Intrinsics {
+            width: spec.width,
+            height: spec.height,
+            fx: spec.fx,
+            fy: spec.fy,
+            cx: spec.cx,
+            cy: spec.cy,
+        },
     })
 }

@@ -76,24 +76,14 @@ pub(super) fn parse(xml: &str, source: &Path, options: &LoadOptions) -> Result<R
         }
     };
 
-    let (links, bodies) = collapse_tree(&description.links, &joints, &parent_joint, root)
-        .map_err(|unreached| structure(format!("link '{}' is not connected to the root", description.links[unreached].name)))?;
+    let (links, bodies) = collapse_tree(&description.links, &joints, &parent_joint, root).map_err(|unreached| {
+        structure(format!("link '{}' is not connected to the root", description.links[unreached].name))
+    })?;
 
-    let meshes = if options.meshes {
-        load_meshes(&description.links, source, &options.package_path)?
-    } else {
-        Vec::new()
-    };
+    let meshes =
+        if options.meshes { load_meshes(&description.links, source, &options.package_path)? } else { Vec::new() };
 
-    Ok(Robot {
-        name: description.name,
-        source: source.to_owned(),
-        links,
-        joints,
-        variables,
-        bodies,
-        meshes,
-    })
+    Ok(Robot { name: description.name, source: source.to_owned(), links, joints, variables, bodies, meshes })
 }
 
 fn read_joint(
@@ -103,20 +93,26 @@ fn read_joint(
     variables: &mut Vec<usize>,
     index: usize,
 ) -> Result<Joint, ModelError> {
-    let invalid = |message: String| ModelError::InvalidJoint { path: source.to_owned(), joint: j.name.clone(), message };
+    let invalid =
+        |message: String| ModelError::InvalidJoint { path: source.to_owned(), joint: j.name.clone(), message };
     let link = |name: &str, role: &str| {
         link_index.get(name).copied().ok_or_else(|| invalid(format!("{role} link '{name}' is not defined")))
     };
     let parent_link = link(&j.parent.link, "parent")?;
     let child_link = link(&j.child.link, "child")?;
-    let parent_from_joint = pose(&j.origin).map_err(|field| invalid(format!("origin {field} is not a finite number")))?;
+    let parent_from_joint =
+        pose(&j.origin).map_err(|field| invalid(format!("origin {field} is not a finite number")))?;
 
     let kind = match j.joint_type {
         urdf_rs::JointType::Revolute => JointKind::Revolute,
         urdf_rs::JointType::Continuous => JointKind::Continuous,
         urdf_rs::JointType::Prismatic => JointKind::Prismatic,
         urdf_rs::JointType::Fixed => JointKind::Fixed,
-        ref other => return Err(invalid(format!("type {other:?} is not supported (use revolute, continuous, prismatic or fixed)"))),
+        ref other => {
+            return Err(invalid(format!(
+                "type {other:?} is not supported (use revolute, continuous, prismatic or fixed)"
+            )));
+        }
     };
     let axis_raw = Vector3::from(j.axis.xyz.0);
     let axis = if kind == JointKind::Fixed {
@@ -188,7 +184,11 @@ fn collapse_tree(
                     bodies.push(Body {
                         parent: Some(body),
                         parent_from_joint: body_from_joint,
-                        motion: Some(Motion { variable, prismatic: joint.kind == JointKind::Prismatic, axis: joint.axis }),
+                        motion: Some(Motion {
+                            variable,
+                            prismatic: joint.kind == JointKind::Prismatic,
+                            axis: joint.axis,
+                        }),
                     });
                     (bodies.len() - 1, Isometry3::identity())
                 }
@@ -207,7 +207,11 @@ fn collapse_tree(
     Ok((links, bodies))
 }
 
-fn load_meshes(urdf_links: &[urdf_rs::Link], source: &Path, package_path: &PackagePath) -> Result<Vec<LinkMesh>, ModelError> {
+fn load_meshes(
+    urdf_links: &[urdf_rs::Link],
+    source: &Path,
+    package_path: &PackagePath,
+) -> Result<Vec<LinkMesh>, ModelError> {
     let urdf_dir = source.parent().unwrap_or(Path::new("."));
     // Real descriptions reuse one mesh file on many links (skin patches, phalanges).
     let mut file_cache: HashMap<PathBuf, TriMesh> = HashMap::new();
@@ -245,7 +249,9 @@ fn load_meshes(urdf_links: &[urdf_rs::Link], source: &Path, package_path: &Packa
                 urdf_rs::Geometry::Box { size } => mesh::cuboid(size.0),
                 urdf_rs::Geometry::Cylinder { radius, length } => mesh::cylinder(*radius, *length, PRIMITIVE_SEGMENTS),
                 urdf_rs::Geometry::Capsule { radius, length } => mesh::capsule(*radius, *length, PRIMITIVE_SEGMENTS),
-                urdf_rs::Geometry::Sphere { radius } => mesh::sphere(*radius, PRIMITIVE_SEGMENTS / 2, PRIMITIVE_SEGMENTS),
+                urdf_rs::Geometry::Sphere { radius } => {
+                    mesh::sphere(*radius, PRIMITIVE_SEGMENTS / 2, PRIMITIVE_SEGMENTS)
+                }
             };
             let origin = pose(&visual.origin)
                 .map_err(|field| mesh_error("<visual>", format!("origin {field} is not a finite number")))?;

@@ -95,7 +95,14 @@ fn info_text(loaded: &LoadedRobot) -> String {
         let k = c.intrinsics;
         out += &format!(
             "  {:<8} on {:<14} {}x{} fx {} fy {} cx {} cy {}\n",
-            c.name, robot.links()[c.link].name, k.width, k.height, k.fx, k.fy, k.cx, k.cy
+            c.name,
+            robot.links()[c.link].name,
+            k.width,
+            k.height,
+            k.fx,
+            k.fy,
+            k.cx,
+            k.cy
         );
     }
     out += "encoder ports:\n";
@@ -192,7 +199,14 @@ fn configuration(loaded: &LoadedRobot, joints: &[String], encoders: &[String]) -
     Ok(q)
 }
 
-fn fk(loaded: &LoadedRobot, from: &str, to: &str, q: &[f64], with_jacobian: bool, json_path: Option<PathBuf>) -> Result<()> {
+fn fk(
+    loaded: &LoadedRobot,
+    from: &str,
+    to: &str,
+    q: &[f64],
+    with_jacobian: bool,
+    json_path: Option<PathBuf>,
+) -> Result<()> {
     let robot = &loaded.robot;
     let camera = match from.strip_prefix("camera:") {
         Some(name) => Some(loaded.profile.camera(name)?),
