@@ -12,7 +12,7 @@ demo: deps
 	$(CARGO) build --release -p bodyschema
 	./target/release/bodyschema model info
 	./target/release/bodyschema model fk --from camera:left --to r_hand \
-		--encoders right_arm=-40,30,20,60,0,-10,0,10,30,10,20,30,20,30,20,40 --jacobian
+		--encoders head=-25,0,-20,-10,0,5 --encoders right_arm=-50,25,30,70,-20,-10,0,10,30,10,20,30,20,30,20,40 --jacobian
 
 test: deps
 	$(CARGO) test --workspace --no-fail-fast
