@@ -2,7 +2,7 @@
 //! written out here independently of the generator that made the URDF.
 
 use bodyschema_calib::model::{Chain, Robot, express_in};
-use bodyschema_tests::{bundled_robot, random_positions, rng};
+use bodyschema_tests::{bundled_robot, rng};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Vector3};
 use rayon::prelude::*;
 
@@ -78,7 +78,7 @@ fn assert_matches_dh(robot: &Robot, end: &str, rows: &[Row], joint_names: &[&str
     let vars = variables(robot, joint_names);
     let mut rng = rng(seed);
     for _ in 0..500 {
-        let q = random_positions(robot, &mut rng);
+        let q = robot.random_positions(&mut rng);
         let dh_q: Vec<f64> = vars.iter().map(|&v| q[v]).collect();
         let expected = dh_product(rows, &dh_q);
         let actual = chain.forward(&q).expect("fk").to_homogeneous();
@@ -142,7 +142,7 @@ fn left_arm_mirrors_the_right_arm_for_equal_joint_angles() {
     );
     let torso = variables(&robot, &["torso_pitch", "torso_roll", "torso_yaw"]);
     for _ in 0..200 {
-        let mut q = random_positions(&robot, &mut rng);
+        let mut q = robot.random_positions(&mut rng);
         for &t in &torso {
             q[t] = 0.0; // torso roll and yaw are not mirror-symmetric
         }
@@ -204,7 +204,7 @@ fn jacobians_equal_central_differences_in_the_base_and_camera_frames() {
     assert!(camera_to_hand.len() > root_to_hand.len() - 3, "the camera chain runs through the neck");
     let mut rng = rng(6);
     for _ in 0..100 {
-        let q = random_positions(&robot, &mut rng);
+        let q = robot.random_positions(&mut rng);
         assert_jacobian_close(
             &root_to_hand.jacobian(&q).expect("J"),
             &numeric_jacobian(&root_to_hand, &q),
@@ -249,7 +249,7 @@ fn chains_agree_with_whole_tree_poses_and_evaluate_in_parallel() {
     let chain = Chain::new(&robot, "l_eye_camera", "r_index_tip").expect("chain");
     let configurations: Vec<Vec<f64>> = {
         let mut rng = rng(8);
-        (0..256).map(|_| random_positions(&robot, &mut rng)).collect()
+        (0..256).map(|_| robot.random_positions(&mut rng)).collect()
     };
     let (eye, tip) = (robot.link_index("l_eye_camera").expect("link"), robot.link_index("r_index_tip").expect("link"));
     let mut bodies = vec![Isometry3::identity(); robot.body_count()];
@@ -272,7 +272,7 @@ fn forward_kinematics_agree_with_the_k_crate() {
     let oracle_names: Vec<String> = oracle.iter_joints().filter(|j| j.is_movable()).map(|j| j.name.clone()).collect();
     let mut rng = rng(9);
     for _ in 0..50 {
-        let q = random_positions(&robot, &mut rng);
+        let q = robot.random_positions(&mut rng);
         let oracle_q: Vec<f64> = oracle_names.iter().map(|n| q[robot.variable_index(n).expect("joint")]).collect();
         oracle.set_joint_positions_clamped(&oracle_q);
         oracle.update_transforms();

@@ -248,6 +248,16 @@ fn broken_descriptions_give_errors_that_name_the_file_link_or_joint() {
         r#"<joint name="upside_down" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="1" upper="-1" effort="1" velocity="1"/></joint><joint name="j2" type="fixed"><parent link="b"/><child link="c"/></joint>"#,
     ));
     assert!(inverted.contains("'upside_down'") && inverted.contains("limits"), "{inverted}");
+    for garbage in
+        ["", "garbage", "<robot name=\"x\"/>", "<robot><link name=\"a\"/><link name=\"a\"/></robot>", "\u{0}\u{1}<<>>"]
+    {
+        let message = load_error(garbage);
+        assert!(message.contains("broken.urdf"), "{garbage:?}: {message}");
+    }
+    let self_loop = load_error(
+        r#"<robot name="x"><link name="a"/><joint name="j" type="fixed"><parent link="a"/><child link="a"/></joint></robot>"#,
+    );
+    assert!(self_loop.contains("cycle"), "{self_loop}");
     let missing_file = Robot::load(Path::new("/nonexistent/robot.urdf"), &LoadOptions::default()).expect_err("no file");
     assert!(missing_file.to_string().contains("/nonexistent/robot.urdf"));
 }

@@ -218,6 +218,19 @@ impl Robot {
             .collect()
     }
 
+    /// Joint positions drawn uniformly inside each joint's limits (within ±π for joints
+    /// without limits), for tests, benchmarks and simulators; seeded through `rng`.
+    pub fn random_positions<R: rand::Rng>(&self, rng: &mut R) -> Vec<f64> {
+        self.variables
+            .iter()
+            .map(|&j| {
+                let l = self.joints[j].limits;
+                let (lo, hi) = (l.lower.max(-std::f64::consts::PI), l.upper.min(std::f64::consts::PI));
+                if lo < hi { rng.random_range(lo..hi) } else { lo }
+            })
+            .collect()
+    }
+
     /// Fails unless `q` has one finite entry per joint variable; names the bad joint.
     pub fn check_positions(&self, q: &[f64]) -> Result<(), ModelError> {
         if q.len() != self.dof() {

@@ -5,9 +5,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-use bodyschema_calib::model::{Chain, Robot};
+use bodyschema_calib::model::Chain;
 use nalgebra::{Isometry3, Matrix6xX};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rayon::prelude::*;
 use serde_json::json;
 
@@ -38,7 +38,8 @@ pub(super) fn run(command: BenchCommand) -> Result<()> {
     let loaded = robot.load(false)?;
     let robot = &loaded.robot;
     let chain = Chain::new(robot, &from, &to)?;
-    let configurations = random_configurations(robot, 1024, seed);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let configurations: Vec<Vec<f64>> = (0..1024).map(|_| robot.random_positions(&mut rng)).collect();
     let budget = Duration::from_secs_f64(seconds.clamp(0.05, 60.0));
 
     let fk_per_s = rate(budget, |i| {
@@ -82,22 +83,6 @@ pub(super) fn run(command: BenchCommand) -> Result<()> {
         "parallel_speedup": parallel_fk_per_s / fk_per_s,
     });
     super::write_json(&json, &report)
-}
-
-/// Random configurations inside the joint limits (±π for unlimited joints).
-fn random_configurations(robot: &Robot, count: usize, seed: u64) -> Vec<Vec<f64>> {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    (0..count)
-        .map(|_| {
-            (0..robot.dof())
-                .map(|v| {
-                    let l = robot.variable_joint(v).limits;
-                    let (lo, hi) = (l.lower.max(-std::f64::consts::PI), l.upper.min(std::f64::consts::PI));
-                    if lo < hi { rng.random_range(lo..hi) } else { lo }
-                })
-                .collect()
-        })
-        .collect()
 }
 
 /// Calls per second of `f` over about `budget`, timed in blocks to keep clock reads rare.

@@ -81,6 +81,8 @@ fn info_text(loaded: &LoadedRobot) -> String {
         robot.body_count()
     );
     out += &format!("  {} meshes, {} triangles\n", robot.meshes().len(), triangles);
+    out += "links:\n";
+    out += &wrap(robot.links().iter().map(|l| l.name.as_str()), 96);
     out += "joints (limits in degrees; metres for prismatic):\n";
     for joint in &moving {
         let (lo, hi) = limits_deg(joint);
@@ -112,6 +114,26 @@ fn info_text(loaded: &LoadedRobot) -> String {
     }
     if !profile.calibrated_joints.is_empty() {
         out += &format!("calibrated joints by default: {}\n", profile.calibrated_joints.names().join(", "));
+    }
+    out
+}
+
+/// Names separated by commas, in indented lines of at most `width` characters.
+fn wrap<'a>(names: impl Iterator<Item = &'a str>, width: usize) -> String {
+    let mut out = String::new();
+    let mut line = String::new();
+    for name in names {
+        if !line.is_empty() && line.len() + name.len() + 2 > width {
+            out += &format!("  {line},\n");
+            line.clear();
+        }
+        if !line.is_empty() {
+            line += ", ";
+        }
+        line += name;
+    }
+    if !line.is_empty() {
+        out += &format!("  {line}\n");
     }
     out
 }

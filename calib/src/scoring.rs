@@ -1,0 +1,75 @@
+//! The interface between the particle filter and whatever renders and scores hypotheses:
+//! for every hypothesis and camera, the Chamfer sums Σ E·D and Σ E of the rendered model's
+//! edge map E against the camera's distance-transform image D (Vicente et al. 2017).
+
+use nalgebra::Isometry3;
+
+/// The distance from each pixel to the nearest image edge, in pixels, clamped to 255;
+/// row-major, `width × height` values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DistanceImage {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<f32>,
+}
+
+impl DistanceImage {
+    /// The largest distance a pixel can report: the value of "no edge anywhere near".
+    pub const MAX: f32 = 255.0;
+
+    /// Checks the size and clamps every value into `[0, MAX]` (NaN becomes MAX).
+    pub fn new(width: u32, height: u32, mut data: Vec<f32>) -> Result<DistanceImage, ScoreError> {
+        if width == 0 || height == 0 || data.len() != width as usize * height as usize {
+            return Err(ScoreError::Input(format!(
+                "distance image of {width}×{height} pixels needs {} values, got {}",
+                width as u64 * height as u64,
+                data.len()
+            )));
+        }
+        for v in &mut data {
+            *v = if v.is_nan() { Self::MAX } else { v.clamp(0.0, Self::MAX) };
+        }
+        Ok(DistanceImage { width, height, data })
+    }
+
+    pub fn at(&self, x: u32, y: u32) -> f32 {
+        self.data[(y * self.width + x) as usize]
+    }
+}
+
+/// Σ E·D (`weighted`) and Σ E (`edge_pixels`) of one hypothesis seen by one camera.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ChamferSum {
+    pub weighted: f64,
+    pub edge_pixels: f64,
+}
+
+impl ChamferSum {
+    /// The Chamfer mean d̄ = Σ E·D / Σ E, or `None` when the model shows no edge in the image
+    /// (a hypothesis whose arm is out of view must not get a free score).
+    pub fn mean(&self) -> Option<f64> {
+        (self.edge_pixels > 0.0).then(|| self.weighted / self.edge_pixels)
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScoreError {
+    #[error("{0}")]
+    Input(String),
+    #[error("renderer: {0}")]
+    Backend(String),
+}
+
+/// Renders hypotheses and scores their edges against distance images. The meshes (parts)
+/// and cameras are fixed when the scorer is made; a hypothesis is one pose per part per camera.
+pub trait Scorer {
+    /// Number of rigid parts (meshes) in each hypothesis.
+    fn parts(&self) -> usize;
+    /// Number of cameras each hypothesis is seen from.
+    fn cameras(&self) -> usize;
+    /// The distance images the next calls score against, one per camera.
+    fn set_distance_images(&mut self, images: &[DistanceImage]) -> Result<(), ScoreError>;
+    /// `camera_from_part[(h · cameras + c) · parts + p]` is the pose of part p in camera c for
+    /// hypothesis h; `out[h · cameras + c]` receives that view's sums.
+    fn score(&mut self, camera_from_part: &[Isometry3<f32>], out: &mut [ChamferSum]) -> Result<(), ScoreError>;
+}
