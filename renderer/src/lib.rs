@@ -1,1 +1,25 @@
-#![doc = "Batched headless wgpu rendering of many arm+hand pose hypotheses (see issue 3)."]
+//! Batched headless wgpu rendering of many arm+hand pose hypotheses from many cameras, with
+//! the model's edges and their Chamfer sums against distance-transform images computed on
+//! the GPU — the hot path of markerless calibration. It knows meshes, cameras and poses,
+//! nothing of URDF, joints or particles.
+//!
+//! - [`Gpu`]: the adapter (hardware first, software fallback, `BODYSCHEMA_ADAPTER`) and device.
+//! - [`BatchRenderer`]: the scene on the GPU, batched scoring ([`bodyschema_calib::scoring::Scorer`])
+//!   and image readback ([`ViewImages`]).
+//! - [`ReferenceScorer`]: the same renders scored on the CPU, to check the GPU.
+
+mod batch;
+mod device;
+mod edges;
+mod error;
+mod images;
+mod readback;
+mod reference;
+mod scene;
+
+pub use batch::{BatchRenderer, RendererOptions};
+pub use device::{AdapterChoice, AdapterReport, Gpu};
+pub use error::RenderError;
+pub use images::ViewImages;
+pub use reference::ReferenceScorer;
+pub use scene::MAX_PARTS;

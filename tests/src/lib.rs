@@ -1,8 +1,14 @@
-//! Shared helpers of the workspace-level tests in `tests/`.
+//! Shared helpers of the workspace-level tests in `tests/`: the bundled robot, its right
+//! arm as a renderer scene, and golden-image comparison.
+
+pub mod golden;
 
 use std::path::PathBuf;
+use std::sync::{Arc, OnceLock};
 
-use bodyschema_calib::model::{LoadOptions, PackagePath, Robot};
+use bodyschema_calib::model::{LinkPoses, LoadOptions, PackagePath, Robot, RobotProfile, TriMesh};
+use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
+use nalgebra::Isometry3;
 use rand::SeedableRng;
 
 /// The repository root.
@@ -17,6 +23,71 @@ pub fn bundled_robot(meshes: bool) -> Robot {
     Robot::load(&urdf, &options).unwrap_or_else(|e| panic!("the bundled robot must load: {e}"))
 }
 
+pub fn bundled_profile(robot: &Robot) -> RobotProfile {
+    RobotProfile::load(&workspace_root().join("meshes/icub-like/profile.toml"), robot)
+        .unwrap_or_else(|e| panic!("the bundled profile must load: {e}"))
+}
+
 pub fn rng(seed: u64) -> rand_chacha::ChaCha8Rng {
     rand_chacha::ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// One GPU device per test binary (software on CI), shared by its tests.
+pub fn gpu() -> Arc<Gpu> {
+    static GPU: OnceLock<Arc<Gpu>> = OnceLock::new();
+    GPU.get_or_init(|| {
+        let choice = AdapterChoice::from_env().unwrap_or_else(|e| panic!("{e}"));
+        Arc::new(Gpu::new(choice).unwrap_or_else(|e| panic!("{e}")))
+    })
+    .clone()
+}
+
+/// The bundled robot's right arm and hand (every link from the upper arm down) seen by
+/// both eyes: the scene of the calibration renders.
+#[derive(Debug)]
+pub struct ArmScene {
+    pub robot: Robot,
+    pub profile: RobotProfile,
+    pub parts: Vec<TriMesh>,
+    per_camera: Vec<LinkPoses>,
+}
+
+impl ArmScene {
+    pub fn bundled() -> ArmScene {
+        let robot = bundled_robot(true);
+        let profile = bundled_profile(&robot);
+        let root = robot.link_index("r_upper_arm").unwrap_or_else(|e| panic!("{e}"));
+        let meshes = robot.meshes_of(&robot.subtree_links(root));
+        let links: Vec<usize> = meshes.iter().map(|m| m.link).collect();
+        let parts = meshes.iter().map(|m| m.mesh.clone()).collect();
+        let per_camera = profile
+            .cameras
+            .iter()
+            .map(|camera| LinkPoses::new(&robot, camera, &links).unwrap_or_else(|e| panic!("{e}")))
+            .collect();
+        ArmScene { robot, profile, parts, per_camera }
+    }
+
+    pub fn renderer(&self, options: RendererOptions) -> BatchRenderer {
+        let intrinsics: Vec<_> = self.profile.cameras.iter().map(|c| c.intrinsics).collect();
+        BatchRenderer::new(gpu(), &self.parts, &intrinsics, options).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// Appends one hypothesis: every part's pose in every camera (camera-major).
+    pub fn push_hypothesis(&self, q: &[f64], out: &mut Vec<Isometry3<f32>>) {
+        for poses in &self.per_camera {
+            let start = out.len();
+            out.resize(start + self.parts.len(), Isometry3::identity());
+            poses.compute(q, &mut out[start..]).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+
+    /// Joint positions from encoder readings in degrees: (port, values) pairs.
+    pub fn configuration(&self, readings: &[(&str, &[f64])]) -> Vec<f64> {
+        let mut q = self.robot.home_positions();
+        for (port, values) in readings {
+            self.profile.encoders.apply(port, values, &mut q).unwrap_or_else(|e| panic!("{e}"));
+        }
+        q
+    }
 }

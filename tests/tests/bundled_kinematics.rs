@@ -191,11 +191,7 @@ fn assert_jacobian_close(analytic: &nalgebra::Matrix6xX<f64>, numeric: &[[f64; 6
 #[test]
 fn jacobians_equal_central_differences_in_the_base_and_camera_frames() {
     let robot = bundled_robot(false);
-    let profile = bodyschema_calib::model::RobotProfile::load(
-        &bodyschema_tests::workspace_root().join("meshes/icub-like/profile.toml"),
-        &robot,
-    )
-    .expect("profile");
+    let profile = bodyschema_tests::bundled_profile(&robot);
     let camera = profile.camera("left").expect("left camera");
     let root_to_hand = Chain::new(&robot, "root_link", "r_hand").expect("chain");
     // From the camera through neck and torso to the hand: joints run backwards on the way up.

@@ -9,6 +9,7 @@ mod camera;
 mod chain;
 mod encoders;
 mod error;
+mod link_poses;
 pub mod mesh;
 mod offsets;
 mod package_path;
@@ -23,6 +24,7 @@ pub use camera::{Camera, Intrinsics};
 pub use chain::{Chain, express_in};
 pub use encoders::EncoderMap;
 pub use error::ModelError;
+pub use link_poses::LinkPoses;
 pub use mesh::TriMesh;
 pub use offsets::JointOffsets;
 pub use package_path::PackagePath;
@@ -193,6 +195,31 @@ impl Robot {
             .iter()
             .position(|l| l.name == name)
             .ok_or_else(|| ModelError::UnknownLink { name: name.to_owned(), count: self.links.len() })
+    }
+
+    /// A link and every link below it, in URDF order.
+    pub fn subtree_links(&self, link: usize) -> Vec<usize> {
+        let mut inside = vec![false; self.links.len()];
+        if let Some(flag) = inside.get_mut(link) {
+            *flag = true;
+        }
+        // Parents precede children in a walk from the root, so repeat until nothing changes.
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for joint in &self.joints {
+                if inside[joint.parent_link] && !inside[joint.child_link] {
+                    inside[joint.child_link] = true;
+                    changed = true;
+                }
+            }
+        }
+        (0..self.links.len()).filter(|&l| inside[l]).collect()
+    }
+
+    /// The meshes of `links` (links without geometry are skipped), with their links.
+    pub fn meshes_of(&self, links: &[usize]) -> Vec<&LinkMesh> {
+        links.iter().filter_map(|&l| self.meshes.iter().find(|m| m.link == l)).collect()
     }
 
     /// The index in `q` of a moving joint.

@@ -1,0 +1,743 @@
+//! The batched renderer: many hypotheses × cameras rendered into one atlas (a tile per view,
+//! one viewport and scissor each) in one submission, then a compute pass that extracts the
+//! model edges of every tile and reduces Σ E·D and Σ E, so only two numbers per view come
+//! back to the CPU. GPU resources are made once and reused by every call.
+
+use std::sync::Arc;
+
+use bodyschema_calib::model::{Intrinsics, TriMesh};
+use bodyschema_calib::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
+use nalgebra::Isometry3;
+
+use crate::edges::depth_jump_units;
+use crate::images::ViewImages;
+use crate::readback::{padded_row_bytes, read_buffer};
+use crate::scene::{Scene, Vertex};
+use crate::{AdapterReport, Gpu, RenderError};
+
+/// Settings of a [`BatchRenderer`]; the defaults suit the bundled robot at 320×240.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RendererOptions {
+    /// Views (hypotheses × cameras) per submission, further bounded by the adapter's limits.
+    pub max_views_per_submission: usize,
+    /// A depth step between two parts larger than this (metres) is an edge.
+    pub depth_edge_m: f32,
+    /// Near and far planes (metres): nothing of an arm in front of the eyes is clipped.
+    pub near_m: f32,
+    pub far_m: f32,
+}
+
+impl Default for RendererOptions {
+    fn default() -> Self {
+        RendererOptions { max_views_per_submission: 512, depth_edge_m: 0.01, near_m: 0.005, far_m: 20.0 }
+    }
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GpuCamera {
+    fx: f32,
+    fy: f32,
+    cx: f32,
+    cy: f32,
+    width: f32,
+    height: f32,
+    near: f32,
+    far: f32,
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct RasterParams {
+    parts: u32,
+    cameras: u32,
+    _pad: [u32; 2],
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ScoreParams {
+    tile_width: u32,
+    tile_height: u32,
+    columns: u32,
+    cameras: u32,
+    depth_jump: u32,
+    _pad: [u32; 3],
+}
+
+/// Where view v of a submission lies in the atlas: column `v % columns`, row `v / columns`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct AtlasLayout {
+    tile_width: u32,
+    tile_height: u32,
+    columns: u32,
+    rows: u32,
+    capacity: usize,
+}
+
+impl AtlasLayout {
+    /// Submissions hold whole hypotheses (a multiple of `cameras` views), so a view's camera
+    /// is its index modulo `cameras` in every submission.
+    fn new(
+        tile_width: u32,
+        tile_height: u32,
+        wanted: usize,
+        limits: &wgpu::Limits,
+        parts: usize,
+        cameras: usize,
+    ) -> Result<AtlasLayout, RenderError> {
+        let max = limits.max_texture_dimension_2d;
+        let (fit_x, fit_y) = ((max / tile_width).max(1), (max / tile_height).max(1));
+        let pose_bytes = (parts * std::mem::size_of::<[f32; 16]>()) as u64;
+        let by_poses = (limits.max_storage_buffer_binding_size as u64 / pose_bytes).max(1) as usize;
+        let capacity = wanted
+            .max(1)
+            .min((fit_x * fit_y) as usize)
+            .min(by_poses)
+            .min(limits.max_compute_workgroups_per_dimension as usize);
+        let capacity = (capacity / cameras) * cameras;
+        if capacity == 0 {
+            return Err(RenderError::Input(format!(
+                "the adapter's limits cannot hold one hypothesis of {cameras} views of {parts} parts"
+            )));
+        }
+        let columns = (capacity as u32).min(fit_x);
+        let rows = (capacity as u32).div_ceil(columns);
+        Ok(AtlasLayout { tile_width, tile_height, columns, rows, capacity })
+    }
+
+    fn origin(&self, view: usize) -> wgpu::Origin3d {
+        let v = view as u32;
+        wgpu::Origin3d { x: (v % self.columns) * self.tile_width, y: (v / self.columns) * self.tile_height, z: 0 }
+    }
+
+    fn size(&self) -> wgpu::Extent3d {
+        wgpu::Extent3d {
+            width: self.columns * self.tile_width,
+            height: self.rows * self.tile_height,
+            depth_or_array_layers: 1,
+        }
+    }
+}
+
+/// Renders and scores pose hypotheses of a fixed set of parts from a fixed set of cameras.
+#[derive(Debug)]
+pub struct BatchRenderer {
+    gpu: Arc<Gpu>,
+    scene: Scene,
+    cameras: Vec<Intrinsics>,
+    options: RendererOptions,
+    layout: AtlasLayout,
+    depth_jump: u32,
+    poses: wgpu::Buffer,
+    raster_bind_group: wgpu::BindGroup,
+    packed_pipeline: wgpu::RenderPipeline,
+    display_pipeline: wgpu::RenderPipeline,
+    packed: wgpu::TextureView,
+    depth: wgpu::TextureView,
+    packed_texture: wgpu::Texture,
+    distances: wgpu::Texture,
+    distances_ready: bool,
+    score_pipeline: wgpu::ComputePipeline,
+    score_bind_group: wgpu::BindGroup,
+    sums: wgpu::Buffer,
+    sums_readback: wgpu::Buffer,
+    /// Made on the first image request and kept: the shade atlas and a grow-only readback buffer.
+    shade: Option<(wgpu::Texture, wgpu::TextureView)>,
+    image_readback: Option<wgpu::Buffer>,
+    pose_staging: Vec<[f32; 16]>,
+}
+
+const PACKED_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
+const SHADE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+impl BatchRenderer {
+    /// Uploads the parts and makes every GPU resource. All cameras must share one image size.
+    pub fn new(
+        gpu: Arc<Gpu>,
+        parts: &[TriMesh],
+        cameras: &[Intrinsics],
+        options: RendererOptions,
+    ) -> Result<BatchRenderer, RenderError> {
+        let first = cameras.first().ok_or_else(|| RenderError::Input("at least one camera is needed".into()))?;
+        for (i, c) in cameras.iter().enumerate() {
+            if (c.width, c.height) != (first.width, first.height) {
+                return Err(RenderError::Input(format!(
+                    "camera {i} is {}×{} but camera 0 is {}×{}; one renderer needs one image size",
+                    c.width, c.height, first.width, first.height
+                )));
+            }
+            let finite = [c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite());
+            if !finite || c.fx <= 0.0 || c.fy <= 0.0 {
+                return Err(RenderError::Input(format!("camera {i} has invalid intrinsics {c:?}")));
+            }
+        }
+        let max = gpu.limits.max_texture_dimension_2d;
+        if first.width == 0 || first.height == 0 || first.width > max || first.height > max {
+            return Err(RenderError::Input(format!(
+                "image size {}×{} is outside 1..{max} pixels",
+                first.width, first.height
+            )));
+        }
+        let valid_planes = options.near_m > 0.0 && options.far_m > options.near_m && options.far_m.is_finite();
+        if !valid_planes || !(options.depth_edge_m >= 0.0) {
+            return Err(RenderError::Input(format!("invalid renderer options {options:?}")));
+        }
+        let scene = Scene::upload(&gpu, parts)?;
+        let layout = AtlasLayout::new(
+            first.width,
+            first.height,
+            options.max_views_per_submission,
+            &gpu.limits,
+            scene.parts,
+            cameras.len(),
+        )?;
+        tracing::debug!(?layout, "atlas");
+        let device = &gpu.device;
+        let shader = device.create_shader_module(wgpu::include_wgsl!("shaders.wgsl"));
+
+        let gpu_cameras: Vec<GpuCamera> = cameras
+            .iter()
+            .map(|c| GpuCamera {
+                fx: c.fx as f32,
+                fy: c.fy as f32,
+                cx: c.cx as f32,
+                cy: c.cy as f32,
+                width: c.width as f32,
+                height: c.height as f32,
+                near: options.near_m,
+                far: options.far_m,
+            })
+            .collect();
+        let camera_buffer = wgpu::util::DeviceExt::create_buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("cameras"),
+                contents: bytemuck::cast_slice(&gpu_cameras),
+                usage: wgpu::BufferUsages::STORAGE,
+            },
+        );
+        let poses = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("camera_from_part"),
+            size: (layout.capacity * scene.parts * std::mem::size_of::<[f32; 16]>()) as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let raster_params = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("raster params"),
+            size: std::mem::size_of::<RasterParams>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        gpu.queue.write_buffer(
+            &raster_params,
+            0,
+            bytemuck::bytes_of(&RasterParams {
+                parts: scene.parts as u32,
+                cameras: cameras.len() as u32,
+                _pad: [0; 2],
+            }),
+        );
+
+        let storage = |binding, visibility| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let uniform = |binding, visibility| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let raster_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("raster"),
+            entries: &[
+                storage(0, wgpu::ShaderStages::VERTEX),
+                storage(1, wgpu::ShaderStages::VERTEX),
+                uniform(2, wgpu::ShaderStages::VERTEX),
+            ],
+        });
+        let raster_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("raster"),
+            layout: &raster_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: camera_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: poses.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: raster_params.as_entire_binding() },
+            ],
+        });
+        let raster_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("raster"),
+            bind_group_layouts: &[Some(&raster_layout)],
+            immediate_size: 0,
+        });
+        let target = |format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL });
+        let make_raster_pipeline = |entry: &str, targets: &[Option<wgpu::ColorTargetState>]| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&raster_pipeline_layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(Vertex::LAYOUT)],
+                },
+                // No culling: a camera inside a part (an eyeball) must not see through it.
+                primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    targets,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let packed_pipeline = make_raster_pipeline("fs_packed", &[target(PACKED_FORMAT)]);
+        let display_pipeline = make_raster_pipeline("fs_display", &[target(PACKED_FORMAT), target(SHADE_FORMAT)]);
+
+        let packed_texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("packed atlas"),
+            size: layout.size(),
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: PACKED_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                | wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let depth_texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("depth atlas"),
+            size: layout.size(),
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: DEPTH_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        });
+        let distances = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("distance transforms"),
+            size: wgpu::Extent3d {
+                width: first.width,
+                height: first.height,
+                depth_or_array_layers: cameras.len() as u32,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::R32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        let packed = packed_texture.create_view(&Default::default());
+        let depth = depth_texture.create_view(&Default::default());
+        let distances_view = distances.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+
+        let depth_jump = depth_jump_units(options.depth_edge_m);
+        let score_params = wgpu::util::DeviceExt::create_buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("score params"),
+                contents: bytemuck::bytes_of(&ScoreParams {
+                    tile_width: first.width,
+                    tile_height: first.height,
+                    columns: layout.columns,
+                    cameras: cameras.len() as u32,
+                    depth_jump,
+                    _pad: [0; 3],
+                }),
+                usage: wgpu::BufferUsages::UNIFORM,
+            },
+        );
+        let sums_size = (layout.capacity * std::mem::size_of::<[f32; 2]>()) as u64;
+        let sums = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("chamfer sums"),
+            size: sums_size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let sums_readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("chamfer sums readback"),
+            size: sums_size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let texture = |binding, sample_type, view_dimension| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Texture { sample_type, view_dimension, multisampled: false },
+            count: None,
+        };
+        let score_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("score"),
+            entries: &[
+                texture(0, wgpu::TextureSampleType::Uint, wgpu::TextureViewDimension::D2),
+                texture(1, wgpu::TextureSampleType::Float { filterable: false }, wgpu::TextureViewDimension::D2Array),
+                uniform(2, wgpu::ShaderStages::COMPUTE),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 3,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: false },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+            ],
+        });
+        let score_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("score"),
+            layout: &score_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&packed) },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&distances_view) },
+                wgpu::BindGroupEntry { binding: 2, resource: score_params.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: sums.as_entire_binding() },
+            ],
+        });
+        let score_pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("cs_score"),
+            layout: Some(&device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("score"),
+                bind_group_layouts: &[Some(&score_layout)],
+                immediate_size: 0,
+            })),
+            module: &shader,
+            entry_point: Some("cs_score"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+
+        Ok(BatchRenderer {
+            gpu,
+            scene,
+            cameras: cameras.to_vec(),
+            options,
+            layout,
+            depth_jump,
+            poses,
+            raster_bind_group,
+            packed_pipeline,
+            display_pipeline,
+            packed,
+            depth,
+            packed_texture,
+            distances,
+            distances_ready: false,
+            score_pipeline,
+            score_bind_group,
+            sums,
+            sums_readback,
+            shade: None,
+            image_readback: None,
+            pose_staging: Vec::with_capacity(layout.capacity * parts.len()),
+        })
+    }
+
+    pub fn adapter(&self) -> &AdapterReport {
+        &self.gpu.report
+    }
+
+    /// Triangles of one hypothesis (all parts).
+    pub fn triangles(&self) -> usize {
+        self.scene.triangles
+    }
+
+    /// Views rendered per submission (whole hypotheses); larger requests are split transparently.
+    pub fn views_per_submission(&self) -> usize {
+        self.layout.capacity
+    }
+
+    pub fn options(&self) -> &RendererOptions {
+        &self.options
+    }
+
+    pub fn intrinsics(&self) -> &[Intrinsics] {
+        &self.cameras
+    }
+
+    /// Number of views in `camera_from_part`, checking it holds whole hypotheses.
+    fn view_count(&self, camera_from_part: &[Isometry3<f32>]) -> Result<usize, RenderError> {
+        let per_hypothesis = self.scene.parts * self.cameras.len();
+        if camera_from_part.len() % per_hypothesis != 0 {
+            return Err(RenderError::Input(format!(
+                "{} poses are not whole hypotheses of {} parts × {} cameras",
+                camera_from_part.len(),
+                self.scene.parts,
+                self.cameras.len()
+            )));
+        }
+        if let Some(i) = camera_from_part.iter().position(|p| {
+            !(p.translation.vector.iter().all(|v| v.is_finite()) && p.rotation.coords.iter().all(|v| v.is_finite()))
+        }) {
+            return Err(RenderError::Input(format!("pose {i} is not finite")));
+        }
+        Ok(camera_from_part.len() / self.scene.parts)
+    }
+
+    /// Uploads the poses of views `first .. first + count`.
+    fn upload_poses(&mut self, camera_from_part: &[Isometry3<f32>], first: usize, count: usize) {
+        let parts = self.scene.parts;
+        self.pose_staging.clear();
+        self.pose_staging.extend(camera_from_part[first * parts..(first + count) * parts].iter().map(|pose| {
+            let mut m = [0.0f32; 16];
+            m.copy_from_slice(pose.to_homogeneous().as_slice()); // column-major, as WGSL's mat4x4
+            m
+        }));
+        self.gpu.queue.write_buffer(&self.poses, 0, bytemuck::cast_slice(&self.pose_staging));
+    }
+
+    /// Records the render pass of `count` views into their tiles.
+    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, display: bool) {
+        let clear = |view| {
+            Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+            })
+        };
+        let mut targets = vec![clear(&self.packed)];
+        if display && let Some((_, shade)) = &self.shade {
+            targets.push(clear(shade));
+        }
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("hypotheses"),
+            color_attachments: &targets,
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.depth,
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(if display { &self.display_pipeline } else { &self.packed_pipeline });
+        pass.set_bind_group(0, &self.raster_bind_group, &[]);
+        pass.set_vertex_buffer(0, self.scene.vertices.slice(..));
+        pass.set_index_buffer(self.scene.indices.slice(..), wgpu::IndexFormat::Uint32);
+        let (w, h) = (self.layout.tile_width, self.layout.tile_height);
+        for view in 0..count {
+            let origin = self.layout.origin(view);
+            pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, 0.0, 1.0);
+            pass.set_scissor_rect(origin.x, origin.y, w, h);
+            pass.draw_indexed(0..self.scene.index_count, 0, view as u32..view as u32 + 1);
+        }
+    }
+
+    /// Σ E·D and Σ E of every view; `out` has one entry per view (hypothesis-major).
+    pub fn score_views(&mut self, camera_from_part: &[Isometry3<f32>], out: &mut [ChamferSum]) -> Result<(), RenderError> {
+        let views = self.view_count(camera_from_part)?;
+        if out.len() != views {
+            return Err(RenderError::Input(format!("{views} views need {views} outputs, got {}", out.len())));
+        }
+        if !self.distances_ready {
+            return Err(RenderError::Input("set the distance images before scoring".into()));
+        }
+        let mut first = 0;
+        while first < views {
+            let count = (views - first).min(self.layout.capacity);
+            self.upload_poses(camera_from_part, first, count);
+            let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
+            self.encode_raster(&mut encoder, count, false);
+            {
+                let mut pass = encoder.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&self.score_pipeline);
+                pass.set_bind_group(0, &self.score_bind_group, &[]);
+                pass.dispatch_workgroups(count as u32, 1, 1);
+            }
+            let bytes = (count * std::mem::size_of::<[f32; 2]>()) as u64;
+            encoder.copy_buffer_to_buffer(&self.sums, 0, &self.sums_readback, 0, bytes);
+            self.gpu.queue.submit([encoder.finish()]);
+            let sums: Vec<[f32; 2]> = read_buffer(&self.gpu.device, &self.sums_readback, bytes)?;
+            for (slot, [weighted, edges]) in out[first..first + count].iter_mut().zip(sums) {
+                *slot = ChamferSum { weighted: weighted as f64, edge_pixels: edges as f64 };
+            }
+            first += count;
+        }
+        Ok(())
+    }
+
+    /// Uploads one distance image per camera (each clamped to 255 by [`DistanceImage`]).
+    pub fn set_distances(&mut self, images: &[DistanceImage]) -> Result<(), RenderError> {
+        if images.len() != self.cameras.len() {
+            return Err(RenderError::Input(format!(
+                "{} cameras need {} distance images, got {}",
+                self.cameras.len(),
+                self.cameras.len(),
+                images.len()
+            )));
+        }
+        let (w, h) = (self.layout.tile_width, self.layout.tile_height);
+        for (layer, image) in images.iter().enumerate() {
+            if (image.width, image.height) != (w, h) || image.data.len() != (w * h) as usize {
+                return Err(RenderError::Input(format!(
+                    "distance image {layer} is {}×{}, the cameras are {w}×{h}",
+                    image.width, image.height
+                )));
+            }
+            self.gpu.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &self.distances,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d { x: 0, y: 0, z: layer as u32 },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                bytemuck::cast_slice(&image.data),
+                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(w * 4), rows_per_image: Some(h) },
+                wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+            );
+        }
+        self.distances_ready = true;
+        Ok(())
+    }
+
+    /// Renders every view and reads back its packed part/depth image and, when `shaded`,
+    /// its Lambert shading. For people and tests; the scoring path never reads images.
+    pub fn render_images(&mut self, camera_from_part: &[Isometry3<f32>], shaded: bool) -> Result<Vec<ViewImages>, RenderError> {
+        let views = self.view_count(camera_from_part)?;
+        let (w, h) = (self.layout.tile_width, self.layout.tile_height);
+        if shaded && self.shade.is_none() {
+            let texture = self.gpu.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("shade atlas"),
+                size: self.layout.size(),
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: SHADE_FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            });
+            let view = texture.create_view(&Default::default());
+            self.shade = Some((texture, view));
+        }
+        let packed_pitch = padded_row_bytes(w * 4) as u64;
+        let shade_pitch = padded_row_bytes(w) as u64;
+        let per_view = packed_pitch * h as u64 + if shaded { shade_pitch * h as u64 } else { 0 };
+        let mut images = Vec::with_capacity(views);
+        let mut first = 0;
+        while first < views {
+            let count = (views - first).min(self.layout.capacity);
+            let needed = per_view * count as u64;
+            let readback = match &self.image_readback {
+                Some(buffer) if buffer.size() >= needed => buffer.clone(),
+                _ => {
+                    let buffer = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some("image readback"),
+                        size: needed,
+                        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                        mapped_at_creation: false,
+                    });
+                    self.image_readback = Some(buffer.clone());
+                    buffer
+                }
+            };
+            self.upload_poses(camera_from_part, first, count);
+            let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
+            self.encode_raster(&mut encoder, count, shaded);
+            let extent = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
+            for view in 0..count {
+                let offset = per_view * view as u64;
+                let copy = |texture, offset, pitch| {
+                    (
+                        wgpu::TexelCopyTextureInfo {
+                            texture,
+                            mip_level: 0,
+                            origin: self.layout.origin(view),
+                            aspect: wgpu::TextureAspect::All,
+                        },
+                        wgpu::TexelCopyBufferInfo {
+                            buffer: &readback,
+                            layout: wgpu::TexelCopyBufferLayout {
+                                offset,
+                                bytes_per_row: Some(pitch as u32),
+                                rows_per_image: Some(h),
+                            },
+                        },
+                    )
+                };
+                let (src, dst) = copy(&self.packed_texture, offset, packed_pitch);
+                encoder.copy_texture_to_buffer(src, dst, extent);
+                if let (true, Some((shade, _))) = (shaded, &self.shade) {
+                    let (src, dst) = copy(shade, offset + packed_pitch * h as u64, shade_pitch);
+                    encoder.copy_texture_to_buffer(src, dst, extent);
+                }
+            }
+            self.gpu.queue.submit([encoder.finish()]);
+            let bytes: Vec<u8> = read_buffer(&self.gpu.device, &readback, needed)?;
+            for view in 0..count {
+                let start = (per_view * view as u64) as usize;
+                let rows = |offset: usize, pitch: u64, row_bytes: usize| -> Vec<u8> {
+                    (0..h as usize)
+                        .flat_map(|y| {
+                            let row = offset + y * pitch as usize;
+                            bytes[row..row + row_bytes].iter().copied()
+                        })
+                        .collect()
+                };
+                let packed: Vec<u32> = bytemuck::pod_collect_to_vec(&rows(start, packed_pitch, w as usize * 4));
+                let shade = if shaded {
+                    rows(start + (packed_pitch * h as u64) as usize, shade_pitch, w as usize)
+                } else {
+                    Vec::new()
+                };
+                images.push(ViewImages::new(w, h, packed, shade, self.depth_jump));
+            }
+            first += count;
+        }
+        Ok(images)
+    }
+}
+
+impl Scorer for BatchRenderer {
+    fn parts(&self) -> usize {
+        self.scene.parts
+    }
+
+    fn cameras(&self) -> usize {
+        self.cameras.len()
+    }
+
+    fn set_distance_images(&mut self, images: &[DistanceImage]) -> Result<(), ScoreError> {
+        self.set_distances(images).map_err(to_score_error)
+    }
+
+    fn score(&mut self, camera_from_part: &[Isometry3<f32>], out: &mut [ChamferSum]) -> Result<(), ScoreError> {
+        self.score_views(camera_from_part, out).map_err(to_score_error)
+    }
+}
+
+pub(crate) fn to_score_error(e: RenderError) -> ScoreError {
+    match e {
+        RenderError::Input(message) => ScoreError::Input(message),
+        other => ScoreError::Backend(other.to_string()),
+    }
+}

@@ -1,0 +1,32 @@
+//! The model-edge rule on the CPU, the same as the GPU's (`shaders.wgsl`, `edge_against`):
+//! for images people look at and for the reference scorer that checks the GPU sums.
+
+/// Packed pixel: 0 = background, else `((part + 1) << 20) | depth / DEPTH_UNIT`.
+pub(crate) const PART_SHIFT: u32 = 20;
+pub(crate) const DEPTH_MASK: u32 = (1 << PART_SHIFT) - 1;
+/// Metres per packed depth step.
+pub(crate) const DEPTH_UNIT: f32 = 0.00025;
+
+fn edge_against(center: u32, neighbour: u32, depth_jump: u32) -> bool {
+    neighbour == 0
+        || ((center >> PART_SHIFT) != (neighbour >> PART_SHIFT)
+            && (neighbour & DEPTH_MASK) > (center & DEPTH_MASK) + depth_jump)
+}
+
+/// Whether pixel (x, y) of a packed `width × height` image is a model edge.
+pub(crate) fn is_edge(packed: &[u32], width: usize, height: usize, x: usize, y: usize, depth_jump: u32) -> bool {
+    let center = packed[y * width + x];
+    if center == 0 {
+        return false;
+    }
+    let at = |x: usize, y: usize| packed[y * width + x];
+    (x > 0 && edge_against(center, at(x - 1, y), depth_jump))
+        || (x + 1 < width && edge_against(center, at(x + 1, y), depth_jump))
+        || (y > 0 && edge_against(center, at(x, y - 1), depth_jump))
+        || (y + 1 < height && edge_against(center, at(x, y + 1), depth_jump))
+}
+
+/// Packed depth steps that make a depth discontinuity of `metres`.
+pub(crate) fn depth_jump_units(metres: f32) -> u32 {
+    (metres / DEPTH_UNIT).round().max(0.0) as u32
+}

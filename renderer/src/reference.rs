@@ -1,0 +1,66 @@
+//! The CPU reference scorer: the same GPU render, every image read back, edges and Chamfer
+//! sums computed on the CPU in f64. Slow; it exists to check the GPU reduction and to stand
+//! in for it in tests.
+
+use bodyschema_calib::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
+use nalgebra::Isometry3;
+
+use crate::BatchRenderer;
+use crate::batch::to_score_error;
+use crate::edges::is_edge;
+
+#[derive(Debug)]
+pub struct ReferenceScorer {
+    renderer: BatchRenderer,
+    distances: Vec<DistanceImage>,
+}
+
+impl ReferenceScorer {
+    pub fn new(renderer: BatchRenderer) -> ReferenceScorer {
+        ReferenceScorer { renderer, distances: Vec::new() }
+    }
+}
+
+impl Scorer for ReferenceScorer {
+    fn parts(&self) -> usize {
+        self.renderer.parts()
+    }
+
+    fn cameras(&self) -> usize {
+        self.renderer.intrinsics().len()
+    }
+
+    fn set_distance_images(&mut self, images: &[DistanceImage]) -> Result<(), ScoreError> {
+        // The GPU renderer checks the sizes; keep the same images for the CPU sums.
+        self.renderer.set_distance_images(images)?;
+        self.distances = images.to_vec();
+        Ok(())
+    }
+
+    fn score(&mut self, camera_from_part: &[Isometry3<f32>], out: &mut [ChamferSum]) -> Result<(), ScoreError> {
+        if self.distances.is_empty() {
+            return Err(ScoreError::Input("set the distance images before scoring".into()));
+        }
+        let images = self.renderer.render_images(camera_from_part, false).map_err(to_score_error)?;
+        if out.len() != images.len() {
+            return Err(ScoreError::Input(format!("{} views need {} outputs, got {}", images.len(), images.len(), out.len())));
+        }
+        let cameras = self.distances.len();
+        for (view, (image, slot)) in images.iter().zip(out.iter_mut()).enumerate() {
+            let distance = &self.distances[view % cameras];
+            let (w, h) = (image.width as usize, image.height as usize);
+            let depth_jump = crate::edges::depth_jump_units(self.renderer.options().depth_edge_m);
+            let mut sum = ChamferSum::default();
+            for y in 0..h {
+                for x in 0..w {
+                    if is_edge(image.packed(), w, h, x, y, depth_jump) {
+                        sum.weighted += distance.data[y * w + x] as f64;
+                        sum.edge_pixels += 1.0;
+                    }
+                }
+            }
+            *slot = sum;
+        }
+        Ok(())
+    }
+}

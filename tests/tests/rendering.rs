@@ -1,0 +1,149 @@
+//! The renderer against calib's own geometry: projection to a tenth of a pixel, GPU Chamfer
+//! sums against the CPU reference, out-of-view hypotheses, and transparent batch splitting.
+
+use bodyschema_calib::model::{Intrinsics, TriMesh, mesh};
+use bodyschema_calib::scoring::{ChamferSum, DistanceImage, Scorer};
+use bodyschema_renderer::{BatchRenderer, ReferenceScorer, RendererOptions};
+use bodyschema_tests::{ArmScene, gpu, rng};
+use nalgebra::{Isometry3, Point3, Vector3};
+use rand::Rng;
+
+#[test]
+fn a_rendered_square_lands_where_calib_projects_it_to_a_tenth_of_a_pixel() {
+    let camera = Intrinsics { width: 320, height: 240, fx: 257.34, fy: 251.9, cx: 161.3, cy: 118.7 };
+    let square = mesh::cuboid([0.06, 0.06, 0.0001]);
+    let mut renderer = BatchRenderer::new(gpu(), &[square], &[camera], RendererOptions::default()).expect("renderer");
+    for (centre, spin) in [(Vector3::new(0.0123, -0.0071, 0.5), 0.3), (Vector3::new(-0.08, 0.05, 0.42), -0.7)] {
+        // Facing the camera and turned in-plane, so its edges cross pixels at all phases.
+        let pose = Isometry3::new(centre, Vector3::z() * spin).cast::<f32>();
+        let images = renderer.render_images(&[pose], false).expect("render");
+        let silhouette = images[0].silhouette();
+        let (mut n, mut sx, mut sy) = (0.0, 0.0, 0.0);
+        for (i, &v) in silhouette.iter().enumerate() {
+            if v != 0 {
+                n += 1.0;
+                sx += (i % 320) as f64 + 0.5; // pixel centres, origin at the top-left corner
+                sy += (i / 320) as f64 + 0.5;
+            }
+        }
+        let expected = camera.project(&Point3::from(centre)).expect("in front");
+        let (dx, dy) = (sx / n - expected.x, sy / n - expected.y);
+        assert!(dx.abs() < 0.1 && dy.abs() < 0.1, "centroid off by ({dx:.3}, {dy:.3}) px");
+        // The area is the projected area of the square (a plane at constant depth).
+        let side = 0.06 / centre.z;
+        let expected_area = side * side * camera.fx * camera.fy;
+        assert!((n - expected_area).abs() / expected_area < 0.01, "area {n} vs {expected_area}");
+    }
+}
+
+/// A deterministic stand-in for a camera's distance transform: distance to a few lines.
+fn synthetic_distances(width: u32, height: u32, seed: u64) -> DistanceImage {
+    let mut rng = rng(seed);
+    let lines: Vec<(f32, f32, f32)> = (0..4)
+        .map(|_| {
+            let angle: f32 = rng.random_range(0.0..std::f32::consts::PI);
+            (angle.cos(), angle.sin(), rng.random_range(50.0..250.0))
+        })
+        .collect();
+    let data = (0..width * height)
+        .map(|i| {
+            let (x, y) = ((i % width) as f32 + 0.5, (i / width) as f32 + 0.5);
+            lines.iter().map(|&(a, b, c)| (a * x + b * y - c).abs()).fold(f32::MAX, f32::min)
+        })
+        .collect();
+    DistanceImage::new(width, height, data).expect("image")
+}
+
+fn random_hypotheses(scene: &ArmScene, count: usize, seed: u64) -> Vec<Isometry3<f32>> {
+    let mut rng = rng(seed);
+    let head = [-25.0, 0.0, -20.0, -10.0, 0.0, 5.0];
+    let mut poses = Vec::new();
+    for _ in 0..count {
+        let arm: Vec<f64> = [-50.0, 25.0, 30.0, 70.0, -20.0, -10.0, 0.0, 10.0, 30.0, 10.0, 20.0, 30.0, 20.0, 30.0, 20.0, 40.0]
+            .iter()
+            .enumerate()
+            .map(|(i, v)| if i < 7 { v + rng.random_range(-15.0..15.0) } else { *v })
+            .collect();
+        let q = scene.configuration(&[("head", &head), ("right_arm", &arm)]);
+        scene.push_hypothesis(&q, &mut poses);
+    }
+    poses
+}
+
+#[test]
+fn gpu_chamfer_sums_equal_the_cpu_reference_and_out_of_view_arms_score_no_edges() {
+    let scene = ArmScene::bundled();
+    let images = [synthetic_distances(320, 240, 1), synthetic_distances(320, 240, 2)];
+    let mut poses = random_hypotheses(&scene, 24, 3);
+    // One more hypothesis far behind the cameras: nothing of it is in view.
+    let behind: Vec<Isometry3<f32>> = poses[..2 * scene.parts.len()]
+        .iter()
+        .map(|p| Isometry3::translation(0.0, 0.0, -5.0) * p)
+        .collect();
+    poses.extend(behind);
+    let views = poses.len() / scene.parts.len();
+
+    let mut gpu_scorer = scene.renderer(RendererOptions::default());
+    let mut reference = ReferenceScorer::new(scene.renderer(RendererOptions::default()));
+    gpu_scorer.set_distance_images(&images).expect("images");
+    reference.set_distance_images(&images).expect("images");
+    let (mut fast, mut slow) = (vec![ChamferSum::default(); views], vec![ChamferSum::default(); views]);
+    gpu_scorer.score(&poses, &mut fast).expect("gpu");
+    reference.score(&poses, &mut slow).expect("cpu");
+
+    let visible = fast[..views - 2].iter().filter(|s| s.edge_pixels > 100.0).count();
+    assert!(visible > views / 2, "most hypotheses show the arm: {visible} of {views}");
+    for (view, (f, s)) in fast.iter().zip(&slow).enumerate() {
+        assert_eq!(f.edge_pixels, s.edge_pixels, "view {view}: edge pixel counts differ");
+        let relative = (f.weighted - s.weighted).abs() / s.weighted.max(1.0);
+        assert!(relative < 1e-3, "view {view}: Σ E·D {} on the GPU vs {} on the CPU", f.weighted, s.weighted);
+    }
+    for s in &fast[views - 2..] {
+        assert_eq!(*s, ChamferSum::default(), "an arm out of view has no edges");
+        assert_eq!(s.mean(), None, "and no Chamfer mean");
+    }
+}
+
+#[test]
+fn more_views_than_one_submission_holds_are_split_transparently() {
+    let scene = ArmScene::bundled();
+    let images = [synthetic_distances(320, 240, 4), synthetic_distances(320, 240, 5)];
+    let poses = random_hypotheses(&scene, 11, 6);
+    let views = poses.len() / scene.parts.len();
+    let mut whole = scene.renderer(RendererOptions::default());
+    let mut split = scene.renderer(RendererOptions { max_views_per_submission: 5, ..Default::default() });
+    // Submissions hold whole stereo hypotheses: 5 views round down to 4.
+    assert_eq!(split.views_per_submission(), 4);
+    let (mut a, mut b) = (vec![ChamferSum::default(); views], vec![ChamferSum::default(); views]);
+    for (renderer, out) in [(&mut whole, &mut a), (&mut split, &mut b)] {
+        renderer.set_distance_images(&images).expect("images");
+        renderer.score(&poses, out).expect("score");
+        // Scoring twice reuses every buffer and gives the same numbers.
+        let mut again = vec![ChamferSum::default(); views];
+        renderer.score(&poses, &mut again).expect("score");
+        assert_eq!(*out, again);
+    }
+    assert_eq!(a, b);
+}
+
+#[test]
+fn bad_scoring_input_is_an_error_not_a_panic() {
+    let scene = ArmScene::bundled();
+    let mut renderer = scene.renderer(RendererOptions::default());
+    let poses = random_hypotheses(&scene, 1, 7);
+    let mut out = vec![ChamferSum::default(); 2];
+    assert!(renderer.score(&poses, &mut out).expect_err("no images yet").to_string().contains("distance images"));
+    let small = DistanceImage::new(160, 120, vec![0.0; 160 * 120]).expect("image");
+    assert!(renderer.set_distance_images(&[small.clone(), small]).expect_err("size").to_string().contains("160×120"));
+    renderer.set_distance_images(&[synthetic_distances(320, 240, 1), synthetic_distances(320, 240, 2)]).expect("ok");
+    assert!(renderer.score(&poses[1..], &mut out).is_err(), "not whole hypotheses");
+    assert!(renderer.score(&poses, &mut out[..1]).is_err(), "too few outputs");
+    let mut nan = poses.clone();
+    nan[3].translation.vector.x = f32::NAN;
+    assert!(renderer.score(&nan, &mut out).expect_err("NaN").to_string().contains("pose 3"));
+    assert!(BatchRenderer::new(gpu(), &[TriMesh::default()], &[Intrinsics::ICUB_320X240], RendererOptions::default()).is_err());
+    assert!(BatchRenderer::new(gpu(), &scene.parts, &[], RendererOptions::default()).is_err());
+    assert!(DistanceImage::new(2, 2, vec![0.0; 3]).is_err());
+    let clamped = DistanceImage::new(2, 1, vec![300.0, f32::NAN]).expect("image");
+    assert_eq!(clamped.data, vec![255.0, 255.0]);
+}
