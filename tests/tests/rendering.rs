@@ -123,7 +123,11 @@ fn more_views_than_one_submission_holds_are_split_transparently() {
         renderer.score(&poses, &mut again).expect("score");
         assert_eq!(*out, again);
     }
-    assert_eq!(a, b);
+    for (view, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(x.edge_pixels, y.edge_pixels, "view {view}");
+        // Tiles sit elsewhere in the atlas, so the reduction may round differently.
+        assert!((x.weighted - y.weighted).abs() <= 1e-5 * x.weighted.max(1.0), "view {view}: {x:?} vs {y:?}");
+    }
 }
 
 #[test]
