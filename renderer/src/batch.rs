@@ -521,7 +521,10 @@ impl BatchRenderer {
                 view,
                 depth_slice: None,
                 resolve_target: None,
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Store,
+                },
             })
         };
         let mut targets = vec![clear(&self.packed)];
@@ -554,7 +557,11 @@ impl BatchRenderer {
     }
 
     /// Σ E·D and Σ E of every view; `out` has one entry per view (hypothesis-major).
-    pub fn score_views(&mut self, camera_from_part: &[Isometry3<f32>], out: &mut [ChamferSum]) -> Result<(), RenderError> {
+    pub fn score_views(
+        &mut self,
+        camera_from_part: &[Isometry3<f32>],
+        out: &mut [ChamferSum],
+    ) -> Result<(), RenderError> {
         let views = self.view_count(camera_from_part)?;
         if out.len() != views {
             return Err(RenderError::Input(format!("{views} views need {views} outputs, got {}", out.len())));
@@ -622,7 +629,11 @@ impl BatchRenderer {
 
     /// Renders every view and reads back its packed part/depth image and, when `shaded`,
     /// its Lambert shading. For people and tests; the scoring path never reads images.
-    pub fn render_images(&mut self, camera_from_part: &[Isometry3<f32>], shaded: bool) -> Result<Vec<ViewImages>, RenderError> {
+    pub fn render_images(
+        &mut self,
+        camera_from_part: &[Isometry3<f32>],
+        shaded: bool,
+    ) -> Result<Vec<ViewImages>, RenderError> {
         let views = self.view_count(camera_from_part)?;
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         if shaded && self.shade.is_none() {

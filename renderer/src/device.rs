@@ -98,7 +98,8 @@ impl Gpu {
         if adapters.iter().all(|a| !allowed(choice, &a.get_info())) {
             adapters.extend(adapters_of(wgpu::Backends::GL));
         }
-        let found: Vec<String> = adapters.iter().map(|a| a.get_info()).map(|i| format!("{} ({:?})", i.name, i.backend)).collect();
+        let found: Vec<String> =
+            adapters.iter().map(|a| a.get_info()).map(|i| format!("{} ({:?})", i.name, i.backend)).collect();
         adapters.retain(|a| allowed(choice, &a.get_info()));
         adapters.sort_by_key(|a| rank(&a.get_info()));
         let adapter = adapters.into_iter().next().ok_or_else(|| RenderError::NoAdapter {

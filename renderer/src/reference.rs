@@ -43,7 +43,12 @@ impl Scorer for ReferenceScorer {
         }
         let images = self.renderer.render_images(camera_from_part, false).map_err(to_score_error)?;
         if out.len() != images.len() {
-            return Err(ScoreError::Input(format!("{} views need {} outputs, got {}", images.len(), images.len(), out.len())));
+            return Err(ScoreError::Input(format!(
+                "{} views need {} outputs, got {}",
+                images.len(),
+                images.len(),
+                out.len()
+            )));
         }
         let cameras = self.distances.len();
         for (view, (image, slot)) in images.iter().zip(out.iter_mut()).enumerate() {

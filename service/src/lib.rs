@@ -3,4 +3,5 @@
 
 pub mod cli;
 pub mod logging;
+pub mod png_out;
 pub mod robot_args;

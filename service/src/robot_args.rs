@@ -3,7 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::model::{BUNDLED_URDF, CameraSpec, Intrinsics, LoadOptions, PackagePath, Robot, RobotProfile};
+use bodyschema_calib::model::{
+    BUNDLED_URDF, CameraSpec, Intrinsics, JointKind, LoadOptions, PackagePath, Robot, RobotProfile,
+};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct RobotArgs {
@@ -24,6 +26,47 @@ pub struct RobotArgs {
     /// Intrinsics of the cameras given with --camera: WIDTH,HEIGHT,FX,FY,CX,CY
     #[arg(long, value_name = "W,H,FX,FY,CX,CY", default_value = "320,240,257.34,257.34,160,120")]
     pub intrinsics: String,
+}
+
+/// A joint configuration given on the command line.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ConfigurationArgs {
+    /// Joint position in degrees (metres for prismatic), repeatable; others stay at home
+    #[arg(long = "joint", value_name = "NAME=VALUE")]
+    pub joints: Vec<String>,
+    /// Encoder readings of one port in degrees, repeatable: PORT=v1,v2,...
+    #[arg(long = "encoders", value_name = "PORT=VALUES")]
+    pub encoders: Vec<String>,
+}
+
+/// Home positions, then encoder readings, then single joints, in that order.
+impl ConfigurationArgs {
+    pub fn positions(&self, loaded: &LoadedRobot) -> Result<Vec<f64>> {
+        let robot = &loaded.robot;
+        let mut q = robot.home_positions();
+        for reading in &self.encoders {
+            let (port, values) = reading.split_once('=').context("--encoders expects PORT=v1,v2,...")?;
+            let values: Vec<f64> = values
+                .split(',')
+                .map(|v| v.trim().parse().with_context(|| format!("--encoders {port}: '{v}' is not a number")))
+                .collect::<Result<_>>()?;
+            loaded.profile.encoders.apply(port, &values, &mut q)?;
+        }
+        for assignment in &self.joints {
+            let (name, value) = assignment.split_once('=').context("--joint expects NAME=VALUE")?;
+            let value: f64 =
+                value.trim().parse().with_context(|| format!("--joint {name}: '{value}' is not a number"))?;
+            let v = robot.variable_index(name)?;
+            let joint = robot.variable_joint(v);
+            q[v] = if joint.kind == JointKind::Prismatic { value } else { value.to_radians() };
+            let limits = joint.limits;
+            if !(limits.lower..=limits.upper).contains(&q[v]) {
+                tracing::warn!("--joint {name}={value} is outside the joint's limits");
+            }
+        }
+        robot.check_positions(&q)?;
+        Ok(q)
+    }
 }
 
 /// A loaded robot with its profile.

@@ -6,7 +6,7 @@ pub mod golden;
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
-use bodyschema_calib::model::{LinkPoses, LoadOptions, PackagePath, Robot, RobotProfile, TriMesh};
+use bodyschema_calib::model::{LoadOptions, PackagePath, PartSet, Robot, RobotProfile};
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
 use nalgebra::Isometry3;
 use rand::SeedableRng;
@@ -48,38 +48,25 @@ pub fn gpu() -> Arc<Gpu> {
 pub struct ArmScene {
     pub robot: Robot,
     pub profile: RobotProfile,
-    pub parts: Vec<TriMesh>,
-    per_camera: Vec<LinkPoses>,
+    pub parts: PartSet,
 }
 
 impl ArmScene {
     pub fn bundled() -> ArmScene {
         let robot = bundled_robot(true);
         let profile = bundled_profile(&robot);
-        let root = robot.link_index("r_upper_arm").unwrap_or_else(|e| panic!("{e}"));
-        let meshes = robot.meshes_of(&robot.subtree_links(root));
-        let links: Vec<usize> = meshes.iter().map(|m| m.link).collect();
-        let parts = meshes.iter().map(|m| m.mesh.clone()).collect();
-        let per_camera = profile
-            .cameras
-            .iter()
-            .map(|camera| LinkPoses::new(&robot, camera, &links).unwrap_or_else(|e| panic!("{e}")))
-            .collect();
-        ArmScene { robot, profile, parts, per_camera }
+        let parts = PartSet::below(&robot, &profile.cameras, &["r_upper_arm"]).unwrap_or_else(|e| panic!("{e}"));
+        ArmScene { robot, profile, parts }
     }
 
     pub fn renderer(&self, options: RendererOptions) -> BatchRenderer {
         let intrinsics: Vec<_> = self.profile.cameras.iter().map(|c| c.intrinsics).collect();
-        BatchRenderer::new(gpu(), &self.parts, &intrinsics, options).unwrap_or_else(|e| panic!("{e}"))
+        BatchRenderer::new(gpu(), &self.parts.meshes, &intrinsics, options).unwrap_or_else(|e| panic!("{e}"))
     }
 
     /// Appends one hypothesis: every part's pose in every camera (camera-major).
     pub fn push_hypothesis(&self, q: &[f64], out: &mut Vec<Isometry3<f32>>) {
-        for poses in &self.per_camera {
-            let start = out.len();
-            out.resize(start + self.parts.len(), Isometry3::identity());
-            poses.compute(q, &mut out[start..]).unwrap_or_else(|e| panic!("{e}"));
-        }
+        self.parts.push_hypothesis(q, out).unwrap_or_else(|e| panic!("{e}"));
     }
 
     /// Joint positions from encoder readings in degrees: (port, values) pairs.

@@ -59,11 +59,12 @@ fn random_hypotheses(scene: &ArmScene, count: usize, seed: u64) -> Vec<Isometry3
     let head = [-25.0, 0.0, -20.0, -10.0, 0.0, 5.0];
     let mut poses = Vec::new();
     for _ in 0..count {
-        let arm: Vec<f64> = [-50.0, 25.0, 30.0, 70.0, -20.0, -10.0, 0.0, 10.0, 30.0, 10.0, 20.0, 30.0, 20.0, 30.0, 20.0, 40.0]
-            .iter()
-            .enumerate()
-            .map(|(i, v)| if i < 7 { v + rng.random_range(-15.0..15.0) } else { *v })
-            .collect();
+        let arm: Vec<f64> =
+            [-50.0, 25.0, 30.0, 70.0, -20.0, -10.0, 0.0, 10.0, 30.0, 10.0, 20.0, 30.0, 20.0, 30.0, 20.0, 40.0]
+                .iter()
+                .enumerate()
+                .map(|(i, v)| if i < 7 { v + rng.random_range(-15.0..15.0) } else { *v })
+                .collect();
         let q = scene.configuration(&[("head", &head), ("right_arm", &arm)]);
         scene.push_hypothesis(&q, &mut poses);
     }
@@ -76,12 +77,10 @@ fn gpu_chamfer_sums_equal_the_cpu_reference_and_out_of_view_arms_score_no_edges(
     let images = [synthetic_distances(320, 240, 1), synthetic_distances(320, 240, 2)];
     let mut poses = random_hypotheses(&scene, 24, 3);
     // One more hypothesis far behind the cameras: nothing of it is in view.
-    let behind: Vec<Isometry3<f32>> = poses[..2 * scene.parts.len()]
-        .iter()
-        .map(|p| Isometry3::translation(0.0, 0.0, -5.0) * p)
-        .collect();
+    let behind: Vec<Isometry3<f32>> =
+        poses[..2 * scene.parts.links.len()].iter().map(|p| Isometry3::translation(0.0, 0.0, -5.0) * p).collect();
     poses.extend(behind);
-    let views = poses.len() / scene.parts.len();
+    let views = poses.len() / scene.parts.links.len();
 
     let mut gpu_scorer = scene.renderer(RendererOptions::default());
     let mut reference = ReferenceScorer::new(scene.renderer(RendererOptions::default()));
@@ -109,7 +108,7 @@ fn more_views_than_one_submission_holds_are_split_transparently() {
     let scene = ArmScene::bundled();
     let images = [synthetic_distances(320, 240, 4), synthetic_distances(320, 240, 5)];
     let poses = random_hypotheses(&scene, 11, 6);
-    let views = poses.len() / scene.parts.len();
+    let views = poses.len() / scene.parts.links.len();
     let mut whole = scene.renderer(RendererOptions::default());
     let mut split = scene.renderer(RendererOptions { max_views_per_submission: 5, ..Default::default() });
     // Submissions hold whole stereo hypotheses: 5 views round down to 4.
@@ -145,8 +144,11 @@ fn bad_scoring_input_is_an_error_not_a_panic() {
     let mut nan = poses.clone();
     nan[3].translation.vector.x = f32::NAN;
     assert!(renderer.score(&nan, &mut out).expect_err("NaN").to_string().contains("pose 3"));
-    assert!(BatchRenderer::new(gpu(), &[TriMesh::default()], &[Intrinsics::ICUB_320X240], RendererOptions::default()).is_err());
-    assert!(BatchRenderer::new(gpu(), &scene.parts, &[], RendererOptions::default()).is_err());
+    assert!(
+        BatchRenderer::new(gpu(), &[TriMesh::default()], &[Intrinsics::ICUB_320X240], RendererOptions::default())
+            .is_err()
+    );
+    assert!(BatchRenderer::new(gpu(), &scene.parts.meshes, &[], RendererOptions::default()).is_err());
     assert!(DistanceImage::new(2, 2, vec![0.0; 3]).is_err());
     let clamped = DistanceImage::new(2, 1, vec![300.0, f32::NAN]).expect("image");
     assert_eq!(clamped.data, vec![255.0, 255.0]);

@@ -17,7 +17,11 @@ impl LinkPoses {
         let chains = links
             .iter()
             .map(|&link| {
-                let name = &robot.links().get(link).ok_or(ModelError::UnknownLink { name: format!("#{link}"), count: robot.links().len() })?.name;
+                let name = &robot
+                    .links()
+                    .get(link)
+                    .ok_or(ModelError::UnknownLink { name: format!("#{link}"), count: robot.links().len() })?
+                    .name;
                 Chain::from_camera(robot, camera, name)
             })
             .collect::<Result<_, _>>()?;
@@ -35,6 +39,49 @@ impl LinkPoses {
         }
         for (chain, slot) in self.chains.iter().zip(out) {
             *slot = chain.forward(q)?.cast::<f32>();
+        }
+        Ok(())
+    }
+}
+
+/// The links drawn for scoring (a subtree of the robot, e.g. the right arm from the upper
+/// arm down), their meshes, and their poses in every camera.
+#[derive(Debug, Clone)]
+pub struct PartSet {
+    pub links: Vec<usize>,
+    pub meshes: Vec<super::TriMesh>,
+    per_camera: Vec<LinkPoses>,
+}
+
+impl PartSet {
+    /// Every link with a mesh at or below the named links, seen by `cameras`.
+    pub fn below<S: AsRef<str>>(robot: &Robot, cameras: &[Camera], roots: &[S]) -> Result<PartSet, ModelError> {
+        let mut links = Vec::new();
+        for root in roots {
+            for link in robot.subtree_links(robot.link_index(root.as_ref())?) {
+                if !links.contains(&link) {
+                    links.push(link);
+                }
+            }
+        }
+        let meshes = robot.meshes_of(&links);
+        let links: Vec<usize> = meshes.iter().map(|m| m.link).collect();
+        let meshes = meshes.into_iter().map(|m| m.mesh.clone()).collect();
+        let per_camera = cameras.iter().map(|c| LinkPoses::new(robot, c, &links)).collect::<Result<_, _>>()?;
+        Ok(PartSet { links, meshes, per_camera })
+    }
+
+    pub fn cameras(&self) -> usize {
+        self.per_camera.len()
+    }
+
+    /// Appends one hypothesis for the renderer: every part's pose in every camera
+    /// (camera-major), `cameras × parts` poses.
+    pub fn push_hypothesis(&self, q: &[f64], out: &mut Vec<Isometry3<f32>>) -> Result<(), ModelError> {
+        for poses in &self.per_camera {
+            let start = out.len();
+            out.resize(start + self.links.len(), Isometry3::identity());
+            poses.compute(q, &mut out[start..])?;
         }
         Ok(())
     }

@@ -24,7 +24,7 @@ pub use camera::{Camera, Intrinsics};
 pub use chain::{Chain, express_in};
 pub use encoders::EncoderMap;
 pub use error::ModelError;
-pub use link_poses::LinkPoses;
+pub use link_poses::{LinkPoses, PartSet};
 pub use mesh::TriMesh;
 pub use offsets::JointOffsets;
 pub use package_path::PackagePath;

@@ -3,6 +3,7 @@
 
 mod bench;
 mod model;
+mod render;
 
 use std::path::Path;
 
@@ -20,6 +21,8 @@ pub enum Command {
     /// Inspect robot descriptions
     #[command(subcommand)]
     Model(model::ModelCommand),
+    /// Render the robot from its cameras to PNG files (shaded, silhouette, edges, depth, part ids)
+    Render(render::RenderArgs),
     /// Benchmarks that print JSON
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -28,6 +31,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Model(command) => model::run(command),
+        Command::Render(args) => render::run(args),
         Command::Bench(command) => bench::run(command),
     }
 }

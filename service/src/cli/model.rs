@@ -2,12 +2,12 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use bodyschema_calib::model::{Chain, Joint, JointKind};
 use nalgebra::{Isometry3, Point3};
 use serde_json::json;
 
-use crate::robot_args::{LoadedRobot, RobotArgs};
+use crate::robot_args::{ConfigurationArgs, LoadedRobot, RobotArgs};
 
 #[derive(Debug, clap::Subcommand)]
 pub enum ModelCommand {
@@ -29,12 +29,8 @@ pub enum ModelCommand {
         /// End frame: a link name
         #[arg(long, default_value = "r_hand")]
         to: String,
-        /// Joint position in degrees (metres for prismatic), repeatable; others stay at home
-        #[arg(long = "joint", value_name = "NAME=VALUE")]
-        joints: Vec<String>,
-        /// Encoder readings of one port in degrees, repeatable: PORT=v1,v2,...
-        #[arg(long = "encoders", value_name = "PORT=VALUES")]
-        encoders: Vec<String>,
+        #[command(flatten)]
+        configuration: ConfigurationArgs,
         /// Print the geometric Jacobian too
         #[arg(long)]
         jacobian: bool,
@@ -53,9 +49,9 @@ pub(super) fn run(command: ModelCommand) -> Result<()> {
             }
             Ok(())
         }
-        ModelCommand::Fk { robot, from, to, joints, encoders, jacobian, json } => {
+        ModelCommand::Fk { robot, from, to, configuration, jacobian, json } => {
             let loaded = robot.load(false)?;
-            let q = configuration(&loaded, &joints, &encoders)?;
+            let q = configuration.positions(&loaded)?;
             fk(&loaded, &from, &to, &q, jacobian, json)
         }
     }
@@ -192,33 +188,6 @@ fn info_json(loaded: &LoadedRobot) -> serde_json::Value {
         "encoder_ports": ports,
         "calibrated_joints": profile.calibrated_joints.names(),
     })
-}
-
-/// Home positions, then encoder readings, then single joints, in that order.
-fn configuration(loaded: &LoadedRobot, joints: &[String], encoders: &[String]) -> Result<Vec<f64>> {
-    let robot = &loaded.robot;
-    let mut q = robot.home_positions();
-    for reading in encoders {
-        let (port, values) = reading.split_once('=').context("--encoders expects PORT=v1,v2,...")?;
-        let values: Vec<f64> = values
-            .split(',')
-            .map(|v| v.trim().parse().with_context(|| format!("--encoders {port}: '{v}' is not a number")))
-            .collect::<Result<_>>()?;
-        loaded.profile.encoders.apply(port, &values, &mut q)?;
-    }
-    for assignment in joints {
-        let (name, value) = assignment.split_once('=').context("--joint expects NAME=VALUE")?;
-        let value: f64 = value.trim().parse().with_context(|| format!("--joint {name}: '{value}' is not a number"))?;
-        let v = robot.variable_index(name)?;
-        let joint = robot.variable_joint(v);
-        q[v] = if joint.kind == JointKind::Prismatic { value } else { value.to_radians() };
-        let limits = joint.limits;
-        if !(limits.lower..=limits.upper).contains(&q[v]) {
-            tracing::warn!("--joint {name}={value} is outside the joint's limits");
-        }
-    }
-    robot.check_positions(&q)?;
-    Ok(q)
 }
 
 fn fk(
