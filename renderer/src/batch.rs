@@ -59,10 +59,16 @@ struct RasterParams {
 struct ScoreParams {
     tile_width: u32,
     tile_height: u32,
-    columns: u32,
+    row_pitch: u32,
+    tile_stride: u32,
     cameras: u32,
     depth_jump: u32,
-    _pad: [u32; 3],
+    _pad: [u32; 2],
+}
+
+/// Bytes of one tile copied out of the atlas (rows padded for the copy).
+fn tile_bytes(width: u32, height: u32) -> u64 {
+    padded_row_bytes(width * 4) as u64 * height as u64
 }
 
 /// Where view v of a submission lies in the atlas: column `v % columns`, row `v / columns`.
@@ -90,10 +96,12 @@ impl AtlasLayout {
         let (fit_x, fit_y) = ((max / tile_width).max(1), (max / tile_height).max(1));
         let pose_bytes = (parts * std::mem::size_of::<[f32; 16]>()) as u64;
         let by_poses = (limits.max_storage_buffer_binding_size as u64 / pose_bytes).max(1) as usize;
+        let by_tiles = (limits.max_storage_buffer_binding_size as u64 / tile_bytes(tile_width, tile_height)) as usize;
         let capacity = wanted
             .max(1)
             .min((fit_x * fit_y) as usize)
             .min(by_poses)
+            .min(by_tiles)
             .min(limits.max_compute_workgroups_per_dimension as usize);
         let capacity = (capacity / cameras) * cameras;
         if capacity == 0 {
@@ -136,16 +144,21 @@ pub struct BatchRenderer {
     packed: wgpu::TextureView,
     depth: wgpu::TextureView,
     packed_texture: wgpu::Texture,
-    distances: wgpu::Texture,
+    distances: wgpu::Buffer,
     distances_ready: bool,
     score_pipeline: wgpu::ComputePipeline,
     score_bind_group: wgpu::BindGroup,
+    tiles: wgpu::Buffer,
+    rects: wgpu::Buffer,
     sums: wgpu::Buffer,
     sums_readback: wgpu::Buffer,
     /// Made on the first image request and kept: the shade atlas and a grow-only readback buffer.
     shade: Option<(wgpu::Texture, wgpu::TextureView)>,
     image_readback: Option<wgpu::Buffer>,
     pose_staging: Vec<[f32; 16]>,
+    rect_staging: Vec<[u32; 4]>,
+    /// Axis-aligned bounds of each part in its own frame: (min, max).
+    part_bounds: Vec<([f32; 3], [f32; 3])>,
 }
 
 const PACKED_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
@@ -338,26 +351,14 @@ impl BatchRenderer {
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
             view_formats: &[],
         });
-        let distances = device.create_texture(&wgpu::TextureDescriptor {
+        let distances = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("distance transforms"),
-            size: wgpu::Extent3d {
-                width: first.width,
-                height: first.height,
-                depth_or_array_layers: cameras.len() as u32,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::R32Float,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
+            size: (cameras.len() * first.width as usize * first.height as usize * 4) as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
         });
         let packed = packed_texture.create_view(&Default::default());
         let depth = depth_texture.create_view(&Default::default());
-        let distances_view = distances.create_view(&wgpu::TextureViewDescriptor {
-            dimension: Some(wgpu::TextureViewDimension::D2Array),
-            ..Default::default()
-        });
 
         let depth_jump = depth_jump_units(options.depth_edge_m);
         let score_params = wgpu::util::DeviceExt::create_buffer_init(
@@ -367,14 +368,27 @@ impl BatchRenderer {
                 contents: bytemuck::bytes_of(&ScoreParams {
                     tile_width: first.width,
                     tile_height: first.height,
-                    columns: layout.columns,
+                    row_pitch: padded_row_bytes(first.width * 4) / 16,
+                    tile_stride: (tile_bytes(first.width, first.height) / 16) as u32,
                     cameras: cameras.len() as u32,
                     depth_jump,
-                    _pad: [0; 3],
+                    _pad: [0; 2],
                 }),
                 usage: wgpu::BufferUsages::UNIFORM,
             },
         );
+        let tiles = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("tiles for scoring"),
+            size: layout.capacity as u64 * tile_bytes(first.width, first.height),
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let rects = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("view rectangles"),
+            size: (layout.capacity * std::mem::size_of::<[u32; 4]>()) as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let sums_size = (layout.capacity * std::mem::size_of::<[f32; 2]>()) as u64;
         let sums = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("chamfer sums"),
@@ -388,17 +402,20 @@ impl BatchRenderer {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let texture = |binding, sample_type, view_dimension| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Texture { sample_type, view_dimension, multisampled: false },
-            count: None,
-        };
         let score_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("score"),
             entries: &[
-                texture(0, wgpu::TextureSampleType::Uint, wgpu::TextureViewDimension::D2),
-                texture(1, wgpu::TextureSampleType::Float { filterable: false }, wgpu::TextureViewDimension::D2Array),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                storage(1, wgpu::ShaderStages::COMPUTE),
                 uniform(2, wgpu::ShaderStages::COMPUTE),
                 wgpu::BindGroupLayoutEntry {
                     binding: 3,
@@ -410,16 +427,18 @@ impl BatchRenderer {
                     },
                     count: None,
                 },
+                storage(4, wgpu::ShaderStages::COMPUTE),
             ],
         });
         let score_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("score"),
             layout: &score_layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&packed) },
-                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&distances_view) },
+                wgpu::BindGroupEntry { binding: 0, resource: tiles.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: distances.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 2, resource: score_params.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: sums.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: rects.as_entire_binding() },
             ],
         });
         let score_pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -453,11 +472,15 @@ impl BatchRenderer {
             distances_ready: false,
             score_pipeline,
             score_bind_group,
+            tiles,
+            rects,
             sums,
             sums_readback,
             shade: None,
             image_readback: None,
             pose_staging: Vec::with_capacity(layout.capacity * parts.len()),
+            rect_staging: Vec::with_capacity(layout.capacity),
+            part_bounds: parts.iter().map(|m| m.bounds().unwrap_or(([0.0; 3], [0.0; 3]))).collect(),
         })
     }
 
@@ -502,16 +525,54 @@ impl BatchRenderer {
         Ok(camera_from_part.len() / self.scene.parts)
     }
 
-    /// Uploads the poses of views `first .. first + count`.
+    /// Uploads the poses of views `first .. first + count`, and the pixel rectangle each
+    /// view can cover: the projected bounds of its parts (the whole tile when a part reaches
+    /// behind the near plane, empty when nothing is in view).
     fn upload_poses(&mut self, camera_from_part: &[Isometry3<f32>], first: usize, count: usize) {
         let parts = self.scene.parts;
+        let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         self.pose_staging.clear();
-        self.pose_staging.extend(camera_from_part[first * parts..(first + count) * parts].iter().map(|pose| {
-            let mut m = [0.0f32; 16];
-            m.copy_from_slice(pose.to_homogeneous().as_slice()); // column-major, as WGSL's mat4x4
-            m
-        }));
+        self.rect_staging.clear();
+        for view in first..first + count {
+            let camera = &self.cameras[view % self.cameras.len()];
+            let (mut lo, mut hi) = ([f32::MAX; 2], [f32::MIN; 2]);
+            for (pose, (min, max)) in camera_from_part[view * parts..(view + 1) * parts].iter().zip(&self.part_bounds) {
+                let mut m = [0.0f32; 16];
+                m.copy_from_slice(pose.to_homogeneous().as_slice()); // column-major, as WGSL's mat4x4
+                self.pose_staging.push(m);
+                let near = self.options.near_m;
+                let corners: [nalgebra::Point3<f32>; 8] = std::array::from_fn(|c| {
+                    let pick = |axis: usize| if c & (1 << axis) == 0 { min[axis] } else { max[axis] };
+                    pose * nalgebra::Point3::new(pick(0), pick(1), pick(2))
+                });
+                // The box clipped at the near plane, as the rasteriser clips it: corners in
+                // front, and where its edges cross the plane.
+                let mut include = |p: nalgebra::Point3<f32>| {
+                    let u = camera.fx as f32 * p.x / p.z + camera.cx as f32;
+                    let v = camera.fy as f32 * p.y / p.z + camera.cy as f32;
+                    lo = [lo[0].min(u), lo[1].min(v)];
+                    hi = [hi[0].max(u), hi[1].max(v)];
+                };
+                for (c, a) in corners.iter().enumerate() {
+                    if a.z >= near {
+                        include(*a);
+                    }
+                    for axis in 0..3 {
+                        let b = corners[c | (1 << axis)];
+                        if (a.z < near) != (b.z < near) {
+                            include(a + (b - a) * ((near - a.z) / (b.z - a.z)));
+                        }
+                    }
+                }
+            }
+            // One pixel of margin against rounding; clamped to the tile (empty when nothing
+            // is in front of the camera).
+            let clamp = |v: f32, size: u32| if v.is_nan() { 0 } else { v.clamp(0.0, size as f32) as u32 };
+            let rect = [clamp(lo[0] - 1.0, w), clamp(lo[1] - 1.0, h), clamp(hi[0] + 2.0, w), clamp(hi[1] + 2.0, h)];
+            self.rect_staging.push(rect);
+        }
         self.gpu.queue.write_buffer(&self.poses, 0, bytemuck::cast_slice(&self.pose_staging));
+        self.gpu.queue.write_buffer(&self.rects, 0, bytemuck::cast_slice(&self.rect_staging));
     }
 
     /// Records the render pass of `count` views into their tiles.
@@ -548,11 +609,38 @@ impl BatchRenderer {
         pass.set_vertex_buffer(0, self.scene.vertices.slice(..));
         pass.set_index_buffer(self.scene.indices.slice(..), wgpu::IndexFormat::Uint32);
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
-        for view in 0..count {
+        for (view, &[x0, y0, x1, y1]) in self.rect_staging.iter().enumerate().take(count) {
+            if x0 >= x1 || y0 >= y1 {
+                continue; // nothing of this view is in the image
+            }
             let origin = self.layout.origin(view);
             pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, 0.0, 1.0);
-            pass.set_scissor_rect(origin.x, origin.y, w, h);
+            pass.set_scissor_rect(origin.x + x0, origin.y + y0, x1 - x0, y1 - y0);
             pass.draw_indexed(0..self.scene.index_count, 0, view as u32..view as u32 + 1);
+        }
+    }
+
+    /// Copies each tile of the atlas into the scoring buffer, one after the other.
+    fn encode_tile_copies(&self, encoder: &mut wgpu::CommandEncoder, count: usize) {
+        let (w, h) = (self.layout.tile_width, self.layout.tile_height);
+        for view in 0..count {
+            encoder.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &self.packed_texture,
+                    mip_level: 0,
+                    origin: self.layout.origin(view),
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &self.tiles,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: view as u64 * tile_bytes(w, h),
+                        bytes_per_row: Some(padded_row_bytes(w * 4)),
+                        rows_per_image: Some(h),
+                    },
+                },
+                wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+            );
         }
     }
 
@@ -574,8 +662,13 @@ impl BatchRenderer {
             let count = (views - first).min(self.layout.capacity);
             self.upload_poses(camera_from_part, first, count);
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            self.encode_raster(&mut encoder, count, false);
-            {
+            if std::env::var_os("SKIP_RASTER").is_none() {
+                self.encode_raster(&mut encoder, count, false);
+            }
+            if std::env::var_os("SKIP_COPY").is_none() {
+                self.encode_tile_copies(&mut encoder, count);
+            }
+            if std::env::var_os("SKIP_COMPUTE").is_none() {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
                 pass.set_pipeline(&self.score_pipeline);
                 pass.set_bind_group(0, &self.score_bind_group, &[]);
@@ -611,17 +704,8 @@ impl BatchRenderer {
                     image.width, image.height
                 )));
             }
-            self.gpu.queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &self.distances,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d { x: 0, y: 0, z: layer as u32 },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                bytemuck::cast_slice(&image.data),
-                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(w * 4), rows_per_image: Some(h) },
-                wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
-            );
+            let offset = (layer * image.data.len() * 4) as u64;
+            self.gpu.queue.write_buffer(&self.distances, offset, bytemuck::cast_slice(&image.data));
         }
         self.distances_ready = true;
         Ok(())

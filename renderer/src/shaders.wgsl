@@ -77,21 +77,28 @@ fn fs_display(in: VertexOut) -> DisplayOut {
 struct ScoreParams {
     tile_width: u32,
     tile_height: u32,
-    columns: u32,
+    // vec4s of pixels per row and per tile of the packed buffer (rows padded for the copy).
+    row_pitch: u32,
+    tile_stride: u32,
     cameras: u32,
     depth_jump: u32,
     _pad0: u32,
     _pad1: u32,
-    _pad2: u32,
 }
 
-@group(0) @binding(0) var atlas: texture_2d<u32>;
-@group(0) @binding(1) var distances: texture_2d_array<f32>;
+// The tiles copied out of the atlas, one after the other: on software rasterisers plain
+// buffer loads are several times cheaper than texel fetches.
+// Read four pixels at a time: most of a tile is background, and one load then skips four.
+@group(0) @binding(0) var<storage, read> tiles: array<vec4<u32>>;
+// One distance image per camera, row-major, one after the other.
+@group(0) @binding(1) var<storage, read> distances: array<f32>;
 @group(0) @binding(2) var<uniform> score: ScoreParams;
 @group(0) @binding(3) var<storage, read_write> sums: array<vec2<f32>>;
+// Per view, the pixel rectangle [x0, x1) × [y0, y1) that holds everything it covers.
+@group(0) @binding(4) var<storage, read> rects: array<vec4<u32>>;
 
-const WORKGROUP: u32 = 256u;
-var<workgroup> partial: array<vec2<f32>, 256>;
+const WORKGROUP: u32 = 64u;
+var<workgroup> partial: array<vec2<f32>, 64>;
 
 // A covered pixel is a model edge when a 4-neighbour is background (silhouette) or belongs to
 // another part lying more than depth_jump behind it (occlusion boundary, drawn on the near side).
@@ -103,30 +110,58 @@ fn edge_against(center: u32, neighbour: u32) -> bool {
     return other_part && (neighbour & 0xFFFFFu) > (center & 0xFFFFFu) + score.depth_jump;
 }
 
+// (D, 1) when the pixel at (x, y) is a model edge, else (0, 0). Neighbours outside the
+// image are not background: the image border is no edge.
+fn pixel_score(center: u32, left: u32, right: u32, up: u32, down: u32, x: u32, y: u32, layer: u32) -> vec2<f32> {
+    if (center == 0u || x >= score.tile_width) {
+        return vec2<f32>(0.0, 0.0);
+    }
+    let edge = (x > 0u && edge_against(center, left))
+        || (x + 1u < score.tile_width && edge_against(center, right))
+        || (y > 0u && edge_against(center, up))
+        || (y + 1u < score.tile_height && edge_against(center, down));
+    if (!edge) {
+        return vec2<f32>(0.0, 0.0);
+    }
+    return vec2<f32>(distances[(layer * score.tile_height + y) * score.tile_width + x], 1.0);
+}
+
 // One workgroup per view: Σ E·D and Σ E over the tile, reduced in workgroup memory.
-@compute @workgroup_size(256)
+@compute @workgroup_size(64)
 fn cs_score(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
     let view = group.x;
-    let origin = vec2<u32>((view % score.columns) * score.tile_width, (view / score.columns) * score.tile_height);
+    let base = view * score.tile_stride;
+    let pitch = score.row_pitch;
     let layer = view % score.cameras;
     let w = score.tile_width;
     let h = score.tile_height;
+    let rect = rects[view];
     var acc = vec2<f32>(0.0, 0.0);
-    for (var i = lane; i < w * h; i += WORKGROUP) {
-        let x = i % w;
-        let y = i / w;
-        let center = textureLoad(atlas, origin + vec2<u32>(x, y), 0).r;
-        if (center == 0u) {
-            continue;
-        }
-        // Neighbours outside the image are not background: the image border is no edge.
-        var edge = false;
-        if (x > 0u) { edge = edge || edge_against(center, textureLoad(atlas, origin + vec2<u32>(x - 1u, y), 0).r); }
-        if (x + 1u < w) { edge = edge || edge_against(center, textureLoad(atlas, origin + vec2<u32>(x + 1u, y), 0).r); }
-        if (y > 0u) { edge = edge || edge_against(center, textureLoad(atlas, origin + vec2<u32>(x, y - 1u), 0).r); }
-        if (y + 1u < h) { edge = edge || edge_against(center, textureLoad(atlas, origin + vec2<u32>(x, y + 1u), 0).r); }
-        if (edge) {
-            acc += vec2<f32>(textureLoad(distances, vec2<u32>(x, y), layer, 0).r, 1.0);
+    // Lanes walk along the rows of the view's rectangle, four pixels each: neighbouring
+    // lanes read neighbouring memory and no lane divides (integer division is scalar on
+    // SIMD software rasterisers).
+    for (var y = rect.y; y < rect.w; y++) {
+        for (var k = rect.x / 4u + lane; k < (rect.z + 3u) / 4u; k += WORKGROUP) {
+            let at = base + y * pitch + k;
+            let centers = tiles[at];
+            if (all(centers == vec4<u32>(0u))) {
+                continue;
+            }
+            var up = vec4<u32>(0u);
+            var down = vec4<u32>(0u);
+            if (y > 0u) { up = tiles[at - pitch]; }
+            if (y + 1u < h) { down = tiles[at + pitch]; }
+            var left = 0u;
+            var right = 0u;
+            if (k > 0u) { left = tiles[at - 1u].w; }
+            if (k + 1u < pitch) { right = tiles[at + 1u].x; }
+            // Each pixel against its left, right, upper and lower neighbour, written out four
+            // times: indexing vectors by a loop variable spills them to memory on llvmpipe.
+            let x = 4u * k;
+            acc += pixel_score(centers.x, left, centers.y, up.x, down.x, x, y, layer);
+            acc += pixel_score(centers.y, centers.x, centers.z, up.y, down.y, x + 1u, y, layer);
+            acc += pixel_score(centers.z, centers.y, centers.w, up.z, down.z, x + 2u, y, layer);
+            acc += pixel_score(centers.w, centers.z, right, up.w, down.w, x + 3u, y, layer);
         }
     }
     partial[lane] = acc;

@@ -24,9 +24,12 @@ pub struct RobotArgs {
     #[arg(long, value_name = "NAME=LINK[@POSE]")]
     pub camera: Vec<String>,
     /// Intrinsics of the cameras given with --camera: WIDTH,HEIGHT,FX,FY,CX,CY
-    #[arg(long, value_name = "W,H,FX,FY,CX,CY", default_value = "320,240,257.34,257.34,160,120")]
+    #[arg(long, value_name = "W,H,FX,FY,CX,CY", default_value = DEFAULT_INTRINSICS)]
     pub intrinsics: String,
 }
+
+/// The bundled robot's eyes.
+const DEFAULT_INTRINSICS: &str = "320,240,257.34,257.34,160,120";
 
 /// A joint configuration given on the command line.
 #[derive(Debug, Clone, clap::Args)]
@@ -77,6 +80,17 @@ pub struct LoadedRobot {
 }
 
 impl RobotArgs {
+    /// The bundled robot with its own profile.
+    pub fn bundled() -> RobotArgs {
+        RobotArgs {
+            urdf: None,
+            package_path: Vec::new(),
+            profile: None,
+            camera: Vec::new(),
+            intrinsics: DEFAULT_INTRINSICS.to_owned(),
+        }
+    }
+
     /// The URDF to load: the one given, or the bundled robot (looked up from the current
     /// folder, then from where this binary was built).
     pub fn urdf_path(&self) -> Result<PathBuf> {

@@ -69,10 +69,14 @@ pub fn read_gray_png(path: &Path) -> Option<(u32, u32, Vec<u8>)> {
 /// Compares `actual` with `tests/golden/<name>.png`; panics with the paths of the written
 /// actual and difference images when the metric fails.
 pub fn check(name: &str, width: u32, height: u32, actual: &[u8], metric: Metric) {
-    let dir = golden_dir();
+    check_in(&golden_dir(), name, width, height, actual, metric);
+}
+
+/// [`check`] against the goldens in `dir`.
+pub fn check_in(dir: &Path, name: &str, width: u32, height: u32, actual: &[u8], metric: Metric) {
     let golden_path = dir.join(format!("{name}.png"));
     if std::env::var_os("BLESS").is_some_and(|v| v == "1") {
-        std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+        std::fs::create_dir_all(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
         write_gray_png(&golden_path, width, height, actual);
         return;
     }
@@ -112,4 +116,29 @@ pub fn shifted(pixels: &[u8], width: u32, height: u32, dx: i32, dy: i32) -> Vec<
         .flat_map(|y| (0..w).map(move |x| (x - dx, y - dy)))
         .map(|(x, y)| if x < 0 || y < 0 || x >= w || y >= h { 0 } else { pixels[(y * w + x) as usize] })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mismatch_writes_the_actual_and_difference_images_beside_the_golden() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (w, h) = (40, 30);
+        let golden: Vec<u8> = (0..w * h)
+            .map(|i| if (10..30).contains(&(i % w)) && (5..25).contains(&(i / w)) { 255 } else { 0 })
+            .collect();
+        write_gray_png(&dir.path().join("square.png"), w, h, &golden);
+        check_in(dir.path(), "square", w, h, &golden, Metric::SilhouetteIou(0.99));
+        let moved = shifted(&golden, w, h, 3, 0);
+        let failure =
+            std::panic::catch_unwind(|| check_in(dir.path(), "square", w, h, &moved, Metric::SilhouetteIou(0.99)));
+        let message = *failure.expect_err("a 3-pixel shift fails").downcast::<String>().expect("message");
+        for file in ["square-actual.png", "square-difference.png"] {
+            assert!(dir.path().join(file).is_file(), "{file} written");
+            assert!(message.contains(file), "{message}");
+        }
+        assert_eq!(read_gray_png(&dir.path().join("square-actual.png")).map(|(_, _, p)| p), Some(moved));
+    }
 }

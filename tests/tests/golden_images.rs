@@ -59,7 +59,8 @@ fn a_one_pixel_shift_of_the_arm_fails_every_golden() {
     for name in poses_names(&scene) {
         for (kind, metric) in [("silhouette", SILHOUETTE), ("edges", EDGES)] {
             let path = golden::golden_dir().join(format!("{name}-{kind}.png"));
-            let (w, h, pixels) = golden::read_gray_png(&path).unwrap_or_else(|| panic!("{} is missing", path.display()));
+            let (w, h, pixels) =
+                golden::read_gray_png(&path).unwrap_or_else(|| panic!("{} is missing", path.display()));
             assert!(metric.evaluate(&pixels, &pixels).1, "{name}-{kind} passes against itself");
             for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
                 let (value, passes) = metric.evaluate(&pixels, &golden::shifted(&pixels, w, h, dx, dy));

@@ -1,4 +1,5 @@
-//! `bodyschema bench fk`: forward-kinematics throughput of the hot path, as JSON.
+//! Benchmarks that print JSON: `bodyschema bench fk` (forward kinematics) and
+//! `bodyschema bench render` (batched GPU scoring against the naive pipeline, side by side).
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -31,13 +32,38 @@ pub enum BenchCommand {
         #[arg(long, value_name = "FILE", default_value = "-")]
         json: PathBuf,
     },
+    /// Hypothesis-views scored per second: batched on the GPU vs one render per hypothesis
+    /// with full readback and OpenCV edges on the CPU, for the bundled right arm, stereo
+    Render {
+        /// Particle counts to measure
+        #[arg(long, value_delimiter = ',', default_values_t = [50usize, 200, 1000])]
+        particles: Vec<usize>,
+        /// Seconds spent on each batched measurement
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        /// At most this many hypotheses go through the naive pipeline per run (it is slow)
+        #[arg(long, default_value_t = 100)]
+        naive_limit: usize,
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        #[arg(long, value_name = "FILE", default_value = "-")]
+        json: PathBuf,
+    },
 }
 
 pub(super) fn run(command: BenchCommand) -> Result<()> {
-    let BenchCommand::Fk { robot, from, to, seconds, seed, json } = command;
+    match command {
+        BenchCommand::Fk { robot, from, to, seconds, seed, json } => fk(robot, &from, &to, seconds, seed, &json),
+        BenchCommand::Render { particles, seconds, naive_limit, seed, json } => {
+            super::bench_render::run(&particles, seconds, naive_limit, seed, &json)
+        }
+    }
+}
+
+fn fk(robot: RobotArgs, from: &str, to: &str, seconds: f64, seed: u64, json: &std::path::Path) -> Result<()> {
     let loaded = robot.load(false)?;
     let robot = &loaded.robot;
-    let chain = Chain::new(robot, &from, &to)?;
+    let chain = Chain::new(robot, from, to)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let configurations: Vec<Vec<f64>> = (0..1024).map(|_| robot.random_positions(&mut rng)).collect();
     let budget = Duration::from_secs_f64(seconds.clamp(0.05, 60.0));
@@ -82,7 +108,7 @@ pub(super) fn run(command: BenchCommand) -> Result<()> {
         "parallel_fk_per_s": parallel_fk_per_s.round(),
         "parallel_speedup": parallel_fk_per_s / fk_per_s,
     });
-    super::write_json(&json, &report)
+    super::write_json(json, &report)
 }
 
 /// Calls per second of `f` over about `budget`, timed in blocks to keep clock reads rare.

@@ -2,6 +2,7 @@
 //! `--json FILE`, the same facts as JSON.
 
 mod bench;
+mod bench_render;
 mod model;
 mod render;
 

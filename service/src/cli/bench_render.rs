@@ -1,0 +1,127 @@
+//! `bodyschema bench render`: the renderer's main job measured side by side on one adapter.
+//! Batched: all hypotheses × cameras in one submission, edges and Chamfer sums on the GPU.
+//! Naive: what a first implementation does — one render per hypothesis, the whole image read
+//! back, OpenCV Canny on it and the Chamfer sum on the CPU.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{Result, bail};
+use bodyschema_calib::model::PartSet;
+use bodyschema_calib::scoring::{ChamferSum, DistanceImage};
+use bodyschema_calib::vision::{self, EdgeOptions, Image8};
+use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
+use nalgebra::Isometry3;
+use rand::{Rng, SeedableRng};
+use serde_json::json;
+
+use crate::robot_args::RobotArgs;
+
+/// The demo pose: the right hand in front of both eyes.
+const HEAD: [f64; 6] = [-25.0, 0.0, -20.0, -10.0, 0.0, 5.0];
+const ARM: [f64; 16] =
+    [-50.0, 25.0, 30.0, 70.0, -20.0, -10.0, 0.0, 10.0, 30.0, 10.0, 20.0, 30.0, 20.0, 30.0, 20.0, 40.0];
+
+pub(super) fn run(particles: &[usize], seconds: f64, naive_limit: usize, seed: u64, json_path: &Path) -> Result<()> {
+    if particles.is_empty() || particles.contains(&0) {
+        bail!("--particles needs positive counts");
+    }
+    let loaded = RobotArgs::bundled().load(true)?;
+    let cameras = &loaded.profile.cameras;
+    let parts = PartSet::below(&loaded.robot, cameras, &["r_upper_arm"])?;
+    let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
+    let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
+    let mut renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+    let (width, height) = (intrinsics[0].width, intrinsics[0].height);
+
+    // The "camera images": shaded renders of the true pose, through the real edge pipeline.
+    let truth = perturbed_demo_pose(&loaded, 0.0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed))?;
+    let mut poses = Vec::new();
+    parts.push_hypothesis(&truth, &mut poses)?;
+    let observed = renderer.render_images(&poses, true)?;
+    let distances: Vec<DistanceImage> = observed
+        .iter()
+        .map(|v| vision::distance_to_edges(&Image8::gray(width, height, v.shaded().to_vec())?, &EdgeOptions::default()))
+        .collect::<Result<_, _>>()?;
+    renderer.set_distances(&distances)?;
+
+    let mut runs = Vec::new();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    for &m in particles {
+        let mut hypotheses: Vec<Isometry3<f32>> = Vec::with_capacity(m * cameras.len() * parts.links.len());
+        for _ in 0..m {
+            let q = perturbed_demo_pose(&loaded, 5.0, &mut rng)?;
+            parts.push_hypothesis(&q, &mut hypotheses)?;
+        }
+        let views = m * cameras.len();
+        let mut sums = vec![ChamferSum::default(); views];
+        renderer.score_views(&hypotheses, &mut sums)?; // warm-up: pipelines compiled, caches filled
+        let start = Instant::now();
+        let mut calls = 0;
+        while calls < 3 || start.elapsed().as_secs_f64() < seconds {
+            renderer.score_views(&hypotheses, &mut sums)?;
+            calls += 1;
+        }
+        let batched = (calls * views) as f64 / start.elapsed().as_secs_f64();
+
+        let naive_count = m.min(naive_limit.max(1));
+        let per_hypothesis = cameras.len() * parts.links.len();
+        let start = Instant::now();
+        for h in 0..naive_count {
+            let one = &hypotheses[h * per_hypothesis..(h + 1) * per_hypothesis];
+            for (view, image) in renderer.render_images(one, true)?.iter().enumerate() {
+                let edges = vision::edges(
+                    &Image8::gray(width, height, image.shaded().to_vec())?,
+                    &EdgeOptions { blur: false, ..Default::default() },
+                )?;
+                let d = &distances[view];
+                let weighted: f64 = edges.iter().zip(&d.data).filter(|(e, _)| **e != 0).map(|(_, &v)| v as f64).sum();
+                std::hint::black_box(weighted);
+            }
+        }
+        let naive = (naive_count * cameras.len()) as f64 / start.elapsed().as_secs_f64();
+        tracing::info!(particles = m, batched, naive, "render benchmark");
+        runs.push(json!({
+            "particles": m,
+            "cameras": cameras.len(),
+            "batched_views_per_s": batched.round(),
+            "naive_views_per_s": naive.round(),
+            "speedup": batched / naive,
+            "naive_hypotheses_timed": naive_count,
+            "views_per_submission": renderer.views_per_submission(),
+        }));
+    }
+    let adapter = renderer.adapter().clone();
+    let report = json!({
+        "benchmark": "render",
+        "adapter": adapter.name,
+        "backend": adapter.backend,
+        "device_type": adapter.device_type,
+        "machine": super::bench::machine(),
+        "width": width,
+        "height": height,
+        "triangles": renderer.triangles(),
+        "parts": parts.links.len(),
+        "runs": runs,
+    });
+    super::write_json(json_path, &report)
+}
+
+/// The demo pose with the seven arm joints perturbed uniformly by up to `spread_deg`.
+fn perturbed_demo_pose(
+    loaded: &crate::robot_args::LoadedRobot,
+    spread_deg: f64,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> Result<Vec<f64>> {
+    let mut arm = ARM;
+    for v in arm.iter_mut().take(7) {
+        if spread_deg > 0.0 {
+            *v += rng.random_range(-spread_deg..spread_deg);
+        }
+    }
+    let mut q = loaded.robot.home_positions();
+    loaded.profile.encoders.apply("head", &HEAD, &mut q)?;
+    loaded.profile.encoders.apply("right_arm", &arm, &mut q)?;
+    Ok(q)
+}
