@@ -13,6 +13,8 @@ demo: deps
 	./target/release/bodyschema model info
 	./target/release/bodyschema model fk --from camera:left --to r_hand \
 		--encoders head=-25,0,-20,-10,0,5 --encoders right_arm=-50,25,30,70,-20,-10,0,10,30,10,20,30,20,30,20,40 --jacobian
+	./target/release/bodyschema render --out demo-render \
+		--encoders head=-25,0,-20,-10,0,5 --encoders right_arm=-50,25,30,70,-20,-10,0,10,30,10,20,30,20,30,20,40
 
 test: deps
 	$(CARGO) test --workspace --no-fail-fast

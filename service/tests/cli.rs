@@ -85,3 +85,48 @@ fn bad_input_gives_one_clear_error_line_and_a_failure_status() {
         assert!(!message.contains("panicked"), "{args:?}: {message}");
     }
 }
+
+#[test]
+fn render_writes_the_images_people_look_at() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("render");
+    let output = bodyschema(&[
+        "render",
+        "--encoders",
+        "head=-25,0,-20,-10,0,5",
+        "--encoders",
+        "right_arm=-50,25,30,70,-20,-10,0,10,30,10,20,30,20,30,20,40",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    for camera in ["left", "right"] {
+        for kind in ["shaded", "silhouette", "edges", "depth", "ids"] {
+            let path = out.join(format!("{camera}-{kind}.png"));
+            let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert_eq!(&bytes[1..4], b"PNG", "{} is a PNG", path.display());
+        }
+    }
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(text.contains("edge pixels"), "{text}");
+}
+
+#[test]
+fn a_forced_adapter_that_is_missing_says_what_to_install() {
+    let output = Command::new(env!("CARGO_BIN_EXE_bodyschema"))
+        .args(["render", "--out", "/nonexistent/never-written"])
+        .env("BODYSCHEMA_ADAPTER", "hardware")
+        .output()
+        .expect("runs");
+    // On a machine with a GPU this succeeds up to the output folder; without one it must
+    // name the packages to install.
+    let message = stderr(&output);
+    assert!(!output.status.success());
+    assert!(message.contains("mesa-vulkan-drivers") || message.contains("/nonexistent"), "{message}");
+    let bad = Command::new(env!("CARGO_BIN_EXE_bodyschema"))
+        .args(["render"])
+        .env("BODYSCHEMA_ADAPTER", "quantum")
+        .output()
+        .expect("runs");
+    assert!(stderr(&bad).contains("BODYSCHEMA_ADAPTER=quantum"), "{}", stderr(&bad));
+}
