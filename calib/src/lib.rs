@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod filter;
 pub mod model;
 pub mod scoring;
 pub mod vision;
