@@ -2,6 +2,9 @@
 # is idempotent and silent when everything is there).
 
 CARGO ?= cargo
+# Mesa's software Vulkan asks libwayland for a display and, on a headless machine without
+# XDG_RUNTIME_DIR, prints a harmless "error:" line; give it a folder to look in instead.
+export XDG_RUNTIME_DIR ?= /tmp
 
 .PHONY: deps demo test
 

@@ -3,4 +3,5 @@
 pub mod filter;
 pub mod model;
 pub mod scoring;
+pub mod sim;
 pub mod vision;

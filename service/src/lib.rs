@@ -4,4 +4,6 @@
 pub mod cli;
 pub mod logging;
 pub mod png_out;
+pub mod progress;
+pub mod recording;
 pub mod robot_args;

@@ -3,8 +3,10 @@
 
 mod bench;
 mod bench_render;
+mod calibrate;
 mod model;
 mod render;
+mod simulate;
 
 use std::path::Path;
 
@@ -24,6 +26,12 @@ pub enum Command {
     Model(model::ModelCommand),
     /// Render the robot from its cameras to PNG files (shaded, silhouette, edges, depth, part ids)
     Render(render::RenderArgs),
+    /// Find the joint offsets of a recorded set (the main job)
+    Calibrate(calibrate::CalibrateArgs),
+    /// Compare a calibration result with the set's ground truth
+    Evaluate(calibrate::EvaluateArgs),
+    /// Make a recorded set of the bundled robot with known true joint offsets
+    Simulate(simulate::SimulateArgs),
     /// Benchmarks that print JSON
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -33,6 +41,9 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Model(command) => model::run(command),
         Command::Render(args) => render::run(args),
+        Command::Simulate(args) => simulate::run(args),
+        Command::Calibrate(args) => calibrate::calibrate(args),
+        Command::Evaluate(args) => calibrate::evaluate(args),
         Command::Bench(command) => bench::run(command),
     }
 }

@@ -1,0 +1,178 @@
+//! `bodyschema simulate`: a recorded set of the bundled robot with known true offsets, in
+//! the project's format, so anyone can try calibration at once and tests have ground truth.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use bodyschema_calib::model::PartSet;
+use bodyschema_calib::sim::{self, Babbling, DEFAULT_OFFSETS_DEG};
+use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
+use rand::SeedableRng;
+
+use crate::recording::{CameraEntry, FORMAT, FrameRecord, GroundTruth, Manifest, PortEntry, RecordingWriter, VERSION};
+use crate::robot_args::RobotArgs;
+
+/// Where the head looks and the arm babbles: the right hand in front of both eyes.
+pub(crate) const HEAD: [f64; 6] = [-25.0, 0.0, -20.0, -10.0, 0.0, 5.0];
+pub(crate) const ARM: [f64; 7] = [-50.0, 25.0, 30.0, 70.0, -20.0, -10.0, 0.0];
+pub(crate) const HAND: [f64; 9] = [10.0, 30.0, 10.0, 20.0, 30.0, 20.0, 30.0, 20.0, 40.0];
+
+#[derive(Debug, clap::Args)]
+pub struct SimulateArgs {
+    #[command(flatten)]
+    robot: RobotArgs,
+    /// Output folder of the recorded set
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// True offsets, degrees: JOINT=DEG,... [default: the bundled robot's reference offsets]
+    #[arg(long)]
+    offsets: Option<String>,
+    /// Sensor noise, grey levels (standard deviation)
+    #[arg(long, default_value_t = 3.0)]
+    noise: f64,
+    /// Links rendered (these and everything below)
+    #[arg(long = "links-from", default_values_t = ["r_upper_arm".to_owned()])]
+    links_from: Vec<String>,
+}
+
+/// `JOINT=DEG,...` for joints of the calibrated set; unnamed joints get 0.
+pub(crate) fn parse_offsets(text: &str, joints: &[String]) -> Result<Vec<f64>> {
+    let mut values = vec![0.0; joints.len()];
+    for item in text.split(',').filter(|s| !s.trim().is_empty()) {
+        let (name, value) = item.split_once('=').with_context(|| format!("--offsets: '{item}' is not JOINT=DEG"))?;
+        let index = joints.iter().position(|j| j == name.trim()).with_context(|| {
+            format!("--offsets: '{}' is not a calibrated joint ({})", name.trim(), joints.join(", "))
+        })?;
+        let v: f64 = value.trim().parse().with_context(|| format!("--offsets {name}: '{value}' is not a number"))?;
+        if !v.is_finite() {
+            bail!("--offsets {name}: {v} is not finite");
+        }
+        values[index] = v;
+    }
+    Ok(values)
+}
+
+pub(super) fn run(args: SimulateArgs) -> Result<()> {
+    if args.frames == 0 {
+        bail!("--frames must be at least 1");
+    }
+    if !(args.noise >= 0.0 && args.noise.is_finite()) {
+        bail!("--noise must be a non-negative number");
+    }
+    let loaded = args.robot.load(true)?;
+    let (robot, profile) = (&loaded.robot, &loaded.profile);
+    let joints = profile.calibrated_joints.names().to_vec();
+    if joints.is_empty() {
+        bail!("the robot profile names no calibrated_joints");
+    }
+    let truth_deg = match &args.offsets {
+        Some(text) => parse_offsets(text, &joints)?,
+        None => {
+            joints.iter().map(|j| DEFAULT_OFFSETS_DEG.iter().find(|(n, _)| n == j).map_or(0.0, |(_, v)| *v)).collect()
+        }
+    };
+    let truth: Vec<f64> = truth_deg.iter().map(|d| d.to_radians()).collect();
+    let parts = PartSet::below(robot, &profile.cameras, &args.links_from)?;
+    let colours: Vec<[f32; 3]> = parts
+        .links
+        .iter()
+        .map(|&l| {
+            robot.meshes().iter().find(|m| m.link == l).and_then(|m| m.color).map_or([0.8; 3], |c| [c[0], c[1], c[2]])
+        })
+        .collect();
+    let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
+    let intrinsics: Vec<_> = profile.cameras.iter().map(|c| c.intrinsics).collect();
+    let mut renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+
+    let manifest = Manifest {
+        format: FORMAT.into(),
+        version: VERSION,
+        urdf: args
+            .robot
+            .urdf
+            .as_ref()
+            .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()).display().to_string()),
+        cameras: profile
+            .cameras
+            .iter()
+            .map(|c| {
+                let k = c.intrinsics;
+                CameraEntry {
+                    name: c.name.clone(),
+                    width: k.width,
+                    height: k.height,
+                    fx: k.fx,
+                    fy: k.fy,
+                    cx: k.cx,
+                    cy: k.cy,
+                }
+            })
+            .collect(),
+        joints: joints.clone(),
+        rendered_links_from: args.links_from.clone(),
+        encoder_ports: ["head", "torso", "right_arm"]
+            .iter()
+            .map(|p| Ok(PortEntry { name: (*p).into(), values: profile.encoders.port_values(p)?.to_vec() }))
+            .collect::<Result<_>>()?,
+        frames: args.frames,
+    };
+    let mut writer = RecordingWriter::create(&args.out, &manifest)?;
+    let backgrounds: Vec<Vec<u8>> = intrinsics
+        .iter()
+        .enumerate()
+        .map(|(c, k)| sim::cluttered_background(k.width, k.height, args.seed * 31 + c as u64))
+        .collect();
+    // Babble ±12° around the reach pose; every 15th stretch the arm swings down out of view.
+    let babbling = Babbling::new(&ARM, &[12.0; 7], &[45.0, -20.0, 0.0, -50.0, 0.0, 0.0, 0.0], 15, args.seed);
+    let mut noise_rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed);
+    let progress = crate::progress::bar(args.frames as u64, "simulating");
+    for t in 0..args.frames {
+        let arm: Vec<f64> = babbling.at(t).into_iter().chain(HAND).collect();
+        let mut measured = robot.home_positions();
+        profile.encoders.apply("head", &HEAD, &mut measured)?;
+        profile.encoders.apply("right_arm", &arm, &mut measured)?;
+        let mut real = measured.clone();
+        profile.calibrated_joints.apply(&mut real, &truth)?;
+        let mut poses = Vec::new();
+        parts.push_hypothesis(&real, &mut poses)?;
+        let views = renderer.render_images(&poses, true)?;
+        let mut images = BTreeMap::new();
+        for (c, (camera, view)) in profile.cameras.iter().zip(&views).enumerate() {
+            let ids = view.part_ids();
+            let covered: Vec<bool> = ids.iter().map(|&id| id != 0).collect();
+            let rgb: Vec<[u8; 3]> = ids
+                .iter()
+                .zip(view.shaded())
+                .map(|(&id, &shade)| {
+                    let colour = colours.get((id as usize).wrapping_sub(1)).copied().unwrap_or([0.0; 3]);
+                    colour.map(|c| (c * shade as f32).min(255.0) as u8)
+                })
+                .collect();
+            let pixels =
+                sim::camera_image(view.width, view.height, &backgrounds[c], &rgb, &covered, args.noise, &mut noise_rng);
+            let file = format!("frames/{t:06}-{}.png", camera.name);
+            crate::png_out::write_rgb(&writer.dir().join(&file), view.width, view.height, &pixels)?;
+            images.insert(camera.name.clone(), file);
+        }
+        let encoders = BTreeMap::from([
+            ("head".to_owned(), HEAD.to_vec()),
+            ("torso".to_owned(), vec![0.0; 3]),
+            ("right_arm".to_owned(), arm),
+        ]);
+        writer.add_frame(&FrameRecord { index: t, timestamp: t as f64 * 0.1, encoders, images })?;
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+    let truth_file = GroundTruth { offsets_deg: joints.iter().cloned().zip(truth_deg.iter().copied()).collect() };
+    let path = args.out.join("ground_truth.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&truth_file)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    println!("wrote {} frames to {} (true offsets in ground_truth.json)", args.frames, args.out.display());
+    Ok(())
+}

@@ -1,0 +1,191 @@
+//! The project's recorded-set format: `manifest.json` (robot, cameras, calibrated joints,
+//! encoder ports), `frames.jsonl` (per frame: timestamp, encoder values in degrees, image
+//! files), PNG images, and — for simulated sets — `ground_truth.json`, which calibration
+//! never reads.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use bodyschema_calib::vision::Image8;
+use serde::{Deserialize, Serialize};
+
+pub const FORMAT: &str = "bodyschema-recording";
+pub const VERSION: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format: String,
+    pub version: u32,
+    /// The URDF the set was recorded with (absolute, or relative to the set); absent = bundled robot.
+    pub urdf: Option<String>,
+    pub cameras: Vec<CameraEntry>,
+    /// The joints whose offsets are estimated.
+    pub joints: Vec<String>,
+    /// The links rendered for scoring: these and everything below them.
+    pub rendered_links_from: Vec<String>,
+    pub encoder_ports: Vec<PortEntry>,
+    pub frames: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraEntry {
+    pub name: String,
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PortEntry {
+    pub name: String,
+    pub values: Vec<String>,
+}
+
+/// One line of `frames.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    pub index: usize,
+    pub timestamp: f64,
+    /// Encoder readings per port, degrees.
+    pub encoders: BTreeMap<String, Vec<f64>>,
+    /// Image file per camera, relative to the set.
+    pub images: BTreeMap<String, String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroundTruth {
+    pub offsets_deg: BTreeMap<String, f64>,
+}
+
+/// A recorded set opened for reading.
+#[derive(Debug)]
+pub struct Recording {
+    pub dir: PathBuf,
+    pub manifest: Manifest,
+    pub frames: Vec<FrameRecord>,
+}
+
+impl Recording {
+    pub fn open(dir: &Path) -> Result<Recording> {
+        let manifest_path = dir.join("manifest.json");
+        let text = std::fs::read_to_string(&manifest_path)
+            .with_context(|| format!("{} is not a recorded set: cannot read manifest.json", dir.display()))?;
+        let manifest: Manifest = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a valid manifest", manifest_path.display()))?;
+        if manifest.format != FORMAT || manifest.version != VERSION {
+            bail!(
+                "{}: format {} version {} is not {FORMAT} version {VERSION}",
+                manifest_path.display(),
+                manifest.format,
+                manifest.version
+            );
+        }
+        let frames_path = dir.join("frames.jsonl");
+        let file =
+            std::fs::File::open(&frames_path).with_context(|| format!("cannot open {}", frames_path.display()))?;
+        let mut frames = Vec::new();
+        for (line_number, line) in std::io::BufReader::new(file).lines().enumerate() {
+            let line = line.with_context(|| format!("{}: line {}", frames_path.display(), line_number + 1))?;
+            if line.trim().is_empty() {
+                continue;
+            }
+            let frame: FrameRecord = serde_json::from_str(&line).with_context(|| {
+                format!("{}: line {} is not a frame record", frames_path.display(), line_number + 1)
+            })?;
+            for camera in &manifest.cameras {
+                if !frame.images.contains_key(&camera.name) {
+                    bail!("{}: frame {} has no image for camera '{}'", frames_path.display(), frame.index, camera.name);
+                }
+            }
+            frames.push(frame);
+        }
+        Ok(Recording { dir: dir.to_owned(), manifest, frames })
+    }
+
+    /// The image of one camera in one frame, checked against the camera's size.
+    pub fn image(&self, frame: &FrameRecord, camera: &CameraEntry) -> Result<Image8> {
+        let file = frame
+            .images
+            .get(&camera.name)
+            .with_context(|| format!("frame {}: no image for camera '{}'", frame.index, camera.name))?;
+        let path = self.dir.join(file);
+        let image = read_png(&path).with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))?;
+        if (image.width, image.height) != (camera.width, camera.height) {
+            bail!(
+                "frame {}: {} is {}×{} but camera '{}' is {}×{}",
+                frame.index,
+                path.display(),
+                image.width,
+                image.height,
+                camera.name,
+                camera.width,
+                camera.height
+            );
+        }
+        Ok(image)
+    }
+
+    pub fn ground_truth(dir: &Path) -> Result<GroundTruth> {
+        let path = dir.join("ground_truth.json");
+        let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("{}: not a valid ground truth", path.display()))
+    }
+}
+
+/// An 8-bit gray or RGB PNG (RGBA and gray+alpha lose their alpha).
+pub fn read_png(path: &Path) -> Result<Image8> {
+    let file = std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
+    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = decoder.read_info().with_context(|| format!("{} is not a PNG", path.display()))?;
+    let size = reader.output_buffer_size().with_context(|| format!("{}: image too large", path.display()))?;
+    let mut data = vec![0; size];
+    let info = reader.next_frame(&mut data).with_context(|| format!("{}: cannot decode", path.display()))?;
+    data.truncate(info.buffer_size());
+    let (width, height) = (info.width, info.height);
+    let data: Vec<u8> = match info.color_type {
+        png::ColorType::Grayscale => data,
+        png::ColorType::Rgb => return Image8 { width, height, channels: 3, data }.checked().map_err(Into::into),
+        png::ColorType::GrayscaleAlpha => data.chunks_exact(2).map(|p| p[0]).collect(),
+        png::ColorType::Rgba => {
+            let rgb = data.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+            return Image8 { width, height, channels: 3, data: rgb }.checked().map_err(Into::into);
+        }
+        other => bail!("{}: colour type {other:?} is not supported", path.display()),
+    };
+    Image8::gray(width, height, data).map_err(Into::into)
+}
+
+/// Writes a set as it is recorded: the manifest, then one line per frame.
+#[derive(Debug)]
+pub struct RecordingWriter {
+    dir: PathBuf,
+    frames: std::io::BufWriter<std::fs::File>,
+}
+
+impl RecordingWriter {
+    pub fn create(dir: &Path, manifest: &Manifest) -> Result<RecordingWriter> {
+        std::fs::create_dir_all(dir.join("frames")).with_context(|| format!("cannot create {}", dir.display()))?;
+        let manifest_path = dir.join("manifest.json");
+        std::fs::write(&manifest_path, serde_json::to_string_pretty(manifest)? + "\n")
+            .with_context(|| format!("cannot write {}", manifest_path.display()))?;
+        let frames_path = dir.join("frames.jsonl");
+        let file =
+            std::fs::File::create(&frames_path).with_context(|| format!("cannot create {}", frames_path.display()))?;
+        Ok(RecordingWriter { dir: dir.to_owned(), frames: std::io::BufWriter::new(file) })
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    pub fn add_frame(&mut self, frame: &FrameRecord) -> Result<()> {
+        writeln!(self.frames, "{}", serde_json::to_string(frame)?).context("cannot write frames.jsonl")?;
+        self.frames.flush().context("cannot write frames.jsonl")
+    }
+}
