@@ -38,6 +38,12 @@ pub struct FilterConfig {
     pub kde_alpha: f64,
     /// A frame whose best particles show fewer model edge pixels (all cameras) is skipped.
     pub min_edge_pixels: f64,
+    /// A particle showing fewer edge pixels than the median particle is charged this
+    /// distance (pixels) for each missing one: otherwise pushing the hand out of the image
+    /// or behind the arm hides its misfit and lowers d̄.
+    pub missing_edge_px: f64,
+    /// Offsets are kept within ± this (degrees): encoder offsets beyond it are not offsets.
+    pub max_offset_deg: f64,
     pub seed: u64,
 }
 
@@ -57,6 +63,8 @@ impl Default for FilterConfig {
             kde_sigma_deg: 1.0,
             kde_alpha: 1.0,
             min_edge_pixels: 60.0,
+            missing_edge_px: 30.0,
+            max_offset_deg: 30.0,
             seed: 1,
         }
     }
@@ -74,6 +82,7 @@ impl FilterConfig {
             ("noise_grow", self.noise_grow),
             ("lambda", self.lambda),
             ("kde_sigma_deg", self.kde_sigma_deg),
+            ("max_offset_deg", self.max_offset_deg),
         ];
         if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
             return Err(FilterError::Config(format!("{name} must be a positive number, got {v}")));
@@ -238,8 +247,22 @@ impl ParticleFilter {
         let mut outcome = FrameOutcome { used: true, best_edge_pixels: 0.0, noise_deg: 0.0, resamples: 0 };
         for cycle in 0..self.config.cycles {
             score(&self.particles, &mut sums)?;
+            let mut counts: Vec<f64> = sums.iter().map(|s| s.edge_pixels).collect();
+            counts.sort_by(f64::total_cmp);
+            let typical = counts[m / 2];
             self.chamfer.clear();
-            self.chamfer.extend(sums.iter().map(|s| s.mean().map_or(DistanceImage::MAX as f64, |d| d.min(255.0))));
+            self.chamfer.extend(sums.iter().map(|s| {
+                let missing = (typical - s.edge_pixels).max(0.0);
+                let charged = ChamferSum {
+                    weighted: s.weighted + missing * self.config.missing_edge_px,
+                    edge_pixels: s.edge_pixels + missing,
+                };
+                if s.edge_pixels == 0.0 {
+                    DistanceImage::MAX as f64
+                } else {
+                    charged.mean().map_or(DistanceImage::MAX as f64, |d| d.min(255.0))
+                }
+            }));
             if cycle == 0 {
                 // The hand must be visible: judge by the best-fitting particles' edges.
                 let best = (0..m).min_by(|&a, &b| self.chamfer[a].total_cmp(&self.chamfer[b])).unwrap_or(0);
@@ -266,8 +289,9 @@ impl ParticleFilter {
             }
             self.noise_rad =
                 self.noise_rad.clamp(self.config.noise_min_deg.to_radians(), self.config.noise_max_deg.to_radians());
+            let bound = self.config.max_offset_deg.to_radians();
             for i in 0..self.particles.len() {
-                self.particles[i] += self.noise_rad * normal(&mut self.rng);
+                self.particles[i] = (self.particles[i] + self.noise_rad * normal(&mut self.rng)).clamp(-bound, bound);
             }
         }
         self.frames_used += 1;

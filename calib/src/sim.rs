@@ -56,8 +56,10 @@ impl Babbling {
     }
 }
 
-/// A textured wall with many strong edges: rectangles, discs and lines of random grey.
-pub fn cluttered_background(width: u32, height: u32, seed: u64) -> Vec<u8> {
+/// A textured wall with strong edges: rectangles, discs and lines of random grey; `clutter`
+/// scales how many (1.0: 40 rectangles, 25 discs, 30 lines at any size).
+pub fn cluttered_background(width: u32, height: u32, clutter: f64, seed: u64) -> Vec<u8> {
+    let count = |n: f64| (n * clutter.max(0.0) * (width as f64 * height as f64) / (320.0 * 240.0)).round() as usize;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (w, h) = (width as i64, height as i64);
     let mut image = vec![110u8; (w * h) as usize];
@@ -66,7 +68,7 @@ pub fn cluttered_background(width: u32, height: u32, seed: u64) -> Vec<u8> {
             image[(y * w + x) as usize] = v;
         }
     };
-    for _ in 0..40 {
+    for _ in 0..count(40.0) {
         let (x0, y0) = (rng.random_range(0..w), rng.random_range(0..h));
         let (rw, rh) = (rng.random_range(4..w / 4), rng.random_range(4..h / 4));
         let v = rng.random_range(20..235);
@@ -76,7 +78,7 @@ pub fn cluttered_background(width: u32, height: u32, seed: u64) -> Vec<u8> {
             }
         }
     }
-    for _ in 0..25 {
+    for _ in 0..count(25.0) {
         let (cx, cy, r) = (rng.random_range(0..w), rng.random_range(0..h), rng.random_range(3..20i64));
         let v = rng.random_range(20..235);
         for y in cy - r..=cy + r {
@@ -87,7 +89,7 @@ pub fn cluttered_background(width: u32, height: u32, seed: u64) -> Vec<u8> {
             }
         }
     }
-    for _ in 0..30 {
+    for _ in 0..count(30.0) {
         let (x0, y0, x1, y1) =
             (rng.random_range(0..w), rng.random_range(0..h), rng.random_range(0..w), rng.random_range(0..h));
         let v = rng.random_range(0..255);
@@ -157,7 +159,7 @@ mod tests {
     #[test]
     fn the_camera_image_has_clutter_noise_and_the_robot() {
         let (w, h) = (64, 48);
-        let background = cluttered_background(w, h, 1);
+        let background = cluttered_background(w, h, 1.0, 1);
         let distinct: std::collections::BTreeSet<u8> = background.iter().copied().collect();
         assert!(distinct.len() > 10, "a cluttered wall");
         let covered: Vec<bool> = (0..w * h).map(|i| (i % w) > 40).collect();

@@ -130,3 +130,93 @@ fn a_forced_adapter_that_is_missing_says_what_to_install() {
         .expect("runs");
     assert!(stderr(&bad).contains("BODYSCHEMA_ADAPTER=quantum"), "{}", stderr(&bad));
 }
+
+#[test]
+fn simulate_calibrate_and_evaluate_run_end_to_end_on_a_small_set() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let set = dir.path().join("sim");
+    let set_arg = set.to_str().expect("utf-8");
+    let output = bodyschema(&["simulate", "--out", set_arg, "--frames", "3", "--seed", "2"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    for file in ["manifest.json", "frames.jsonl", "ground_truth.json", "frames/000002-right.png"] {
+        assert!(set.join(file).is_file(), "{file} written");
+    }
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(set.join("ground_truth.json")).expect("truth")).expect("JSON");
+    assert_eq!(truth["offsets_deg"]["r_wrist_pitch"], -20.0);
+
+    let result = dir.path().join("result.json");
+    let output = bodyschema(&[
+        "calibrate",
+        set_arg,
+        "--out",
+        result.to_str().expect("utf-8"),
+        "--particles",
+        "20",
+        "--cycles",
+        "1",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&result).expect("result")).expect("JSON");
+    for key in ["joints", "offsets_deg", "std_deg", "confidence", "frames_used", "frames_skipped", "adapter", "history"]
+    {
+        assert!(value.get(key).is_some(), "result.json lacks {key}");
+    }
+    assert_eq!(value["joints"].as_array().map(Vec::len), Some(7));
+    assert_eq!(value["history"].as_array().map(Vec::len), Some(3));
+
+    let report = dir.path().join("evaluation.json");
+    let output =
+        bodyschema(&["evaluate", set_arg, result.to_str().expect("utf-8"), "--json", report.to_str().expect("utf-8")]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).expect("report")).expect("JSON");
+    for key in [
+        "abs_error_deg",
+        "median_abs_error_deg",
+        "max_abs_error_deg",
+        "hand_position_error_mm",
+        "fingertip_reprojection_px",
+    ] {
+        assert!(value[key].is_number() || value[key].is_object(), "evaluation lacks {key}");
+    }
+}
+
+#[test]
+fn broken_recorded_sets_give_errors_naming_the_frame_and_field() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let set = dir.path().join("sim");
+    let set_arg = set.to_str().expect("utf-8").to_owned();
+    assert!(bodyschema(&["simulate", "--out", &set_arg, "--frames", "2"]).status.success());
+    let calibrate = |expected: &str| {
+        let output = bodyschema(&["calibrate", &set_arg, "--out", "/dev/null", "--particles", "4", "--cycles", "1"]);
+        let message = stderr(&output);
+        assert!(!output.status.success(), "should fail with {expected}");
+        assert!(message.contains(expected), "expected '{expected}' in: {message}");
+        assert!(!message.contains("panicked"), "{message}");
+    };
+    let frames = std::fs::read_to_string(set.join("frames.jsonl")).expect("frames");
+    let manifest = std::fs::read_to_string(set.join("manifest.json")).expect("manifest");
+
+    std::fs::remove_file(set.join("frames/000001-left.png")).expect("remove");
+    calibrate("frame 1: camera 'left'");
+    std::fs::write(set.join("frames/000001-left.png"), b"not a png").expect("write");
+    calibrate("000001-left.png is not a PNG");
+    std::fs::copy(set.join("frames/000000-left.png"), set.join("frames/000001-left.png")).expect("copy");
+
+    std::fs::write(set.join("frames.jsonl"), frames.replacen("\"head\":[-25.0", "\"head\":[NaN", 1)).expect("write");
+    calibrate("frames.jsonl: line 1");
+    let nan_encoder = frames.replacen("\"torso\":[0.0,0.0,0.0]", "\"torso\":[0.0,1e999,0.0]", 1);
+    std::fs::write(set.join("frames.jsonl"), nan_encoder).expect("write");
+    calibrate("frames.jsonl: line 1");
+    std::fs::write(set.join("frames.jsonl"), &frames).expect("restore");
+
+    std::fs::write(set.join("manifest.json"), manifest.replacen("\"r_elbow\"", "\"r_elbw\"", 1)).expect("write");
+    calibrate("did you mean 'r_elbow'");
+    std::fs::write(set.join("manifest.json"), manifest.replacen("\"width\": 320", "\"width\": 640", 1)).expect("write");
+    calibrate("camera 0 is 640×240");
+    std::fs::write(set.join("manifest.json"), &manifest).expect("restore");
+    let output = bodyschema(&["calibrate", "/nonexistent/set"]);
+    assert!(stderr(&output).contains("/nonexistent/set is not a recorded set"), "{}", stderr(&output));
+}

@@ -33,6 +33,9 @@ pub struct SimulateArgs {
     /// True offsets, degrees: JOINT=DEG,... [default: the bundled robot's reference offsets]
     #[arg(long)]
     offsets: Option<String>,
+    /// Background clutter: 1.0 is a dense wall of shapes and lines, 0 a plain grey wall
+    #[arg(long, default_value_t = 0.3)]
+    clutter: f64,
     /// Sensor noise, grey levels (standard deviation)
     #[arg(long, default_value_t = 3.0)]
     noise: f64,
@@ -62,8 +65,8 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
     if args.frames == 0 {
         bail!("--frames must be at least 1");
     }
-    if !(args.noise >= 0.0 && args.noise.is_finite()) {
-        bail!("--noise must be a non-negative number");
+    if !(args.noise >= 0.0 && args.noise.is_finite()) || !(args.clutter >= 0.0 && args.clutter <= 10.0) {
+        bail!("--noise must be a non-negative number and --clutter between 0 and 10");
     }
     let loaded = args.robot.load(true)?;
     let (robot, profile) = (&loaded.robot, &loaded.profile);
@@ -126,7 +129,7 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
     let backgrounds: Vec<Vec<u8>> = intrinsics
         .iter()
         .enumerate()
-        .map(|(c, k)| sim::cluttered_background(k.width, k.height, args.seed * 31 + c as u64))
+        .map(|(c, k)| sim::cluttered_background(k.width, k.height, args.clutter, args.seed * 31 + c as u64))
         .collect();
     // Babble ±12° around the reach pose; every 15th stretch the arm swings down out of view.
     let babbling = Babbling::new(&ARM, &[12.0; 7], &[45.0, -20.0, 0.0, -50.0, 0.0, 0.0, 0.0], 15, args.seed);
