@@ -158,10 +158,12 @@ mod tests {
 
     #[test]
     fn the_camera_image_has_clutter_noise_and_the_robot() {
+        let wall = cluttered_background(320, 240, 1.0, 1);
+        let distinct: std::collections::BTreeSet<u8> = wall.iter().copied().collect();
+        assert!(distinct.len() > 30, "a cluttered wall");
+        assert!(cluttered_background(320, 240, 0.0, 1).iter().all(|&v| v == 110), "clutter 0: a plain wall");
         let (w, h) = (64, 48);
         let background = cluttered_background(w, h, 1.0, 1);
-        let distinct: std::collections::BTreeSet<u8> = background.iter().copied().collect();
-        assert!(distinct.len() > 10, "a cluttered wall");
         let covered: Vec<bool> = (0..w * h).map(|i| (i % w) > 40).collect();
         let rgb = vec![[200u8, 40, 40]; (w * h) as usize];
         let mut rng = ChaCha8Rng::seed_from_u64(2);
