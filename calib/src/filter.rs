@@ -63,7 +63,7 @@ impl Default for FilterConfig {
             kde_sigma_deg: 1.0,
             kde_alpha: 1.0,
             min_edge_pixels: 60.0,
-            missing_edge_px: 30.0,
+            missing_edge_px: 10.0,
             max_offset_deg: 30.0,
             seed: 1,
         }

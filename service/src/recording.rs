@@ -8,6 +8,7 @@ use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use bodyschema_calib::model::Intrinsics;
 use bodyschema_calib::vision::Image8;
 use serde::{Deserialize, Serialize};
 
@@ -32,12 +33,8 @@ pub struct Manifest {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CameraEntry {
     pub name: String,
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
+    #[serde(flatten)]
+    pub intrinsics: Intrinsics,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -115,7 +112,8 @@ impl Recording {
             .with_context(|| format!("frame {}: no image for camera '{}'", frame.index, camera.name))?;
         let path = self.dir.join(file);
         let image = read_png(&path).with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))?;
-        if (image.width, image.height) != (camera.width, camera.height) {
+        let size = (camera.intrinsics.width, camera.intrinsics.height);
+        if (image.width, image.height) != size {
             bail!(
                 "frame {}: {} is {}×{} but camera '{}' is {}×{}",
                 frame.index,
@@ -123,8 +121,8 @@ impl Recording {
                 image.width,
                 image.height,
                 camera.name,
-                camera.width,
-                camera.height
+                size.0,
+                size.1
             );
         }
         Ok(image)

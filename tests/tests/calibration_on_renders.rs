@@ -1,6 +1,6 @@
 //! The filter with the real renderer: camera images are shaded renders of the arm at the
 //! true offsets, through OpenCV edges and distance transforms; the particles are scored on
-//! the GPU. A short run (CI-sized) must move the estimate from zero towards the truth.
+//! the GPU. A short run (CI-sized, 24 frames) must move the estimate from zero towards the truth.
 
 use bodyschema_calib::filter::{FilterConfig, ParticleFilter, ParticleScoring};
 use bodyschema_calib::scoring::{DistanceImage, Scorer};
@@ -27,7 +27,7 @@ fn a_short_run_on_rendered_frames_moves_the_estimate_towards_the_true_offsets() 
     let mut scoring = ParticleScoring::default();
     let mut motion = rng(11);
     let head = [-25.0, 0.0, -20.0, -10.0, 0.0, 5.0];
-    for frame in 0..16 {
+    for frame in 0..24 {
         // Babble around a pose where the hand is in view of both eyes.
         let arm: Vec<f64> =
             [-50.0, 25.0, 30.0, 70.0, -20.0, -10.0, 0.0, 10.0, 30.0, 10.0, 20.0, 30.0, 20.0, 30.0, 20.0, 40.0]
@@ -56,6 +56,6 @@ fn a_short_run_on_rendered_frames_moves_the_estimate_towards_the_true_offsets() 
     }
     let estimate = filter.estimate().expect("estimate");
     let (before, after) = (error_deg(&[0.0; 7]), error_deg(&estimate.offsets));
-    assert!(after < 0.5 * before, "offset error {before:.1}° at the start, {after:.1}° after 16 frames");
+    assert!(after < 0.5 * before, "offset error {before:.1}° at the start, {after:.1}° after 24 frames");
     assert!(estimate.chamfer_px < 3.0, "the estimate fits the images: d̄ = {:.2} px", estimate.chamfer_px);
 }

@@ -4,7 +4,7 @@
 use nalgebra::{Isometry3, Point2, Point3};
 
 /// OpenCV pinhole intrinsics of an image of `width` × `height` pixels.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Intrinsics {
     pub width: u32,
     pub height: u32,

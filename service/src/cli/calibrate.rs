@@ -57,14 +57,7 @@ fn set_robot(recording: &Recording, robot: &RobotArgs, meshes: bool) -> Result<S
         .iter()
         .map(|entry| {
             let mut camera = loaded.profile.camera(&entry.name).with_context(|| "manifest.json: cameras")?.clone();
-            camera.intrinsics = bodyschema_calib::model::Intrinsics {
-                width: entry.width,
-                height: entry.height,
-                fx: entry.fx,
-                fy: entry.fy,
-                cx: entry.cx,
-                cy: entry.cy,
-            };
+            camera.intrinsics = entry.intrinsics;
             Ok(camera)
         })
         .collect::<Result<Vec<_>>>()?;
