@@ -104,18 +104,7 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
         cameras: profile
             .cameras
             .iter()
-            .map(|c| {
-                let k = c.intrinsics;
-                CameraEntry {
-                    name: c.name.clone(),
-                    width: k.width,
-                    height: k.height,
-                    fx: k.fx,
-                    fy: k.fy,
-                    cx: k.cx,
-                    cy: k.cy,
-                }
-            })
+            .map(|c| CameraEntry { name: c.name.clone(), intrinsics: c.intrinsics })
             .collect(),
         joints: joints.clone(),
         rendered_links_from: args.links_from.clone(),
