@@ -108,14 +108,14 @@ pub(super) fn run(particles: &[usize], seconds: f64, naive_limit: usize, seed: u
     super::write_json(json_path, &report)
 }
 
-/// The demo pose with the seven arm joints perturbed uniformly by up to `spread_deg`.
+/// The simulator's reach pose with the seven arm joints perturbed uniformly by up to `spread_deg`.
 fn perturbed_demo_pose(
     loaded: &crate::robot_args::LoadedRobot,
     spread_deg: f64,
     rng: &mut rand_chacha::ChaCha8Rng,
 ) -> Result<Vec<f64>> {
-    let mut arm = ARM;
-    for v in arm.iter_mut().take(7) {
+    let mut arm: Vec<f64> = ARM.iter().chain(&HAND).copied().collect();
+    for v in arm.iter_mut().take(ARM.len()) {
         if spread_deg > 0.0 {
             *v += rng.random_range(-spread_deg..spread_deg);
         }
