@@ -16,12 +16,8 @@ use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
+use super::simulate::{ARM, HAND, HEAD};
 use crate::robot_args::RobotArgs;
-
-/// The demo pose: the right hand in front of both eyes.
-const HEAD: [f64; 6] = [-25.0, 0.0, -20.0, -10.0, 0.0, 5.0];
-const ARM: [f64; 16] =
-    [-50.0, 25.0, 30.0, 70.0, -20.0, -10.0, 0.0, 10.0, 30.0, 10.0, 20.0, 30.0, 20.0, 30.0, 20.0, 40.0];
 
 pub(super) fn run(particles: &[usize], seconds: f64, naive_limit: usize, seed: u64, json_path: &Path) -> Result<()> {
     if particles.is_empty() || particles.contains(&0) {
