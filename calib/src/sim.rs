@@ -133,7 +133,7 @@ pub fn camera_image(
                 let u1: f64 = 1.0 - rng.random::<f64>();
                 let u2: f64 = rng.random();
                 let gauss = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-                out.push((c as f64 / n as f64 + noise * gauss).round().clamp(0.0, 255.0) as u8);
+                out.push((c as f64 / n + noise * gauss).round().clamp(0.0, 255.0) as u8);
             }
         }
     }

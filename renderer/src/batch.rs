@@ -95,8 +95,8 @@ impl AtlasLayout {
         let max = limits.max_texture_dimension_2d;
         let (fit_x, fit_y) = ((max / tile_width).max(1), (max / tile_height).max(1));
         let pose_bytes = (parts * std::mem::size_of::<[f32; 16]>()) as u64;
-        let by_poses = (limits.max_storage_buffer_binding_size as u64 / pose_bytes).max(1) as usize;
-        let by_tiles = (limits.max_storage_buffer_binding_size as u64 / tile_bytes(tile_width, tile_height)) as usize;
+        let by_poses = (limits.max_storage_buffer_binding_size / pose_bytes).max(1) as usize;
+        let by_tiles = (limits.max_storage_buffer_binding_size / tile_bytes(tile_width, tile_height)) as usize;
         let capacity = wanted
             .max(1)
             .min((fit_x * fit_y) as usize)
@@ -509,7 +509,7 @@ impl BatchRenderer {
     /// Number of views in `camera_from_part`, checking it holds whole hypotheses.
     fn view_count(&self, camera_from_part: &[Isometry3<f32>]) -> Result<usize, RenderError> {
         let per_hypothesis = self.scene.parts * self.cameras.len();
-        if camera_from_part.len() % per_hypothesis != 0 {
+        if !camera_from_part.len().is_multiple_of(per_hypothesis) {
             return Err(RenderError::Input(format!(
                 "{} poses are not whole hypotheses of {} parts × {} cameras",
                 camera_from_part.len(),

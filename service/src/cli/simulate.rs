@@ -65,7 +65,7 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
     if args.frames == 0 {
         bail!("--frames must be at least 1");
     }
-    if !(args.noise >= 0.0 && args.noise.is_finite()) || !(args.clutter >= 0.0 && args.clutter <= 10.0) {
+    if !(args.noise >= 0.0 && args.noise.is_finite()) || !(0.0..=10.0).contains(&args.clutter) {
         bail!("--noise must be a non-negative number and --clutter between 0 and 10");
     }
     let loaded = args.robot.load(true)?;
