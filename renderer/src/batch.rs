@@ -237,32 +237,30 @@ impl BatchRenderer {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let raster_params = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("raster params"),
-            size: std::mem::size_of::<RasterParams>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        gpu.queue.write_buffer(
-            &raster_params,
-            0,
-            bytemuck::bytes_of(&RasterParams {
-                parts: scene.parts as u32,
-                cameras: cameras.len() as u32,
-                _pad: [0; 2],
-            }),
+        let raster_params = wgpu::util::DeviceExt::create_buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("raster params"),
+                contents: bytemuck::bytes_of(&RasterParams {
+                    parts: scene.parts as u32,
+                    cameras: cameras.len() as u32,
+                    _pad: [0; 2],
+                }),
+                usage: wgpu::BufferUsages::UNIFORM,
+            },
         );
 
-        let storage = |binding, visibility| wgpu::BindGroupLayoutEntry {
+        let storage_rw = |binding, visibility, read_only| wgpu::BindGroupLayoutEntry {
             binding,
             visibility,
             ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                ty: wgpu::BufferBindingType::Storage { read_only },
                 has_dynamic_offset: false,
                 min_binding_size: None,
             },
             count: None,
         };
+        let storage = |binding, visibility| storage_rw(binding, visibility, true);
         let uniform = |binding, visibility| wgpu::BindGroupLayoutEntry {
             binding,
             visibility,
@@ -405,28 +403,10 @@ impl BatchRenderer {
         let score_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("score"),
             entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: true },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
+                storage(0, wgpu::ShaderStages::COMPUTE),
                 storage(1, wgpu::ShaderStages::COMPUTE),
                 uniform(2, wgpu::ShaderStages::COMPUTE),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 3,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: false },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
+                storage_rw(3, wgpu::ShaderStages::COMPUTE, false),
                 storage(4, wgpu::ShaderStages::COMPUTE),
             ],
         });

@@ -51,10 +51,10 @@ impl Scorer for ReferenceScorer {
             )));
         }
         let cameras = self.distances.len();
+        let depth_jump = crate::edges::depth_jump_units(self.renderer.options().depth_edge_m);
         for (view, (image, slot)) in images.iter().zip(out.iter_mut()).enumerate() {
             let distance = &self.distances[view % cameras];
             let (w, h) = (image.width as usize, image.height as usize);
-            let depth_jump = crate::edges::depth_jump_units(self.renderer.options().depth_edge_m);
             let mut sum = ChamferSum::default();
             for y in 0..h {
                 for x in 0..w {
