@@ -19,8 +19,9 @@ demo: deps
 	./target/release/bodyschema render --out demo-render \
 		--encoders head=-25,0,-20,-10,0,5 --encoders right_arm=-50,25,30,70,-20,-10,0,10,30,10,20,30,20,30,20,40
 	./target/release/bodyschema simulate --out demo-sim --frames 40 --seed 1
-	./target/release/bodyschema calibrate demo-sim --out demo-sim/result.json
-	./target/release/bodyschema evaluate demo-sim demo-sim/result.json
+	./target/release/bodyschema calibrate demo-sim --out demo-sim/result.json --overlay demo-sim/overlay --overlay-every 5
+	./target/release/bodyschema evaluate demo-sim demo-sim/result.json --json demo-sim/evaluation.json \
+		--csv demo-sim/error_vs_frames.csv --plot demo-sim/error_vs_frames.png
 
 test: deps
 	$(CARGO) test --workspace --no-fail-fast

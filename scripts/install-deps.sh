@@ -7,11 +7,13 @@ set -euo pipefail
 # OpenCV dev files + clang/libclang: the `opencv` crate's bindings generator.
 # mesa-vulkan-drivers + libvulkan1: lavapipe, the software Vulkan adapter used without a GPU.
 # pkg-config: how the opencv crate finds libopencv. protoc is vendored (protoc-bin-vendored).
+# fonts-dejavu-core: the typeface of the PNG plots' labels.
 packages=(
   build-essential pkg-config
   clang libclang-dev
   libopencv-dev
   libvulkan1 mesa-vulkan-drivers
+  fonts-dejavu-core
 )
 
 missing=()

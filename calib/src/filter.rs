@@ -44,6 +44,13 @@ pub struct FilterConfig {
     pub missing_edge_px: f64,
     /// Offsets are kept within ± this (degrees): encoder offsets beyond it are not offsets.
     pub max_offset_deg: f64,
+    /// A cycle never leaves fewer than this fraction of M effective particles: λ is lowered
+    /// for that cycle when it would (0: λ stays fixed).
+    pub min_ess: f64,
+    /// Each joint's jitter is this times the cloud's spread in it (h of Liu and West's
+    /// kernel shrinkage, which keeps the cloud's variance), within [noise_min, the schedule's
+    /// noise]; 0: every joint gets the schedule's noise and no shrinkage.
+    pub jitter_of_spread: f64,
     pub seed: u64,
 }
 
@@ -65,6 +72,8 @@ impl Default for FilterConfig {
             min_edge_pixels: 60.0,
             missing_edge_px: 10.0,
             max_offset_deg: 30.0,
+            min_ess: 0.3,
+            jitter_of_spread: 0.3,
             seed: 1,
         }
     }
@@ -95,6 +104,15 @@ impl FilterConfig {
         }
         if self.noise_min_deg > self.noise_max_deg {
             return Err(FilterError::Config("noise_min_deg must not exceed noise_max_deg".into()));
+        }
+        if !(0.0..1.0).contains(&self.min_ess) {
+            return Err(FilterError::Config(format!("min_ess must be in [0, 1), got {}", self.min_ess)));
+        }
+        if !(0.0..1.0).contains(&self.jitter_of_spread) {
+            return Err(FilterError::Config(format!(
+                "jitter_of_spread must be in [0, 1), got {}",
+                self.jitter_of_spread
+            )));
         }
         if !(0.0..=1.0).contains(&self.resample_below) || !(self.kde_alpha >= 0.0) || !(self.min_edge_pixels >= 0.0) {
             return Err(FilterError::Config(
@@ -140,6 +158,8 @@ pub struct FrameOutcome {
     pub best_edge_pixels: f64,
     pub noise_deg: f64,
     pub resamples: usize,
+    /// The smallest likelihood sharpness a cycle used (λ unless tempered), per pixel.
+    pub lambda: f64,
 }
 
 /// The filter's whole state, for saving and restoring a session bit for bit.
@@ -154,6 +174,7 @@ pub struct FilterSnapshot {
     pub rng_stream: u64,
     pub rng_word_pos: u128,
     pub estimate: Option<Estimate>,
+    pub typical_edges: f64,
     pub frames_used: usize,
     pub frames_skipped: usize,
 }
@@ -168,11 +189,26 @@ pub struct ParticleFilter {
     noise_rad: f64,
     rng: ChaCha8Rng,
     estimate: Option<Estimate>,
+    /// The median particle's edge pixels in the last cycle (the missing-edge charge's base).
+    typical_edges: f64,
     frames_used: usize,
     frames_skipped: usize,
     /// Scratch reused every cycle.
     weights: Vec<f64>,
     chamfer: Vec<f64>,
+}
+
+/// Each particle's sums added over its window slots.
+fn window_sums(per_slot: &[ChamferSum], slots: usize) -> Vec<ChamferSum> {
+    per_slot
+        .chunks_exact(slots)
+        .map(|s| {
+            s.iter().fold(ChamferSum::default(), |a, v| ChamferSum {
+                weighted: a.weighted + v.weighted,
+                edge_pixels: a.edge_pixels + v.edge_pixels,
+            })
+        })
+        .collect()
 }
 
 /// A standard normal sample (Box–Muller), so the stream depends only on the seed.
@@ -199,6 +235,7 @@ impl ParticleFilter {
             noise_rad: config.noise_start_deg.to_radians(),
             rng,
             estimate: None,
+            typical_edges: 0.0,
             frames_used: 0,
             frames_skipped: 0,
             weights: Vec::with_capacity(config.particles),
@@ -228,6 +265,26 @@ impl ParticleFilter {
         self.estimate.as_ref()
     }
 
+    /// The principal axes of the particle cloud (eigenvectors of its weighted covariance),
+    /// the widest first: the directions the images have pinned down least.
+    pub fn principal_axes(&self) -> Vec<Vec<f64>> {
+        let Some(estimate) = &self.estimate else { return Vec::new() };
+        let j = self.joints;
+        let m = self.config.particles;
+        let mut covariance = nalgebra::DMatrix::<f64>::zeros(j, j);
+        let uniform = 1.0 / m as f64;
+        for i in 0..m {
+            let w = self.weights.get(i).copied().unwrap_or(uniform);
+            let d =
+                nalgebra::DVector::from_iterator(j, self.particle(i).iter().zip(&estimate.mean).map(|(v, mu)| v - mu));
+            covariance += &d * d.transpose() * w;
+        }
+        let eigen = covariance.symmetric_eigen();
+        let mut order: Vec<usize> = (0..j).collect();
+        order.sort_by(|&a, &b| eigen.eigenvalues[b].total_cmp(&eigen.eigenvalues[a]));
+        order.iter().map(|&k| eigen.eigenvectors.column(k).iter().copied().collect()).collect()
+    }
+
     pub fn frames_used(&self) -> usize {
         self.frames_used
     }
@@ -236,49 +293,56 @@ impl ParticleFilter {
         self.frames_skipped
     }
 
-    /// One frame: `cycles` times, `score` fills one [`ChamferSum`] per particle (summed over
-    /// cameras) for the current particles; then weigh, estimate, resample, jitter.
+    /// One frame: `cycles` times, `score` fills, for the current particles, `slots`
+    /// [`ChamferSum`]s per particle (particle-major, each summed over cameras): slot 0 is the
+    /// newest frame, the others earlier frames of a [`FrameWindow`]. A particle is weighed by
+    /// its d̄ over all slots; whether the frame is used is judged on slot 0 alone. Then
+    /// estimate, resample, jitter.
     pub fn step(
         &mut self,
+        slots: usize,
         mut score: impl FnMut(&[f64], &mut [ChamferSum]) -> Result<(), FilterError>,
     ) -> Result<FrameOutcome, FilterError> {
+        if slots == 0 {
+            return Err(FilterError::Input("a frame needs at least one slot to score".into()));
+        }
         let m = self.config.particles;
-        let mut sums = vec![ChamferSum::default(); m];
-        let mut outcome = FrameOutcome { used: true, best_edge_pixels: 0.0, noise_deg: 0.0, resamples: 0 };
+        let mut per_slot = vec![ChamferSum::default(); m * slots];
+        let mut outcome = FrameOutcome {
+            used: true,
+            best_edge_pixels: 0.0,
+            noise_deg: 0.0,
+            resamples: 0,
+            lambda: self.config.lambda,
+        };
         for cycle in 0..self.config.cycles {
-            score(&self.particles, &mut sums)?;
+            score(&self.particles, &mut per_slot)?;
+            let sums = window_sums(&per_slot, slots);
             let mut counts: Vec<f64> = sums.iter().map(|s| s.edge_pixels).collect();
             counts.sort_by(f64::total_cmp);
-            let typical = counts[m / 2];
-            self.chamfer.clear();
-            self.chamfer.extend(sums.iter().map(|s| {
-                let missing = (typical - s.edge_pixels).max(0.0);
-                let charged = ChamferSum {
-                    weighted: s.weighted + missing * self.config.missing_edge_px,
-                    edge_pixels: s.edge_pixels + missing,
-                };
-                if s.edge_pixels == 0.0 {
-                    DistanceImage::MAX as f64
-                } else {
-                    charged.mean().map_or(DistanceImage::MAX as f64, |d| d.min(255.0))
-                }
-            }));
+            self.typical_edges = counts[m / 2];
+            self.chamfer = sums.iter().map(|s| self.charged_mean(s)).collect();
             if cycle == 0 {
                 // The hand must be visible: judge by the best-fitting particles' edges.
                 let best = (0..m).min_by(|&a, &b| self.chamfer[a].total_cmp(&self.chamfer[b])).unwrap_or(0);
-                outcome.best_edge_pixels = sums[best].edge_pixels;
-                if sums[best].edge_pixels < self.config.min_edge_pixels {
+                outcome.best_edge_pixels = per_slot[best * slots].edge_pixels;
+                if outcome.best_edge_pixels < self.config.min_edge_pixels {
                     self.frames_skipped += 1;
                     outcome.used = false;
                     outcome.noise_deg = self.noise_rad.to_degrees();
                     return Ok(outcome);
                 }
             }
+            let best_d = self.chamfer.iter().copied().fold(f64::INFINITY, f64::min);
+            let lambda = self.tempered_lambda(best_d);
+            outcome.lambda = outcome.lambda.min(lambda);
             for (lw, d) in self.log_weights.iter_mut().zip(&self.chamfer) {
-                *lw -= self.config.lambda * d;
+                *lw -= lambda * (d - best_d);
             }
             self.normalise_weights();
-            self.estimate = Some(self.compute_estimate());
+            let estimate = self.compute_estimate();
+            let jitter = self.jitter_factor(&estimate.mean);
+            self.estimate = Some(estimate);
             let ess = 1.0 / self.weights.iter().map(|w| w * w).sum::<f64>();
             if ess < self.config.resample_below * m as f64 {
                 self.resample();
@@ -290,13 +354,104 @@ impl ParticleFilter {
             self.noise_rad =
                 self.noise_rad.clamp(self.config.noise_min_deg.to_radians(), self.config.noise_max_deg.to_radians());
             let bound = self.config.max_offset_deg.to_radians();
-            for i in 0..self.particles.len() {
-                self.particles[i] = (self.particles[i] + self.noise_rad * normal(&mut self.rng)).clamp(-bound, bound);
+            let h = self.config.jitter_of_spread;
+            let shrink = (1.0 - h * h).sqrt();
+            let mean = self.estimate.as_ref().map(|e| e.mean.clone()).unwrap_or_default();
+            let joints = self.joints;
+            let mut z = vec![0.0; joints];
+            for particle in self.particles.chunks_exact_mut(joints) {
+                z.iter_mut().for_each(|v| *v = normal(&mut self.rng));
+                for r in 0..joints {
+                    let centre = if h > 0.0 { shrink * particle[r] + (1.0 - shrink) * mean[r] } else { particle[r] };
+                    let noise: f64 = match &jitter {
+                        Some(l) => (0..=r).map(|c| l[(r, c)] * z[c]).sum(),
+                        None => self.noise_rad * z[r],
+                    };
+                    particle[r] = (centre + noise).clamp(-bound, bound);
+                }
             }
         }
         self.frames_used += 1;
         outcome.noise_deg = self.noise_rad.to_degrees();
         Ok(outcome)
+    }
+
+    /// The Cholesky factor L of the jitter's covariance h²·Σ + σ_min²·I, Σ the weighted
+    /// covariance of the cloud (Liu and West's kernel), scaled down so that no joint's
+    /// spread exceeds the schedule's noise; `None` when the jitter is the schedule's alone.
+    ///
+    /// Why the full covariance: the offsets the images leave open are combinations of
+    /// joints (a shoulder yaw undone by a wrist yaw), so the cloud lies along a slanted
+    /// valley; jitter shaped like the cloud moves along it, jitter per joint mostly leaves it.
+    fn jitter_factor(&self, mean: &[f64]) -> Option<nalgebra::DMatrix<f64>> {
+        let h = self.config.jitter_of_spread;
+        if h <= 0.0 {
+            return None;
+        }
+        let j = self.joints;
+        let mut covariance = nalgebra::DMatrix::<f64>::zeros(j, j);
+        for (m, w) in self.weights.iter().enumerate() {
+            let d: Vec<f64> = self.particle(m).iter().zip(mean).map(|(v, mu)| v - mu).collect();
+            for r in 0..j {
+                for c in 0..=r {
+                    covariance[(r, c)] += w * d[r] * d[c];
+                }
+            }
+        }
+        let floor = self.config.noise_min_deg.to_radians().powi(2);
+        let mut largest: f64 = 0.0;
+        for r in 0..j {
+            for c in 0..r {
+                covariance[(c, r)] = covariance[(r, c)];
+            }
+            largest = largest.max(h * h * covariance[(r, r)]);
+        }
+        let cap = self.noise_rad * self.noise_rad;
+        let scale = if largest > cap { cap / largest } else { 1.0 };
+        let shaped = covariance * (h * h * scale) + nalgebra::DMatrix::identity(j, j) * floor;
+        shaped.cholesky().map(|c| c.l())
+    }
+
+    /// λ, lowered when exp(−λ·d̄) would leave fewer than `min_ess`·M effective particles:
+    /// then one cycle would throw away nearly all the cloud on the evidence of one frame,
+    /// before the other offsets have been seen from other poses (adaptive tempering, as in
+    /// sequential Monte Carlo samplers). The frames come back in later windows, so what
+    /// tempering holds back is not lost. Found by bisection on the effective sample size.
+    fn tempered_lambda(&self, best_d: f64) -> f64 {
+        let lambda = self.config.lambda;
+        let target = self.config.min_ess * self.config.particles as f64;
+        let ess = |lambda: f64| {
+            let logs = self.log_weights.iter().zip(&self.chamfer).map(|(lw, d)| lw - lambda * (d - best_d));
+            let max = logs.clone().fold(f64::NEG_INFINITY, f64::max);
+            let (sum, sum2) = logs.fold((0.0, 0.0), |(a, b), l| {
+                let w = (l - max).exp();
+                (a + w, b + w * w)
+            });
+            sum * sum / sum2
+        };
+        if self.config.min_ess <= 0.0 || ess(lambda) >= target {
+            return lambda;
+        }
+        let (mut lo, mut hi) = (0.0, lambda);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if ess(mid) >= target { lo = mid } else { hi = mid }
+        }
+        lo
+    }
+
+    /// d̄ of a particle's window sum, charged `missing_edge_px` for each edge pixel it shows
+    /// fewer than the cloud's median particle; no edges at all scores the worst.
+    fn charged_mean(&self, sum: &ChamferSum) -> f64 {
+        if sum.edge_pixels == 0.0 {
+            return DistanceImage::MAX as f64;
+        }
+        let missing = (self.typical_edges - sum.edge_pixels).max(0.0);
+        let charged = ChamferSum {
+            weighted: sum.weighted + missing * self.config.missing_edge_px,
+            edge_pixels: sum.edge_pixels + missing,
+        };
+        charged.mean().map_or(DistanceImage::MAX as f64, |d| d.min(DistanceImage::MAX as f64))
     }
 
     /// Weights from log-weights, normalised; log-weights re-centred so they never underflow.
@@ -384,6 +539,7 @@ impl ParticleFilter {
             rng_stream: self.rng.get_stream(),
             rng_word_pos: self.rng.get_word_pos(),
             estimate: self.estimate.clone(),
+            typical_edges: self.typical_edges,
             frames_used: self.frames_used,
             frames_skipped: self.frames_skipped,
         }
@@ -412,6 +568,7 @@ impl ParticleFilter {
             noise_rad: snapshot.noise_rad,
             rng,
             estimate: snapshot.estimate,
+            typical_edges: snapshot.typical_edges,
             frames_used: snapshot.frames_used,
             frames_skipped: snapshot.frames_skipped,
             weights: Vec::with_capacity(m),
@@ -420,9 +577,191 @@ impl ParticleFilter {
     }
 }
 
-/// Scores particles through a renderer-backed [`Scorer`](crate::scoring::Scorer): each
-/// particle's offsets are added to the measured joints, every rendered link is posed in
-/// every camera, and the per-camera sums are added up. Buffers are reused across calls.
+/// Settings of [`polish`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PolishConfig {
+    /// Steps at most.
+    pub iterations: usize,
+    /// The probe spacing starts here and halves after each step that finds nothing
+    /// better, down to the smallest (degrees).
+    pub initial_step_deg: f64,
+    pub min_step_deg: f64,
+    /// The missing-edge charge, as in [`FilterConfig::missing_edge_px`].
+    pub missing_edge_px: f64,
+    /// Offsets are kept within ± this (degrees).
+    pub max_offset_deg: f64,
+}
+
+impl Default for PolishConfig {
+    fn default() -> Self {
+        PolishConfig {
+            iterations: 60,
+            initial_step_deg: 2.0,
+            min_step_deg: 0.05,
+            missing_edge_px: 10.0,
+            max_offset_deg: 30.0,
+        }
+    }
+}
+
+/// What [`polish`] reached.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Polished {
+    pub offsets: Vec<f64>,
+    /// d̄ over all the frames scored, at the start and at the end (pixels).
+    pub start_chamfer_px: f64,
+    pub chamfer_px: f64,
+    pub iterations: usize,
+}
+
+/// Multiples of the probe spacing tried along the estimated descent direction.
+const POLISH_LINE: [f64; 6] = [0.25, 0.5, 1.0, 2.0, 4.0, 8.0];
+
+/// A pattern search on d̄ over many frames at once, from the filter's estimate. Each step
+/// scores, in one batch, the offsets ± the probe spacing along every joint's axis and every
+/// extra direction (the filter's cloud's principal axes: the valley's slant), and points
+/// along the descent direction the joints' probes give; it moves to the best if that improves d̄ and
+/// halves the spacing if not. `score` fills one sum per candidate (candidate-major
+/// offsets), added over all the frames it scores.
+///
+/// Why: summed over many arm poses, d̄ has one broad valley around the true offsets, but
+/// its floor is flat in some directions (a wrist roll barely moves the outline) and rough
+/// at the scale of a pixel. The filter, seeing a few frames at a time, finds the valley and
+/// wanders along its floor; probes at a shrinking scale over all frames follow it down
+/// without being fooled by the roughness the way a fine finite difference is.
+pub fn polish(
+    start: &[f64],
+    extra_directions: &[Vec<f64>],
+    config: &PolishConfig,
+    mut score: impl FnMut(&[f64], &mut [ChamferSum]) -> Result<(), FilterError>,
+) -> Result<Polished, FilterError> {
+    let j = start.len();
+    let positive = [config.initial_step_deg, config.min_step_deg, config.max_offset_deg];
+    if j == 0 || positive.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+        return Err(FilterError::Config("polish needs joints and positive steps and bound".into()));
+    }
+    if extra_directions.iter().any(|d| d.len() != j || d.iter().any(|v| !v.is_finite())) {
+        return Err(FilterError::Input(format!("polish directions need {j} finite values each")));
+    }
+    // The joints' axes, then the extra directions (unit length).
+    let mut directions: Vec<Vec<f64>> =
+        (0..j).map(|k| (0..j).map(|i| if i == k { 1.0 } else { 0.0 }).collect()).collect();
+    for d in extra_directions {
+        let norm = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm > 0.0 {
+            directions.push(d.iter().map(|v| v / norm).collect());
+        }
+    }
+    let mut first = vec![ChamferSum::default(); 1];
+    score(start, &mut first)?;
+    let typical = first[0].edge_pixels;
+    let charged = |s: &ChamferSum| {
+        if s.edge_pixels == 0.0 {
+            return DistanceImage::MAX as f64;
+        }
+        let missing = (typical - s.edge_pixels).max(0.0);
+        (s.weighted + missing * config.missing_edge_px) / (s.edge_pixels + missing)
+    };
+    let bound = config.max_offset_deg.to_radians();
+    let mut x = start.to_vec();
+    let mut fx = charged(&first[0]);
+    let start_chamfer_px = fx;
+    let mut step = config.initial_step_deg.to_radians();
+    let mut iterations = 0;
+    let mut sums = Vec::new();
+    while iterations < config.iterations && step >= config.min_step_deg.to_radians() {
+        iterations += 1;
+        let probes = 2 * directions.len();
+        let mut candidates = Vec::with_capacity((probes + POLISH_LINE.len()) * j);
+        for d in &directions {
+            for sign in [1.0, -1.0] {
+                candidates.extend(x.iter().zip(d).map(|(v, di)| (v + sign * step * di).clamp(-bound, bound)));
+            }
+        }
+        sums.resize(probes, ChamferSum::default());
+        score(&candidates, &mut sums)?;
+        let mut values: Vec<f64> = sums.iter().map(charged).collect();
+        // The descent direction from the joints' own axes (central differences).
+        let gradient: Vec<f64> = (0..j).map(|k| (values[2 * k] - values[2 * k + 1]) / (2.0 * step)).collect();
+        let norm = gradient.iter().map(|g| g * g).sum::<f64>().sqrt();
+        if norm > 0.0 {
+            let line_start = candidates.len();
+            for t in POLISH_LINE {
+                candidates.extend(x.iter().zip(&gradient).map(|(v, g)| (v - t * step * g / norm).clamp(-bound, bound)));
+            }
+            sums.resize(POLISH_LINE.len(), ChamferSum::default());
+            score(&candidates[line_start..], &mut sums)?;
+            values.extend(sums.iter().map(charged));
+        }
+        let (best, f_best) =
+            values.iter().copied().enumerate().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((0, f64::INFINITY));
+        if f_best < fx {
+            x.iter_mut().zip(&candidates[best * j..(best + 1) * j]).for_each(|(v, c)| *v = c.clamp(-bound, bound));
+            fx = f_best;
+        } else {
+            step *= 0.5;
+        }
+    }
+    Ok(Polished { offsets: x, start_chamfer_px, chamfer_px: fx, iterations })
+}
+
+/// One frame as the filter scores it: the measured joints and a distance image per camera.
+#[derive(Debug, Clone)]
+pub struct WindowFrame {
+    pub measured: Vec<f64>,
+    pub distances: Vec<DistanceImage>,
+}
+
+/// Earlier frames in which the hand was seen, scored together with the newest one. One arm
+/// pose leaves some offsets nearly unseen (a wrist roll barely moves the outline), and
+/// clutter that happens to fit one pose rarely fits another: poses several frames apart pin
+/// the offsets down where one pose cannot, so the window keeps the used frames `spacing`,
+/// 2·`spacing`, … frames back.
+#[derive(Debug, Clone)]
+pub struct FrameWindow {
+    slots: usize,
+    spacing: usize,
+    /// The used frames, newest first, as many as the oldest slot reaches back.
+    recent: std::collections::VecDeque<WindowFrame>,
+}
+
+impl FrameWindow {
+    /// A window of `slots` frames, the newest included (1: the newest frame alone), the
+    /// earlier ones `spacing` used frames apart.
+    pub fn new(slots: usize, spacing: usize) -> Result<FrameWindow, FilterError> {
+        if slots == 0 || spacing == 0 {
+            return Err(FilterError::Config(format!(
+                "the frame window needs at least 1 slot and a spacing of at least 1, got {slots} and {spacing}"
+            )));
+        }
+        Ok(FrameWindow { slots, spacing, recent: std::collections::VecDeque::new() })
+    }
+
+    pub fn slots(&self) -> usize {
+        self.slots
+    }
+
+    /// The frames to score with `newest`: it first, then the kept frames `spacing` apart,
+    /// newest first. Until enough frames are kept, `newest` fills the remaining slots, so
+    /// the renderer always sees the same number of views.
+    pub fn with_newest<'a>(&'a self, newest: &'a WindowFrame) -> Vec<&'a WindowFrame> {
+        let earlier = (1..self.slots).filter_map(|k| self.recent.get(k * self.spacing - 1));
+        let mut frames: Vec<&WindowFrame> = std::iter::once(newest).chain(earlier).collect();
+        frames.resize(self.slots, newest);
+        frames
+    }
+
+    /// Keeps a frame the filter used, forgetting those beyond the oldest slot.
+    pub fn push(&mut self, frame: WindowFrame) {
+        self.recent.push_front(frame);
+        self.recent.truncate((self.slots - 1) * self.spacing);
+    }
+}
+
+/// Scores particles through a renderer-backed [`Scorer`](crate::scoring::Scorer) whose
+/// cameras are the window's frames × the robot's cameras (frame-major): each particle's
+/// offsets are added to each frame's measured joints, every rendered link is posed in every
+/// camera, and the per-camera sums of each frame are added up. Buffers are reused.
 #[derive(Debug, Default)]
 pub struct ParticleScoring {
     q: Vec<f64>,
@@ -431,34 +770,44 @@ pub struct ParticleScoring {
 }
 
 impl ParticleScoring {
+    /// `out` gets `frames.len()` sums per particle, particle-major.
     pub fn score(
         &mut self,
         scorer: &mut dyn crate::scoring::Scorer,
         parts: &crate::model::PartSet,
         offsets: &crate::model::JointOffsets,
-        measured: &[f64],
+        frames: &[&WindowFrame],
         particles: &[f64],
         out: &mut [ChamferSum],
     ) -> Result<(), FilterError> {
         let joints = offsets.len();
-        if joints == 0 || particles.len() != out.len() * joints {
+        let slots = frames.len();
+        if joints == 0 || slots == 0 || particles.len() * slots != out.len() * joints {
             return Err(FilterError::Input(format!(
-                "{} particle values for {} particles of {joints} joints",
+                "{} particle values of {joints} joints for {} sums over {slots} frames",
                 particles.len(),
                 out.len()
             )));
         }
-        if scorer.cameras() != parts.cameras() || scorer.parts() != parts.links.len() {
-            return Err(FilterError::Input("the scorer and the rendered links disagree on cameras or parts".into()));
+        let cameras = parts.cameras();
+        if scorer.cameras() != cameras * slots || scorer.parts() != parts.links.len() {
+            return Err(FilterError::Input(format!(
+                "the scorer has {} cameras and {} parts; {slots} frames of {cameras} cameras and {} parts need {}",
+                scorer.cameras(),
+                scorer.parts(),
+                parts.links.len(),
+                cameras * slots
+            )));
         }
         self.poses.clear();
         for beta in particles.chunks_exact(joints) {
-            self.q.clear();
-            self.q.extend_from_slice(measured);
-            offsets.apply(&mut self.q, beta)?;
-            parts.push_hypothesis(&self.q, &mut self.poses)?;
+            for frame in frames {
+                self.q.clear();
+                self.q.extend_from_slice(&frame.measured);
+                offsets.apply(&mut self.q, beta)?;
+                parts.push_hypothesis(&self.q, &mut self.poses)?;
+            }
         }
-        let cameras = parts.cameras();
         self.views.resize(out.len() * cameras, ChamferSum::default());
         scorer.score(&self.poses, &mut self.views)?;
         for (slot, views) in out.iter_mut().zip(self.views.chunks_exact(cameras)) {
@@ -495,24 +844,58 @@ mod tests {
     fn run(config: FilterConfig, frames: usize) -> ParticleFilter {
         let mut filter = ParticleFilter::new(config, 7).expect("filter");
         for _ in 0..frames {
-            filter.step(synthetic(true)).expect("step");
+            filter.step(1, synthetic(true)).expect("step");
         }
         filter
     }
 
     #[test]
     fn converges_to_the_known_optimum_of_a_synthetic_scorer() {
-        // Offsets of up to 20° from an initial cloud around zero, in 60 frames, three seeds.
+        // Offsets of up to 20° from an initial cloud around zero, in 60 frames, three seeds:
+        // the filter finds the optimum's neighbourhood, the polish pins it down.
         for seed in 1..4 {
             let filter = run(FilterConfig { seed, ..Default::default() }, 60);
             let estimate = filter.estimate().expect("estimate");
             for (joint, (b, t)) in estimate.offsets.iter().zip(TRUTH_DEG).enumerate() {
-                assert!((b.to_degrees() - t).abs() < 1.0, "seed {seed} joint {joint}: {:.2}° vs {t}°", b.to_degrees());
+                assert!((b.to_degrees() - t).abs() < 3.0, "seed {seed} joint {joint}: {:.2}° vs {t}°", b.to_degrees());
             }
             assert!(estimate.std.iter().all(|s| s.to_degrees() < 1.0), "the cloud has converged: {:?}", estimate.std);
             assert!(estimate.confidence > 0.3, "confidence {}", estimate.confidence);
             assert_eq!(filter.frames_used(), 60);
+            let polished =
+                polish(&estimate.offsets, &filter.principal_axes(), &PolishConfig::default(), synthetic(true))
+                    .expect("polish");
+            for (joint, (b, t)) in polished.offsets.iter().zip(TRUTH_DEG).enumerate() {
+                assert!(
+                    (b.to_degrees() - t).abs() < 0.1,
+                    "seed {seed} joint {joint} polished: {:.3}° vs {t}°",
+                    b.to_degrees()
+                );
+            }
+            assert!(polished.chamfer_px < polished.start_chamfer_px);
         }
+    }
+
+    #[test]
+    fn the_polish_follows_a_slanted_valley_given_its_axis() {
+        // d̄ = 1 + 20·|across| + 0.2·|along| (px, degrees): a valley along (1, 1, 0) of a
+        // shoulder offset undone by a wrist one, steep across and nearly flat along it.
+        let valley = |particles: &[f64], out: &mut [ChamferSum]| {
+            for (b, slot) in particles.chunks_exact(3).zip(out.iter_mut()) {
+                let d: Vec<f64> = b.iter().zip([4.0, -4.0, 1.0]).map(|(v, t)| v.to_degrees() - t).collect();
+                let along = (d[0] + d[1]) / 2f64.sqrt();
+                let across = ((d[0] - d[1]) / 2f64.sqrt()).hypot(d[2]);
+                *slot = ChamferSum { weighted: 100.0 * (1.0 + 20.0 * across + 0.2 * along.abs()), edge_pixels: 100.0 };
+            }
+            Ok(())
+        };
+        let start = [-4.0f64.to_radians(), -12.0f64.to_radians(), 0.0];
+        let axis = vec![1.0, 1.0, 0.0];
+        let polished = polish(&start, &[axis], &PolishConfig::default(), valley).expect("polish");
+        for (b, t) in polished.offsets.iter().zip([4.0, -4.0, 1.0]) {
+            assert!((b.to_degrees() - t).abs() < 0.1, "{:.3}° vs {t}°", b.to_degrees());
+        }
+        assert!(polish(&start, &[vec![1.0]], &PolishConfig::default(), valley).is_err(), "a short direction");
     }
 
     #[test]
@@ -530,7 +913,7 @@ mod tests {
         let mut filter = run(FilterConfig::default(), 3);
         let before = filter.snapshot();
         for _ in 0..10 {
-            let outcome = filter.step(synthetic(false)).expect("step");
+            let outcome = filter.step(1, synthetic(false)).expect("step");
             assert!(!outcome.used);
             assert_eq!(outcome.best_edge_pixels, 0.0);
         }
@@ -547,8 +930,8 @@ mod tests {
         let json = serde_json_roundtrip(&snapshot);
         let mut restored = ParticleFilter::restore(json).expect("restore");
         for _ in 0..3 {
-            original.step(synthetic(true)).expect("step");
-            restored.step(synthetic(true)).expect("step");
+            original.step(1, synthetic(true)).expect("step");
+            restored.step(1, synthetic(true)).expect("step");
         }
         assert_eq!(original.snapshot(), restored.snapshot());
         let mut broken = snapshot.clone();
@@ -567,7 +950,7 @@ mod tests {
         let mut filter =
             ParticleFilter::new(FilterConfig { particles: 4, cycles: 1, ..Default::default() }, 7).expect("filter");
         filter
-            .step(|_, out| {
+            .step(1, |_, out| {
                 out[0] = ChamferSum { weighted: 0.0, edge_pixels: 0.0 }; // out of view
                 for s in &mut out[1..] {
                     *s = ChamferSum { weighted: 4000.0, edge_pixels: 200.0 }; // d̄ = 20 px
@@ -576,6 +959,47 @@ mod tests {
             })
             .expect("step");
         assert_eq!(filter.estimate().map(|e| e.chamfer_px), Some(20.0));
+    }
+
+    #[test]
+    fn the_window_keeps_frames_spacing_apart_and_pads_with_the_newest() {
+        let frame = |i: usize| WindowFrame {
+            measured: vec![i as f64],
+            distances: vec![DistanceImage::new(1, 1, vec![0.0]).expect("image")],
+        };
+        let mut window = FrameWindow::new(3, 2).expect("window");
+        let ids = |window: &FrameWindow, newest: &WindowFrame| -> Vec<f64> {
+            window.with_newest(newest).iter().map(|f| f.measured[0]).collect()
+        };
+        assert_eq!(ids(&window, &frame(0)), [0.0, 0.0, 0.0], "padded with the newest");
+        for i in 0..5 {
+            window.push(frame(i));
+        }
+        // Kept: 4 3 2 1 (newest first); slots reach back 2 and 4 used frames.
+        assert_eq!(ids(&window, &frame(5)), [5.0, 3.0, 1.0]);
+        assert!(FrameWindow::new(0, 1).is_err() && FrameWindow::new(2, 0).is_err());
+    }
+
+    #[test]
+    fn the_newest_slot_alone_decides_whether_a_frame_is_used() {
+        // Two slots: the earlier frame shows the hand, the newest does not.
+        let mut filter = run(FilterConfig::default(), 2);
+        let before = filter.snapshot();
+        let mut visible_before = synthetic(true);
+        let outcome = filter
+            .step(2, |particles, out| {
+                let mut earlier = vec![ChamferSum::default(); out.len() / 2];
+                visible_before(particles, &mut earlier)?;
+                for (pair, e) in out.chunks_exact_mut(2).zip(earlier) {
+                    pair[0] = ChamferSum { weighted: 0.0, edge_pixels: 0.0 };
+                    pair[1] = e;
+                }
+                Ok(())
+            })
+            .expect("step");
+        assert!(!outcome.used);
+        assert_eq!(filter.snapshot().particles, before.particles);
+        assert!(filter.step(0, synthetic(true)).is_err(), "no slots is an error");
     }
 
     #[test]

@@ -35,6 +35,18 @@ impl DistanceImage {
     pub fn at(&self, x: u32, y: u32) -> f32 {
         self.data[(y * self.width + x) as usize]
     }
+
+    /// Every distance capped at `limit` pixels (a truncated Chamfer distance): a model edge
+    /// with no image edge near it costs `limit`, however far the nearest clutter is. Without
+    /// the cap, an outline the camera does not show (an arm as grey as the wall behind it)
+    /// outweighs everything that fits, and hypotheses that hide the outline win.
+    pub fn truncated(mut self, limit: f32) -> DistanceImage {
+        let limit = if limit.is_nan() { Self::MAX } else { limit.clamp(0.0, Self::MAX) };
+        for v in &mut self.data {
+            *v = v.min(limit);
+        }
+        self
+    }
 }
 
 /// Σ E·D (`weighted`) and Σ E (`edge_pixels`) of one hypothesis seen by one camera.

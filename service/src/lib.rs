@@ -3,6 +3,8 @@
 
 pub mod cli;
 pub mod logging;
+pub mod overlay;
+pub mod plots;
 pub mod png_out;
 pub mod progress;
 pub mod recording;

@@ -153,10 +153,18 @@ fn simulate_calibrate_and_evaluate_run_end_to_end_on_a_small_set() {
         result.to_str().expect("utf-8"),
         "--particles",
         "20",
-        "--cycles",
+        "--window",
+        "2",
+        "--window-spacing",
         "1",
+        "--overlay",
+        dir.path().join("overlay").to_str().expect("utf-8"),
+        "--overlay-every",
+        "2",
     ]);
     assert!(output.status.success(), "{}", stderr(&output));
+    let overlays: Vec<_> = std::fs::read_dir(dir.path().join("overlay")).expect("overlay dir").collect();
+    assert_eq!(overlays.len(), 2, "frames 0 and 2 get a picture");
     let value: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&result).expect("result")).expect("JSON");
     for key in ["joints", "offsets_deg", "std_deg", "confidence", "frames_used", "frames_skipped", "adapter", "history"]
@@ -165,11 +173,32 @@ fn simulate_calibrate_and_evaluate_run_end_to_end_on_a_small_set() {
     }
     assert_eq!(value["joints"].as_array().map(Vec::len), Some(7));
     assert_eq!(value["history"].as_array().map(Vec::len), Some(3));
+    let last = &value["history"][2];
+    assert_eq!(last["hand_in_camera"]["translation_m"].as_array().map(Vec::len), Some(3));
+    for camera in ["left", "right"] {
+        for when in ["uncalibrated", "calibrated"] {
+            assert!(last["fingertips_px"][camera][when]["index_tip"].is_array(), "{camera} {when} index tip");
+        }
+    }
 
     let report = dir.path().join("evaluation.json");
-    let output =
-        bodyschema(&["evaluate", set_arg, result.to_str().expect("utf-8"), "--json", report.to_str().expect("utf-8")]);
+    let (csv, plot) = (dir.path().join("errors.csv"), dir.path().join("errors.png"));
+    let output = bodyschema(&[
+        "evaluate",
+        set_arg,
+        result.to_str().expect("utf-8"),
+        "--json",
+        report.to_str().expect("utf-8"),
+        "--csv",
+        csv.to_str().expect("utf-8"),
+        "--plot",
+        plot.to_str().expect("utf-8"),
+    ]);
     assert!(output.status.success(), "{}", stderr(&output));
+    let csv = std::fs::read_to_string(csv).expect("csv");
+    assert!(csv.starts_with("frame,r_shoulder_pitch,"), "{csv}");
+    assert_eq!(csv.lines().count(), 4, "a header and a line per frame");
+    assert!(plot.is_file());
     let value: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).expect("report")).expect("JSON");
     for key in [

@@ -5,8 +5,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::filter::{FilterConfig, ParticleFilter, ParticleScoring};
+use bodyschema_calib::filter::{
+    FilterConfig, FrameWindow, ParticleFilter, ParticleScoring, PolishConfig, Polished, WindowFrame, polish,
+};
 use bodyschema_calib::model::{Camera, Chain, JointOffsets, PartSet};
+use bodyschema_calib::scoring::ChamferSum;
 use bodyschema_calib::scoring::DistanceImage;
 use bodyschema_calib::vision::{self, EdgeOptions};
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
@@ -28,11 +31,30 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Cycles (weigh, resample, jitter) per frame
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 1)]
     cycles: usize,
     /// Likelihood sharpness λ in exp(−λ·d̄), per pixel
     #[arg(long, default_value_t = 1.0)]
     lambda: f64,
+    /// Distances beyond this many pixels count as this (truncated Chamfer); 255: no cap
+    #[arg(long, default_value_t = 10.0)]
+    truncate_px: f64,
+    /// Frames (spread over the set) of the final descent on d̄ from the filter's estimate;
+    /// 0: report the filter's estimate as it is
+    #[arg(long, default_value_t = 40)]
+    polish_frames: usize,
+    /// Write a picture per frame (or every --overlay-every frames): the camera images with
+    /// the model's outline and fingertips before (red) and after (green) calibration
+    #[arg(long, value_name = "DIR")]
+    overlay: Option<PathBuf>,
+    #[arg(long, default_value_t = 1, value_name = "K")]
+    overlay_every: usize,
+    /// Frames scored together: the newest and the last ones the hand was seen in
+    #[arg(long, default_value_t = 4)]
+    window: usize,
+    /// Used frames between the window's frames
+    #[arg(long, default_value_t = 4)]
+    window_spacing: usize,
     #[command(flatten)]
     robot: RobotArgs,
 }
@@ -65,6 +87,58 @@ fn set_robot(recording: &Recording, robot: &RobotArgs, meshes: bool) -> Result<S
     Ok(SetRobot { loaded, cameras, offsets })
 }
 
+const FINGERTIPS: [&str; 3] = ["r_thumb_tip", "r_index_tip", "r_middle_tip"];
+
+/// The hand and fingertip chains of every camera, for the per-frame outputs.
+struct HandGeometry {
+    /// Per camera: the camera → hand chain and the camera → fingertip chains.
+    cameras: Vec<(Camera, Chain, Vec<Chain>)>,
+}
+
+/// The hand pose and the projected fingertips of one camera at one configuration.
+struct HandView {
+    camera_from_hand: nalgebra::Isometry3<f64>,
+    tips: Vec<Option<nalgebra::Point2<f64>>>,
+}
+
+impl HandGeometry {
+    fn new(set: &SetRobot) -> Result<HandGeometry> {
+        let robot = &set.loaded.robot;
+        let cameras = set
+            .cameras
+            .iter()
+            .map(|camera| {
+                let hand = Chain::from_camera(robot, camera, "r_hand")?;
+                let tips = FINGERTIPS.iter().map(|t| Chain::from_camera(robot, camera, t)).collect::<Result<_, _>>()?;
+                Ok((camera.clone(), hand, tips))
+            })
+            .collect::<Result<_>>()?;
+        Ok(HandGeometry { cameras })
+    }
+
+    fn views(&self, q: &[f64]) -> Result<Vec<HandView>> {
+        self.cameras
+            .iter()
+            .map(|(camera, hand, tips)| {
+                let tips = tips
+                    .iter()
+                    .map(|t| Ok(camera.intrinsics.project(&Point3::from(t.forward(q)?.translation.vector))))
+                    .collect::<Result<_>>()?;
+                Ok(HandView { camera_from_hand: hand.forward(q)?, tips })
+            })
+            .collect()
+    }
+}
+
+fn tips_json(view: &HandView) -> serde_json::Value {
+    FINGERTIPS
+        .iter()
+        .zip(&view.tips)
+        .map(|(name, tip)| (name.trim_start_matches("r_").to_owned(), json!(tip.map(|p| [p.x, p.y]))))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
 /// The measured joint positions of a frame, from its encoder ports.
 fn measured_positions(loaded: &LoadedRobot, frame: &FrameRecord) -> Result<Vec<f64>> {
     let mut q = loaded.robot.home_positions();
@@ -87,18 +161,32 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let robot = &set.loaded.robot;
     let parts = PartSet::below(robot, &set.cameras, &recording.manifest.rendered_links_from)?;
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
-    let intrinsics: Vec<_> = set.cameras.iter().map(|c| c.intrinsics).collect();
-    let mut renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+    let mut window = FrameWindow::new(args.window, args.window_spacing).context("--window")?;
+    // One renderer camera per window slot and camera, slot-major.
+    let intrinsics: Vec<_> = (0..args.window).flat_map(|_| set.cameras.iter().map(|c| c.intrinsics)).collect();
+    let mut renderer = BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, RendererOptions::default())?;
+    if !(args.truncate_px > 0.0) {
+        bail!("--truncate-px must be a positive number of pixels, got {}", args.truncate_px);
+    }
     let config = FilterConfig {
         particles: args.particles,
         seed: args.seed,
         cycles: args.cycles,
         lambda: args.lambda,
+        missing_edge_px: args.truncate_px.min(FilterConfig::default().missing_edge_px),
         ..Default::default()
     };
     let mut filter = ParticleFilter::new(config, set.offsets.len())?;
     let mut scoring = ParticleScoring::default();
+    let geometry = HandGeometry::new(&set)?;
+    let mut overlay = match &args.overlay {
+        Some(dir) => Some(Overlay::new(dir, args.overlay_every, gpu.clone(), &parts, &set.cameras)?),
+        None => None,
+    };
     let mut history = Vec::new();
+    // Every k-th used frame is kept for the final polish, so at most about polish_frames are.
+    let polish_every = recording.frames.len().div_ceil(args.polish_frames.max(1));
+    let mut polish_set: Vec<WindowFrame> = Vec::new();
     let progress = crate::progress::bar(recording.frames.len() as u64, "calibrating");
     let start = std::time::Instant::now();
     for frame in &recording.frames {
@@ -109,13 +197,25 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
             .iter()
             .map(|camera| {
                 let image = recording.image(frame, camera)?;
-                vision::distance_to_edges(&image, &EdgeOptions::default())
-                    .with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))
+                let distances = vision::distance_to_edges(&image, &EdgeOptions::default())
+                    .with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))?;
+                Ok(distances.truncated(args.truncate_px as f32))
             })
             .collect::<Result<_>>()?;
-        renderer.set_distances(&distances)?;
-        let outcome = filter
-            .step(|particles, out| scoring.score(&mut renderer, &parts, &set.offsets, &measured, particles, out))?;
+        let newest = WindowFrame { measured: measured.clone(), distances };
+        let slots = window.with_newest(&newest);
+        let all_distances: Vec<DistanceImage> = slots.iter().flat_map(|f| f.distances.iter().cloned()).collect();
+        renderer.set_distances(&all_distances)?;
+        let outcome = filter.step(slots.len(), |particles, out| {
+            scoring.score(&mut renderer, &parts, &set.offsets, &slots, particles, out)
+        })?;
+        drop(slots);
+        if outcome.used {
+            if args.polish_frames > 0 && filter.frames_used() % polish_every == 1 % polish_every {
+                polish_set.push(newest.clone());
+            }
+            window.push(newest);
+        }
         if !outcome.used {
             tracing::info!(
                 frame = frame.index,
@@ -124,6 +224,14 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
             );
         }
         let estimate = filter.estimate();
+        let zero = vec![0.0; set.offsets.len()];
+        let calibrated_q = with_offsets(&set.offsets, &measured, estimate.map_or(&zero, |e| &e.offsets))?;
+        let (before, after) = (geometry.views(&measured)?, geometry.views(&calibrated_q)?);
+        if let Some(overlay) = &mut overlay {
+            overlay.write(&recording, frame, &parts, &measured, &calibrated_q, &before, &after)?;
+        }
+        let hand = &after[0].camera_from_hand;
+        let rotation = hand.rotation.scaled_axis();
         history.push(json!({
             "frame": frame.index,
             "used": outcome.used,
@@ -132,16 +240,41 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
             "confidence": estimate.map(|e| e.confidence),
             "chamfer_px": estimate.map(|e| e.chamfer_px),
             "noise_deg": outcome.noise_deg,
+            "hand_in_camera": {
+                "camera": set.cameras[0].name,
+                "translation_m": [hand.translation.x, hand.translation.y, hand.translation.z],
+                "rotation_vector_rad": [rotation.x, rotation.y, rotation.z],
+            },
+            "fingertips_px": set.cameras.iter().zip(before.iter().zip(&after)).map(|(c, (b, a))| {
+                (c.name.clone(), json!({"uncalibrated": tips_json(b), "calibrated": tips_json(a)}))
+            }).collect::<serde_json::Map<_, _>>(),
         }));
         progress.inc(1);
     }
     progress.finish_and_clear();
     let seconds_per_frame = start.elapsed().as_secs_f64() / recording.frames.len() as f64;
     let estimate = filter.estimate().context("no frame showed the hand: nothing was estimated")?;
+    let polished = if polish_set.is_empty() {
+        None
+    } else {
+        let polish_start = std::time::Instant::now();
+        let axes = filter.principal_axes();
+        let polished = polish_on(&gpu, &parts, &set, &polish_set, &estimate.offsets, &axes, args.truncate_px)?;
+        tracing::info!(
+            frames = polish_set.len(),
+            iterations = polished.iterations,
+            from_px = polished.start_chamfer_px,
+            to_px = polished.chamfer_px,
+            seconds = polish_start.elapsed().as_secs_f64(),
+            "polished the estimate"
+        );
+        Some(polished)
+    };
+    let offsets = polished.as_ref().map_or(&estimate.offsets, |p| &p.offsets);
     let names = set.offsets.names();
-    println!("{:<20} {:>12} {:>10}", "joint", "offset [°]", "std [°]");
-    for (name, (b, s)) in names.iter().zip(estimate.offsets.iter().zip(&estimate.std)) {
-        println!("{name:<20} {:>12.3} {:>10.3}", b.to_degrees(), s.to_degrees());
+    println!("{:<20} {:>12} {:>10} {:>14}", "joint", "offset [°]", "std [°]", "filter's [°]");
+    for (name, ((b, s), f)) in names.iter().zip(offsets.iter().zip(&estimate.std).zip(&estimate.offsets)) {
+        println!("{name:<20} {:>12.3} {:>10.3} {:>14.3}", b.to_degrees(), s.to_degrees(), f.to_degrees());
     }
     println!(
         "confidence {:.2}, {} frames used, {} skipped, {:.2} s per frame on {}",
@@ -156,7 +289,14 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     };
     let result = json!({
         "joints": names,
-        "offsets_deg": by_joint(&estimate.offsets),
+        "offsets_deg": by_joint(offsets),
+        "filter_offsets_deg": by_joint(&estimate.offsets),
+        "polish": polished.as_ref().map(|p| json!({
+            "frames": polish_set.len(),
+            "iterations": p.iterations,
+            "start_chamfer_px": p.start_chamfer_px,
+            "chamfer_px": p.chamfer_px,
+        })),
         "mean_deg": by_joint(&estimate.mean),
         "std_deg": by_joint(&estimate.std),
         "confidence": estimate.confidence,
@@ -165,11 +305,112 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         "adapter": renderer.adapter().to_string(),
         "particles": args.particles,
         "cycles": args.cycles,
+        "truncate_px": args.truncate_px,
+        "window": args.window,
+        "window_spacing": args.window_spacing,
         "seed": args.seed,
         "seconds_per_frame": seconds_per_frame,
         "history": history,
     });
     super::write_json(&args.out, &result)
+}
+
+/// The final descent on d̄ over `frames` at once, with a renderer whose cameras are the
+/// frames × the set's cameras.
+fn polish_on(
+    gpu: &Arc<Gpu>,
+    parts: &PartSet,
+    set: &SetRobot,
+    frames: &[WindowFrame],
+    start: &[f64],
+    directions: &[Vec<f64>],
+    missing_edge_px: f64,
+) -> Result<Polished> {
+    let intrinsics: Vec<_> = frames.iter().flat_map(|_| set.cameras.iter().map(|c| c.intrinsics)).collect();
+    let mut renderer = BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, RendererOptions::default())?;
+    let distances: Vec<DistanceImage> = frames.iter().flat_map(|f| f.distances.iter().cloned()).collect();
+    renderer.set_distances(&distances)?;
+    let slots: Vec<&WindowFrame> = frames.iter().collect();
+    let mut scoring = ParticleScoring::default();
+    let mut per_frame = Vec::new();
+    let config = PolishConfig {
+        missing_edge_px: missing_edge_px.min(FilterConfig::default().missing_edge_px),
+        ..Default::default()
+    };
+    Ok(polish(start, directions, &config, |candidates, out| {
+        per_frame.resize(out.len() * slots.len(), ChamferSum::default());
+        scoring.score(&mut renderer, parts, &set.offsets, &slots, candidates, &mut per_frame)?;
+        for (sum, frames) in out.iter_mut().zip(per_frame.chunks_exact(slots.len())) {
+            *sum = frames.iter().fold(ChamferSum::default(), |a, v| ChamferSum {
+                weighted: a.weighted + v.weighted,
+                edge_pixels: a.edge_pixels + v.edge_pixels,
+            });
+        }
+        Ok(())
+    })?)
+}
+
+fn with_offsets(offsets: &JointOffsets, measured: &[f64], beta: &[f64]) -> Result<Vec<f64>> {
+    let mut q = measured.to_vec();
+    offsets.apply(&mut q, beta)?;
+    Ok(q)
+}
+
+/// `--overlay`: a renderer of its own (one view per camera) and the pictures' folder.
+struct Overlay {
+    dir: PathBuf,
+    every: usize,
+    renderer: BatchRenderer,
+    poses: Vec<nalgebra::Isometry3<f32>>,
+}
+
+impl Overlay {
+    fn new(dir: &Path, every: usize, gpu: Arc<Gpu>, parts: &PartSet, cameras: &[Camera]) -> Result<Overlay> {
+        if every == 0 {
+            bail!("--overlay-every must be at least 1");
+        }
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
+        let renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+        Ok(Overlay { dir: dir.to_owned(), every, renderer, poses: Vec::new() })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn write(
+        &mut self,
+        recording: &Recording,
+        frame: &FrameRecord,
+        parts: &PartSet,
+        measured: &[f64],
+        calibrated: &[f64],
+        before: &[HandView],
+        after: &[HandView],
+    ) -> Result<()> {
+        if !frame.index.is_multiple_of(self.every) {
+            return Ok(());
+        }
+        self.poses.clear();
+        parts.push_hypothesis(measured, &mut self.poses)?;
+        parts.push_hypothesis(calibrated, &mut self.poses)?;
+        let rendered = self.renderer.render_images(&self.poses, false)?;
+        let cameras = recording.manifest.cameras.len();
+        let images: Vec<_> =
+            recording.manifest.cameras.iter().map(|c| recording.image(frame, c)).collect::<Result<_>>()?;
+        let edges: Vec<Vec<u8>> = rendered.iter().map(|v| v.edges()).collect();
+        let tips = |view: &HandView| view.tips.iter().flatten().copied().collect::<Vec<_>>();
+        let tips: Vec<(Vec<_>, Vec<_>)> = before.iter().zip(after).map(|(b, a)| (tips(b), tips(a))).collect();
+        let views: Vec<crate::overlay::OverlayView<'_>> = (0..cameras)
+            .map(|c| crate::overlay::OverlayView {
+                image: &images[c],
+                edges_before: &edges[c],
+                edges_after: &edges[cameras + c],
+                tips_before: &tips[c].0,
+                tips_after: &tips[c].1,
+            })
+            .collect();
+        let (w, h, rgb) = crate::overlay::compose(&views);
+        crate::png_out::write_rgb(&self.dir.join(format!("frame-{:06}.png", frame.index)), w, h, &rgb)
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -180,8 +421,79 @@ pub struct EvaluateArgs {
     result: PathBuf,
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Each joint's absolute error against frames, from the result's history, as CSV
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// ... and as a PNG plot
+    #[arg(long, value_name = "FILE")]
+    plot: Option<PathBuf>,
     #[command(flatten)]
     robot: RobotArgs,
+}
+
+/// Each joint's absolute error (degrees) after every frame of a result's history; frames
+/// before the first estimate have none.
+fn error_history(result: &serde_json::Value, truth: &[f64], what: &Path) -> Result<Vec<(usize, Option<Vec<f64>>)>> {
+    let history = result["history"].as_array().with_context(|| format!("{}: no history array", what.display()))?;
+    history
+        .iter()
+        .enumerate()
+        .map(|(i, entry)| {
+            let frame = entry["frame"].as_u64().map_or(i, |f| f as usize);
+            let errors = match entry["offsets_deg"].as_array() {
+                None => None,
+                Some(values) if values.len() == truth.len() => Some(
+                    values
+                        .iter()
+                        .zip(truth)
+                        .map(|(v, t)| {
+                            v.as_f64()
+                                .map(|v| (v - t.to_degrees()).abs())
+                                .with_context(|| format!("{}: history entry {i}: offsets_deg", what.display()))
+                        })
+                        .collect::<Result<_>>()?,
+                ),
+                Some(values) => bail!(
+                    "{}: history entry {i} has {} offsets for {} joints",
+                    what.display(),
+                    values.len(),
+                    truth.len()
+                ),
+            };
+            Ok((frame, errors))
+        })
+        .collect()
+}
+
+fn write_error_history(
+    history: &[(usize, Option<Vec<f64>>)],
+    names: &[String],
+    csv: Option<&Path>,
+    plot: Option<&Path>,
+) -> Result<()> {
+    if let Some(path) = csv {
+        let mut text = format!("frame,{}\n", names.join(","));
+        for (frame, errors) in history {
+            let cells: Vec<String> = match errors {
+                Some(e) => e.iter().map(|v| format!("{v:.4}")).collect(),
+                None => vec![String::new(); names.len()],
+            };
+            text += &format!("{frame},{}\n", cells.join(","));
+        }
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let Some(path) = plot {
+        let series: Vec<crate::plots::Series> = names
+            .iter()
+            .enumerate()
+            .map(|(j, name)| crate::plots::Series {
+                name: name.clone(),
+                points: history.iter().filter_map(|(f, e)| e.as_ref().map(|e| (*f as f64, e[j]))).collect(),
+            })
+            .collect();
+        crate::plots::line_plot(path, "absolute offset error per joint", "frame", "|error| [°]", &series)?;
+    }
+    Ok(())
 }
 
 fn offsets_from(value: &serde_json::Value, names: &[String], what: &Path) -> Result<Vec<f64>> {
@@ -211,6 +523,10 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
     let result: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{} is not JSON", args.result.display()))?;
     let estimate = offsets_from(&result["offsets_deg"], &names, &args.result)?;
+    if args.csv.is_some() || args.plot.is_some() {
+        let history = error_history(&result, &truth, &args.result)?;
+        write_error_history(&history, &names, args.csv.as_deref(), args.plot.as_deref())?;
+    }
 
     let errors: Vec<f64> = estimate.iter().zip(&truth).map(|(e, t)| (e - t).abs().to_degrees()).collect();
     let mut sorted = errors.clone();

@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The calibration acceptance benchmark: for each seed, simulate a set, calibrate it and
+# evaluate it against its ground truth, with the default offsets and with random offsets
+# within ±15°. Prints one JSON object (per-run figures and their summary) on stdout.
+#
+#   scripts/bench-calibration.sh [SEEDS (default "1 2 3 4 5")] [FRAMES (default 60)]
+#
+# Work files go to ${BENCH_DIR:-target/bench-calibration}. Extra calibrate flags can be
+# passed in CALIBRATE_FLAGS (for example "--particles 400").
+set -euo pipefail
+seeds=${1:-"1 2 3 4 5"}
+frames=${2:-60}
+dir=${BENCH_DIR:-target/bench-calibration}
+bin=${BODYSCHEMA:-target/release/bodyschema}
+export XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp}
+mkdir -p "$dir"
+joints=(r_shoulder_pitch r_shoulder_roll r_shoulder_yaw r_elbow r_wrist_prosup r_wrist_pitch r_wrist_yaw)
+runs=()
+for seed in $seeds; do
+  # Random offsets within ±15°, reproducible from the seed.
+  random=$(python3 -c "import random,sys; r=random.Random(1000+int(sys.argv[1])); print(','.join(f'{j}={r.uniform(-15,15):.2f}' for j in sys.argv[2:]))" "$seed" "${joints[@]}")
+  for kind in default random; do
+    set_dir="$dir/$kind-$seed"
+    offsets=()
+    [ "$kind" = random ] && offsets=(--offsets "$random")
+    echo "bench-calibration: seed $seed, $kind offsets" >&2
+    "$bin" simulate --out "$set_dir" --frames "$frames" --seed "$seed" "${offsets[@]}" >&2
+    # shellcheck disable=SC2086
+    "$bin" calibrate "$set_dir" --out "$set_dir/result.json" --seed "$seed" ${CALIBRATE_FLAGS:-} >&2
+    "$bin" evaluate "$set_dir" "$set_dir/result.json" --json "$set_dir/evaluation.json" \
+      --csv "$set_dir/error_vs_frames.csv" --plot "$set_dir/error_vs_frames.png" >&2
+    runs+=("$set_dir")
+  done
+done
+python3 - "${runs[@]}" <<'PY'
+import json, statistics, sys
+runs = []
+for d in sys.argv[1:]:
+    e = json.load(open(f"{d}/evaluation.json")); r = json.load(open(f"{d}/result.json"))
+    runs.append({"set": d, "median_abs_error_deg": e["median_abs_error_deg"], "max_abs_error_deg": e["max_abs_error_deg"],
+                 "hand_position_error_mm": e["hand_position_error_mm"],
+                 "uncalibrated_hand_position_error_mm": e["uncalibrated_hand_position_error_mm"],
+                 "fingertip_reprojection_px": e["fingertip_reprojection_px"], "abs_error_deg": e["abs_error_deg"],
+                 "seconds_per_frame": r["seconds_per_frame"], "particles": r["particles"], "adapter": r["adapter"]})
+def summary(key):
+    v = [r[key] for r in runs]
+    return {"median": statistics.median(v), "max": max(v), "mean": statistics.fmean(v)}
+met = [r["median_abs_error_deg"] <= 0.5 and r["max_abs_error_deg"] <= 2.0 and r["hand_position_error_mm"] <= 3.0 for r in runs]
+print(json.dumps({"benchmark": "calibration", "runs": runs,
+                  "summary": {k: summary(k) for k in ["median_abs_error_deg", "max_abs_error_deg", "hand_position_error_mm", "seconds_per_frame"]},
+                  "targets_met": sum(met), "of": len(met)}, indent=1))
+PY

@@ -1,0 +1,96 @@
+//! Overlay pictures in the style of the source paper's figure 3: the camera image, dimmed,
+//! with the model's outline and fingertips drawn over it before calibration (red) and after
+//! (green), the cameras side by side.
+
+use bodyschema_calib::vision::Image8;
+use nalgebra::Point2;
+
+pub const BEFORE: [u8; 3] = [255, 64, 64];
+pub const AFTER: [u8; 3] = [64, 255, 96];
+
+/// One camera's layers: its image, the model's edge maps (255 on an edge) and the projected
+/// fingertips, before and after calibration. The maps have the image's size.
+#[derive(Debug)]
+pub struct OverlayView<'a> {
+    pub image: &'a Image8,
+    pub edges_before: &'a [u8],
+    pub edges_after: &'a [u8],
+    pub tips_before: &'a [Point2<f64>],
+    pub tips_after: &'a [Point2<f64>],
+}
+
+/// An RGB picture of every view side by side: (width, height, pixels).
+pub fn compose(views: &[OverlayView<'_>]) -> (u32, u32, Vec<u8>) {
+    let width: u32 = views.iter().map(|v| v.image.width).sum();
+    let height = views.iter().map(|v| v.image.height).max().unwrap_or(0);
+    let mut out = vec![0u8; width as usize * height as usize * 3];
+    let mut left = 0u32;
+    for view in views {
+        let (w, h) = (view.image.width, view.image.height);
+        let gray = view.image.to_gray();
+        let mut put = |x: i64, y: i64, colour: [u8; 3]| {
+            if (0..w as i64).contains(&x) && (0..h as i64).contains(&y) {
+                let i = (y as usize * width as usize + left as usize + x as usize) * 3;
+                out[i..i + 3].copy_from_slice(&colour);
+            }
+        };
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                let v = (gray[(y * w as i64 + x) as usize] as f32 * 0.6) as u8;
+                put(x, y, [v, v, v]);
+            }
+        }
+        for (edges, colour) in [(view.edges_before, BEFORE), (view.edges_after, AFTER)] {
+            for (i, _) in edges.iter().enumerate().filter(|(_, e)| **e > 0) {
+                put((i % w as usize) as i64, (i / w as usize) as i64, colour);
+            }
+        }
+        for (tips, colour) in [(view.tips_before, BEFORE), (view.tips_after, AFTER)] {
+            for tip in tips {
+                let (cx, cy) = (tip.x.round() as i64, tip.y.round() as i64);
+                for d in -4..=4 {
+                    put(cx + d, cy + d, colour);
+                    put(cx + d, cy - d, colour);
+                }
+            }
+        }
+        left += w;
+    }
+    (width, height, out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layers_land_in_their_view_with_their_colour() {
+        let image = Image8::gray(4, 3, vec![100; 12]).expect("image");
+        let mut before = vec![0u8; 12];
+        before[5] = 255; // (1, 1)
+        let after = vec![0u8; 12];
+        let tip = [Point2::new(2.0, 0.0)];
+        let views = [
+            OverlayView {
+                image: &image,
+                edges_before: &before,
+                edges_after: &after,
+                tips_before: &[],
+                tips_after: &[],
+            },
+            OverlayView {
+                image: &image,
+                edges_before: &after,
+                edges_after: &after,
+                tips_before: &[],
+                tips_after: &tip,
+            },
+        ];
+        let (w, h, rgb) = compose(&views);
+        assert_eq!((w, h), (8, 3));
+        let px = |x: usize, y: usize| &rgb[(y * 8 + x) * 3..(y * 8 + x) * 3 + 3];
+        assert_eq!(px(1, 1), BEFORE);
+        assert_eq!(px(0, 0), [60, 60, 60], "the image, dimmed");
+        assert_eq!(px(4 + 2, 0), AFTER, "the second view's tip, shifted by the first view's width");
+    }
+}
