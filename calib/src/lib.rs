@@ -3,5 +3,6 @@
 pub mod filter;
 pub mod model;
 pub mod scoring;
+pub mod servo;
 pub mod sim;
 pub mod vision;
