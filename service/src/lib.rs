@@ -1,6 +1,7 @@
 //! bodyschema's service side: the command line (and, as it lands, the gRPC server, dataset
 //! readers and writers, plots). The maths lives in `bodyschema-calib`.
 
+pub mod calibrator;
 pub mod cli;
 pub mod logging;
 pub mod overlay;

@@ -5,17 +5,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::filter::{
-    FilterConfig, FrameWindow, ParticleFilter, ParticleScoring, PolishConfig, Polished, WindowFrame, polish,
-};
+use bodyschema_calib::filter::{FilterConfig, PolishConfig};
 use bodyschema_calib::model::{Camera, Chain, JointOffsets, PartSet};
-use bodyschema_calib::scoring::ChamferSum;
-use bodyschema_calib::scoring::DistanceImage;
-use bodyschema_calib::vision::{self, EdgeOptions};
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
 use nalgebra::Point3;
 use serde_json::json;
 
+use crate::calibrator::{Calibrator, CalibratorSettings};
 use crate::recording::{FrameRecord, Recording};
 use crate::robot_args::{LoadedRobot, RobotArgs};
 
@@ -161,61 +157,35 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let robot = &set.loaded.robot;
     let parts = PartSet::below(robot, &set.cameras, &recording.manifest.rendered_links_from)?;
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
-    let mut window = FrameWindow::new(args.window, args.window_spacing).context("--window")?;
-    // One renderer camera per window slot and camera, slot-major.
-    let intrinsics: Vec<_> = (0..args.window).flat_map(|_| set.cameras.iter().map(|c| c.intrinsics)).collect();
-    let mut renderer = BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, RendererOptions::default())?;
-    if !(args.truncate_px > 0.0) {
-        bail!("--truncate-px must be a positive number of pixels, got {}", args.truncate_px);
-    }
-    let config = FilterConfig {
-        particles: args.particles,
-        seed: args.seed,
-        cycles: args.cycles,
-        lambda: args.lambda,
-        missing_edge_px: args.truncate_px.min(FilterConfig::default().missing_edge_px),
-        ..Default::default()
+    let settings = CalibratorSettings {
+        filter: FilterConfig {
+            particles: args.particles,
+            seed: args.seed,
+            cycles: args.cycles,
+            lambda: args.lambda,
+            ..Default::default()
+        },
+        window: args.window,
+        window_spacing: args.window_spacing,
+        truncate_px: args.truncate_px,
+        keep_every: if args.polish_frames > 0 { 1 } else { 0 },
+        keep_at_most: args.polish_frames,
     };
-    let mut filter = ParticleFilter::new(config, set.offsets.len())?;
-    let mut scoring = ParticleScoring::default();
+    let mut calibrator = Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
     let geometry = HandGeometry::new(&set)?;
     let mut overlay = match &args.overlay {
         Some(dir) => Some(Overlay::new(dir, args.overlay_every, gpu.clone(), &parts, &set.cameras)?),
         None => None,
     };
     let mut history = Vec::new();
-    // Every k-th used frame is kept for the final polish, so at most about polish_frames are.
-    let polish_every = recording.frames.len().div_ceil(args.polish_frames.max(1));
-    let mut polish_set: Vec<WindowFrame> = Vec::new();
     let progress = crate::progress::bar(recording.frames.len() as u64, "calibrating");
     let start = std::time::Instant::now();
     for frame in &recording.frames {
         let measured = measured_positions(&set.loaded, frame)?;
-        let distances: Vec<DistanceImage> = recording
-            .manifest
-            .cameras
-            .iter()
-            .map(|camera| {
-                let image = recording.image(frame, camera)?;
-                let distances = vision::distance_to_edges(&image, &EdgeOptions::default())
-                    .with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))?;
-                Ok(distances.truncated(args.truncate_px as f32))
-            })
-            .collect::<Result<_>>()?;
-        let newest = WindowFrame { measured: measured.clone(), distances };
-        let slots = window.with_newest(&newest);
-        let all_distances: Vec<DistanceImage> = slots.iter().flat_map(|f| f.distances.iter().cloned()).collect();
-        renderer.set_distances(&all_distances)?;
-        let outcome = filter.step(slots.len(), |particles, out| {
-            scoring.score(&mut renderer, &parts, &set.offsets, &slots, particles, out)
-        })?;
-        drop(slots);
-        if outcome.used {
-            if args.polish_frames > 0 && filter.frames_used() % polish_every == 1 % polish_every {
-                polish_set.push(newest.clone());
-            }
-            window.push(newest);
-        }
+        let images: Vec<_> =
+            recording.manifest.cameras.iter().map(|camera| recording.image(frame, camera)).collect::<Result<_>>()?;
+        let distances = calibrator.distances(&images).with_context(|| format!("frame {}", frame.index))?;
+        let outcome = calibrator.observe(measured.clone(), distances)?;
         if !outcome.used {
             tracing::info!(
                 frame = frame.index,
@@ -223,7 +193,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
                 "frame skipped: the hand is not visible enough"
             );
         }
-        let estimate = filter.estimate();
+        let estimate = calibrator.estimate();
         let zero = vec![0.0; set.offsets.len()];
         let calibrated_q = with_offsets(&set.offsets, &measured, estimate.map_or(&zero, |e| &e.offsets))?;
         let (before, after) = (geometry.views(&measured)?, geometry.views(&calibrated_q)?);
@@ -253,23 +223,19 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     }
     progress.finish_and_clear();
     let seconds_per_frame = start.elapsed().as_secs_f64() / recording.frames.len() as f64;
-    let estimate = filter.estimate().context("no frame showed the hand: nothing was estimated")?;
-    let polished = if polish_set.is_empty() {
-        None
-    } else {
-        let polish_start = std::time::Instant::now();
-        let axes = filter.principal_axes();
-        let polished = polish_on(&gpu, &parts, &set, &polish_set, &estimate.offsets, &axes, args.truncate_px)?;
+    let estimate = calibrator.estimate().context("no frame showed the hand: nothing was estimated")?.clone();
+    let polish_start = std::time::Instant::now();
+    let polished = calibrator.polish(None, &PolishConfig::default())?;
+    if let Some(polished) = &polished {
         tracing::info!(
-            frames = polish_set.len(),
+            frames = calibrator.kept_frames(),
             iterations = polished.iterations,
             from_px = polished.start_chamfer_px,
             to_px = polished.chamfer_px,
             seconds = polish_start.elapsed().as_secs_f64(),
             "polished the estimate"
         );
-        Some(polished)
-    };
+    }
     let offsets = polished.as_ref().map_or(&estimate.offsets, |p| &p.offsets);
     let names = set.offsets.names();
     println!("{:<20} {:>12} {:>10} {:>14}", "joint", "offset [°]", "std [°]", "filter's [°]");
@@ -279,10 +245,10 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     println!(
         "confidence {:.2}, {} frames used, {} skipped, {:.2} s per frame on {}",
         estimate.confidence,
-        filter.frames_used(),
-        filter.frames_skipped(),
+        calibrator.filter().frames_used(),
+        calibrator.filter().frames_skipped(),
         seconds_per_frame,
-        renderer.adapter()
+        calibrator.adapter()
     );
     let by_joint = |values: &[f64]| -> serde_json::Map<String, serde_json::Value> {
         names.iter().zip(values).map(|(n, v)| (n.clone(), json!(v.to_degrees()))).collect()
@@ -292,7 +258,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         "offsets_deg": by_joint(offsets),
         "filter_offsets_deg": by_joint(&estimate.offsets),
         "polish": polished.as_ref().map(|p| json!({
-            "frames": polish_set.len(),
+            "frames": calibrator.kept_frames(),
             "iterations": p.iterations,
             "start_chamfer_px": p.start_chamfer_px,
             "chamfer_px": p.chamfer_px,
@@ -300,9 +266,9 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         "mean_deg": by_joint(&estimate.mean),
         "std_deg": by_joint(&estimate.std),
         "confidence": estimate.confidence,
-        "frames_used": filter.frames_used(),
-        "frames_skipped": filter.frames_skipped(),
-        "adapter": renderer.adapter().to_string(),
+        "frames_used": calibrator.filter().frames_used(),
+        "frames_skipped": calibrator.filter().frames_skipped(),
+        "adapter": calibrator.adapter().to_string(),
         "particles": args.particles,
         "cycles": args.cycles,
         "truncate_px": args.truncate_px,
@@ -313,41 +279,6 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         "history": history,
     });
     super::write_json(&args.out, &result)
-}
-
-/// The final descent on d̄ over `frames` at once, with a renderer whose cameras are the
-/// frames × the set's cameras.
-fn polish_on(
-    gpu: &Arc<Gpu>,
-    parts: &PartSet,
-    set: &SetRobot,
-    frames: &[WindowFrame],
-    start: &[f64],
-    directions: &[Vec<f64>],
-    missing_edge_px: f64,
-) -> Result<Polished> {
-    let intrinsics: Vec<_> = frames.iter().flat_map(|_| set.cameras.iter().map(|c| c.intrinsics)).collect();
-    let mut renderer = BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, RendererOptions::default())?;
-    let distances: Vec<DistanceImage> = frames.iter().flat_map(|f| f.distances.iter().cloned()).collect();
-    renderer.set_distances(&distances)?;
-    let slots: Vec<&WindowFrame> = frames.iter().collect();
-    let mut scoring = ParticleScoring::default();
-    let mut per_frame = Vec::new();
-    let config = PolishConfig {
-        missing_edge_px: missing_edge_px.min(FilterConfig::default().missing_edge_px),
-        ..Default::default()
-    };
-    Ok(polish(start, directions, &config, |candidates, out| {
-        per_frame.resize(out.len() * slots.len(), ChamferSum::default());
-        scoring.score(&mut renderer, parts, &set.offsets, &slots, candidates, &mut per_frame)?;
-        for (sum, frames) in out.iter_mut().zip(per_frame.chunks_exact(slots.len())) {
-            *sum = frames.iter().fold(ChamferSum::default(), |a, v| ChamferSum {
-                weighted: a.weighted + v.weighted,
-                edge_pixels: a.edge_pixels + v.edge_pixels,
-            });
-        }
-        Ok(())
-    })?)
 }
 
 fn with_offsets(offsets: &JointOffsets, measured: &[f64], beta: &[f64]) -> Result<Vec<f64>> {

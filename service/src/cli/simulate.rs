@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::model::PartSet;
+use bodyschema_calib::model::{Camera, PartSet, Robot};
+use bodyschema_calib::vision::Image8;
 use bodyschema_calib::sim::{self, Babbling, DEFAULT_OFFSETS_DEG};
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
 use rand::SeedableRng;
@@ -61,12 +62,85 @@ pub(crate) fn parse_offsets(text: &str, joints: &[String]) -> Result<Vec<f64>> {
     Ok(values)
 }
 
+/// The simulated cameras: shaded colour renders of the robot's rendered links over a
+/// cluttered wall, blurred, with sensor noise (what `simulate` writes and `servo-sim` sees).
+pub(crate) struct CameraSimulator {
+    parts: PartSet,
+    colours: Vec<[f32; 3]>,
+    renderer: BatchRenderer,
+    backgrounds: Vec<Vec<u8>>,
+    noise: f64,
+    noise_rng: rand_chacha::ChaCha8Rng,
+    poses: Vec<nalgebra::Isometry3<f32>>,
+}
+
+impl CameraSimulator {
+    pub(crate) fn new(
+        gpu: Arc<Gpu>,
+        robot: &Robot,
+        cameras: &[Camera],
+        links_from: &[String],
+        clutter: f64,
+        noise: f64,
+        seed: u64,
+    ) -> Result<CameraSimulator> {
+        if !(noise >= 0.0 && noise.is_finite() && (0.0..=10.0).contains(&clutter)) {
+            bail!("--noise must be a non-negative number and --clutter between 0 and 10");
+        }
+        let parts = PartSet::below(robot, cameras, links_from)?;
+        let colours: Vec<[f32; 3]> = parts
+            .links
+            .iter()
+            .map(|&l| {
+                robot.meshes().iter().find(|m| m.link == l).and_then(|m| m.color).map_or([0.8; 3], |c| [c[0], c[1], c[2]])
+            })
+            .collect();
+        let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
+        let renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+        let backgrounds = intrinsics
+            .iter()
+            .enumerate()
+            .map(|(c, k)| sim::cluttered_background(k.width, k.height, clutter, seed * 31 + c as u64))
+            .collect();
+        let noise_rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+        Ok(CameraSimulator { parts, colours, renderer, backgrounds, noise, noise_rng, poses: Vec::new() })
+    }
+
+    /// The rendered links, posed in the cameras.
+    pub(crate) fn parts(&self) -> &PartSet {
+        &self.parts
+    }
+
+    /// One RGB image per camera of the robot at real joint positions `q`.
+    pub(crate) fn images(&mut self, q: &[f64]) -> Result<Vec<Image8>> {
+        self.poses.clear();
+        self.parts.push_hypothesis(q, &mut self.poses)?;
+        let views = self.renderer.render_images(&self.poses, true)?;
+        views
+            .iter()
+            .zip(&self.backgrounds)
+            .map(|(view, background)| {
+                let ids = view.part_ids();
+                let covered: Vec<bool> = ids.iter().map(|&id| id != 0).collect();
+                let rgb: Vec<[u8; 3]> = ids
+                    .iter()
+                    .zip(view.shaded())
+                    .map(|(&id, &shade)| {
+                        let colour = self.colours.get((id as usize).wrapping_sub(1)).copied().unwrap_or([0.0; 3]);
+                        colour.map(|c| (c * shade as f32).min(255.0) as u8)
+                    })
+                    .collect();
+                let data =
+                    sim::camera_image(view.width, view.height, background, &rgb, &covered, self.noise, &mut self.noise_rng);
+                Ok(Image8 { width: view.width, height: view.height, channels: 3, data })
+            })
+            .collect()
+    }
+}
+
 pub(super) fn run(args: SimulateArgs) -> Result<()> {
     if args.frames == 0 {
         bail!("--frames must be at least 1");
-    }
-    if !(args.noise >= 0.0 && args.noise.is_finite()) || !(0.0..=10.0).contains(&args.clutter) {
-        bail!("--noise must be a non-negative number and --clutter between 0 and 10");
     }
     let loaded = args.robot.load(true)?;
     let (robot, profile) = (&loaded.robot, &loaded.profile);
@@ -81,17 +155,9 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
         }
     };
     let truth: Vec<f64> = truth_deg.iter().map(|d| d.to_radians()).collect();
-    let parts = PartSet::below(robot, &profile.cameras, &args.links_from)?;
-    let colours: Vec<[f32; 3]> = parts
-        .links
-        .iter()
-        .map(|&l| {
-            robot.meshes().iter().find(|m| m.link == l).and_then(|m| m.color).map_or([0.8; 3], |c| [c[0], c[1], c[2]])
-        })
-        .collect();
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
-    let intrinsics: Vec<_> = profile.cameras.iter().map(|c| c.intrinsics).collect();
-    let mut renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+    let mut cameras =
+        CameraSimulator::new(gpu, robot, &profile.cameras, &args.links_from, args.clutter, args.noise, args.seed)?;
 
     let manifest = Manifest {
         format: FORMAT.into(),
@@ -115,14 +181,8 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
         frames: args.frames,
     };
     let mut writer = RecordingWriter::create(&args.out, &manifest)?;
-    let backgrounds: Vec<Vec<u8>> = intrinsics
-        .iter()
-        .enumerate()
-        .map(|(c, k)| sim::cluttered_background(k.width, k.height, args.clutter, args.seed * 31 + c as u64))
-        .collect();
     // Babble ±12° around the reach pose; every 15th stretch the arm swings down out of view.
     let babbling = Babbling::new(&ARM, &[12.0; 7], &[45.0, -20.0, 0.0, -50.0, 0.0, 0.0, 0.0], 15, args.seed);
-    let mut noise_rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed);
     let progress = crate::progress::bar(args.frames as u64, "simulating");
     for t in 0..args.frames {
         let arm: Vec<f64> = babbling.at(t).into_iter().chain(HAND).collect();
@@ -131,25 +191,10 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
         profile.encoders.apply("right_arm", &arm, &mut measured)?;
         let mut real = measured.clone();
         profile.calibrated_joints.apply(&mut real, &truth)?;
-        let mut poses = Vec::new();
-        parts.push_hypothesis(&real, &mut poses)?;
-        let views = renderer.render_images(&poses, true)?;
         let mut images = BTreeMap::new();
-        for (c, (camera, view)) in profile.cameras.iter().zip(&views).enumerate() {
-            let ids = view.part_ids();
-            let covered: Vec<bool> = ids.iter().map(|&id| id != 0).collect();
-            let rgb: Vec<[u8; 3]> = ids
-                .iter()
-                .zip(view.shaded())
-                .map(|(&id, &shade)| {
-                    let colour = colours.get((id as usize).wrapping_sub(1)).copied().unwrap_or([0.0; 3]);
-                    colour.map(|c| (c * shade as f32).min(255.0) as u8)
-                })
-                .collect();
-            let pixels =
-                sim::camera_image(view.width, view.height, &backgrounds[c], &rgb, &covered, args.noise, &mut noise_rng);
+        for (camera, image) in profile.cameras.iter().zip(cameras.images(&real)?) {
             let file = format!("frames/{t:06}-{}.png", camera.name);
-            crate::png_out::write_rgb(&writer.dir().join(&file), view.width, view.height, &pixels)?;
+            crate::png_out::write_rgb(&writer.dir().join(&file), image.width, image.height, &image.data)?;
             images.insert(camera.name.clone(), file);
         }
         let encoders = BTreeMap::from([

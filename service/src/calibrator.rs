@@ -1,0 +1,195 @@
+//! Online calibration as the CLI and the servo experiment run it: each frame's images
+//! become truncated distance transforms, the particle filter weighs its particles over a
+//! window of frames on the GPU, and a sample of the used frames is kept so the estimate can
+//! be polished over many arm poses at once.
+
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use bodyschema_calib::filter::{
+    Estimate, FilterConfig, FrameOutcome, FrameWindow, ParticleFilter, ParticleScoring, PolishConfig, Polished,
+    WindowFrame, polish,
+};
+use bodyschema_calib::model::{Camera, JointOffsets, PartSet};
+use bodyschema_calib::scoring::{ChamferSum, DistanceImage};
+use bodyschema_calib::vision::{self, EdgeOptions, Image8};
+use bodyschema_renderer::{AdapterReport, BatchRenderer, Gpu, RendererOptions};
+
+/// The calibrator's settings (the CLI's flags).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CalibratorSettings {
+    pub filter: FilterConfig,
+    /// Frames scored together (the newest included) and the used frames between them.
+    pub window: usize,
+    pub window_spacing: usize,
+    /// Distances beyond this count as this (pixels).
+    pub truncate_px: f64,
+    /// Every this many used frames one is kept for [`Calibrator::polish`] (0: none kept).
+    pub keep_every: usize,
+    /// At most this many frames are kept; beyond, every other kept frame is dropped and
+    /// `keep_every` doubles, so the kept frames stay spread over the whole run.
+    pub keep_at_most: usize,
+}
+
+impl Default for CalibratorSettings {
+    fn default() -> Self {
+        CalibratorSettings {
+            filter: FilterConfig::default(),
+            window: 4,
+            window_spacing: 4,
+            truncate_px: 10.0,
+            keep_every: 2,
+            keep_at_most: 40,
+        }
+    }
+}
+
+#[derive(Debug)]
+pub struct Calibrator {
+    gpu: Arc<Gpu>,
+    parts: PartSet,
+    cameras: Vec<Camera>,
+    offsets: JointOffsets,
+    settings: CalibratorSettings,
+    filter: ParticleFilter,
+    window: FrameWindow,
+    /// One camera per window slot and camera, slot-major.
+    renderer: BatchRenderer,
+    scoring: ParticleScoring,
+    kept: Vec<WindowFrame>,
+    keep_every: usize,
+}
+
+impl Calibrator {
+    pub fn new(
+        gpu: Arc<Gpu>,
+        parts: PartSet,
+        cameras: Vec<Camera>,
+        offsets: JointOffsets,
+        settings: CalibratorSettings,
+    ) -> Result<Calibrator> {
+        if !(settings.truncate_px > 0.0) {
+            bail!("--truncate-px must be a positive number of pixels, got {}", settings.truncate_px);
+        }
+        let filter = ParticleFilter::new(
+            FilterConfig {
+                missing_edge_px: settings.truncate_px.min(settings.filter.missing_edge_px),
+                ..settings.filter
+            },
+            offsets.len(),
+        )?;
+        let window = FrameWindow::new(settings.window, settings.window_spacing).context("--window")?;
+        let intrinsics: Vec<_> = (0..settings.window).flat_map(|_| cameras.iter().map(|c| c.intrinsics)).collect();
+        let renderer = BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, RendererOptions::default())?;
+        Ok(Calibrator {
+            gpu,
+            parts,
+            cameras,
+            offsets,
+            keep_every: settings.keep_every,
+            settings,
+            filter,
+            window,
+            renderer,
+            scoring: ParticleScoring::default(),
+            kept: Vec::new(),
+        })
+    }
+
+    pub fn adapter(&self) -> &AdapterReport {
+        self.renderer.adapter()
+    }
+
+    pub fn filter(&self) -> &ParticleFilter {
+        &self.filter
+    }
+
+    pub fn estimate(&self) -> Option<&Estimate> {
+        self.filter.estimate()
+    }
+
+    pub fn offsets(&self) -> &JointOffsets {
+        &self.offsets
+    }
+
+    /// The frames kept for the polish.
+    pub fn kept_frames(&self) -> usize {
+        self.kept.len()
+    }
+
+    /// The truncated distance transforms of one frame's images (one per camera).
+    pub fn distances(&self, images: &[Image8]) -> Result<Vec<DistanceImage>> {
+        if images.len() != self.cameras.len() {
+            bail!("{} images for {} cameras", images.len(), self.cameras.len());
+        }
+        images
+            .iter()
+            .zip(&self.cameras)
+            .map(|(image, camera)| {
+                let distances = vision::distance_to_edges(image, &EdgeOptions::default())
+                    .with_context(|| format!("camera '{}'", camera.name))?;
+                Ok(distances.truncated(self.settings.truncate_px as f32))
+            })
+            .collect()
+    }
+
+    /// One frame: measured joint positions and one distance image per camera.
+    pub fn observe(&mut self, measured: Vec<f64>, distances: Vec<DistanceImage>) -> Result<FrameOutcome> {
+        let newest = WindowFrame { measured, distances };
+        let slots = self.window.with_newest(&newest);
+        let all: Vec<DistanceImage> = slots.iter().flat_map(|f| f.distances.iter().cloned()).collect();
+        self.renderer.set_distances(&all)?;
+        let (renderer, scoring, parts, offsets) = (&mut self.renderer, &mut self.scoring, &self.parts, &self.offsets);
+        let outcome = self
+            .filter
+            .step(slots.len(), |particles, out| scoring.score(renderer, parts, offsets, &slots, particles, out))?;
+        drop(slots);
+        if outcome.used {
+            if self.keep_every > 0 && (self.filter.frames_used() - 1).is_multiple_of(self.keep_every) {
+                self.kept.push(newest.clone());
+                if self.kept.len() > self.settings.keep_at_most.max(1) {
+                    let mut index = 0;
+                    self.kept.retain(|_| {
+                        index += 1;
+                        index % 2 == 1
+                    });
+                    self.keep_every *= 2;
+                }
+            }
+            self.window.push(newest);
+        }
+        Ok(outcome)
+    }
+
+    /// Descent on d̄ over all the kept frames from `start` (the filter's estimate when
+    /// `None`), along the joints and the cloud's principal axes. `None` when no frame is kept
+    /// or nothing was estimated yet.
+    pub fn polish(&mut self, start: Option<&[f64]>, config: &PolishConfig) -> Result<Option<Polished>> {
+        let Some(estimate) = self.filter.estimate() else { return Ok(None) };
+        if self.kept.is_empty() {
+            return Ok(None);
+        }
+        let start = start.unwrap_or(&estimate.offsets).to_vec();
+        let intrinsics: Vec<_> = self.kept.iter().flat_map(|_| self.cameras.iter().map(|c| c.intrinsics)).collect();
+        let mut renderer =
+            BatchRenderer::new(self.gpu.clone(), &self.parts.meshes, &intrinsics, RendererOptions::default())?;
+        let distances: Vec<DistanceImage> = self.kept.iter().flat_map(|f| f.distances.iter().cloned()).collect();
+        renderer.set_distances(&distances)?;
+        let frames: Vec<&WindowFrame> = self.kept.iter().collect();
+        let config = PolishConfig { missing_edge_px: self.filter.config().missing_edge_px, ..*config };
+        let (scoring, parts, offsets) = (&mut self.scoring, &self.parts, &self.offsets);
+        let mut per_frame = Vec::new();
+        let polished = polish(&start, &self.filter.principal_axes(), &config, |candidates, out| {
+            per_frame.resize(out.len() * frames.len(), ChamferSum::default());
+            scoring.score(&mut renderer, parts, offsets, &frames, candidates, &mut per_frame)?;
+            for (sum, views) in out.iter_mut().zip(per_frame.chunks_exact(frames.len())) {
+                *sum = views.iter().fold(ChamferSum::default(), |a, v| ChamferSum {
+                    weighted: a.weighted + v.weighted,
+                    edge_pixels: a.edge_pixels + v.edge_pixels,
+                });
+            }
+            Ok(())
+        })?;
+        Ok(Some(polished))
+    }
+}
