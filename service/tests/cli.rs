@@ -249,3 +249,45 @@ fn broken_recorded_sets_give_errors_naming_the_frame_and_field() {
     let output = bodyschema(&["calibrate", "/nonexistent/set"]);
     assert!(stderr(&output).contains("/nonexistent/set is not a recorded set"), "{}", stderr(&output));
 }
+
+#[test]
+fn servo_sim_writes_the_table_and_the_trace() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let json = dir.path().join("servo.json");
+    let out = dir.path().join("trace");
+    let output = bodyschema(&[
+        "servo-sim",
+        "--poses",
+        "1",
+        "--particles",
+        "16",
+        "--warmup-frames",
+        "3",
+        "--max-steps",
+        "8",
+        "--polish-every",
+        "4",
+        "--json",
+        json.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(String::from_utf8_lossy(&output.stdout).contains("closed loop [mm]"));
+    let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
+    for key in ["open_loop_mm", "closed_loop_mm"] {
+        let poses = value[key]["poses"].as_array().expect("poses");
+        assert_eq!(poses.len(), 1);
+        for field in ["thumb", "index", "mean"] {
+            assert!(poses[0][field].as_f64().is_some_and(f64::is_finite), "{key} {field}");
+        }
+        assert!(value[key]["mean"].is_number() && value[key]["std"].is_number());
+    }
+    // The uncalibrated kinematics put the fingertips centimetres off with the default offsets.
+    assert!(value["open_loop_mm"]["mean"].as_f64().expect("mean") > 10.0);
+    let csv = std::fs::read_to_string(out.join("pose1_trace.csv")).expect("trace");
+    assert_eq!(csv.lines().count(), 1 + 8, "a header and a line per control step");
+    assert!(out.join("pose1_error.png").is_file() && out.join("pose1_velocities.png").is_file());
+    let bad = bodyschema(&["servo-sim", "--poses", "7"]);
+    assert!(!bad.status.success() && stderr(&bad).contains("--poses"));
+}

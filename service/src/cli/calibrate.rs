@@ -171,7 +171,8 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         keep_every: if args.polish_frames > 0 { 1 } else { 0 },
         keep_at_most: args.polish_frames,
     };
-    let mut calibrator = Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
+    let mut calibrator =
+        Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
     let geometry = HandGeometry::new(&set)?;
     let mut overlay = match &args.overlay {
         Some(dir) => Some(Overlay::new(dir, args.overlay_every, gpu.clone(), &parts, &set.cameras)?),

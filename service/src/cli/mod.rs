@@ -6,6 +6,7 @@ mod bench_render;
 mod calibrate;
 mod model;
 mod render;
+mod servo_sim;
 mod simulate;
 
 use std::path::Path;
@@ -32,6 +33,8 @@ pub enum Command {
     Evaluate(calibrate::EvaluateArgs),
     /// Make a recorded set of the bundled robot with known true joint offsets
     Simulate(simulate::SimulateArgs),
+    /// The reach-to-grasp experiment in simulation: open loop against servoing with online calibration
+    ServoSim(servo_sim::ServoSimArgs),
     /// Benchmarks that print JSON
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -44,6 +47,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate(args) => simulate::run(args),
         Command::Calibrate(args) => calibrate::calibrate(args),
         Command::Evaluate(args) => calibrate::evaluate(args),
+        Command::ServoSim(args) => servo_sim::run(args),
         Command::Bench(command) => bench::run(command),
     }
 }

@@ -7,8 +7,8 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use bodyschema_calib::model::{Camera, PartSet, Robot};
-use bodyschema_calib::vision::Image8;
 use bodyschema_calib::sim::{self, Babbling, DEFAULT_OFFSETS_DEG};
+use bodyschema_calib::vision::Image8;
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
 use rand::SeedableRng;
 
@@ -92,7 +92,12 @@ impl CameraSimulator {
             .links
             .iter()
             .map(|&l| {
-                robot.meshes().iter().find(|m| m.link == l).and_then(|m| m.color).map_or([0.8; 3], |c| [c[0], c[1], c[2]])
+                robot
+                    .meshes()
+                    .iter()
+                    .find(|m| m.link == l)
+                    .and_then(|m| m.color)
+                    .map_or([0.8; 3], |c| [c[0], c[1], c[2]])
             })
             .collect();
         let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
@@ -130,8 +135,15 @@ impl CameraSimulator {
                         colour.map(|c| (c * shade as f32).min(255.0) as u8)
                     })
                     .collect();
-                let data =
-                    sim::camera_image(view.width, view.height, background, &rgb, &covered, self.noise, &mut self.noise_rng);
+                let data = sim::camera_image(
+                    view.width,
+                    view.height,
+                    background,
+                    &rgb,
+                    &covered,
+                    self.noise,
+                    &mut self.noise_rng,
+                );
                 Ok(Image8 { width: view.width, height: view.height, channels: 3, data })
             })
             .collect()
