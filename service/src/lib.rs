@@ -10,3 +10,4 @@ pub mod png_out;
 pub mod progress;
 pub mod recording;
 pub mod robot_args;
+pub mod yarp_dump;

@@ -1,14 +1,15 @@
-//! The project's recorded-set format: `manifest.json` (robot, cameras, calibrated joints,
-//! encoder ports), `frames.jsonl` (per frame: timestamp, encoder values in degrees, image
-//! files), PNG images, and — for simulated sets — `ground_truth.json`, which calibration
-//! never reads.
+//! Recorded sets. The project's own format: `manifest.json` (robot, cameras, calibrated
+//! joints, encoder ports), `frames.jsonl` (per frame: timestamp, encoder values in degrees,
+//! image files), PNG images, and — for simulated sets — `ground_truth.json`, which
+//! calibration never reads. `yarpdatadumper` dumps are read into the same structures
+//! ([`crate::yarp_dump`]), with the cameras and joints of the robot profile.
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::model::Intrinsics;
+use bodyschema_calib::model::{Intrinsics, RobotProfile};
 use bodyschema_calib::vision::Image8;
 use serde::{Deserialize, Serialize};
 
@@ -67,7 +68,87 @@ pub struct Recording {
     pub frames: Vec<FrameRecord>,
 }
 
+/// Which layout a recorded set's folder holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SetFormat {
+    /// `manifest.json` when there is one, else a yarpdatadumper dump
+    Auto,
+    /// The project's own format
+    Bodyschema,
+    /// yarpdatadumper: one folder per port with data.log
+    Yarp,
+}
+
 impl Recording {
+    /// Opens a set in `format`; a dump takes its cameras, calibrated joints and ports from
+    /// `profile`, its folders from `layout` (a TOML file) or the iCub defaults.
+    pub fn open_as(dir: &Path, format: SetFormat, layout: Option<&Path>, profile: &RobotProfile) -> Result<Recording> {
+        let format = match format {
+            SetFormat::Auto if dir.join("manifest.json").is_file() => SetFormat::Bodyschema,
+            SetFormat::Auto if crate::yarp_dump::is_dump(dir) => SetFormat::Yarp,
+            SetFormat::Auto => bail!(
+                "{}: neither a recorded set (manifest.json) nor a yarpdatadumper dump (port folders with data.log)",
+                dir.display()
+            ),
+            other => other,
+        };
+        if format == SetFormat::Bodyschema {
+            return Recording::open(dir);
+        }
+        let layout = match layout {
+            Some(path) => crate::yarp_dump::YarpLayout::load(path)?,
+            None => crate::yarp_dump::YarpLayout::default(),
+        };
+        let ports: BTreeMap<String, usize> = profile
+            .encoders
+            .port_names()
+            .map(|p| Ok((p.to_owned(), profile.encoders.port_values(p)?.len())))
+            .collect::<Result<_>>()?;
+        let dump = crate::yarp_dump::read_dump(dir, &layout, &ports)?;
+        for line in &dump.malformed {
+            tracing::warn!("skipped a malformed line: {line}");
+        }
+        tracing::info!(
+            frames = dump.frames.len(),
+            unmatched = dump.unmatched,
+            malformed = dump.malformed.len(),
+            folders = ?dump.folders,
+            "read a yarpdatadumper dump"
+        );
+        if dump.frames.is_empty() {
+            bail!(
+                "{}: no frame pairs a left and a right image with every encoder port within {} s",
+                dir.display(),
+                layout.tolerance_s
+            );
+        }
+        let cameras = ["left", "right"]
+            .iter()
+            .map(|name| {
+                let camera = profile
+                    .camera(name)
+                    .with_context(|| format!("the robot profile has no '{name}' camera for the dump"))?;
+                Ok(CameraEntry { name: camera.name.clone(), intrinsics: camera.intrinsics })
+            })
+            .collect::<Result<_>>()?;
+        let manifest = Manifest {
+            format: FORMAT.into(),
+            version: VERSION,
+            urdf: None,
+            cameras,
+            joints: profile.calibrated_joints.names().to_vec(),
+            rendered_links_from: vec!["r_upper_arm".into()],
+            encoder_ports: dump
+                .folders
+                .keys()
+                .filter(|k| ports.contains_key(*k))
+                .map(|p| Ok(PortEntry { name: p.clone(), values: profile.encoders.port_values(p)?.to_vec() }))
+                .collect::<Result<_>>()?,
+            frames: dump.frames.len(),
+        };
+        Ok(Recording { dir: dir.to_owned(), manifest, frames: dump.frames })
+    }
+
     pub fn open(dir: &Path) -> Result<Recording> {
         let manifest_path = dir.join("manifest.json");
         let text = std::fs::read_to_string(&manifest_path)
@@ -111,7 +192,9 @@ impl Recording {
             .get(&camera.name)
             .with_context(|| format!("frame {}: no image for camera '{}'", frame.index, camera.name))?;
         let path = self.dir.join(file);
-        let image = read_png(&path).with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))?;
+        let is_pnm = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("ppm") || e.eq_ignore_ascii_case("pgm"));
+        let image = if is_pnm { crate::yarp_dump::read_pnm(&path) } else { read_png(&path) }
+            .with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))?;
         let size = (camera.intrinsics.width, camera.intrinsics.height);
         if (image.width, image.height) != size {
             bail!(

@@ -291,3 +291,54 @@ fn servo_sim_writes_the_table_and_the_trace() {
     let bad = bodyschema(&["servo-sim", "--poses", "7"]);
     assert!(!bad.status.success() && stderr(&bad).contains("--poses"));
 }
+
+#[test]
+fn a_yarpdatadumper_dump_calibrates_like_a_recorded_set() {
+    // A dump written from a simulated set: PNG image ports and numeric encoder ports.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let set = dir.path().join("sim");
+    let output = bodyschema(&["simulate", "--out", set.to_str().expect("utf-8"), "--frames", "3", "--seed", "4"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let dump = dir.path().join("dump");
+    let frames = std::fs::read_to_string(set.join("frames.jsonl")).expect("frames");
+    let mut logs: std::collections::BTreeMap<&str, String> = Default::default();
+    for (k, line) in frames.lines().enumerate() {
+        let frame: serde_json::Value = serde_json::from_str(line).expect("frame");
+        let t = 50.0 + k as f64 * 0.1;
+        for (camera, folder) in [("left", "images/left"), ("right", "images/right")] {
+            std::fs::create_dir_all(dump.join(folder)).expect("dir");
+            let file = format!("{k:08}.png");
+            std::fs::copy(set.join(frame["images"][camera].as_str().expect("image")), dump.join(folder).join(&file))
+                .expect("copy");
+            *logs.entry(folder).or_default() += &format!("{k} {t:.3} {file} [rgb]\n");
+        }
+        for (port, folder) in [("head", "head"), ("right_arm", "rightArm"), ("torso", "torso")] {
+            let values: Vec<String> =
+                frame["encoders"][port].as_array().expect("values").iter().map(|v| v.to_string()).collect();
+            *logs.entry(folder).or_default() += &format!("{k} {:.3} {}\n", t + 0.004, values.join(" "));
+        }
+    }
+    *logs.entry("rightArm").or_default() += "garbage line\n";
+    for (folder, text) in &logs {
+        std::fs::create_dir_all(dump.join(folder)).expect("dir");
+        std::fs::write(dump.join(folder).join("data.log"), text).expect("log");
+        std::fs::write(dump.join(folder).join("info.log"), "Type: Bottle;\n").expect("info");
+    }
+    let result = dir.path().join("result.json");
+    let output = bodyschema(&[
+        "calibrate",
+        dump.to_str().expect("utf-8"),
+        "--out",
+        result.to_str().expect("utf-8"),
+        "--particles",
+        "12",
+        "--window",
+        "1",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&result).expect("result")).expect("JSON");
+    assert_eq!(value["frames_used"].as_u64().unwrap_or(0) + value["frames_skipped"].as_u64().unwrap_or(0), 3);
+    let bad = bodyschema(&["calibrate", dir.path().to_str().expect("utf-8"), "--format", "yarp"]);
+    assert!(!bad.status.success() && stderr(&bad).contains("left image port"), "{}", stderr(&bad));
+}

@@ -12,13 +12,15 @@ use nalgebra::Point3;
 use serde_json::json;
 
 use crate::calibrator::{Calibrator, CalibratorSettings};
-use crate::recording::{FrameRecord, Recording};
+use crate::recording::{FrameRecord, Recording, SetFormat};
 use crate::robot_args::{LoadedRobot, RobotArgs};
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
-    /// The recorded set (manifest.json, frames.jsonl, images)
+    /// The recorded set: the project's format or a yarpdatadumper dump
     dir: PathBuf,
+    #[command(flatten)]
+    set: SetArgs,
     /// Where the result goes
     #[arg(long, default_value = "result.json")]
     out: PathBuf,
@@ -53,6 +55,31 @@ pub struct CalibrateArgs {
     window_spacing: usize,
     #[command(flatten)]
     robot: RobotArgs,
+}
+
+/// How to read a recorded set.
+#[derive(Debug, Clone, clap::Args)]
+pub(super) struct SetArgs {
+    /// The set's layout
+    #[arg(long, value_enum, default_value_t = SetFormat::Auto)]
+    format: SetFormat,
+    /// For a yarpdatadumper dump: a TOML file naming its folders (left, right, [encoders]) and
+    /// the pairing tolerance_s [default: iCub folder names, 0.05 s]
+    #[arg(long, value_name = "FILE")]
+    layout: Option<PathBuf>,
+}
+
+impl SetArgs {
+    pub(super) fn open(&self, dir: &Path, robot: &RobotArgs) -> Result<Recording> {
+        let own = self.format == SetFormat::Bodyschema
+            || (self.format == SetFormat::Auto && dir.join("manifest.json").is_file());
+        if own {
+            // The set names its own robot; the robot flags apply later.
+            return Recording::open(dir);
+        }
+        let profile = robot.load(false)?.profile;
+        Recording::open_as(dir, self.format, self.layout.as_deref(), &profile)
+    }
 }
 
 /// The robot of a recorded set (the URDF given, else the manifest's, else the bundled
@@ -149,7 +176,7 @@ fn measured_positions(loaded: &LoadedRobot, frame: &FrameRecord) -> Result<Vec<f
 }
 
 pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
-    let recording = Recording::open(&args.dir)?;
+    let recording = args.set.open(&args.dir, &args.robot)?;
     if recording.frames.is_empty() {
         bail!("{}: the set has no frames", args.dir.display());
     }
@@ -349,6 +376,8 @@ impl Overlay {
 pub struct EvaluateArgs {
     /// The recorded set, with its ground_truth.json
     dir: PathBuf,
+    #[command(flatten)]
+    set: SetArgs,
     /// A result of `bodyschema calibrate`
     result: PathBuf,
     #[arg(long, value_name = "FILE")]
@@ -443,7 +472,7 @@ fn offsets_from(value: &serde_json::Value, names: &[String], what: &Path) -> Res
 }
 
 pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
-    let recording = Recording::open(&args.dir)?;
+    let recording = args.set.open(&args.dir, &args.robot)?;
     let set = set_robot(&recording, &args.robot, false)?;
     let robot = &set.loaded.robot;
     let names = set.offsets.names().to_vec();

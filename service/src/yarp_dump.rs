@@ -1,0 +1,342 @@
+//! Recorded sets in the iCub ecosystem's `yarpdatadumper` layout: one folder per port, each
+//! with `info.log` and `data.log`. Numeric ports (`head`, `rightArm`, `torso`) have lines
+//! `<count> <timestamp> <v1> <v2> …`; image ports have lines `<count> <timestamp> <file>`
+//! (optionally followed by a tag such as `[rgb]`) with PPM/PGM or PNG files in the port's
+//! folder. Frames pair each left image with the nearest right image and the nearest sample
+//! of every encoder port, within a tolerance; what cannot be paired is skipped and counted,
+//! and malformed lines are skipped and reported, not fatal.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use bodyschema_calib::vision::Image8;
+use serde::Deserialize;
+
+use crate::recording::FrameRecord;
+
+/// Which folder of a dump holds which port, relative to the dump. A TOML file with the same
+/// keys overrides the iCub defaults: `left`, `right`, `tolerance_s` and an `[encoders]` table
+/// from the robot profile's port names to folders.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct YarpLayout {
+    pub left: Option<String>,
+    pub right: Option<String>,
+    #[serde(default)]
+    pub encoders: BTreeMap<String, String>,
+    /// Largest time difference (s) between a left image and what is paired with it.
+    #[serde(default = "default_tolerance")]
+    pub tolerance_s: f64,
+}
+
+fn default_tolerance() -> f64 {
+    0.05
+}
+
+impl Default for YarpLayout {
+    fn default() -> Self {
+        YarpLayout { left: None, right: None, encoders: BTreeMap::new(), tolerance_s: default_tolerance() }
+    }
+}
+
+/// Where iCub users' dumps usually put the ports, tried in order.
+const LEFT_FOLDERS: [&str; 4] = ["images/left", "left", "camLeft", "cam/left"];
+const RIGHT_FOLDERS: [&str; 4] = ["images/right", "right", "camRight", "cam/right"];
+const ENCODER_FOLDERS: [(&str, &[&str]); 3] =
+    [("head", &["head", "headState"]), ("right_arm", &["rightArm", "right_arm"]), ("torso", &["torso", "torsoState"])];
+
+impl YarpLayout {
+    pub fn load(path: &Path) -> Result<YarpLayout> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let layout: YarpLayout =
+            toml::from_str(&text).with_context(|| format!("{}: not a dump layout", path.display()))?;
+        if !(layout.tolerance_s.is_finite() && layout.tolerance_s > 0.0) {
+            bail!("{}: tolerance_s must be a positive number of seconds", path.display());
+        }
+        Ok(layout)
+    }
+}
+
+/// True when `dir` looks like a dump: some folder below it (two levels at most) has a `data.log`.
+pub fn is_dump(dir: &Path) -> bool {
+    let has_log = |d: &Path| d.join("data.log").is_file();
+    let children = |d: &Path| -> Vec<PathBuf> {
+        std::fs::read_dir(d).map(|e| e.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect()).unwrap_or_default()
+    };
+    children(dir).iter().any(|c| has_log(c) || children(c).iter().any(|g| has_log(g)))
+}
+
+/// One parsed line of a `data.log`.
+#[derive(Debug, Clone, PartialEq)]
+struct Entry {
+    timestamp: f64,
+    /// The values after the timestamp, parentheses dropped.
+    tokens: Vec<String>,
+}
+
+/// What reading a port gave: its entries and the malformed lines (file:line: why).
+fn read_port(folder: &Path) -> Result<(Vec<Entry>, Vec<String>)> {
+    let path = folder.join("data.log");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut entries = Vec::new();
+    let mut malformed = Vec::new();
+    for (number, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let tokens: Vec<&str> = line.split_whitespace().filter(|t| *t != "(" && *t != ")").collect();
+        let bad = |why: &str| format!("{}:{}: {why}", path.display(), number + 1);
+        if tokens.len() < 3 {
+            malformed.push(bad("fewer than three fields (count, timestamp, data)"));
+            continue;
+        }
+        if tokens[0].parse::<u64>().is_err() {
+            malformed.push(bad("the first field is not a packet count"));
+            continue;
+        }
+        match tokens[1].parse::<f64>() {
+            Ok(t) if t.is_finite() => entries.push(Entry {
+                timestamp: t,
+                tokens: tokens[2..].iter().map(|t| t.trim_matches(|c| c == '(' || c == ')').to_owned()).collect(),
+            }),
+            _ => malformed.push(bad("the second field is not a timestamp")),
+        }
+    }
+    entries.sort_by(|a, b| a.timestamp.total_cmp(&b.timestamp));
+    Ok((entries, malformed))
+}
+
+/// The entry nearest in time to `t`, if within `tolerance`.
+fn nearest(entries: &[Entry], t: f64, tolerance: f64) -> Option<&Entry> {
+    let i = entries.partition_point(|e| e.timestamp < t);
+    [i.checked_sub(1), Some(i)]
+        .into_iter()
+        .flatten()
+        .filter_map(|k| entries.get(k))
+        .min_by(|a, b| (a.timestamp - t).abs().total_cmp(&(b.timestamp - t).abs()))
+        .filter(|e| (e.timestamp - t).abs() <= tolerance)
+}
+
+/// A dump read into frames.
+#[derive(Debug)]
+pub struct YarpDump {
+    pub frames: Vec<FrameRecord>,
+    /// Left images without a right image or an encoder sample within the tolerance.
+    pub unmatched: usize,
+    /// Lines skipped as malformed (file:line: why).
+    pub malformed: Vec<String>,
+    /// The folders used: camera or port name → folder.
+    pub folders: BTreeMap<String, String>,
+}
+
+fn find_folder(dir: &Path, given: Option<&String>, candidates: &[&str], what: &str) -> Result<Option<String>> {
+    if let Some(folder) = given {
+        if !dir.join(folder).join("data.log").is_file() {
+            bail!("{}: the layout's {what} folder '{folder}' has no data.log", dir.display());
+        }
+        return Ok(Some(folder.clone()));
+    }
+    Ok(candidates.iter().find(|c| dir.join(c).join("data.log").is_file()).map(|c| (*c).to_owned()))
+}
+
+/// Reads a dump. `ports` are the encoder ports of the robot profile (name → value count):
+/// the head and the right arm must be there, the others are used when found.
+pub fn read_dump(dir: &Path, layout: &YarpLayout, ports: &BTreeMap<String, usize>) -> Result<YarpDump> {
+    let mut folders = BTreeMap::new();
+    let left = find_folder(dir, layout.left.as_ref(), &LEFT_FOLDERS, "left")?.with_context(|| {
+        format!("{}: no left image port (tried {}); name it in a layout file", dir.display(), LEFT_FOLDERS.join(", "))
+    })?;
+    let right = find_folder(dir, layout.right.as_ref(), &RIGHT_FOLDERS, "right")?.with_context(|| {
+        format!("{}: no right image port (tried {}); name it in a layout file", dir.display(), RIGHT_FOLDERS.join(", "))
+    })?;
+    folders.insert("left".to_owned(), left.clone());
+    folders.insert("right".to_owned(), right.clone());
+    for port in ports.keys() {
+        let defaults: &[&str] = ENCODER_FOLDERS.iter().find(|(p, _)| p == port).map_or(&[], |(_, f)| f);
+        match find_folder(dir, layout.encoders.get(port), defaults, port)? {
+            Some(folder) => {
+                folders.insert(port.clone(), folder);
+            }
+            None if port == "head" || port == "right_arm" => {
+                bail!(
+                    "{}: no '{port}' encoder port (tried {}); name it in a layout file",
+                    dir.display(),
+                    defaults.join(", ")
+                )
+            }
+            None => {}
+        }
+    }
+    let mut malformed = Vec::new();
+    let mut read = |folder: &str| -> Result<Vec<Entry>> {
+        let (entries, bad) = read_port(&dir.join(folder))?;
+        malformed.extend(bad);
+        Ok(entries)
+    };
+    let mut rejected = Vec::new();
+    let lefts = read(&left)?;
+    let rights = read(&right)?;
+    let mut encoders: Vec<(String, usize, Vec<Entry>)> = Vec::new();
+    for (port, &count) in ports {
+        if let Some(folder) = folders.get(port) {
+            let entries = read(folder)?;
+            // A sample with the wrong number of values or a non-number is malformed.
+            let (good, bad): (Vec<Entry>, Vec<Entry>) = entries.into_iter().partition(|e| {
+                e.tokens.len() == count && e.tokens.iter().all(|t| t.parse::<f64>().is_ok_and(f64::is_finite))
+            });
+            for entry in bad {
+                rejected.push(format!(
+                    "{}/data.log: sample at {} has not {count} finite values",
+                    dir.join(folder).display(),
+                    entry.timestamp
+                ));
+            }
+            encoders.push((port.clone(), count, good));
+        }
+    }
+    malformed.extend(rejected);
+    let image_file = |folder: &str, entry: &Entry| format!("{folder}/{}", entry.tokens[0]);
+    let mut frames = Vec::new();
+    let mut unmatched = 0;
+    for l in &lefts {
+        let Some(r) = nearest(&rights, l.timestamp, layout.tolerance_s) else {
+            unmatched += 1;
+            continue;
+        };
+        let mut values = BTreeMap::new();
+        for (port, _, entries) in &encoders {
+            if let Some(e) = nearest(entries, l.timestamp, layout.tolerance_s) {
+                values.insert(port.clone(), e.tokens.iter().filter_map(|t| t.parse().ok()).collect());
+            }
+        }
+        if values.len() != encoders.len() {
+            unmatched += 1;
+            continue;
+        }
+        frames.push(FrameRecord {
+            index: frames.len(),
+            timestamp: l.timestamp,
+            encoders: values,
+            images: BTreeMap::from([
+                ("left".to_owned(), image_file(&left, l)),
+                ("right".to_owned(), image_file(&right, r)),
+            ]),
+        });
+    }
+    Ok(YarpDump { frames, unmatched, malformed, folders })
+}
+
+/// A binary PPM (P6, RGB) or PGM (P5, gray), 8-bit, as yarpdatadumper writes them.
+pub fn read_pnm(path: &Path) -> Result<Image8> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let mut fields = Vec::new();
+    let mut i = 0;
+    while fields.len() < 4 {
+        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        if i < bytes.len() && bytes[i] == b'#' {
+            while i < bytes.len() && bytes[i] != b'\n' {
+                i += 1;
+            }
+            continue;
+        }
+        let start = i;
+        while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        if start == i {
+            bail!("{}: truncated PPM/PGM header", path.display());
+        }
+        fields.push(String::from_utf8_lossy(&bytes[start..i]).into_owned());
+    }
+    i += 1; // the single whitespace after maxval
+    let channels = match fields[0].as_str() {
+        "P6" => 3,
+        "P5" => 1,
+        other => bail!("{}: '{other}' is not a binary PPM (P6) or PGM (P5)", path.display()),
+    };
+    let number = |k: usize, what: &str| -> Result<u32> {
+        fields[k].parse().with_context(|| format!("{}: the {what} '{}' is not a number", path.display(), fields[k]))
+    };
+    let (width, height, max) = (number(1, "width")?, number(2, "height")?, number(3, "maximum value")?);
+    if max != 255 {
+        bail!("{}: only 8-bit images (maximum 255) are read, this one has {max}", path.display());
+    }
+    let size = width as usize * height as usize * channels;
+    let data =
+        bytes.get(i..i + size).with_context(|| format!("{}: fewer pixels than {width}×{height}", path.display()))?;
+    Image8 { width, height, channels: channels as u32, data: data.to_vec() }.checked().map_err(Into::into)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(path: &Path, text: &str) {
+        std::fs::create_dir_all(path.parent().expect("parent")).expect("dir");
+        std::fs::write(path, text).expect("write");
+    }
+
+    fn ppm(path: &Path, w: u32, h: u32, value: u8) {
+        let mut bytes = format!("P6\n# yarp\n{w} {h}\n255\n").into_bytes();
+        bytes.extend(std::iter::repeat_n(value, (w * h * 3) as usize));
+        std::fs::write(path, bytes).expect("ppm");
+    }
+
+    #[test]
+    fn a_dump_pairs_frames_by_time_and_reports_what_it_skips() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path();
+        let mut left = String::new();
+        let mut right = String::new();
+        for k in 0..4 {
+            let t = 100.0 + k as f64 * 0.1;
+            left += &format!("{k} {t:.3} {k:08}.ppm [rgb]\n");
+            // The right camera misses the last frame.
+            if k < 3 {
+                right += &format!("{k} {:.3} {k:08}.ppm\n", t + 0.01);
+            }
+            for side in ["left", "right"] {
+                std::fs::create_dir_all(d.join("images").join(side)).expect("dir");
+                ppm(&d.join(format!("images/{side}/{k:08}.ppm")), 4, 3, 10 * k as u8);
+            }
+        }
+        write(&d.join("images/left/data.log"), &left);
+        write(&d.join("images/right/data.log"), &right);
+        write(&d.join("images/left/info.log"), "Type: Image;\n");
+        let mut head = String::new();
+        let mut arm = String::new();
+        for k in 0..8 {
+            let t = 100.0 + k as f64 * 0.05;
+            head += &format!("{k} {t:.3} -25.0 0.0 -20.0 -10.0 0.0 5.0\n");
+            let values: Vec<String> = (0..16).map(|i| format!("{}", i as f64 + k as f64)).collect();
+            arm += &format!("{k} {t:.3} {}\n", values.join(" "));
+        }
+        arm += "oops this is not a line\n9 100.5 1 2 3\n";
+        write(&d.join("head/data.log"), &head);
+        write(&d.join("rightArm/data.log"), &arm);
+        assert!(is_dump(d));
+        let ports = BTreeMap::from([("head".to_owned(), 6), ("right_arm".to_owned(), 16), ("torso".to_owned(), 3)]);
+        let dump = read_dump(d, &YarpLayout::default(), &ports).expect("dump");
+        assert_eq!(dump.frames.len(), 3);
+        assert_eq!(dump.unmatched, 1, "the left image without a right one");
+        assert_eq!(dump.malformed.len(), 2, "{:?}", dump.malformed);
+        let f1 = &dump.frames[1];
+        assert_eq!(f1.images["left"], "images/left/00000001.ppm");
+        assert_eq!(f1.images["right"], "images/right/00000001.ppm");
+        assert_eq!(f1.encoders["head"], vec![-25.0, 0.0, -20.0, -10.0, 0.0, 5.0]);
+        assert_eq!(f1.encoders["right_arm"][0], 2.0, "the arm sample at 100.1 s (k = 2)");
+        assert!(!f1.encoders.contains_key("torso"), "no torso port in this dump");
+        let image = read_pnm(&d.join("images/left/00000002.ppm")).expect("ppm");
+        assert_eq!((image.width, image.height, image.channels, image.data[0]), (4, 3, 3, 20));
+
+        // A layout naming a folder that does not exist is an error naming it.
+        let layout = YarpLayout { left: Some("nowhere".into()), ..Default::default() };
+        let error = read_dump(d, &layout, &ports).expect_err("missing folder").to_string();
+        assert!(error.contains("nowhere"), "{error}");
+        std::fs::write(d.join("bad.ppm"), b"P3\n1 1\n255\n0 0 0").expect("write");
+        assert!(read_pnm(&d.join("bad.ppm")).expect_err("ASCII PPM").to_string().contains("P3"));
+    }
+}
