@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 
 pub mod filter;
+pub mod gaze;
 pub mod model;
 pub mod scoring;
 pub mod servo;
