@@ -289,8 +289,9 @@ fn damped_pinv(j: &DMatrix<f64>, damping: f64, threshold: f64) -> (DMatrix<f64>,
     } else {
         0.0
     };
-    let (u, v_t) = (svd.u.as_ref().map(|u| u.clone()), svd.v_t.as_ref().map(|v| v.clone()));
-    let (Some(u), Some(v_t)) = (u, v_t) else { return (DMatrix::zeros(j.ncols(), j.nrows()), sigma_min) };
+    let (Some(u), Some(v_t)) = (svd.u.clone(), svd.v_t.clone()) else {
+        return (DMatrix::zeros(j.ncols(), j.nrows()), sigma_min);
+    };
     let mut inverse = DMatrix::zeros(j.ncols(), j.nrows());
     for (k, &s) in svd.singular_values.iter().enumerate() {
         let factor = if mu2 > 0.0 {

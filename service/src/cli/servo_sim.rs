@@ -32,9 +32,9 @@ const PLACES_DEG: [[f64; 7]; 6] = [
     [8.0, -6.0, -8.0, 10.0, 10.0, 8.0, 5.0],
     [-8.0, 8.0, 10.0, -6.0, -10.0, -5.0, -5.0],
     [6.0, 10.0, 4.0, 18.0, 15.0, 0.0, 8.0],
-    [-10.0, -4.0, -12.0, 8.0, 0.0, 10.0, -8.0],
-    [2.0, -10.0, 14.0, -10.0, -15.0, -8.0, 3.0],
-    [-4.0, 4.0, -4.0, 22.0, 5.0, 6.0, -3.0],
+    [-2.0, -4.0, -12.0, 14.0, 0.0, 10.0, -8.0],
+    [4.0, -6.0, 4.0, -2.0, -15.0, -8.0, 3.0],
+    [6.0, 4.0, -4.0, 6.0, 5.0, 6.0, -3.0],
 ];
 
 /// The start of every reach (degrees, added to the reach pose).
@@ -181,8 +181,15 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
             for camera in &profile.cameras {
                 let chain = Chain::from_camera(robot, camera, "r_hand")?;
                 let p = chain.forward(&real)?.translation.vector;
-                if camera.intrinsics.project(&p.into()).is_none_or(|px| !camera.intrinsics.contains(&px)) {
-                    bail!("object place {}: the grasp pose is not in view of camera '{}'", k + 1, camera.name);
+                // The hand's origin at least 15 px inside the image, so the fingers show too.
+                let pixel = camera.intrinsics.project(&p.into());
+                let (w, h) = (camera.intrinsics.width as f64, camera.intrinsics.height as f64);
+                if pixel.is_none_or(|px| px.x < 15.0 || px.y < 15.0 || px.x > w - 15.0 || px.y > h - 15.0) {
+                    bail!(
+                        "object place {}: the grasp pose ({pixel:?}) is not in view of camera '{}'",
+                        k + 1,
+                        camera.name
+                    );
                 }
             }
             Ok((hand, world.tips(&real)?))
