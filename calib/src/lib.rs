@@ -2,6 +2,7 @@
 
 pub mod filter;
 pub mod gaze;
+pub mod lwpr;
 pub mod model;
 pub mod scoring;
 pub mod servo;

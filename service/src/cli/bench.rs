@@ -1,5 +1,6 @@
-//! Benchmarks that print JSON: `bodyschema bench fk` (forward kinematics) and
-//! `bodyschema bench render` (batched GPU scoring against the naive pipeline, side by side).
+//! Benchmarks that print JSON: `bodyschema bench fk` (forward kinematics),
+//! `bodyschema bench render` (batched GPU scoring against the naive pipeline, side by side)
+//! and `bodyschema bench lwpr` (LWPR on the literature's cross function).
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -49,6 +50,19 @@ pub enum BenchCommand {
         #[arg(long, value_name = "FILE", default_value = "-")]
         json: PathBuf,
     },
+    /// LWPR on the 2-D cross function: nMSE on the 41×41 grid after 20 000 noisy samples,
+    /// receptive fields, and the time of one update and one prediction
+    Lwpr {
+        #[arg(long, default_value_t = 20_000)]
+        samples: usize,
+        /// Runs with seeds seed, seed+1, ...
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 5)]
+        runs: u64,
+        #[arg(long, value_name = "FILE", default_value = "-")]
+        json: PathBuf,
+    },
 }
 
 pub(super) fn run(command: BenchCommand) -> Result<()> {
@@ -57,6 +71,7 @@ pub(super) fn run(command: BenchCommand) -> Result<()> {
         BenchCommand::Render { particles, seconds, naive_limit, seed, json } => {
             super::bench_render::run(&particles, seconds, naive_limit, seed, &json)
         }
+        BenchCommand::Lwpr { samples, seed, runs, json } => lwpr(samples, seed, runs, &json),
     }
 }
 
@@ -137,4 +152,44 @@ pub(crate) fn machine() -> String {
         .unwrap_or_else(|| std::env::consts::ARCH.to_owned());
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     format!("{cpu}, {cores} cores")
+}
+
+fn lwpr(samples: usize, seed: u64, runs: u64, json_path: &std::path::Path) -> Result<()> {
+    use bodyschema_calib::lwpr::{LwprConfig, cross_benchmark};
+    if runs == 0 || samples == 0 {
+        anyhow::bail!("--runs and --samples must be at least 1");
+    }
+    let config = LwprConfig::cross_benchmark();
+    let mut results = Vec::new();
+    for s in seed..seed + runs {
+        let (_, result) = cross_benchmark(config.clone(), samples, s)?;
+        tracing::info!(seed = s, nmse = result.nmse, fields = result.receptive_fields, "cross benchmark run");
+        results.push((s, result));
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let nmse = median(results.iter().map(|(_, r)| r.nmse).collect());
+    let fields = median(results.iter().map(|(_, r)| r.receptive_fields as f64).collect());
+    let update_us = median(results.iter().map(|(_, r)| r.update_us).collect());
+    let predict_us = median(results.iter().map(|(_, r)| r.predict_us).collect());
+    let report = json!({
+        "benchmark": "lwpr-cross",
+        "nmse": nmse,
+        "receptive_fields": fields,
+        "update_us": update_us,
+        "predict_us": predict_us,
+        "samples": samples,
+        "statistic": "median over runs",
+        "runs": results.iter().map(|(s, r)| json!({
+            "seed": s, "nmse": r.nmse, "receptive_fields": r.receptive_fields,
+            "update_us": r.update_us, "predict_us": r.predict_us,
+        })).collect::<Vec<_>>(),
+        "settings": {"init_d": config.init_d, "init_alpha": config.init_alpha, "w_gen": config.w_gen,
+                     "w_prune": config.w_prune, "penalty": config.penalty, "diag_only": true,
+                     "noise": "uniform ±0.05", "test": "noiseless 41×41 grid on [−1, 1]²"},
+        "machine": machine(),
+    });
+    super::write_json(json_path, &report)
 }
