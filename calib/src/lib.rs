@@ -4,6 +4,7 @@ pub mod filter;
 pub mod gaze;
 pub mod lwpr;
 pub mod model;
+pub mod reach;
 pub mod scoring;
 pub mod servo;
 pub mod sim;

@@ -9,6 +9,9 @@
 //!
 //! Meta-learning of the learning rates is not implemented (the reference's default is off).
 
+// Index loops over fields, projections and inputs read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
+
 use serde::{Deserialize, Serialize};
 
 /// Settings; the defaults are the reference library's.

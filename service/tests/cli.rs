@@ -342,3 +342,38 @@ fn a_yarpdatadumper_dump_calibrates_like_a_recorded_set() {
     let bad = bodyschema(&["calibrate", dir.path().to_str().expect("utf-8"), "--format", "yarp"]);
     assert!(!bad.status.success() && stderr(&bad).contains("left image port"), "{}", stderr(&bad));
 }
+
+#[test]
+fn reach_learn_and_bench_lwpr_write_their_json() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (json, map) = (dir.path().join("reach.json"), dir.path().join("map.json"));
+    let output = bodyschema(&[
+        "reach",
+        "learn",
+        "--trials",
+        "60",
+        "--test",
+        "40",
+        "--json",
+        json.to_str().expect("utf-8"),
+        "--map-out",
+        map.to_str().expect("utf-8"),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
+    for key in ["25", "50", "60"] {
+        assert!(value["nmse_after"][key].as_f64().is_some_and(|v| v.is_finite() && v >= 0.0), "nmse after {key}");
+    }
+    assert_eq!(value["trials"], 60);
+    assert!(value["update_us"].is_number() && value["query_us"].is_number());
+    let fraction = value["test_reachable_fraction"].as_f64().expect("fraction");
+    assert!(fraction > 0.1 && fraction < 0.9, "both reachable and unreachable targets: {fraction}");
+    assert!(bodyschema_calib::lwpr::Lwpr::from_json(&std::fs::read_to_string(&map).expect("map")).is_ok());
+
+    let output = bodyschema(&["bench", "lwpr", "--samples", "3000", "--runs", "1", "--json", "-"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let value: serde_json::Value = serde_json::from_slice(&output.stdout).expect("JSON");
+    for key in ["nmse", "receptive_fields", "update_us", "predict_us"] {
+        assert!(value[key].is_number(), "{key}");
+    }
+}

@@ -5,6 +5,7 @@ mod bench;
 mod bench_render;
 mod calibrate;
 mod model;
+mod reach;
 mod render;
 mod servo_sim;
 mod simulate;
@@ -35,6 +36,9 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// The reach-to-grasp experiment in simulation: open loop against servoing with online calibration
     ServoSim(servo_sim::ServoSimArgs),
+    /// The gaze-coded reachability map
+    #[command(subcommand)]
+    Reach(reach::ReachCommand),
     /// Benchmarks that print JSON
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -48,6 +52,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Calibrate(args) => calibrate::calibrate(args),
         Command::Evaluate(args) => calibrate::evaluate(args),
         Command::ServoSim(args) => servo_sim::run(args),
+        Command::Reach(command) => reach::run(command),
         Command::Bench(command) => bench::run(command),
     }
 }
