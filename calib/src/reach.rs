@@ -92,18 +92,9 @@ impl ReachModel {
         }
     }
 
-    /// M(q) = (1/N)·Σ((q_i − a_i)/(a_i − q_max,i))² and its gradient.
+    /// M(q) of the arm's joints and its gradient ([`crate::model::joint_range_cost`]).
     pub fn joint_cost(&self, q: &[f64]) -> (f64, Vec<f64>) {
-        let n = self.joints.len() as f64;
-        let mut cost = 0.0;
-        let mut gradient = Vec::with_capacity(self.joints.len());
-        for (k, &v) in self.joints.iter().enumerate() {
-            let centre = 0.5 * (self.lower[k] + self.upper[k]);
-            let half = centre - self.upper[k];
-            cost += ((q[v] - centre) / half).powi(2) / n;
-            gradient.push(2.0 * (q[v] - centre) / (half * half) / n);
-        }
-        (cost, gradient)
+        crate::model::joint_range_cost(&self.joints, &self.lower, &self.upper, q)
     }
 
     /// Two-stage IK inside the joint box: damped least squares towards `target` (stage 1),
@@ -283,6 +274,30 @@ mod tests {
         let gaze = GazeModel::new(&robot, "root_link", l, r, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])
             .expect("gaze");
         (robot, model, eyes, gaze)
+    }
+
+    #[test]
+    fn labels_follow_the_two_formulas() {
+        let (robot, model, _, _) = setup();
+        let mut q = robot.home_positions();
+        // Every arm joint at its range's centre: M = 0; at its upper limit: M = 1.
+        for (k, &v) in model.joints.iter().enumerate() {
+            q[v] = 0.5 * (model.lower[k] + model.upper[k]);
+        }
+        assert!(model.joint_cost(&q).0.abs() < 1e-12);
+        let target = model.hand(&q).expect("fk");
+        let config = ReachConfig::default();
+        let reached = label(&model, &q, &target, 1.0, &config);
+        assert!(reached.reached && (reached.r - 1.0).abs() < 1e-12, "(1 + opt_arm)/2 with opt_arm = 1");
+        let missed = label(&model, &q, &target, 20.0, &config);
+        assert!(!missed.reached && (missed.r - (1.0 - 20.0 / 80.0) / 2.0).abs() < 1e-12, "(1 − e_cl)/2");
+        assert_eq!(label(&model, &q, &target, 500.0, &config).r, 0.0, "e_cl saturates at 1");
+        for (k, &v) in model.joints.iter().enumerate() {
+            q[v] = model.upper[k];
+        }
+        assert!((model.joint_cost(&q).0 - 1.0).abs() < 1e-12);
+        let at_limits = label(&model, &q, &target, 1.0, &config);
+        assert!((at_limits.r - 0.5).abs() < 1e-12, "reached at the limits: R = 1/2");
     }
 
     #[test]

@@ -244,24 +244,9 @@ pub fn l_theta_u(theta_u: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() - skew * 0.5 + skew * skew * factor
 }
 
-/// M(q) = (1/N)·Σ((q_i − a_i)/(a_i − q_max,i))², a_i the range centre: 0 at the centres, 1
-/// at the limits (Jamone et al.); and its gradient.
+/// M(q) of the controlled joints and its gradient ([`crate::model::joint_range_cost`]).
 pub fn joint_limit_cost(model: &ServoModel, q: &[f64]) -> (f64, Vec<f64>) {
-    let n = model.joints.len() as f64;
-    let mut cost = 0.0;
-    let mut gradient = Vec::with_capacity(model.joints.len());
-    for (k, &v) in model.joints.iter().enumerate() {
-        let (lo, hi) = (model.lower[k], model.upper[k]);
-        if !(lo.is_finite() && hi.is_finite() && hi > lo) {
-            gradient.push(0.0);
-            continue;
-        }
-        let centre = 0.5 * (lo + hi);
-        let half = centre - hi;
-        cost += ((q[v] - centre) / half).powi(2) / n;
-        gradient.push(2.0 * (q[v] - centre) / (half * half) / n);
-    }
-    (cost, gradient)
+    crate::model::joint_range_cost(&model.joints, &model.lower, &model.upper, q)
 }
 
 /// One control step's result.

@@ -300,3 +300,25 @@ impl Robot {
         &self.bodies
     }
 }
+
+/// M(q) = (1/N)·Σ((q_i − a_i)/(a_i − q_max,i))² over the joints with variable indices
+/// `variables` (a_i the centre of [lower_i, upper_i]): 0 with every joint at its range's
+/// centre, 1 with every joint at a limit (Jamone et al. 2014). Returns M and ∂M/∂q_i;
+/// joints without finite limits count 0.
+pub fn joint_range_cost(variables: &[usize], lower: &[f64], upper: &[f64], q: &[f64]) -> (f64, Vec<f64>) {
+    let n = variables.len().max(1) as f64;
+    let mut cost = 0.0;
+    let mut gradient = Vec::with_capacity(variables.len());
+    for (k, &v) in variables.iter().enumerate() {
+        let (lo, hi) = (lower[k], upper[k]);
+        if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+            gradient.push(0.0);
+            continue;
+        }
+        let centre = 0.5 * (lo + hi);
+        let half = centre - hi;
+        cost += ((q[v] - centre) / half).powi(2) / n;
+        gradient.push(2.0 * (q[v] - centre) / (half * half) / n);
+    }
+    (cost, gradient)
+}
