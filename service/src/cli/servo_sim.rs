@@ -64,7 +64,7 @@ pub struct ServoSimArgs {
     #[arg(long, default_value_t = 100)]
     particles: usize,
     /// Babbling frames the calibrator sees before the first reach
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = 60)]
     warmup_frames: usize,
     /// Control steps per reach at most
     #[arg(long, default_value_t = 120)]
