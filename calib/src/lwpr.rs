@@ -120,6 +120,8 @@ pub struct Lwpr {
     fields: Vec<Field>,
     updates: u64,
     pruned: u64,
+    #[serde(skip)]
+    scratch: Scratch,
 }
 
 /// The model file format's version.
@@ -181,9 +183,10 @@ impl Field {
 
     /// The projections s of the mean-free input z, and (when asked) the residual input at
     /// each stage (projection-major).
-    fn project(&self, z: &[f64], s: &mut Vec<f64>, residuals: Option<&mut Vec<f64>>) {
+    fn project(&self, z: &[f64], s: &mut Vec<f64>, residuals: Option<&mut Vec<f64>>, x_res: &mut Vec<f64>) {
         let n = z.len();
-        let mut x_res = z.to_vec();
+        x_res.clear();
+        x_res.extend_from_slice(z);
         s.clear();
         let mut stages = residuals;
         if let Some(r) = stages.as_deref_mut() {
@@ -191,9 +194,9 @@ impl Field {
         }
         for k in 0..self.projections() {
             if let Some(r) = stages.as_deref_mut() {
-                r.extend_from_slice(&x_res);
+                r.extend_from_slice(x_res);
             }
-            let sk = dot(&self.u[k * n..(k + 1) * n], &x_res);
+            let sk = dot(&self.u[k * n..(k + 1) * n], x_res);
             for (xi, pi) in x_res.iter_mut().zip(&self.p[k * n..(k + 1) * n]) {
                 *xi -= pi * sk;
             }
@@ -201,22 +204,17 @@ impl Field {
         }
     }
 
-    fn predict(&self, x: &[f64], s: &mut Vec<f64>) -> f64 {
-        let z: Vec<f64> = x.iter().zip(&self.x0).map(|(a, b)| a - b).collect();
-        self.project(&z, s, None);
+    fn predict(&self, x: &[f64], scratch: &mut Scratch) -> f64 {
+        let Scratch { z, s, work, .. } = scratch;
+        z.clear();
+        z.extend(x.iter().zip(&self.x0).map(|(a, b)| a - b));
+        self.project(z, s, None, work);
         self.beta0 + dot(&self.beta, s)
     }
 
     /// One sample with activation w; returns the field's prediction after the update.
-    fn update(
-        &mut self,
-        config: &LwprConfig,
-        x: &[f64],
-        y: f64,
-        w: f64,
-        s: &mut Vec<f64>,
-        x_res: &mut Vec<f64>,
-    ) -> f64 {
+    fn update(&mut self, config: &LwprConfig, x: &[f64], y: f64, w: f64, scratch: &mut Scratch) -> f64 {
+        let Scratch { z, s, x_res, y_res, work } = scratch;
         let n = x.len();
         let lambda = self.lambda;
         // Weighted means, then mean-free variables.
@@ -225,19 +223,21 @@ impl Field {
             *x0 = (self.sum_w * lambda * *x0 + w * xi) / total;
         }
         self.beta0 = (self.sum_w * lambda * self.beta0 + w * y) / total;
-        let z: Vec<f64> = x.iter().zip(&self.x0).map(|(a, b)| a - b).collect();
+        z.clear();
+        z.extend(x.iter().zip(&self.x0).map(|(a, b)| a - b));
         let y_mz = y - self.beta0;
 
         // Regression: errors before the update (leave-one-out style), then the PLS statistics.
-        self.project(&z, s, Some(x_res));
+        self.project(z, s, Some(x_res), work);
         let projections = self.projections();
-        let mut y_res = vec![0.0; projections];
+        // The residual after each projection before the update: the leave-one-out errors.
+        y_res.clear();
         let mut acc = 0.0;
         for k in 0..projections {
             acc += self.beta[k] * s[k];
-            y_res[k] = y_mz - acc;
+            y_res.push(y_mz - acc);
         }
-        let e_cv_stages = y_res.clone();
+        let e_cv_stages: &[f64] = y_res;
         let lambda_slow = 0.9 + 0.1 * lambda;
         for k in 0..projections {
             let target = if k == 0 { y_mz } else { y_res[k - 1] };
@@ -251,13 +251,13 @@ impl Field {
                 *sx = lambda * *sx + w * s[k] * xr;
             }
         }
-        let norms: Vec<f64> = (0..projections)
-            .map(|k| dot(&self.sx_res_y_res[k * n..(k + 1) * n], &self.sx_res_y_res[k * n..(k + 1) * n]).sqrt())
-            .collect();
-        if norms.iter().all(|v| *v > 1e-12) {
+        let norm =
+            |k: usize| dot(&self.sx_res_y_res[k * n..(k + 1) * n], &self.sx_res_y_res[k * n..(k + 1) * n]).sqrt();
+        if (0..projections).all(|k| norm(k) > 1e-12) {
             for k in 0..projections {
+                let inverse = 1.0 / norm(k);
                 for i in 0..n {
-                    self.u[k * n + i] = self.sx_res_y_res[k * n + i] / norms[k];
+                    self.u[k * n + i] = self.sx_res_y_res[k * n + i] * inverse;
                 }
             }
         }
@@ -270,7 +270,7 @@ impl Field {
         }
         self.ss_p = lambda * self.ss_p + w * w * s.iter().zip(&self.ss_s2).map(|(sk, ss)| sk * sk / ss).sum::<f64>();
         // The prediction after the update; a projection with too little data does not count.
-        self.project(&z, s, None);
+        self.project(z, s, None, work);
         if self.n_data[projections - 1] <= 2.0 * n as f64 {
             s[projections - 1] = 0.0;
         }
@@ -304,8 +304,9 @@ impl Field {
     fn update_metric(&mut self, config: &LwprConfig, x: &[f64], w: f64, e_cv: f64, e: f64, s: &[f64]) {
         let n = x.len();
         let lambda = self.lambda;
-        let ok: Vec<bool> = self.n_data.iter().map(|d| *d > 0.1 / (1.0 - lambda)).collect();
-        if !ok[0] {
+        // A projection's derivative terms count once it has seen enough data.
+        let ok = |k: usize| self.n_data[k] > 0.1 / (1.0 - lambda);
+        if !ok(0) {
             return;
         }
         let penalty = config.penalty / n as f64;
@@ -313,12 +314,12 @@ impl Field {
         let big_e = self.sum_e_cv2[last];
         let big_w = self.sum_w * lambda + w;
         let transient = (self.sum_e2 / (big_e + 1e-10)).powi(4).min(1.0);
-        let ps: Vec<f64> = (0..=last).map(|k| if ok[k] { s[k] / self.ss_s2[k] } else { 0.0 }).collect();
-        let h: f64 = w * (0..=last).map(|k| s[k] * ps[k]).sum::<f64>();
+        let ps = |k: usize| if ok(k) { s[k] / self.ss_s2[k] } else { 0.0 };
+        let h: f64 = w * (0..=last).map(|k| s[k] * ps(k)).sum::<f64>();
         let dj1_dw = -big_e / (big_w * big_w)
             + (e_cv * e_cv
-                - (0..=last).map(|k| 2.0 * ps[k] * e * self.h[k]).sum::<f64>()
-                - (0..=last).map(|k| 2.0 * ps[k] * ps[k] * self.r[k]).sum::<f64>())
+                - (0..=last).map(|k| 2.0 * ps(k) * e * self.h[k]).sum::<f64>()
+                - (0..=last).map(|k| 2.0 * ps(k) * ps(k) * self.r[k]).sum::<f64>())
                 / big_w;
         // w = exp(−q/2): dw/dq = −w/2; q = Σ (M_ii·dx_i)², dq/dM_ii = 2·M_ii·dx_i².
         let dw_dq = -0.5 * w;
@@ -336,8 +337,9 @@ impl Field {
                 self.m[i] -= delta;
             }
         }
+        let enough_data = 0.1 / (1.0 - lambda);
         for k in 0..=last {
-            if ok[k] {
+            if self.n_data[k] > enough_data {
                 self.h[k] = lambda * self.h[k] + (w / (1.0 - h)) * s[k] * e_cv * transient;
                 self.r[k] = lambda * self.r[k] + (w * w * e_cv * e_cv / (1.0 - h)) * s[k] * s[k] * transient;
             }
@@ -382,6 +384,23 @@ impl Field {
     }
 }
 
+/// Buffers reused across updates, so an update allocates nothing once they have grown.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    z: Vec<f64>,
+    s: Vec<f64>,
+    x_res: Vec<f64>,
+    y_res: Vec<f64>,
+    work: Vec<f64>,
+}
+
+impl PartialEq for Scratch {
+    /// Scratch holds no state: any two compare equal.
+    fn eq(&self, _: &Scratch) -> bool {
+        true
+    }
+}
+
 /// A prediction and its confidence (one standard deviation, in output units).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prediction {
@@ -419,7 +438,7 @@ impl Lwpr {
         if !(config.penalty >= 0.0 && config.w_cutoff >= 0.0) {
             return Err(LwprError::Config("penalty and w_cutoff must not be negative".into()));
         }
-        Ok(Lwpr { version: VERSION, config, fields: Vec::new(), updates: 0, pruned: 0 })
+        Ok(Lwpr { version: VERSION, config, fields: Vec::new(), updates: 0, pruned: 0, scratch: Scratch::default() })
     }
 
     pub fn config(&self) -> &LwprConfig {
@@ -463,7 +482,7 @@ impl Lwpr {
         // The two most activated fields (for creation and pruning).
         let (mut best, mut second) = ((0.0, usize::MAX), (0.0, usize::MAX));
         let (mut sum, mut sum_w) = (0.0, 0.0);
-        let (mut s, mut x_res) = (Vec::new(), Vec::new());
+        let mut scratch = std::mem::take(&mut self.scratch);
         for (i, field) in self.fields.iter_mut().enumerate() {
             let w = field.activation(&xn);
             if w > best.0 {
@@ -473,7 +492,7 @@ impl Lwpr {
                 second = (w, i);
             }
             if w > self.config.w_cutoff {
-                let prediction = field.update(&self.config, &xn, yn, w, &mut s, &mut x_res);
+                let prediction = field.update(&self.config, &xn, yn, w, &mut scratch);
                 if field.trustworthy {
                     sum += w * prediction;
                     sum_w += w;
@@ -492,19 +511,21 @@ impl Lwpr {
             self.fields.remove(narrower);
             self.pruned += 1;
         }
+        self.scratch = scratch;
         Ok(if sum_w > 0.0 { sum / sum_w * self.config.norm_out } else { 0.0 })
     }
 
     /// The prediction at `x` with its confidence; 0 with no field active there.
     pub fn predict(&self, x: &[f64]) -> Result<Prediction, LwprError> {
         let xn = self.normalised(x)?;
-        let mut s = Vec::new();
+        let mut scratch = Scratch::default();
         let (mut sum, mut sum_w, mut variance, mut max_w) = (0.0, 0.0, 0.0, 0.0f64);
         for field in &self.fields {
             let w = field.activation(&xn);
             max_w = max_w.max(w);
             if w > self.config.w_cutoff && field.trustworthy {
-                let y = field.predict(&xn, &mut s);
+                let y = field.predict(&xn, &mut scratch);
+                let s = &scratch.s;
                 sum += w * y;
                 sum_w += w;
                 let k = field.projections() - 1;
