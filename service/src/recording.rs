@@ -83,6 +83,9 @@ impl Recording {
     /// Opens a set in `format`; a dump takes its cameras, calibrated joints and ports from
     /// `profile`, its folders from `layout` (a TOML file) or the iCub defaults.
     pub fn open_as(dir: &Path, format: SetFormat, layout: Option<&Path>, profile: &RobotProfile) -> Result<Recording> {
+        if !dir.is_dir() {
+            bail!("{} is not a recorded set: no such folder", dir.display());
+        }
         let format = match format {
             SetFormat::Auto if dir.join("manifest.json").is_file() => SetFormat::Bodyschema,
             SetFormat::Auto if crate::yarp_dump::is_dump(dir) => SetFormat::Yarp,
