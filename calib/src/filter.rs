@@ -200,15 +200,7 @@ pub struct ParticleFilter {
 
 /// Each particle's sums added over its window slots.
 fn window_sums(per_slot: &[ChamferSum], slots: usize) -> Vec<ChamferSum> {
-    per_slot
-        .chunks_exact(slots)
-        .map(|s| {
-            s.iter().fold(ChamferSum::default(), |a, v| ChamferSum {
-                weighted: a.weighted + v.weighted,
-                edge_pixels: a.edge_pixels + v.edge_pixels,
-            })
-        })
-        .collect()
+    per_slot.chunks_exact(slots).map(|s| ChamferSum::total(s)).collect()
 }
 
 /// A standard normal sample (Box–Muller), so the stream depends only on the seed.
@@ -811,10 +803,7 @@ impl ParticleScoring {
         self.views.resize(out.len() * cameras, ChamferSum::default());
         scorer.score(&self.poses, &mut self.views)?;
         for (slot, views) in out.iter_mut().zip(self.views.chunks_exact(cameras)) {
-            *slot = views.iter().fold(ChamferSum::default(), |a, v| ChamferSum {
-                weighted: a.weighted + v.weighted,
-                edge_pixels: a.edge_pixels + v.edge_pixels,
-            });
+            *slot = ChamferSum::total(views);
         }
         Ok(())
     }

@@ -233,13 +233,9 @@ impl GazeController {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{LoadOptions, PackagePath, RobotProfile};
 
     fn model() -> (Robot, GazeModel) {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-        let options = LoadOptions { package_path: PackagePath::default(), meshes: false };
-        let robot = Robot::load(&root.join(crate::model::BUNDLED_URDF), &options).expect("robot");
-        let profile = RobotProfile::load(&root.join("meshes/icub-like/profile.toml"), &robot).expect("profile");
+        let (robot, profile) = crate::bundled_for_tests();
         let (left, right) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));
         let gaze =
             GazeModel::new(&robot, "root_link", left, right, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])

@@ -9,3 +9,25 @@ pub mod scoring;
 pub mod servo;
 pub mod sim;
 pub mod vision;
+
+/// The bundled robot's right-arm joints, for the unit tests.
+#[cfg(test)]
+pub(crate) const RIGHT_ARM: [&str; 7] = [
+    "r_shoulder_pitch",
+    "r_shoulder_roll",
+    "r_shoulder_yaw",
+    "r_elbow",
+    "r_wrist_prosup",
+    "r_wrist_pitch",
+    "r_wrist_yaw",
+];
+
+/// The bundled robot for the unit tests, kinematics only, with its profile.
+#[cfg(test)]
+pub(crate) fn bundled_for_tests() -> (model::Robot, model::RobotProfile) {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let options = model::LoadOptions { package_path: model::PackagePath::default(), meshes: false };
+    let robot = model::Robot::load(&root.join(model::BUNDLED_URDF), &options).expect("the bundled robot loads");
+    let profile = model::RobotProfile::load(&root.join("meshes/icub-like/profile.toml"), &robot).expect("its profile");
+    (robot, profile)
+}

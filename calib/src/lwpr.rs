@@ -556,7 +556,17 @@ impl Lwpr {
             return Err(LwprError::Format(format!("version {} is not {VERSION}", model.version)));
         }
         let n = model.inputs();
-        if model.fields.iter().any(|f| f.centre.len() != n || f.m.len() != n || f.u.len() != f.beta.len() * n) {
+        let consistent = |f: &Field| {
+            let k = f.beta.len();
+            k >= 1
+                && k <= n
+                && [f.centre.len(), f.m.len(), f.alpha.len(), f.x0.len()].iter().all(|&l| l == n)
+                && [f.u.len(), f.p.len(), f.sx_res_y_res.len(), f.ss_x_res.len()].iter().all(|&l| l == k * n)
+                && [f.ss_s2.len(), f.ss_y_res.len(), f.sum_e_cv2.len(), f.n_data.len(), f.h.len(), f.r.len()]
+                    .iter()
+                    .all(|&l| l == k)
+        };
+        if model.config.norm_in.is_empty() || !model.fields.iter().all(consistent) {
             return Err(LwprError::Format("a receptive field's sizes do not match the model's inputs".into()));
         }
         Ok(model)
@@ -647,6 +657,12 @@ mod tests {
         assert!(model.update(&[0.0], 1.0).is_err());
         assert!(model.predict(&[0.0, 0.0, 0.0]).is_err());
         assert!(Lwpr::from_json("{}").is_err());
+        let mut broken = restored.clone();
+        broken.fields[0].ss_s2.pop();
+        assert!(
+            Lwpr::from_json(&broken.to_json()).is_err(),
+            "a field with a short vector is refused, not a panic later"
+        );
         assert!(Lwpr::new(LwprConfig { init_d: -1.0, ..LwprConfig::new(2) }).is_err());
     }
 

@@ -251,23 +251,11 @@ fn label(model: &ReachModel, q: &[f64], target: &Point3<f64>, error_px: f64, con
 mod tests {
     use super::*;
     use crate::gaze::GazeModel;
-    use crate::model::{LoadOptions, PackagePath, RobotProfile};
 
-    const ARM: [&str; 7] = [
-        "r_shoulder_pitch",
-        "r_shoulder_roll",
-        "r_shoulder_yaw",
-        "r_elbow",
-        "r_wrist_prosup",
-        "r_wrist_pitch",
-        "r_wrist_yaw",
-    ];
+    use crate::RIGHT_ARM as ARM;
 
     fn setup() -> (Robot, ReachModel, StereoEyes, GazeModel) {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-        let options = LoadOptions { package_path: PackagePath::default(), meshes: false };
-        let robot = Robot::load(&root.join(crate::model::BUNDLED_URDF), &options).expect("robot");
-        let profile = RobotProfile::load(&root.join("meshes/icub-like/profile.toml"), &robot).expect("profile");
+        let (robot, profile) = crate::bundled_for_tests();
         let model = ReachModel::new(&robot, "root_link", "r_hand", &ARM).expect("model");
         let eyes = StereoEyes::new(&robot, &profile.cameras, "root_link").expect("eyes");
         let (l, r) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));

@@ -59,6 +59,14 @@ pub struct ChamferSum {
 impl ChamferSum {
     /// The Chamfer mean d̄ = Σ E·D / Σ E, or `None` when the model shows no edge in the image
     /// (a hypothesis whose arm is out of view must not get a free score).
+    /// The sums of several views (or frames) added up.
+    pub fn total<'a>(sums: impl IntoIterator<Item = &'a ChamferSum>) -> ChamferSum {
+        sums.into_iter().fold(ChamferSum::default(), |a, v| ChamferSum {
+            weighted: a.weighted + v.weighted,
+            edge_pixels: a.edge_pixels + v.edge_pixels,
+        })
+    }
+
     pub fn mean(&self) -> Option<f64> {
         (self.edge_pixels > 0.0).then(|| self.weighted / self.edge_pixels)
     }

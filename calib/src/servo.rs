@@ -494,24 +494,12 @@ pub fn run_on_model(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{LoadOptions, PackagePath, RobotProfile};
     use nalgebra::{Translation3, UnitQuaternion};
 
-    const ARM: [&str; 7] = [
-        "r_shoulder_pitch",
-        "r_shoulder_roll",
-        "r_shoulder_yaw",
-        "r_elbow",
-        "r_wrist_prosup",
-        "r_wrist_pitch",
-        "r_wrist_yaw",
-    ];
+    use crate::RIGHT_ARM as ARM;
 
     fn bundled() -> (Robot, Camera) {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-        let options = LoadOptions { package_path: PackagePath::default(), meshes: false };
-        let robot = Robot::load(&root.join(crate::model::BUNDLED_URDF), &options).expect("robot");
-        let profile = RobotProfile::load(&root.join("meshes/icub-like/profile.toml"), &robot).expect("profile");
+        let (robot, profile) = crate::bundled_for_tests();
         let camera = profile.camera("left").expect("left eye").clone();
         (robot, camera)
     }

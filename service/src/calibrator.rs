@@ -183,10 +183,7 @@ impl Calibrator {
             per_frame.resize(out.len() * frames.len(), ChamferSum::default());
             scoring.score(&mut renderer, parts, offsets, &frames, candidates, &mut per_frame)?;
             for (sum, views) in out.iter_mut().zip(per_frame.chunks_exact(frames.len())) {
-                *sum = views.iter().fold(ChamferSum::default(), |a, v| ChamferSum {
-                    weighted: a.weighted + v.weighted,
-                    edge_pixels: a.edge_pixels + v.edge_pixels,
-                });
+                *sum = ChamferSum::total(views);
             }
             Ok(())
         })?;

@@ -16,15 +16,6 @@ use serde_json::json;
 
 use crate::robot_args::RobotArgs;
 
-const ARM: [&str; 7] = [
-    "r_shoulder_pitch",
-    "r_shoulder_roll",
-    "r_shoulder_yaw",
-    "r_elbow",
-    "r_wrist_prosup",
-    "r_wrist_pitch",
-    "r_wrist_yaw",
-];
 const CHECKPOINTS: [usize; 4] = [25, 50, 200, 500];
 
 #[derive(Debug, clap::Subcommand)]
@@ -75,10 +66,12 @@ impl Bench {
         let (left, right) = (profile.camera("left")?, profile.camera("right")?);
         let gaze =
             GazeModel::new(robot, "root_link", left, right, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])?;
-        let arm = ReachModel::new(robot, "root_link", "r_hand", &ARM)?;
+        // The right arm's joints are the ones the profile calibrates.
+        let joints = profile.calibrated_joints.names();
+        let arm = ReachModel::new(robot, "root_link", "r_hand", joints)?;
         let eyes = StereoEyes::new(robot, &profile.cameras, "root_link")?;
         let mut rest = robot.home_positions();
-        for (name, deg) in ARM.iter().zip([-30.0, 30.0, 0.0, 45.0, 0.0, 0.0, 0.0]) {
+        for (name, deg) in joints.iter().zip([-30.0, 30.0, 0.0, 45.0, 0.0, 0.0, 0.0]) {
             rest[robot.variable_index(name)?] = f64::to_radians(deg);
         }
         // Yaw over the right half of the view and a little past the middle, pitch from
