@@ -200,7 +200,7 @@ pub struct ParticleFilter {
 
 /// Each particle's sums added over its window slots.
 fn window_sums(per_slot: &[ChamferSum], slots: usize) -> Vec<ChamferSum> {
-    per_slot.chunks_exact(slots).map(|s| ChamferSum::total(s)).collect()
+    per_slot.chunks_exact(slots).map(ChamferSum::total).collect()
 }
 
 /// A standard normal sample (Box–Muller), so the stream depends only on the seed.

@@ -96,6 +96,14 @@ impl GazeModel {
         q
     }
 
+    /// q_gaze = [yaw, pitch, vergence] as the joints stand in `q` (the inverse of [`apply`]
+    /// when the eyes' version is zero).
+    ///
+    /// [`apply`]: GazeModel::apply
+    pub fn gaze_of(&self, q: &[f64]) -> [f64; 3] {
+        [q[self.neck_yaw], q[self.neck_pitch], q[self.left_pan] - q[self.right_pan]]
+    }
+
     /// The root-frame poses of the two cameras at `q`.
     fn cameras(&self, q: &[f64]) -> Result<(Isometry3<f64>, Isometry3<f64>), GazeError> {
         Ok((self.left.forward(q)?.inverse(), self.right.forward(q)?.inverse()))

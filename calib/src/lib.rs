@@ -5,10 +5,12 @@ pub mod gaze;
 pub mod lwpr;
 pub mod model;
 pub mod reach;
+pub mod reach_map;
 pub mod scoring;
 pub mod servo;
 pub mod sim;
 pub mod vision;
+pub mod wholebody;
 
 /// The bundled robot's right-arm joints, for the unit tests.
 #[cfg(test)]

@@ -552,6 +552,13 @@ impl Lwpr {
     /// Restores a model written by [`Lwpr::to_json`].
     pub fn from_json(text: &str) -> Result<Lwpr, LwprError> {
         let model: Lwpr = serde_json::from_str(text).map_err(|e| LwprError::Format(e.to_string()))?;
+        model.checked()
+    }
+
+    /// The model if its version and every field's sizes are consistent: a model read from a
+    /// file (also one embedded in another file) goes through this before use.
+    pub fn checked(self) -> Result<Lwpr, LwprError> {
+        let model = self;
         if model.version != VERSION {
             return Err(LwprError::Format(format!("version {} is not {VERSION}", model.version)));
         }

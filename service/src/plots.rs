@@ -77,6 +77,76 @@ pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series:
     draw().map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("cannot write the plot {}", path.display()))
 }
 
+/// Viridis, from dark purple (0) to yellow (1), by linear interpolation of five stops.
+fn viridis(v: f64) -> RGBColor {
+    const STOPS: [(f64, f64, f64); 5] =
+        [(68.0, 1.0, 84.0), (59.0, 82.0, 139.0), (33.0, 145.0, 140.0), (94.0, 201.0, 98.0), (253.0, 231.0, 37.0)];
+    let t = if v.is_finite() { v.clamp(0.0, 1.0) * 4.0 } else { 0.0 };
+    let k = (t.floor() as usize).min(3);
+    let f = t - k as f64;
+    let (a, b) = (STOPS[k], STOPS[k + 1]);
+    let mix = |x: f64, y: f64| (x + (y - x) * f) as u8;
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// Writes a 960×600 PNG of `value(x, y)` in [0, 1] over the box `x` × `y` with a viridis
+/// colour bar, and `points` on it: filled black dots where `true`, hollow white rings where
+/// `false`. Non-finite values are drawn grey.
+pub fn heat_map(
+    path: &Path,
+    title: &str,
+    (x_label, [x0, x1]): (&str, [f64; 2]),
+    (y_label, [y0, y1]): (&str, [f64; 2]),
+    value_label: &str,
+    value: impl Fn(f64, f64) -> f64,
+    points: &[(f64, f64, bool)],
+) -> Result<()> {
+    register_font()?;
+    if !(x1 > x0 && y1 > y0) {
+        bail!("{}: the box {x0}..{x1} × {y0}..{y1} is empty", path.display());
+    }
+    let (columns, rows) = (160, 100);
+    let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(path, (960, 600)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let (main, bar) = root.split_horizontally(840);
+        let mut chart = ChartBuilder::on(&main)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(x0..x1, y0..y1)?;
+        chart.configure_mesh().disable_mesh().x_desc(x_label).y_desc(y_label).label_style(("sans-serif", 14)).draw()?;
+        let (dx, dy) = ((x1 - x0) / columns as f64, (y1 - y0) / rows as f64);
+        chart.draw_series((0..columns).flat_map(|i| (0..rows).map(move |j| (i, j))).map(|(i, j)| {
+            let (x, y) = (x0 + i as f64 * dx, y0 + j as f64 * dy);
+            let v = value(x + dx / 2.0, y + dy / 2.0);
+            let colour = if v.is_finite() { viridis(v) } else { RGBColor(128, 128, 128) };
+            Rectangle::new([(x, y), (x + dx, y + dy)], colour.filled())
+        }))?;
+        chart.draw_series(
+            points.iter().filter(|p| !p.2).map(|&(x, y, _)| Circle::new((x, y), 3, WHITE.stroke_width(1))),
+        )?;
+        chart.draw_series(points.iter().filter(|p| p.2).map(|&(x, y, _)| Circle::new((x, y), 3, BLACK.filled())))?;
+        let mut scale = ChartBuilder::on(&bar)
+            .margin_top(44)
+            .margin_bottom(52)
+            .margin_right(50)
+            .y_label_area_size(0)
+            .right_y_label_area_size(36)
+            .caption(value_label, ("sans-serif", 16))
+            .build_cartesian_2d(0.0..1.0, 0.0..1.0)?;
+        scale.configure_mesh().disable_mesh().disable_x_axis().label_style(("sans-serif", 13)).draw()?;
+        scale.draw_series((0..100).map(|k| {
+            let v = k as f64 / 100.0;
+            Rectangle::new([(0.0, v), (1.0, v + 0.01)], viridis(v + 0.005).filled())
+        }))?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("cannot write the picture {}", path.display()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -93,5 +163,19 @@ mod tests {
         let image = crate::recording::read_png(&path).expect("a PNG");
         assert_eq!((image.width, image.height), (900, 540));
         assert!(line_plot(&path, "t", "x", "y", &[]).is_err(), "nothing to plot is an error");
+    }
+
+    #[test]
+    fn a_heat_map_shows_the_values_in_viridis_with_its_points() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("map.png");
+        let points = [(0.5, 0.5, true), (0.2, 0.8, false)];
+        heat_map(&path, "test", ("x", [0.0, 1.0]), ("y", [0.0, 1.0]), "R", |x, _| x, &points).expect("heat map");
+        let image = crate::recording::read_png(&path).expect("a PNG");
+        assert_eq!((image.width, image.height), (960, 600));
+        assert_eq!(viridis(0.0), RGBColor(68, 1, 84));
+        assert_eq!(viridis(1.0), RGBColor(253, 231, 37));
+        assert_eq!(viridis(f64::NAN), viridis(0.0));
+        assert!(heat_map(&path, "t", ("x", [1.0, 1.0]), ("y", [0.0, 1.0]), "R", |_, _| 0.0, &[]).is_err());
     }
 }

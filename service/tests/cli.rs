@@ -370,7 +370,50 @@ fn reach_learn_and_bench_lwpr_write_their_json() {
     assert!(value["update_us"].is_number() && value["query_us"].is_number());
     let fraction = value["test_reachable_fraction"].as_f64().expect("fraction");
     assert!(fraction > 0.1 && fraction < 0.9, "both reachable and unreachable targets: {fraction}");
-    assert!(bodyschema_calib::lwpr::Lwpr::from_json(&std::fs::read_to_string(&map).expect("map")).is_ok());
+    let learnt = bodyschema_calib::reach_map::ReachabilityMap::from_json(&std::fs::read_to_string(&map).expect("map"))
+        .expect("a reachability map");
+    assert_eq!((learnt.arm.as_str(), learnt.attempts().len()), ("right", 200));
+
+    // The map's slice: a picture with a colour bar; a pitch outside the map is refused.
+    let slice = dir.path().join("slice.png");
+    let map_arg = map.to_str().expect("utf-8");
+    let output =
+        bodyschema(&["reach", "slice", "--map", map_arg, "--pitch", "-15", "--out", slice.to_str().expect("utf-8")]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let picture = bodyschema::recording::read_png(&slice).expect("a PNG");
+    assert_eq!((picture.width, picture.height), (960, 600));
+    let output = bodyschema(&["reach", "slice", "--map", map_arg, "--pitch", "80", "--out", "/dev/null"]);
+    assert!(
+        !output.status.success() && stderr(&output).contains("outside the map's pitch range"),
+        "{}",
+        stderr(&output)
+    );
+
+    // Whole-body reaching with that map: the body makes hard targets reachable.
+    let wholebody = dir.path().join("wholebody.json");
+    let output = bodyschema(&[
+        "reach",
+        "wholebody",
+        "--map",
+        map_arg,
+        "--targets",
+        "6",
+        "--json",
+        wholebody.to_str().expect("utf-8"),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&wholebody).expect("json")).expect("JSON");
+    assert_eq!(value["attempts"], 6);
+    let final_r: Vec<f64> = value["final_r"].as_array().expect("final_r").iter().filter_map(|v| v.as_f64()).collect();
+    assert_eq!(final_r.len(), 6);
+    assert!(final_r.iter().all(|r| (0.0..=1.0).contains(r)), "{final_r:?}");
+    // Seed 1 with this map: 5 of 6 reached (each started with R < 0.5 or unfixatable).
+    let reached = value["reached"].as_u64().expect("reached");
+    assert!(reached >= 4, "{reached} of 6 reached: {final_r:?}");
+    assert!(value["mean_abs_r_error"].as_f64().is_some_and(|e| e.is_finite() && e < 0.3));
+    let output = bodyschema(&["reach", "wholebody", "--map", map_arg, "--arm", "left", "--targets", "1"]);
+    assert!(!output.status.success() && stderr(&output).contains("not the left arm"), "{}", stderr(&output));
 
     let output = bodyschema(&["bench", "lwpr", "--samples", "3000", "--runs", "1", "--json", "-"]);
     assert!(output.status.success(), "{}", stderr(&output));

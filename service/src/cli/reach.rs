@@ -1,33 +1,81 @@
-//! `bodyschema reach learn`: the reachability map's learning experiment of Jamone et al.
-//! (RAS 2014). Random targets are drawn in the space the head can fixate, each is fixated
-//! (q_gaze = [neck yaw, neck pitch, vergence]) and reached for with the right arm; the
-//! attempt's label R updates an LWPR model R = f(q_gaze), whose NMSE on held-out attempts
-//! is reported after 25, 50, 200 and 500 trials.
+//! `bodyschema reach`: the experiments of Jamone et al. (RAS 2014) with the gaze-coded
+//! reachability map.
+//!
+//! - `learn`: random targets are drawn in the space the head can fixate, each is fixated
+//!   (q_gaze = [neck yaw, neck pitch, vergence]) and reached for; the attempt's label R
+//!   updates the map R = f(q_gaze), whose NMSE on held-out attempts is reported after 25,
+//!   50, 200 and 500 trials.
+//! - `wholebody`: targets the head alone fixates badly (R < 0.5) or not at all are made
+//!   reachable by moving torso and gaze up the map, then reached for.
+//! - `slice`: a picture of the map at one neck pitch.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use bodyschema_calib::gaze::GazeModel;
-use bodyschema_calib::lwpr::{Lwpr, LwprConfig};
+use bodyschema_calib::model::Robot;
 use bodyschema_calib::reach::{ReachConfig, ReachModel, StereoEyes, attempt};
+use bodyschema_calib::reach_map::{Attempt, ReachabilityMap};
+use bodyschema_calib::wholebody::{PrepareConfig, WholeBody};
+use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
 use crate::robot_args::RobotArgs;
 
 const CHECKPOINTS: [usize; 4] = [25, 50, 200, 500];
+const ARM_JOINTS: [&str; 7] =
+    ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_prosup", "wrist_pitch", "wrist_yaw"];
+/// The arm's rest posture between attempts (degrees, in `ARM_JOINTS` order).
+const ARM_REST_DEG: [f64; 7] = [-30.0, 30.0, 0.0, 45.0, 0.0, 0.0, 0.0];
+const TORSO: [&str; 3] = ["torso_yaw", "torso_pitch", "torso_roll"];
 
 #[derive(Debug, clap::Subcommand)]
 pub enum ReachCommand {
-    /// Learn the right arm's reachability map from reaching attempts and report its NMSE
+    /// Learn an arm's reachability map from reaching attempts and report its NMSE
     Learn(LearnArgs),
+    /// Move torso and gaze up the map for badly reachable targets, then reach for them
+    Wholebody(WholebodyArgs),
+    /// Draw the map at one neck pitch as a yaw × vergence picture with a colour bar
+    Slice(SliceArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Arm {
+    Right,
+    Left,
+}
+
+impl Arm {
+    fn name(self) -> &'static str {
+        match self {
+            Arm::Right => "right",
+            Arm::Left => "left",
+        }
+    }
+
+    fn prefix(self) -> &'static str {
+        match self {
+            Arm::Right => "r_",
+            Arm::Left => "l_",
+        }
+    }
+}
+
+#[derive(Debug, clap::Args)]
+struct ArmArgs {
+    #[command(flatten)]
+    robot: RobotArgs,
+    /// The arm that reaches
+    #[arg(long, value_enum, default_value = "right")]
+    arm: Arm,
 }
 
 #[derive(Debug, clap::Args)]
 pub struct LearnArgs {
     #[command(flatten)]
-    robot: RobotArgs,
+    arm: ArmArgs,
     #[arg(long, default_value_t = 500)]
     trials: usize,
     /// Held-out attempts the NMSE is measured on
@@ -37,19 +85,59 @@ pub struct LearnArgs {
     seed: u64,
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
-    /// Write the learnt map (LWPR model, JSON)
+    /// Write the learnt map (JSON: LWPR model, gaze box and the attempts)
     #[arg(long, value_name = "FILE")]
     map_out: Option<PathBuf>,
+    /// Write every training attempt as CSV (yaw, pitch, vergence in degrees, R, reached)
+    #[arg(long, value_name = "FILE")]
+    attempts_csv: Option<PathBuf>,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct WholebodyArgs {
+    #[command(flatten)]
+    arm: ArmArgs,
+    /// A map written by `reach learn --map-out`; without it, one is learnt first
+    #[arg(long, value_name = "FILE")]
+    map: Option<PathBuf>,
+    /// Attempts the map is learnt from when no --map is given
+    #[arg(long, default_value_t = 500)]
+    trials: usize,
+    #[arg(long, default_value_t = 25)]
+    targets: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SliceArgs {
+    /// A map written by `reach learn --map-out`
+    #[arg(long, value_name = "FILE")]
+    map: PathBuf,
+    /// The neck pitch of the slice (degrees)
+    #[arg(long, allow_hyphen_values = true)]
+    pitch: f64,
+    /// Attempts within this many degrees of the pitch are drawn on the slice
+    #[arg(long, default_value_t = 4.0)]
+    tolerance_deg: f64,
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
 }
 
 pub(super) fn run(command: ReachCommand) -> Result<()> {
     match command {
         ReachCommand::Learn(args) => learn(args),
+        ReachCommand::Wholebody(args) => wholebody(args),
+        ReachCommand::Slice(args) => slice(args),
     }
 }
 
-/// The attempt machinery for the bundled head and right arm.
+/// The attempt machinery for the bundled head and one arm.
 struct Bench {
+    robot: Robot,
+    arm_name: &'static str,
     gaze: GazeModel,
     arm: ReachModel,
     eyes: StereoEyes,
@@ -60,123 +148,328 @@ struct Bench {
 }
 
 impl Bench {
-    fn new(robot: &RobotArgs) -> Result<Bench> {
-        let loaded = robot.load(false)?;
-        let (robot, profile) = (&loaded.robot, &loaded.profile);
+    fn new(args: &ArmArgs) -> Result<Bench> {
+        let loaded = args.robot.load(false)?;
+        let (robot, profile) = (loaded.robot, &loaded.profile);
         let (left, right) = (profile.camera("left")?, profile.camera("right")?);
         let gaze =
-            GazeModel::new(robot, "root_link", left, right, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])?;
-        // The right arm's joints are the ones the profile calibrates.
-        let joints = profile.calibrated_joints.names();
-        let arm = ReachModel::new(robot, "root_link", "r_hand", joints)?;
-        let eyes = StereoEyes::new(robot, &profile.cameras, "root_link")?;
+            GazeModel::new(&robot, "root_link", left, right, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])?;
+        let prefix = args.arm.prefix();
+        let joints: Vec<String> = ARM_JOINTS.iter().map(|j| format!("{prefix}{j}")).collect();
+        let arm = ReachModel::new(&robot, "root_link", &format!("{prefix}hand"), &joints)
+            .with_context(|| format!("the {} arm", args.arm.name()))?;
+        let eyes = StereoEyes::new(&robot, &profile.cameras, "root_link")?;
         let mut rest = robot.home_positions();
-        for (name, deg) in joints.iter().zip([-30.0, 30.0, 0.0, 45.0, 0.0, 0.0, 0.0]) {
-            rest[robot.variable_index(name)?] = f64::to_radians(deg);
+        // Both arms rest in the same posture, the idle one out of the way.
+        for side in ["r_", "l_"] {
+            for (joint, deg) in ARM_JOINTS.iter().zip(ARM_REST_DEG) {
+                rest[robot.variable_index(&format!("{side}{joint}"))?] = deg.to_radians();
+            }
         }
-        // Yaw over the right half of the view and a little past the middle, pitch from
-        // level to looking down, vergence for 0.2 to 0.7 m.
+        // Yaw over the arm's half of the view and a little past the middle, pitch from level
+        // to looking down, vergence for 0.2 to 0.7 m.
         let (lo, hi) = gaze.limits();
-        let lower = [(-0.6f64).max(lo[0]), (-0.7f64).max(lo[1]), 0.1f64.max(lo[2])];
-        let upper = [0.2f64.min(hi[0]), 0.1f64.min(hi[1]), 0.34f64.min(hi[2])];
-        Ok(Bench { gaze, arm, eyes, rest, lower, upper })
+        let (yaw_lo, yaw_hi) = match args.arm {
+            Arm::Right => (-0.6, 0.2),
+            Arm::Left => (-0.2, 0.6),
+        };
+        let lower = [f64::max(yaw_lo, lo[0]), (-0.7f64).max(lo[1]), 0.1f64.max(lo[2])];
+        let upper = [f64::min(yaw_hi, hi[0]), 0.1f64.min(hi[1]), 0.34f64.min(hi[2])];
+        Ok(Bench { robot, arm_name: args.arm.name(), gaze, arm, eyes, rest, lower, upper })
     }
 
     fn draw(&self, rng: &mut impl Rng) -> [f64; 3] {
         [0, 1, 2].map(|k| rng.random_range(self.lower[k]..self.upper[k]))
     }
 
-    /// One attempt at the point fixated with `g`: (R, reached), or `None` when the eyes'
-    /// axes do not meet there.
-    fn attempt(&self, g: &[f64; 3]) -> Result<Option<(f64, bool)>> {
+    /// One attempt at the point fixated with `g` from the rest posture, or `None` when the
+    /// eyes' axes do not meet there.
+    fn attempt(&self, g: &[f64; 3]) -> Result<Option<Attempt>> {
         let q = self.gaze.apply(&self.rest, g);
         let Some(target) = self.gaze.fixation(&q)? else { return Ok(None) };
         let outcome = attempt(&self.arm, &self.eyes, &q, &target, &ReachConfig::default())?;
-        Ok(Some((outcome.r, outcome.reached)))
+        Ok(Some(Attempt { gaze: *g, r: outcome.r, reached: outcome.reached }))
     }
 }
 
-fn nmse(model: &Lwpr, test: &[([f64; 3], f64)]) -> Result<f64> {
-    let mean = test.iter().map(|(_, r)| r).sum::<f64>() / test.len() as f64;
-    let variance = test.iter().map(|(_, r)| (r - mean).powi(2)).sum::<f64>() / test.len() as f64;
+fn nmse(map: &ReachabilityMap, test: &[Attempt]) -> Result<f64> {
+    let mean = test.iter().map(|a| a.r).sum::<f64>() / test.len() as f64;
+    let variance = test.iter().map(|a| (a.r - mean).powi(2)).sum::<f64>() / test.len() as f64;
     let mut mse = 0.0;
-    for (g, r) in test {
-        mse += (model.predict(g)?.value - r).powi(2);
+    for a in test {
+        mse += (map.r(&a.gaze)? - a.r).powi(2);
     }
     Ok(mse / test.len() as f64 / variance.max(1e-12))
 }
 
-fn learn(args: LearnArgs) -> Result<()> {
-    if args.trials == 0 || args.test < 2 {
-        bail!("--trials must be at least 1 and --test at least 2");
-    }
-    let bench = Bench::new(&args.robot)?;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
-    let mut test_rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0x7e57);
-    let mut test = Vec::with_capacity(args.test);
-    while test.len() < args.test {
-        let g = bench.draw(&mut test_rng);
-        if let Some((r, _)) = bench.attempt(&g)? {
-            test.push((g, r));
-        }
-    }
-    // Inputs scaled by the box's extent, so that the reference settings see a unit cube.
-    let norm_in: Vec<f64> = (0..3).map(|k| bench.upper[k] - bench.lower[k]).collect();
-    // init_D 25 and a faster metric (alpha 250) learnt best of init_D 4–50 × alpha 50/250 on
-    // seed 1 (NMSE after 500 trials 0.097; init_D 50 reaches 0.077 but starts at 0.93).
-    let mut map = Lwpr::new(LwprConfig { init_d: 25.0, init_alpha: 250.0, norm_in, ..LwprConfig::new(3) })?;
+/// What learning a map measured.
+struct Learnt {
+    map: ReachabilityMap,
+    nmse_after: BTreeMap<usize, f64>,
+    update_us: f64,
+    query_us: f64,
+}
+
+/// Learns a map from `trials` attempts drawn with `seed`; the NMSE on `test` is taken at the
+/// checkpoints (none when `test` is empty).
+fn learn_map(bench: &Bench, trials: usize, seed: u64, test: &[Attempt]) -> Result<Learnt> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut map = ReachabilityMap::new(bench.arm_name, bench.lower, bench.upper)?;
     let mut nmse_after = BTreeMap::new();
-    let (mut reached, mut trials) = (0, 0);
     let (mut update_s, mut query_s, mut queries) = (0.0, 0.0, 0usize);
-    let progress = crate::progress::bar(args.trials as u64, "reaching");
-    while trials < args.trials {
-        let g = bench.draw(&mut rng);
-        let Some((r, hit)) = bench.attempt(&g)? else { continue };
-        trials += 1;
-        reached += hit as usize;
+    let progress = crate::progress::bar(trials as u64, "reaching");
+    while map.attempts().len() < trials {
+        let Some(attempt) = bench.attempt(&bench.draw(&mut rng))? else { continue };
         let start = std::time::Instant::now();
-        map.update(&g, r)?;
+        map.update(attempt)?;
         update_s += start.elapsed().as_secs_f64();
-        if CHECKPOINTS.contains(&trials) || trials == args.trials {
+        let done = map.attempts().len();
+        if !test.is_empty() && (CHECKPOINTS.contains(&done) || done == trials) {
             let start = std::time::Instant::now();
-            nmse_after.insert(trials.to_string(), json!(nmse(&map, &test)?));
+            nmse_after.insert(done, nmse(&map, test)?);
             query_s += start.elapsed().as_secs_f64();
             queries += test.len();
         }
         progress.inc(1);
     }
     progress.finish_and_clear();
-    let reachable = test.iter().filter(|(_, r)| *r >= 0.5).count() as f64 / test.len() as f64;
+    Ok(Learnt {
+        map,
+        nmse_after,
+        update_us: update_s * 1e6 / trials as f64,
+        query_us: query_s * 1e6 / queries.max(1) as f64,
+    })
+}
+
+fn learn(args: LearnArgs) -> Result<()> {
+    if args.trials == 0 || args.test < 2 {
+        bail!("--trials must be at least 1 and --test at least 2");
+    }
+    let bench = Bench::new(&args.arm)?;
+    let mut test_rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0x7e57);
+    let mut test = Vec::with_capacity(args.test);
+    while test.len() < args.test {
+        if let Some(attempt) = bench.attempt(&bench.draw(&mut test_rng))? {
+            test.push(attempt);
+        }
+    }
+    let learnt = learn_map(&bench, args.trials, args.seed, &test)?;
+    let map = &learnt.map;
+    let reached = map.attempts().iter().filter(|a| a.reached).count();
+    let reachable = test.iter().filter(|a| a.r >= 0.5).count() as f64 / test.len() as f64;
     println!("{:<8} {:>8}", "trials", "NMSE");
-    let mut rows: Vec<(usize, f64)> =
-        nmse_after.iter().map(|(k, v)| (k.parse().unwrap_or(0), v.as_f64().unwrap_or(f64::NAN))).collect();
-    rows.sort_by_key(|r| r.0);
-    for (k, v) in rows {
+    for (k, v) in &learnt.nmse_after {
         println!("{k:<8} {v:>8.3}");
     }
     println!(
-        "{reached} of {trials} attempts reached; {:.0} % of the held-out targets reachable; {} receptive fields",
+        "{} arm: {reached} of {} attempts reached; {:.0} % of the held-out targets reachable; {} receptive fields",
+        bench.arm_name,
+        args.trials,
         100.0 * reachable,
         map.receptive_fields()
     );
     if let Some(path) = &args.map_out {
         std::fs::write(path, map.to_json()).with_context(|| format!("cannot write {}", path.display()))?;
     }
+    if let Some(path) = &args.attempts_csv {
+        let mut csv = String::from("yaw_deg,pitch_deg,vergence_deg,r,reached\n");
+        for a in map.attempts() {
+            let [y, p, v] = a.gaze.map(f64::to_degrees);
+            csv += &format!("{y:.4},{p:.4},{v:.4},{:.5},{}\n", a.r, a.reached as u8);
+        }
+        std::fs::write(path, csv).with_context(|| format!("cannot write {}", path.display()))?;
+    }
     if let Some(path) = &args.json {
+        let nmse_after: BTreeMap<String, f64> = learnt.nmse_after.iter().map(|(k, v)| (k.to_string(), *v)).collect();
         let report = json!({
             "benchmark": "reach-learn",
+            "arm": bench.arm_name,
             "seed": args.seed,
-            "trials": trials,
+            "trials": args.trials,
             "test_samples": test.len(),
             "nmse_after": nmse_after,
-            "reached_fraction": reached as f64 / trials as f64,
+            "reached_fraction": reached as f64 / args.trials as f64,
             "test_reachable_fraction": reachable,
             "receptive_fields": map.receptive_fields(),
-            "update_us": update_s * 1e6 / trials as f64,
-            "query_us": query_s * 1e6 / queries.max(1) as f64,
+            "update_us": learnt.update_us,
+            "query_us": learnt.query_us,
             "machine": super::bench::machine(),
         });
         super::write_json(path, &report)?;
     }
+    Ok(())
+}
+
+fn read_map(path: &Path) -> Result<ReachabilityMap> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the map {}", path.display()))?;
+    ReachabilityMap::from_json(&text).with_context(|| format!("{} is not a reachability map", path.display()))
+}
+
+/// One target of the whole-body experiment and how it ended.
+#[derive(Debug, serde::Serialize)]
+struct WholebodyRow {
+    target_m: [f64; 3],
+    /// The map's R with the head alone fixating it (torso at rest); `None`: it cannot.
+    r_head_alone: Option<f64>,
+    r_estimated: f64,
+    r_actual: f64,
+    reached: bool,
+    torso_deg: [f64; 3],
+    gaze_deg: [f64; 3],
+    steps: usize,
+    body_turning_steps: usize,
+}
+
+/// Draws a target that some torso posture makes comfortably reachable (the map says R > 0.8
+/// there and an attempt from that posture reaches it) but that the head alone, torso at
+/// rest, fixates with R < 0.5 or not at all.
+fn draw_hard_target(bench: &Bench, map: &ReachabilityMap, rng: &mut impl Rng) -> Result<Point3<f64>> {
+    let start = bench.gaze.apply(&bench.rest, &[0, 1, 2].map(|k| 0.5 * (bench.lower[k] + bench.upper[k])));
+    for _ in 0..100_000 {
+        let g = bench.draw(rng);
+        if map.r(&g)? < 0.8 {
+            continue;
+        }
+        let mut q = bench.gaze.apply(&bench.rest, &g);
+        let torso = [rng.random_range(-0.6..0.6), rng.random_range(-0.1..0.5), rng.random_range(-0.2..0.2)];
+        for (name, value) in TORSO.iter().zip(torso) {
+            q[bench.robot.variable_index(name)?] = value;
+        }
+        let Some(target) = bench.gaze.fixation(&q)? else { continue };
+        let head_alone = match bench.gaze.fixate(&bench.rest, &target) {
+            Ok(g0) => Some(map.r(&g0)?),
+            Err(_) => None,
+        };
+        if head_alone.is_some_and(|r| r >= 0.5) || bench.gaze.stereo_error(&start, &target)?.is_none() {
+            continue;
+        }
+        if attempt(&bench.arm, &bench.eyes, &q, &target, &ReachConfig::default())?.reached {
+            return Ok(target);
+        }
+    }
+    bail!("found no target that the body makes reachable in 100 000 draws: is the map learnt?")
+}
+
+fn wholebody(args: WholebodyArgs) -> Result<()> {
+    let bench = Bench::new(&args.arm)?;
+    let map = match &args.map {
+        Some(path) => read_map(path)?,
+        None => learn_map(&bench, args.trials.max(1), args.seed, &[])?.map,
+    };
+    if map.arm != bench.arm_name {
+        bail!("the map is for the {} arm, not the {} arm (--arm)", map.arm, bench.arm_name);
+    }
+    let centre = [0, 1, 2].map(|k| 0.5 * (bench.lower[k] + bench.upper[k]));
+    let start = bench.gaze.apply(&bench.rest, &centre);
+    let reference = bench.gaze.fixation(&start)?.context("the eyes' axes do not meet at the gaze box's centre")?;
+    let body = WholeBody::new(&bench.robot, bench.gaze.clone(), TORSO, &bench.rest, &reference)?;
+    let config = PrepareConfig::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0xb0d1);
+    let mut rows = Vec::with_capacity(args.targets);
+    let progress = crate::progress::bar(args.targets as u64, "whole-body reaching");
+    for _ in 0..args.targets {
+        let target = draw_hard_target(&bench, &map, &mut rng)?;
+        let prepared = body.prepare(&map, &start, &target, &config)?;
+        let outcome = attempt(&bench.arm, &bench.eyes, &prepared.q, &target, &ReachConfig::default())?;
+        let r_head_alone = bench.gaze.fixate(&bench.rest, &target).ok().map(|g| map.r(&g)).transpose()?;
+        rows.push(WholebodyRow {
+            target_m: [target.x, target.y, target.z],
+            r_head_alone,
+            r_estimated: prepared.r,
+            r_actual: outcome.r,
+            reached: outcome.reached && prepared.fixated,
+            torso_deg: body.torso(&prepared.q).map(f64::to_degrees),
+            gaze_deg: prepared.gaze.map(f64::to_degrees),
+            steps: prepared.steps,
+            body_turning_steps: prepared.body_turning_steps,
+        });
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+    println!(
+        "{:>3} {:>10} {:>7} {:>7} {:>8} {:>22} {:>6}",
+        "#", "R alone", "R est", "R real", "reached", "torso yaw/pitch/roll °", "steps"
+    );
+    for (i, row) in rows.iter().enumerate() {
+        let alone = row.r_head_alone.map_or("no fixation".to_owned(), |r| format!("{r:.3}"));
+        let [y, p, r] = row.torso_deg;
+        println!(
+            "{:>3} {alone:>10} {:>7.3} {:>7.3} {:>8} {:>22} {:>6}",
+            i + 1,
+            row.r_estimated,
+            row.r_actual,
+            if row.reached { "yes" } else { "no" },
+            format!("{y:.1} / {p:.1} / {r:.1}"),
+            row.steps
+        );
+    }
+    let reached = rows.iter().filter(|r| r.reached).count();
+    let above_half = rows.iter().filter(|r| r.r_actual > 0.5).count();
+    let mean_abs_r_error =
+        rows.iter().map(|r| (r.r_actual - r.r_estimated).abs()).sum::<f64>() / rows.len().max(1) as f64;
+    println!(
+        "{reached} of {} targets reached, {above_half} end with R > 0.5; mean |R_actual − R_estimated| = {mean_abs_r_error:.4}",
+        rows.len()
+    );
+    if let Some(path) = &args.json {
+        let k = body.k_bh;
+        let report = json!({
+            "benchmark": "reach-wholebody",
+            "arm": bench.arm_name,
+            "seed": args.seed,
+            "map_attempts": map.attempts().len(),
+            "attempts": rows.len(),
+            "reached": reached,
+            "final_r": rows.iter().map(|r| r.r_actual).collect::<Vec<_>>(),
+            "estimated_r": rows.iter().map(|r| r.r_estimated).collect::<Vec<_>>(),
+            "mean_abs_r_error": mean_abs_r_error,
+            "k_bh": rows_of(&k),
+            "gaze_per_body": rows_of(&body.gaze_per_body),
+            "targets": rows,
+            "machine": super::bench::machine(),
+        });
+        super::write_json(path, &report)?;
+    }
+    Ok(())
+}
+
+fn rows_of(m: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
+    [0, 1, 2].map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]])
+}
+
+fn slice(args: SliceArgs) -> Result<()> {
+    let map = read_map(&args.map)?;
+    if !args.pitch.is_finite() || !args.tolerance_deg.is_finite() || args.tolerance_deg < 0.0 {
+        bail!("--pitch and --tolerance-deg must be finite numbers (tolerance ≥ 0)");
+    }
+    let pitch = args.pitch.to_radians();
+    if pitch < map.lower[1] || pitch > map.upper[1] {
+        bail!(
+            "--pitch {}° is outside the map's pitch range {:.1}°..{:.1}°",
+            args.pitch,
+            map.lower[1].to_degrees(),
+            map.upper[1].to_degrees()
+        );
+    }
+    let points: Vec<_> = map
+        .attempts()
+        .iter()
+        .filter(|a| (a.gaze[1] - pitch).abs() <= args.tolerance_deg.to_radians())
+        .map(|a| (a.gaze[0].to_degrees(), a.gaze[2].to_degrees(), a.reached))
+        .collect();
+    let title = format!(
+        "{} arm: R at neck pitch {:.1}° (attempts within ±{}°: ● reached, ○ not)",
+        map.arm, args.pitch, args.tolerance_deg
+    );
+    crate::plots::heat_map(
+        &args.out,
+        &title,
+        ("neck yaw [°]", [map.lower[0].to_degrees(), map.upper[0].to_degrees()]),
+        ("vergence [°]", [map.lower[2].to_degrees(), map.upper[2].to_degrees()]),
+        "R",
+        |yaw, vergence| map.r(&[yaw.to_radians(), pitch, vergence.to_radians()]).unwrap_or(f64::NAN),
+        &points,
+    )?;
+    println!("wrote {} ({} attempts within ±{}° of the pitch)", args.out.display(), points.len(), args.tolerance_deg);
     Ok(())
 }

@@ -252,10 +252,10 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
             calibrator.observe(measured.clone(), distances)?;
             progress.inc(1);
             steps += 1;
-            if steps % args.polish_every == 0 {
-                if let Some(p) = calibrator.polish(Some(&beta), &again)? {
-                    beta = p.offsets;
-                }
+            if steps % args.polish_every == 0
+                && let Some(p) = calibrator.polish(Some(&beta), &again)?
+            {
+                beta = p.offsets;
             }
             for (s, b) in beta_servo.iter_mut().zip(&beta) {
                 *s += (b - *s).clamp(-max_beta_step, max_beta_step);

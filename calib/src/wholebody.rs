@@ -1,0 +1,273 @@
+//! Whole-body preparatory motion of Jamone et al. (RAS 2014): before reaching for a target
+//! that is fixated but badly reachable, the body moves so that the gaze that fixates it climbs
+//! the reachability map; when the neck and eyes cannot turn far enough to fixate it, the body
+//! turns the head onto it.
+//!
+//! With the target fixated, the map's gradient J_RS gives the desired gaze velocity
+//! q̇_gaze^d = J_RS⁺·(R_max − R), and the torso [yaw, pitch, roll] moves with
+//! q̇_body = K_bh·q̇_gaze^d. K_bh is a constant: the inverse of ∂q_gaze/∂q_body, the change of
+//! the fixating gaze per torso motion, taken once at the home posture. The gaze controller
+//! q̇_gaze = −G·x keeps the target fixated meanwhile (with q̇_gaze^d as feed-forward). When
+//! a gaze joint is at its limit and x still pushes it there, the body takes over that part:
+//! q̇_body = −G_w·x with G_w = K_bh·S·G, S selecting the saturated gaze joints.
+
+use nalgebra::{Matrix3, Point3, Vector3};
+
+use crate::gaze::{GazeError, GazeModel};
+use crate::lwpr::LwprError;
+use crate::model::{ModelError, Robot};
+use crate::reach_map::ReachabilityMap;
+
+#[derive(Debug, thiserror::Error)]
+pub enum WholeBodyError {
+    #[error(transparent)]
+    Gaze(#[from] GazeError),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Map(#[from] LwprError),
+    #[error("{0}")]
+    Singular(String),
+}
+
+/// The gaze and the torso that carries it.
+#[derive(Debug, Clone)]
+pub struct WholeBody {
+    pub gaze: GazeModel,
+    /// Variable indices of the torso joints [yaw, pitch, roll] and their limits.
+    torso: [usize; 3],
+    torso_lower: [f64; 3],
+    torso_upper: [f64; 3],
+    /// q̇_body = K_bh·q̇_gaze^d (rows: torso yaw, pitch, roll; columns: gaze yaw, pitch,
+    /// vergence).
+    pub k_bh: Matrix3<f64>,
+    /// ∂q_gaze/∂q_body at the home posture, which K_bh inverts.
+    pub gaze_per_body: Matrix3<f64>,
+}
+
+/// Damping of K_bh's pseudo-inverse (radians of gaze per radian of torso).
+const BODY_DAMPING: f64 = 0.1;
+
+/// Gains and stopping rules of [`WholeBody::prepare`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PrepareConfig {
+    /// Control period (s).
+    pub period_s: f64,
+    /// λ of the gaze controller G = λ·(∂x/∂q_gaze)⁻¹ (1/s).
+    pub gaze_rate: f64,
+    /// The R the preparation climbs towards.
+    pub r_max: f64,
+    /// Speed limits of the desired gaze motion and of each torso joint (rad/s).
+    pub max_gaze_speed: f64,
+    pub max_body_speed: f64,
+    /// The target counts as fixated within this stereo error |x| (pixels).
+    pub fixated_px: f64,
+    pub max_steps: usize,
+    /// The preparation ends when R has not gained `min_gain` in this many steps.
+    pub stall_steps: usize,
+    pub min_gain: f64,
+}
+
+impl Default for PrepareConfig {
+    fn default() -> Self {
+        PrepareConfig {
+            period_s: 0.05,
+            gaze_rate: 4.0,
+            r_max: 1.0,
+            max_gaze_speed: 0.3,
+            max_body_speed: 0.4,
+            fixated_px: 2.0,
+            max_steps: 1500,
+            stall_steps: 60,
+            min_gain: 0.002,
+        }
+    }
+}
+
+/// Where a preparation ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prepared {
+    /// Joint positions at the end (gaze and torso moved).
+    pub q: Vec<f64>,
+    pub gaze: [f64; 3],
+    /// The map's R when the target was first fixated (`None` when the head alone could not).
+    pub r_first_fixated: Option<f64>,
+    /// The map's R at the end.
+    pub r: f64,
+    pub fixated: bool,
+    pub steps: usize,
+    /// Steps in which the body turned the head (a gaze joint at its limit).
+    pub body_turning_steps: usize,
+}
+
+fn limit_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
+    let n = v.amax();
+    if n > max { v * (max / n) } else { v }
+}
+
+impl WholeBody {
+    /// The gaze of `robot` carried by the named torso joints [yaw, pitch, roll]; K_bh is
+    /// taken at `home` fixating `reference`.
+    pub fn new(
+        robot: &Robot,
+        gaze: GazeModel,
+        torso: [&str; 3],
+        home: &[f64],
+        reference: &Point3<f64>,
+    ) -> Result<WholeBody, WholeBodyError> {
+        let torso = [robot.variable_index(torso[0])?, robot.variable_index(torso[1])?, robot.variable_index(torso[2])?];
+        let limits = torso.map(|v| robot.variable_joint(v).limits);
+        let mut body = WholeBody {
+            gaze,
+            torso,
+            torso_lower: limits.map(|l| l.lower),
+            torso_upper: limits.map(|l| l.upper),
+            k_bh: Matrix3::zeros(),
+            gaze_per_body: Matrix3::zeros(),
+        };
+        // ∂q_gaze/∂q_body: how the gaze that fixates a fixed point changes as the torso moves.
+        let g0 = Vector3::from(body.gaze.fixate(home, reference)?);
+        let h = 1e-4;
+        let mut gaze_per_body = Matrix3::zeros();
+        for k in 0..3 {
+            let mut q = home.to_vec();
+            q[body.torso[k]] += h;
+            let gk = Vector3::from(body.gaze.fixate(&q, reference)?);
+            gaze_per_body.set_column(k, &((gk - g0) / h));
+        }
+        // Torso yaw and roll both mostly turn the gaze sideways, so ∂q_gaze/∂q_body is close
+        // to singular: a damped pseudo-inverse keeps K_bh from asking for large torso motion
+        // along its weak direction.
+        let damping2 = BODY_DAMPING * BODY_DAMPING;
+        let jjt = gaze_per_body * gaze_per_body.transpose() + Matrix3::identity() * damping2;
+        let inverse = jjt
+            .try_inverse()
+            .ok_or_else(|| WholeBodyError::Singular("the torso cannot move the gaze at the home posture".into()))?;
+        body.k_bh = gaze_per_body.transpose() * inverse;
+        body.gaze_per_body = gaze_per_body;
+        Ok(body)
+    }
+
+    /// The torso joints [yaw, pitch, roll] at `q` (radians).
+    pub fn torso(&self, q: &[f64]) -> [f64; 3] {
+        self.torso.map(|v| q[v])
+    }
+
+    /// Moves gaze and torso from `q0` until `target` (root frame) is fixated and the map's R
+    /// stops rising (or reaches `r_max`). Ends early, not fixated, when the target leaves
+    /// an eye's view.
+    pub fn prepare(
+        &self,
+        map: &ReachabilityMap,
+        q0: &[f64],
+        target: &Point3<f64>,
+        config: &PrepareConfig,
+    ) -> Result<Prepared, WholeBodyError> {
+        let (lower, upper) = self.gaze.limits();
+        let dt = config.period_s;
+        let mut q = q0.to_vec();
+        let (mut r_first_fixated, mut best_r, mut best_step) = (None, f64::NEG_INFINITY, 0);
+        let (mut steps, mut body_turning_steps, mut fixated) = (0, 0, false);
+        while steps < config.max_steps {
+            let gaze = self.gaze.gaze_of(&q);
+            let Some(x) = self.gaze.stereo_error(&q, target)? else { break };
+            let Some(jacobian) = self.gaze.stereo_jacobian(&q, &gaze, target)? else { break };
+            let Some(inverse) = jacobian.try_inverse() else { break };
+            fixated = x.norm() <= config.fixated_px;
+            let mut gaze_velocity = -(inverse * x) * config.gaze_rate;
+            let mut body_velocity = Vector3::zeros();
+            // The part of the gaze velocity that a joint at its limit cannot follow.
+            let saturated = Vector3::from_fn(|k, _| {
+                let v = gaze_velocity[k];
+                if (gaze[k] <= lower[k] + 1e-9 && v < 0.0) || (gaze[k] >= upper[k] - 1e-9 && v > 0.0) { v } else { 0.0 }
+            });
+            let estimate = map.estimate(&gaze)?;
+            let r = estimate.r;
+            if saturated != Vector3::zeros() {
+                // The body moves the fixating gaze towards the one the joints hold:
+                // q̇_body = −G_w·x with G_w = K_bh·S·G, S selecting the saturated joints.
+                body_velocity = -(self.k_bh * saturated);
+                body_turning_steps += 1;
+            } else if x.norm() <= 4.0 * config.fixated_px {
+                if fixated && r_first_fixated.is_none() {
+                    r_first_fixated = Some(r);
+                }
+                if r > best_r + config.min_gain {
+                    (best_r, best_step) = (r, steps);
+                }
+                if fixated && (r >= config.r_max || steps - best_step >= config.stall_steps) {
+                    break;
+                }
+                // J_RS⁺·(R_max − R) for a 1 × 3 J_RS, not out of the box the map knows.
+                let grad = Vector3::from(estimate.gradient);
+                let mut desired = if grad.norm_squared() > 1e-12 {
+                    grad * ((config.r_max - r) / grad.norm_squared())
+                } else {
+                    Vector3::zeros()
+                };
+                for k in 0..3 {
+                    if (gaze[k] <= map.lower[k] && desired[k] < 0.0) || (gaze[k] >= map.upper[k] && desired[k] > 0.0) {
+                        desired[k] = 0.0;
+                    }
+                }
+                let desired = limit_norm(desired, config.max_gaze_speed);
+                body_velocity = self.k_bh * desired;
+                gaze_velocity += desired;
+            }
+            let body_velocity = limit_norm(body_velocity, config.max_body_speed);
+            let next_gaze = [0, 1, 2].map(|k| (gaze[k] + gaze_velocity[k] * dt).clamp(lower[k], upper[k]));
+            q = self.gaze.apply(&q, &next_gaze);
+            for k in 0..3 {
+                let v = self.torso[k];
+                q[v] = (q[v] + body_velocity[k] * dt).clamp(self.torso_lower[k], self.torso_upper[k]);
+            }
+            steps += 1;
+        }
+        let gaze = self.gaze.gaze_of(&q);
+        Ok(Prepared { r: map.r(&gaze)?, q, gaze, r_first_fixated, fixated, steps, body_turning_steps })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reach_map::ReachabilityMap;
+
+    #[test]
+    fn the_body_turns_the_head_onto_a_target_the_neck_cannot_reach() {
+        let (robot, profile) = crate::bundled_for_tests();
+        let (l, r) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));
+        let gaze = GazeModel::new(&robot, "root_link", l, r, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])
+            .expect("gaze");
+        let home = robot.home_positions();
+        let (lower, upper) = gaze.limits();
+        let centre = [0, 1, 2].map(|k| 0.5 * (lower[k] + upper[k]));
+        let start = gaze.apply(&home, &[0.0, centre[1], 0.25]);
+        let reference = gaze.fixation(&start).expect("fixation").expect("the axes meet");
+        let body = WholeBody::new(&robot, gaze.clone(), ["torso_yaw", "torso_pitch", "torso_roll"], &home, &reference)
+            .expect("body");
+        // K_bh is a (damped) inverse of ∂q_gaze/∂q_body along its strong directions.
+        let product = body.gaze_per_body * body.k_bh;
+        assert!((product[(0, 0)] - 1.0).abs() < 0.1 && (product[(1, 1)] - 1.0).abs() < 0.1, "{product}");
+        // A point the eyes see, past the neck's yaw limit: fixating it needs the torso.
+        // (Which way of the torso adds to the neck's yaw depends on the joints' axes.)
+        let yaw = robot.variable_index("torso_yaw").expect("torso yaw");
+        let target = [0.5, -0.5]
+            .into_iter()
+            .filter_map(|torso_yaw| {
+                let mut turned = home.clone();
+                turned[yaw] = torso_yaw;
+                gaze.fixation(&gaze.apply(&turned, &[upper[0], centre[1], 0.25])).expect("fixation")
+            })
+            .find(|p| gaze.fixate(&home, p).is_err())
+            .expect("a point past the neck's limit");
+        assert!(gaze.fixate(&home, &target).is_err(), "the head alone cannot fixate it");
+        // An empty map (R = 0 everywhere, no gradient): only the fixation moves the body.
+        let map = ReachabilityMap::new("right", lower, upper).expect("map");
+        let prepared = body.prepare(&map, &start, &target, &PrepareConfig::default()).expect("prepare");
+        assert!(prepared.fixated && prepared.body_turning_steps > 0, "{prepared:?}");
+        let x = gaze.stereo_error(&prepared.q, &target).expect("x").expect("seen");
+        assert!(x.norm() <= PrepareConfig::default().fixated_px, "{x}");
+        assert!(body.torso(&prepared.q)[0].abs() > 0.05, "the torso turned: {:?}", body.torso(&prepared.q));
+    }
+}
