@@ -4,6 +4,9 @@
 #[allow(unreachable_pub, missing_debug_implementations, clippy::all)]
 pub mod v1 {
     tonic::include_proto!("bodyschema.v1");
+
+    /// The encoded descriptors of every `bodyschema.v1` file, for gRPC reflection.
+    pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("bodyschema_descriptor");
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@ pub mod overlay;
 pub mod plots;
 pub mod png_out;
 pub mod progress;
+pub mod reach_setup;
 pub mod recording;
 pub mod robot_args;
 pub mod yarp_dump;

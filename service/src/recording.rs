@@ -224,12 +224,17 @@ impl Recording {
 /// An 8-bit gray or RGB PNG (RGBA and gray+alpha lose their alpha).
 pub fn read_png(path: &Path) -> Result<Image8> {
     let file = std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
+    decode_png(std::io::BufReader::new(file), &path.display().to_string())
+}
+
+/// Decodes a PNG (grey, RGB, with or without alpha; 16-bit stripped to 8) named `what` in errors.
+pub fn decode_png(source: impl std::io::BufRead + std::io::Seek, what: &str) -> Result<Image8> {
+    let mut decoder = png::Decoder::new(source);
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-    let mut reader = decoder.read_info().with_context(|| format!("{} is not a PNG", path.display()))?;
-    let size = reader.output_buffer_size().with_context(|| format!("{}: image too large", path.display()))?;
+    let mut reader = decoder.read_info().with_context(|| format!("{what} is not a PNG"))?;
+    let size = reader.output_buffer_size().with_context(|| format!("{what}: image too large"))?;
     let mut data = vec![0; size];
-    let info = reader.next_frame(&mut data).with_context(|| format!("{}: cannot decode", path.display()))?;
+    let info = reader.next_frame(&mut data).with_context(|| format!("{what}: cannot decode"))?;
     data.truncate(info.buffer_size());
     let (width, height) = (info.width, info.height);
     let data: Vec<u8> = match info.color_type {
@@ -240,7 +245,7 @@ pub fn read_png(path: &Path) -> Result<Image8> {
             let rgb = data.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
             return Image8 { width, height, channels: 3, data: rgb }.checked().map_err(Into::into);
         }
-        other => bail!("{}: colour type {other:?} is not supported", path.display()),
+        other => bail!("{what}: colour type {other:?} is not supported"),
     };
     Image8::gray(width, height, data).map_err(Into::into)
 }

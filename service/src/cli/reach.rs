@@ -13,23 +13,17 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::gaze::GazeModel;
-use bodyschema_calib::model::Robot;
-use bodyschema_calib::reach::{ReachConfig, ReachModel, StereoEyes, attempt};
+use bodyschema_calib::reach::{ReachConfig, attempt};
 use bodyschema_calib::reach_map::{Attempt, ReachabilityMap};
-use bodyschema_calib::wholebody::{PrepareConfig, WholeBody};
+use bodyschema_calib::wholebody::PrepareConfig;
 use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
+use crate::reach_setup::{Arm, ReachSetup, TORSO};
 use crate::robot_args::RobotArgs;
 
 const CHECKPOINTS: [usize; 4] = [25, 50, 200, 500];
-const ARM_JOINTS: [&str; 7] =
-    ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_prosup", "wrist_pitch", "wrist_yaw"];
-/// The arm's rest posture between attempts (degrees, in `ARM_JOINTS` order).
-const ARM_REST_DEG: [f64; 7] = [-30.0, 30.0, 0.0, 45.0, 0.0, 0.0, 0.0];
-const TORSO: [&str; 3] = ["torso_yaw", "torso_pitch", "torso_roll"];
 
 #[derive(Debug, clap::Subcommand)]
 pub enum ReachCommand {
@@ -39,28 +33,6 @@ pub enum ReachCommand {
     Wholebody(WholebodyArgs),
     /// Draw the map at one neck pitch as a yaw × vergence picture with a colour bar
     Slice(SliceArgs),
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum Arm {
-    Right,
-    Left,
-}
-
-impl Arm {
-    fn name(self) -> &'static str {
-        match self {
-            Arm::Right => "right",
-            Arm::Left => "left",
-        }
-    }
-
-    fn prefix(self) -> &'static str {
-        match self {
-            Arm::Right => "r_",
-            Arm::Left => "l_",
-        }
-    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -134,64 +106,6 @@ pub(super) fn run(command: ReachCommand) -> Result<()> {
     }
 }
 
-/// The attempt machinery for the bundled head and one arm.
-struct Bench {
-    robot: Robot,
-    arm_name: &'static str,
-    gaze: GazeModel,
-    arm: ReachModel,
-    eyes: StereoEyes,
-    rest: Vec<f64>,
-    /// The box q_gaze is drawn from (radians).
-    lower: [f64; 3],
-    upper: [f64; 3],
-}
-
-impl Bench {
-    fn new(args: &ArmArgs) -> Result<Bench> {
-        let loaded = args.robot.load(false)?;
-        let (robot, profile) = (loaded.robot, &loaded.profile);
-        let (left, right) = (profile.camera("left")?, profile.camera("right")?);
-        let gaze =
-            GazeModel::new(&robot, "root_link", left, right, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])?;
-        let prefix = args.arm.prefix();
-        let joints: Vec<String> = ARM_JOINTS.iter().map(|j| format!("{prefix}{j}")).collect();
-        let arm = ReachModel::new(&robot, "root_link", &format!("{prefix}hand"), &joints)
-            .with_context(|| format!("the {} arm", args.arm.name()))?;
-        let eyes = StereoEyes::new(&robot, &profile.cameras, "root_link")?;
-        let mut rest = robot.home_positions();
-        // Both arms rest in the same posture, the idle one out of the way.
-        for side in ["r_", "l_"] {
-            for (joint, deg) in ARM_JOINTS.iter().zip(ARM_REST_DEG) {
-                rest[robot.variable_index(&format!("{side}{joint}"))?] = deg.to_radians();
-            }
-        }
-        // Yaw over the arm's half of the view and a little past the middle, pitch from level
-        // to looking down, vergence for 0.2 to 0.7 m.
-        let (lo, hi) = gaze.limits();
-        let (yaw_lo, yaw_hi) = match args.arm {
-            Arm::Right => (-0.6, 0.2),
-            Arm::Left => (-0.2, 0.6),
-        };
-        let lower = [f64::max(yaw_lo, lo[0]), (-0.7f64).max(lo[1]), 0.1f64.max(lo[2])];
-        let upper = [f64::min(yaw_hi, hi[0]), 0.1f64.min(hi[1]), 0.34f64.min(hi[2])];
-        Ok(Bench { robot, arm_name: args.arm.name(), gaze, arm, eyes, rest, lower, upper })
-    }
-
-    fn draw(&self, rng: &mut impl Rng) -> [f64; 3] {
-        [0, 1, 2].map(|k| rng.random_range(self.lower[k]..self.upper[k]))
-    }
-
-    /// One attempt at the point fixated with `g` from the rest posture, or `None` when the
-    /// eyes' axes do not meet there.
-    fn attempt(&self, g: &[f64; 3]) -> Result<Option<Attempt>> {
-        let q = self.gaze.apply(&self.rest, g);
-        let Some(target) = self.gaze.fixation(&q)? else { return Ok(None) };
-        let outcome = attempt(&self.arm, &self.eyes, &q, &target, &ReachConfig::default())?;
-        Ok(Some(Attempt { gaze: *g, r: outcome.r, reached: outcome.reached }))
-    }
-}
-
 fn nmse(map: &ReachabilityMap, test: &[Attempt]) -> Result<f64> {
     let mean = test.iter().map(|a| a.r).sum::<f64>() / test.len() as f64;
     let variance = test.iter().map(|a| (a.r - mean).powi(2)).sum::<f64>() / test.len() as f64;
@@ -212,7 +126,7 @@ struct Learnt {
 
 /// Learns a map from `trials` attempts drawn with `seed`; the NMSE on `test` is taken at the
 /// checkpoints (none when `test` is empty).
-fn learn_map(bench: &Bench, trials: usize, seed: u64, test: &[Attempt]) -> Result<Learnt> {
+fn learn_map(bench: &ReachSetup, trials: usize, seed: u64, test: &[Attempt]) -> Result<Learnt> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut map = ReachabilityMap::new(bench.arm_name, bench.lower, bench.upper)?;
     let mut nmse_after = BTreeMap::new();
@@ -245,7 +159,7 @@ fn learn(args: LearnArgs) -> Result<()> {
     if args.trials == 0 || args.test < 2 {
         bail!("--trials must be at least 1 and --test at least 2");
     }
-    let bench = Bench::new(&args.arm)?;
+    let bench = ReachSetup::new(&args.arm.robot.load(false)?, args.arm.arm)?;
     let mut test_rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0x7e57);
     let mut test = Vec::with_capacity(args.test);
     while test.len() < args.test {
@@ -323,8 +237,8 @@ struct WholebodyRow {
 /// Draws a target that some torso posture makes comfortably reachable (the map says R > 0.8
 /// there and an attempt from that posture reaches it) but that the head alone, torso at
 /// rest, fixates with R < 0.5 or not at all.
-fn draw_hard_target(bench: &Bench, map: &ReachabilityMap, rng: &mut impl Rng) -> Result<Point3<f64>> {
-    let start = bench.gaze.apply(&bench.rest, &[0, 1, 2].map(|k| 0.5 * (bench.lower[k] + bench.upper[k])));
+fn draw_hard_target(bench: &ReachSetup, map: &ReachabilityMap, rng: &mut impl Rng) -> Result<Point3<f64>> {
+    let start = bench.start();
     for _ in 0..100_000 {
         let g = bench.draw(rng);
         if map.r(&g)? < 0.8 {
@@ -351,7 +265,7 @@ fn draw_hard_target(bench: &Bench, map: &ReachabilityMap, rng: &mut impl Rng) ->
 }
 
 fn wholebody(args: WholebodyArgs) -> Result<()> {
-    let bench = Bench::new(&args.arm)?;
+    let bench = ReachSetup::new(&args.arm.robot.load(false)?, args.arm.arm)?;
     let map = match &args.map {
         Some(path) => read_map(path)?,
         None => learn_map(&bench, args.trials.max(1), args.seed, &[])?.map,
@@ -359,10 +273,8 @@ fn wholebody(args: WholebodyArgs) -> Result<()> {
     if map.arm != bench.arm_name {
         bail!("the map is for the {} arm, not the {} arm (--arm)", map.arm, bench.arm_name);
     }
-    let centre = [0, 1, 2].map(|k| 0.5 * (bench.lower[k] + bench.upper[k]));
-    let start = bench.gaze.apply(&bench.rest, &centre);
-    let reference = bench.gaze.fixation(&start)?.context("the eyes' axes do not meet at the gaze box's centre")?;
-    let body = WholeBody::new(&bench.robot, bench.gaze.clone(), TORSO, &bench.rest, &reference)?;
+    let start = bench.start();
+    let body = bench.whole_body()?;
     let config = PrepareConfig::default();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0xb0d1);
     let mut rows = Vec::with_capacity(args.targets);
