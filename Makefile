@@ -25,3 +25,5 @@ demo: deps
 
 test: deps
 	$(CARGO) test --workspace --no-fail-fast
+	$(CARGO) build -p bodyschema
+	.venv-python/bin/python tests/python/test_grpc.py --server target/debug/bodyschema

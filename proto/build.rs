@@ -16,6 +16,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     config.protoc_executable(protoc_bin_vendored::protoc_bin_path()?);
     // The descriptor set serves gRPC reflection (so grpcurl needs no .proto files).
     let descriptors = std::path::PathBuf::from(std::env::var("OUT_DIR")?).join("bodyschema_descriptor.bin");
-    tonic_prost_build::configure().file_descriptor_set_path(descriptors).compile_with_config(config, &protos, &["."])?;
+    tonic_prost_build::configure().file_descriptor_set_path(descriptors).compile_with_config(
+        config,
+        &protos,
+        &["."],
+    )?;
     Ok(())
 }

@@ -8,12 +8,15 @@ set -euo pipefail
 # mesa-vulkan-drivers + libvulkan1: lavapipe, the software Vulkan adapter used without a GPU.
 # pkg-config: how the opencv crate finds libopencv. protoc is vendored (protoc-bin-vendored).
 # fonts-dejavu-core: the typeface of the PNG plots' labels.
+# python3-venv: the Python gRPC client's test runs in .venv-python (packages pinned in
+# tests/python/requirements.txt, from PyPI).
 packages=(
   build-essential pkg-config
   clang libclang-dev
   libopencv-dev
   libvulkan1 mesa-vulkan-drivers
   fonts-dejavu-core
+  python3 python3-venv
 )
 
 missing=()
@@ -38,4 +41,16 @@ fi
 if ! command -v cargo >/dev/null; then
   echo "install-deps: cargo not found; install the Rust toolchain (rustup, Rust >= 1.89) first" >&2
   exit 1
+fi
+
+# The Python client test's virtual environment, rebuilt when the pins change.
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="$root/.venv-python"
+requirements="$root/tests/python/requirements.txt"
+if ! cmp -s "$requirements" "$venv/requirements.installed" 2>/dev/null; then
+  echo "install-deps: installing the Python client's packages into .venv-python" >&2
+  rm -rf "$venv"
+  /usr/bin/python3 -m venv "$venv"
+  "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$requirements"
+  cp "$requirements" "$venv/requirements.installed"
 fi

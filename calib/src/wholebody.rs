@@ -16,7 +16,7 @@ use nalgebra::{Matrix3, Point3, Vector3};
 use crate::gaze::{GazeError, GazeModel};
 use crate::lwpr::LwprError;
 use crate::model::{ModelError, Robot};
-use crate::reach_map::ReachabilityMap;
+use crate::reach_map::{Estimate, ReachabilityMap};
 
 #[derive(Debug, thiserror::Error)]
 pub enum WholeBodyError {
@@ -153,6 +153,32 @@ impl WholeBody {
         self.torso.map(|v| q[v])
     }
 
+    /// The preparatory motion at `gaze` with the map's `estimate` there: the desired gaze
+    /// velocity J_RS⁺·(R_max − R) (not out of the box the map knows, at most
+    /// `max_gaze_speed`) and the torso velocity K_bh·q̇_gaze^d (at most `max_body_speed`).
+    pub fn preparatory_motion(
+        &self,
+        map: &ReachabilityMap,
+        gaze: &[f64; 3],
+        estimate: &Estimate,
+        config: &PrepareConfig,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let grad = Vector3::from(estimate.gradient);
+        // J_RS⁺ of a 1 × 3 J_RS is J_RSᵀ/|J_RS|².
+        let mut desired = if grad.norm_squared() > 1e-12 {
+            grad * ((config.r_max - estimate.r) / grad.norm_squared())
+        } else {
+            Vector3::zeros()
+        };
+        for k in 0..3 {
+            if (gaze[k] <= map.lower[k] && desired[k] < 0.0) || (gaze[k] >= map.upper[k] && desired[k] > 0.0) {
+                desired[k] = 0.0;
+            }
+        }
+        let desired = limit_norm(desired, config.max_gaze_speed);
+        (desired, limit_norm(self.k_bh * desired, config.max_body_speed))
+    }
+
     /// Moves gaze and torso from `q0` until `target` (root frame) is fixated and the map's R
     /// stops rising (or reaches `r_max`). Ends early, not fixated, when the target leaves
     /// an eye's view.
@@ -198,20 +224,8 @@ impl WholeBody {
                 if fixated && (r >= config.r_max || steps - best_step >= config.stall_steps) {
                     break;
                 }
-                // J_RS⁺·(R_max − R) for a 1 × 3 J_RS, not out of the box the map knows.
-                let grad = Vector3::from(estimate.gradient);
-                let mut desired = if grad.norm_squared() > 1e-12 {
-                    grad * ((config.r_max - r) / grad.norm_squared())
-                } else {
-                    Vector3::zeros()
-                };
-                for k in 0..3 {
-                    if (gaze[k] <= map.lower[k] && desired[k] < 0.0) || (gaze[k] >= map.upper[k] && desired[k] > 0.0) {
-                        desired[k] = 0.0;
-                    }
-                }
-                let desired = limit_norm(desired, config.max_gaze_speed);
-                body_velocity = self.k_bh * desired;
+                let (desired, body) = self.preparatory_motion(map, &gaze, &estimate, config);
+                body_velocity = body;
                 gaze_velocity += desired;
             }
             let body_velocity = limit_norm(body_velocity, config.max_body_speed);

@@ -60,6 +60,16 @@ pub struct Calibrator {
     keep_every: usize,
 }
 
+/// A filter at its prior and an empty frame window.
+fn prior(settings: &CalibratorSettings, joints: usize) -> Result<(ParticleFilter, FrameWindow)> {
+    let filter = ParticleFilter::new(
+        FilterConfig { missing_edge_px: settings.truncate_px.min(settings.filter.missing_edge_px), ..settings.filter },
+        joints,
+    )?;
+    let window = FrameWindow::new(settings.window, settings.window_spacing).context("--window")?;
+    Ok((filter, window))
+}
+
 impl Calibrator {
     pub fn new(
         gpu: Arc<Gpu>,
@@ -71,14 +81,7 @@ impl Calibrator {
         if !(settings.truncate_px > 0.0) {
             bail!("--truncate-px must be a positive number of pixels, got {}", settings.truncate_px);
         }
-        let filter = ParticleFilter::new(
-            FilterConfig {
-                missing_edge_px: settings.truncate_px.min(settings.filter.missing_edge_px),
-                ..settings.filter
-            },
-            offsets.len(),
-        )?;
-        let window = FrameWindow::new(settings.window, settings.window_spacing).context("--window")?;
+        let (filter, window) = prior(&settings, offsets.len())?;
         let intrinsics: Vec<_> = (0..settings.window).flat_map(|_| cameras.iter().map(|c| c.intrinsics)).collect();
         let renderer = BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, RendererOptions::default())?;
         Ok(Calibrator {
@@ -94,6 +97,19 @@ impl Calibrator {
             scoring: ParticleScoring::default(),
             kept: Vec::new(),
         })
+    }
+
+    /// Starts again from the prior: the filter, the window and the kept frames are cleared,
+    /// the settings and the renderer kept.
+    pub fn reset(&mut self) -> Result<()> {
+        (self.filter, self.window) = prior(&self.settings, self.offsets.len())?;
+        self.kept.clear();
+        self.keep_every = self.settings.keep_every;
+        Ok(())
+    }
+
+    pub fn cameras(&self) -> &[Camera] {
+        &self.cameras
     }
 
     pub fn adapter(&self) -> &AdapterReport {

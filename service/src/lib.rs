@@ -11,4 +11,5 @@ pub mod progress;
 pub mod reach_setup;
 pub mod recording;
 pub mod robot_args;
+pub mod server;
 pub mod yarp_dump;

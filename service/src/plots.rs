@@ -89,25 +89,26 @@ fn viridis(v: f64) -> RGBColor {
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
-/// Writes a 960×600 PNG of `value(x, y)` in [0, 1] over the box `x` × `y` with a viridis
-/// colour bar, and `points` on it: filled black dots where `true`, hollow white rings where
-/// `false`. Non-finite values are drawn grey.
+/// A 960×600 PNG (its bytes) of `value(x, y)` in [0, 1] over the box `x` × `y` with a
+/// viridis colour bar, and `points` on it: filled black dots where `true`, hollow white rings
+/// where `false`. Non-finite values are drawn grey.
 pub fn heat_map(
-    path: &Path,
     title: &str,
     (x_label, [x0, x1]): (&str, [f64; 2]),
     (y_label, [y0, y1]): (&str, [f64; 2]),
     value_label: &str,
     value: impl Fn(f64, f64) -> f64,
     points: &[(f64, f64, bool)],
-) -> Result<()> {
+) -> Result<Vec<u8>> {
     register_font()?;
     if !(x1 > x0 && y1 > y0) {
-        bail!("{}: the box {x0}..{x1} × {y0}..{y1} is empty", path.display());
+        bail!("the box {x0}..{x1} × {y0}..{y1} of the picture is empty");
     }
     let (columns, rows) = (160, 100);
-    let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::new(path, (960, 600)).into_drawing_area();
+    let (width, height) = (960u32, 600u32);
+    let mut rgb = vec![0u8; (width * height * 3) as usize];
+    let mut draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
         root.fill(&WHITE)?;
         let (main, bar) = root.split_horizontally(840);
         let mut chart = ChartBuilder::on(&main)
@@ -144,7 +145,8 @@ pub fn heat_map(
         root.present()?;
         Ok(())
     };
-    draw().map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("cannot write the picture {}", path.display()))
+    draw().map_err(|e| anyhow::anyhow!("cannot draw the picture: {e}"))?;
+    crate::png_out::encode(width, height, png::ColorType::Rgb, &rgb)
 }
 
 #[cfg(test)]
@@ -167,15 +169,13 @@ mod tests {
 
     #[test]
     fn a_heat_map_shows_the_values_in_viridis_with_its_points() {
-        let dir = tempfile::tempdir().expect("temp dir");
-        let path = dir.path().join("map.png");
         let points = [(0.5, 0.5, true), (0.2, 0.8, false)];
-        heat_map(&path, "test", ("x", [0.0, 1.0]), ("y", [0.0, 1.0]), "R", |x, _| x, &points).expect("heat map");
-        let image = crate::recording::read_png(&path).expect("a PNG");
+        let png = heat_map("test", ("x", [0.0, 1.0]), ("y", [0.0, 1.0]), "R", |x, _| x, &points).expect("heat map");
+        let image = crate::recording::decode_png(std::io::Cursor::new(png), "the heat map").expect("a PNG");
         assert_eq!((image.width, image.height), (960, 600));
         assert_eq!(viridis(0.0), RGBColor(68, 1, 84));
         assert_eq!(viridis(1.0), RGBColor(253, 231, 37));
         assert_eq!(viridis(f64::NAN), viridis(0.0));
-        assert!(heat_map(&path, "t", ("x", [1.0, 1.0]), ("y", [0.0, 1.0]), "R", |_, _| 0.0, &[]).is_err());
+        assert!(heat_map("t", ("x", [1.0, 1.0]), ("y", [0.0, 1.0]), "R", |_, _| 0.0, &[]).is_err());
     }
 }

@@ -140,7 +140,7 @@ impl Recording {
             urdf: None,
             cameras,
             joints: profile.calibrated_joints.names().to_vec(),
-            rendered_links_from: vec!["r_upper_arm".into()],
+            rendered_links_from: vec![DEFAULT_RENDERED_FROM.into()],
             encoder_ports: dump
                 .folders
                 .keys()
@@ -249,6 +249,9 @@ pub fn decode_png(source: impl std::io::BufRead + std::io::Seek, what: &str) -> 
     };
     Image8::gray(width, height, data).map_err(Into::into)
 }
+
+/// The link from which down the hand is rendered when a set (or a gRPC session) does not say.
+pub const DEFAULT_RENDERED_FROM: &str = "r_upper_arm";
 
 /// Writes a set as it is recorded: the manifest, then one line per frame.
 #[derive(Debug)]

@@ -42,6 +42,8 @@ pub enum Command {
     /// Benchmarks that print JSON
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Serve calibration, hand pose, reachability and the robot over gRPC
+    Serve(crate::server::ServeArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -54,6 +56,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::ServoSim(args) => servo_sim::run(args),
         Command::Reach(command) => reach::run(command),
         Command::Bench(command) => bench::run(command),
+        Command::Serve(args) => crate::server::run(args),
     }
 }
 

@@ -3,11 +3,11 @@
 use std::path::PathBuf;
 
 use anyhow::{Result, bail};
-use bodyschema_calib::model::{Chain, Joint, JointKind};
+use bodyschema_calib::model::Chain;
 use nalgebra::{Isometry3, Point3};
 use serde_json::json;
 
-use crate::robot_args::{ConfigurationArgs, LoadedRobot, RobotArgs};
+use crate::robot_args::{ConfigurationArgs, LoadedRobot, RobotArgs, joint_limits_deg};
 
 #[derive(Debug, clap::Subcommand)]
 pub enum ModelCommand {
@@ -57,12 +57,6 @@ pub(super) fn run(command: ModelCommand) -> Result<()> {
     }
 }
 
-fn limits_deg(joint: &Joint) -> (Option<f64>, Option<f64>) {
-    let scale = if joint.kind == JointKind::Prismatic { 1.0 } else { 180.0 / std::f64::consts::PI };
-    let finite = |v: f64| v.is_finite().then_some(v * scale);
-    (finite(joint.limits.lower), finite(joint.limits.upper))
-}
-
 fn info_text(loaded: &LoadedRobot) -> String {
     let LoadedRobot { robot, profile } = loaded;
     let moving: Vec<_> = robot.joints().iter().filter(|j| j.variable.is_some()).collect();
@@ -81,7 +75,7 @@ fn info_text(loaded: &LoadedRobot) -> String {
     out += &wrap(robot.links().iter().map(|l| l.name.as_str()), 96);
     out += "joints (limits in degrees; metres for prismatic):\n";
     for joint in &moving {
-        let (lo, hi) = limits_deg(joint);
+        let (lo, hi) = joint_limits_deg(joint);
         let show = |v: Option<f64>| v.map_or("none".to_owned(), |v| format!("{v:.1}"));
         out += &format!("  {:<22} {:<10} {:>8} .. {:<8}\n", joint.name, joint.kind.as_str(), show(lo), show(hi));
     }
@@ -141,7 +135,7 @@ fn info_json(loaded: &LoadedRobot) -> serde_json::Value {
         .iter()
         .filter(|j| j.variable.is_some())
         .map(|j| {
-            let (lower, upper) = limits_deg(j);
+            let (lower, upper) = joint_limits_deg(j);
             json!({
                 "name": j.name,
                 "type": j.kind.as_str(),

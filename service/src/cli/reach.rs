@@ -20,7 +20,7 @@ use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
-use crate::reach_setup::{Arm, ReachSetup, TORSO};
+use crate::reach_setup::{Arm, ReachSetup, TORSO, slice_png};
 use crate::robot_args::RobotArgs;
 
 const CHECKPOINTS: [usize; 4] = [25, 50, 200, 500];
@@ -351,37 +351,8 @@ fn rows_of(m: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
 
 fn slice(args: SliceArgs) -> Result<()> {
     let map = read_map(&args.map)?;
-    if !args.pitch.is_finite() || !args.tolerance_deg.is_finite() || args.tolerance_deg < 0.0 {
-        bail!("--pitch and --tolerance-deg must be finite numbers (tolerance ≥ 0)");
-    }
-    let pitch = args.pitch.to_radians();
-    if pitch < map.lower[1] || pitch > map.upper[1] {
-        bail!(
-            "--pitch {}° is outside the map's pitch range {:.1}°..{:.1}°",
-            args.pitch,
-            map.lower[1].to_degrees(),
-            map.upper[1].to_degrees()
-        );
-    }
-    let points: Vec<_> = map
-        .attempts()
-        .iter()
-        .filter(|a| (a.gaze[1] - pitch).abs() <= args.tolerance_deg.to_radians())
-        .map(|a| (a.gaze[0].to_degrees(), a.gaze[2].to_degrees(), a.reached))
-        .collect();
-    let title = format!(
-        "{} arm: R at neck pitch {:.1}° (attempts within ±{}°: ● reached, ○ not)",
-        map.arm, args.pitch, args.tolerance_deg
-    );
-    crate::plots::heat_map(
-        &args.out,
-        &title,
-        ("neck yaw [°]", [map.lower[0].to_degrees(), map.upper[0].to_degrees()]),
-        ("vergence [°]", [map.lower[2].to_degrees(), map.upper[2].to_degrees()]),
-        "R",
-        |yaw, vergence| map.r(&[yaw.to_radians(), pitch, vergence.to_radians()]).unwrap_or(f64::NAN),
-        &points,
-    )?;
-    println!("wrote {} ({} attempts within ±{}° of the pitch)", args.out.display(), points.len(), args.tolerance_deg);
+    let (png, shown) = slice_png(&map, args.pitch, args.tolerance_deg)?;
+    std::fs::write(&args.out, png).with_context(|| format!("cannot write {}", args.out.display()))?;
+    println!("wrote {} ({shown} attempts within ±{}° of the pitch)", args.out.display(), args.tolerance_deg);
     Ok(())
 }

@@ -1,0 +1,300 @@
+//! The `Calibration` service: sessions of the particle filter, fed frame by frame.
+
+use std::pin::Pin;
+use std::sync::{Arc, Mutex};
+
+use bodyschema_calib::filter::FilterConfig;
+use bodyschema_calib::model::{JointOffsets, PartSet};
+use bodyschema_proto::v1 as pb;
+use bodyschema_proto::v1::calibration_server::Calibration;
+use tokio_stream::{Stream, StreamExt};
+use tonic::{Request, Response, Status, Streaming};
+
+use super::convert::{finite, image, invalid, positions};
+use super::state::{ServerState, Session, lock};
+use crate::calibrator::{Calibrator, CalibratorSettings};
+use crate::recording::DEFAULT_RENDERED_FROM;
+
+#[derive(Debug, Clone)]
+pub(crate) struct CalibrationService {
+    pub(crate) state: Arc<ServerState>,
+}
+
+fn internal(e: anyhow::Error) -> Status {
+    Status::internal(format!("{e:#}"))
+}
+
+/// The filter settings with every default filled in, checked against the server's limits.
+fn settings(
+    given: Option<&pb::FilterParameters>,
+    max_particles: usize,
+) -> Result<(pb::FilterParameters, CalibratorSettings), Status> {
+    let given = given.cloned().unwrap_or_default();
+    let defaults = FilterConfig::default();
+    let base = CalibratorSettings::default();
+    let filled = pb::FilterParameters {
+        particles: Some(given.particles.unwrap_or(defaults.particles as u32)),
+        seed: Some(given.seed.unwrap_or(1)),
+        lambda: Some(given.lambda.unwrap_or(defaults.lambda)),
+        window: Some(given.window.unwrap_or(base.window as u32)),
+        window_spacing: Some(given.window_spacing.unwrap_or(base.window_spacing as u32)),
+        truncate_px: Some(given.truncate_px.unwrap_or(base.truncate_px)),
+        prior_std_deg: Some(given.prior_std_deg.unwrap_or(defaults.initial_spread_deg)),
+    };
+    let particles = filled.particles.unwrap_or_default() as usize;
+    if !(2..=max_particles).contains(&particles) {
+        return Err(invalid(
+            "filter.particles",
+            format!("{particles} is not in 2..={max_particles} (the server's --max-particles)"),
+        ));
+    }
+    let positive = |field: &str, v: Option<f64>| -> Result<f64, Status> {
+        let v = finite(field, v.unwrap_or_default())?;
+        if v > 0.0 { Ok(v) } else { Err(invalid(field, format!("{v} is not positive"))) }
+    };
+    let window = filled.window.unwrap_or_default() as usize;
+    if !(1..=16).contains(&window) {
+        return Err(invalid("filter.window", format!("{window} is not in 1..=16")));
+    }
+    let window_spacing = filled.window_spacing.unwrap_or_default() as usize;
+    if window_spacing == 0 {
+        return Err(invalid("filter.window_spacing", "must be at least 1"));
+    }
+    let settings = CalibratorSettings {
+        // One cycle per frame, as `bodyschema calibrate` runs by default: the same frames and
+        // seed give the same estimate here and there.
+        filter: FilterConfig {
+            particles,
+            seed: filled.seed.unwrap_or_default(),
+            lambda: positive("filter.lambda", filled.lambda)?,
+            initial_spread_deg: positive("filter.prior_std_deg", filled.prior_std_deg)?,
+            cycles: 1,
+            ..defaults
+        },
+        window,
+        window_spacing,
+        truncate_px: positive("filter.truncate_px", filled.truncate_px)?,
+        // The service publishes the filter's estimate; it keeps no frames for a polish.
+        keep_every: 0,
+        keep_at_most: 0,
+    };
+    Ok((filled, settings))
+}
+
+fn session_message(session: &Session) -> pb::Session {
+    pb::Session {
+        session_id: session.id.clone(),
+        robot: session.robot.clone(),
+        joints: session.calibrator.offsets().names().to_vec(),
+        cameras: session.cameras.clone(),
+        filter: Some(session.filter.clone()),
+    }
+}
+
+fn estimate_message(session: &Session) -> pb::CalibrationEstimate {
+    let estimate = session.calibrator.estimate();
+    let names = session.calibrator.offsets().names();
+    pb::CalibrationEstimate {
+        session_id: session.id.clone(),
+        timestamp_s: session.last_timestamp_s,
+        frames: session.frames,
+        frames_used: session.frames_used,
+        last_frame_used: session.last_frame_used,
+        offsets: estimate
+            .map(|e| {
+                names
+                    .iter()
+                    .zip(e.offsets.iter().zip(&e.std))
+                    .map(|(joint, (o, s))| pb::JointOffset {
+                        joint: joint.clone(),
+                        offset_deg: o.to_degrees(),
+                        std_deg: s.to_degrees(),
+                    })
+                    .collect()
+            })
+            .unwrap_or_default(),
+        confidence: estimate.map_or(0.0, |e| e.confidence),
+        chamfer_px: estimate.map_or(0.0, |e| e.chamfer_px),
+    }
+}
+
+impl CalibrationService {
+    /// One frame of a stream: checked and decoded, then scored on the GPU in turn.
+    async fn observe(state: Arc<ServerState>, request: pb::StreamRequest) -> Result<pb::CalibrationEstimate, Status> {
+        let session = state.session(&request.session_id, "session_id")?;
+        let frame = request.frame.ok_or_else(|| invalid("frame", "missing"))?;
+        let timestamp = finite("frame.timestamp_s", frame.timestamp_s)?;
+        let _turn = state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
+        let worker = state.clone();
+        tokio::task::spawn_blocking(move || {
+            let mut session = lock(&session)?;
+            let robot = worker.robot(&session.robot, "robot")?;
+            let q = positions(&robot.loaded, frame.encoders.as_ref(), "frame.encoders")?;
+            for (k, given) in frame.images.iter().enumerate() {
+                if !session.cameras.contains(&given.camera) {
+                    return Err(invalid(
+                        &format!("frame.images[{k}].camera"),
+                        format!("'{}' is not a camera of this session ({})", given.camera, session.cameras.join(", ")),
+                    ));
+                }
+            }
+            let mut images = Vec::with_capacity(session.cameras.len());
+            for camera in session.calibrator.cameras() {
+                let (k, given) = frame
+                    .images
+                    .iter()
+                    .enumerate()
+                    .find(|(_, i)| i.camera == camera.name)
+                    .ok_or_else(|| invalid("frame.images", format!("no image for camera '{}'", camera.name)))?;
+                images.push(image(
+                    given.image.as_ref(),
+                    camera,
+                    worker.limits.max_image_pixels,
+                    &format!("frame.images[{k}].image"),
+                )?);
+            }
+            let distances =
+                session.calibrator.distances(&images).map_err(|e| invalid("frame.images", format!("{e:#}")))?;
+            let outcome = session.calibrator.observe(q, distances).map_err(internal)?;
+            session.frames += 1;
+            session.frames_used += outcome.used as u64;
+            session.last_frame_used = outcome.used;
+            session.last_timestamp_s = timestamp;
+            Ok(estimate_message(&session))
+        })
+        .await
+        .map_err(|e| Status::internal(format!("the frame's worker failed: {e}")))?
+    }
+}
+
+type EstimateStream = Pin<Box<dyn Stream<Item = Result<pb::CalibrationEstimate, Status>> + Send>>;
+
+#[tonic::async_trait]
+impl Calibration for CalibrationService {
+    async fn create_session(
+        &self,
+        request: Request<pb::CreateSessionRequest>,
+    ) -> Result<Response<pb::Session>, Status> {
+        let request = request.into_inner();
+        let state = self.state.clone();
+        let entry = state.robot(&request.robot, "robot")?;
+        let (robot, profile) = (&entry.loaded.robot, &entry.loaded.profile);
+        if lock(&state.sessions)?.len() >= state.limits.max_sessions {
+            return Err(Status::resource_exhausted(format!(
+                "the server holds its --max-sessions {} sessions: delete one first",
+                state.limits.max_sessions
+            )));
+        }
+        let joints: Vec<String> =
+            if request.joints.is_empty() { profile.calibrated_joints.names().to_vec() } else { request.joints.clone() };
+        let offsets = JointOffsets::new(robot, &joints).map_err(|e| invalid("joints", e))?;
+        let cameras = if request.cameras.is_empty() {
+            profile.cameras.clone()
+        } else {
+            request
+                .cameras
+                .iter()
+                .enumerate()
+                .map(|(k, name)| {
+                    profile.camera(name).cloned().map_err(|e| Status::not_found(format!("cameras[{k}]: {e}")))
+                })
+                .collect::<Result<_, _>>()?
+        };
+        if cameras.is_empty() {
+            return Err(invalid("cameras", "the robot profile has no cameras"));
+        }
+        let (filter, settings) = settings(request.filter.as_ref(), state.limits.max_particles)?;
+        let parts = PartSet::below(robot, &cameras, &[DEFAULT_RENDERED_FROM]).map_err(|e| internal(e.into()))?;
+        let id = format!("{:016x}", rand::random::<u64>());
+        let robot_name = profile.name.clone();
+        let camera_names = cameras.iter().map(|c| c.name.clone()).collect();
+        let gpu = state.gpu.clone();
+        let _turn = state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
+        let calibrator = tokio::task::spawn_blocking(move || Calibrator::new(gpu, parts, cameras, offsets, settings))
+            .await
+            .map_err(|e| Status::internal(format!("creating the session failed: {e}")))?
+            .map_err(internal)?;
+        let session = Session {
+            id: id.clone(),
+            robot: robot_name,
+            cameras: camera_names,
+            filter,
+            calibrator,
+            frames: 0,
+            frames_used: 0,
+            last_frame_used: false,
+            last_timestamp_s: 0.0,
+        };
+        let message = session_message(&session);
+        tracing::info!(session = %id, robot = %message.robot, joints = message.joints.len(), "session created");
+        lock(&state.sessions)?.insert(id, Arc::new(Mutex::new(session)));
+        Ok(Response::new(message))
+    }
+
+    type StreamStream = EstimateStream;
+
+    async fn stream(
+        &self,
+        request: Request<Streaming<pb::StreamRequest>>,
+    ) -> Result<Response<Self::StreamStream>, Status> {
+        let mut inbound = request.into_inner();
+        let state = self.state.clone();
+        let (sender, receiver) = tokio::sync::mpsc::channel(2);
+        tokio::spawn(async move {
+            while let Some(message) = inbound.next().await {
+                let answer = match message {
+                    Ok(request) => CalibrationService::observe(state.clone(), request).await,
+                    Err(status) => Err(status),
+                };
+                let failed = answer.is_err();
+                // An error ends the call (gRPC has one status per call); the session stays.
+                if sender.send(answer).await.is_err() || failed {
+                    break;
+                }
+            }
+        });
+        Ok(Response::new(Box::pin(tokio_stream::wrappers::ReceiverStream::new(receiver))))
+    }
+
+    async fn get_estimate(
+        &self,
+        request: Request<pb::SessionRef>,
+    ) -> Result<Response<pb::CalibrationEstimate>, Status> {
+        let session = self.state.session(&request.get_ref().session_id, "session_id")?;
+        let session = lock(&session)?;
+        Ok(Response::new(estimate_message(&session)))
+    }
+
+    async fn reset(&self, request: Request<pb::SessionRef>) -> Result<Response<pb::Session>, Status> {
+        let session = self.state.session(&request.get_ref().session_id, "session_id")?;
+        let mut session = lock(&session)?;
+        session.calibrator.reset().map_err(internal)?;
+        (session.frames, session.frames_used, session.last_frame_used) = (0, 0, false);
+        Ok(Response::new(session_message(&session)))
+    }
+
+    async fn delete_session(
+        &self,
+        request: Request<pb::SessionRef>,
+    ) -> Result<Response<pb::DeleteSessionResponse>, Status> {
+        let id = &request.get_ref().session_id;
+        lock(&self.state.sessions)?
+            .remove(id)
+            .ok_or_else(|| Status::not_found(format!("session_id: no session '{id}'")))?;
+        tracing::info!(session = %id, "session deleted");
+        Ok(Response::new(pb::DeleteSessionResponse {}))
+    }
+
+    async fn list_sessions(
+        &self,
+        _: Request<pb::ListSessionsRequest>,
+    ) -> Result<Response<pb::ListSessionsResponse>, Status> {
+        let sessions: Vec<_> = lock(&self.state.sessions)?.values().cloned().collect();
+        let mut listed = Vec::with_capacity(sessions.len());
+        for session in sessions {
+            listed.push(session_message(&*lock(&session)?));
+        }
+        listed.sort_by(|a, b| a.session_id.cmp(&b.session_id));
+        Ok(Response::new(pb::ListSessionsResponse { sessions: listed }))
+    }
+}

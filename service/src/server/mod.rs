@@ -1,0 +1,218 @@
+//! `bodyschema serve`: the gRPC server. `main` only wires; each service is a struct over the
+//! shared [`ServerState`] that delegates to library code.
+
+mod calibration;
+mod convert;
+mod reachability;
+mod robot;
+mod state;
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use anyhow::{Context, Result, bail};
+use bodyschema_calib::reach_map::ReachabilityMap;
+use bodyschema_proto::v1::calibration_server::CalibrationServer;
+use bodyschema_proto::v1::reachability_server::ReachabilityServer;
+use bodyschema_proto::v1::robot_server::RobotServer;
+use bodyschema_renderer::{AdapterChoice, Gpu};
+use tokio::sync::Semaphore;
+use tonic::transport::{Identity, Server, ServerTlsConfig};
+use tonic::{Request, Status};
+
+use self::state::{ArmEntry, Limits, RobotEntry, ServerState};
+use crate::reach_setup::{Arm, ReachSetup};
+use crate::robot_args::RobotArgs;
+
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    #[command(flatten)]
+    robot: RobotArgs,
+    /// Address to listen on (port 0: any free port; the address is printed)
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    listen: SocketAddr,
+    /// Folder for the server's state
+    #[arg(long, value_name = "DIR")]
+    data_dir: PathBuf,
+    /// TLS certificate and key (PEM); required to listen on a non-loopback address
+    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+    /// Listen on a non-loopback address without TLS
+    #[arg(long)]
+    insecure: bool,
+    /// A file holding the bearer token every call must carry (`authorization: Bearer TOKEN`)
+    #[arg(long, value_name = "FILE")]
+    token_file: Option<PathBuf>,
+    /// Calibration sessions held at once
+    #[arg(long, default_value_t = 16)]
+    max_sessions: usize,
+    /// Particles a session may ask for
+    #[arg(long, default_value_t = 2000)]
+    max_particles: usize,
+    /// Pixels of one image
+    #[arg(long, default_value_t = 4096 * 4096)]
+    max_image_pixels: u64,
+    /// Size of one request message (bytes)
+    #[arg(long, default_value_t = 64 << 20)]
+    max_message_bytes: usize,
+    /// GPU jobs (frames, renders) run at once; the rest wait their turn in arrival order
+    #[arg(long, default_value_t = 2)]
+    gpu_jobs: usize,
+}
+
+/// The token check every call goes through, before any state is touched.
+fn authenticate(token: Option<Arc<str>>) -> impl Fn(Request<()>) -> Result<Request<()>, Status> + Clone {
+    move |request: Request<()>| {
+        let Some(token) = &token else { return Ok(request) };
+        let given = request.metadata().get("authorization").and_then(|v| v.to_str().ok()).unwrap_or_default();
+        match given.strip_prefix("Bearer ") {
+            Some(t) if t.as_bytes() == token.as_bytes() => Ok(request),
+            _ => Err(Status::unauthenticated("a valid `authorization: Bearer TOKEN` is required")),
+        }
+    }
+}
+
+fn robot_entry(args: &RobotArgs) -> Result<RobotEntry> {
+    let loaded = args.load(true)?;
+    let mut arms = Vec::new();
+    for arm in [Arm::Right, Arm::Left] {
+        // A robot without this arm (or without a stereo head) serves no map for it.
+        let Ok(setup) = ReachSetup::new(&loaded, arm) else { continue };
+        let body = setup.whole_body()?;
+        let map = Mutex::new(ReachabilityMap::new(arm.name(), setup.lower, setup.upper)?);
+        arms.push(ArmEntry { arm, body, map });
+    }
+    Ok(RobotEntry { loaded, arms })
+}
+
+async fn shutdown_signal() {
+    let interrupt = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut terminate = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::warn!("cannot listen for SIGTERM: {e}");
+                let _ = interrupt.await;
+                return;
+            }
+        };
+        tokio::select! {
+            _ = interrupt => {}
+            _ = terminate.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = interrupt.await;
+    tracing::info!("shutting down: finishing the calls in flight");
+}
+
+pub fn run(args: ServeArgs) -> Result<()> {
+    let tls = match (&args.tls_cert, &args.tls_key) {
+        (Some(cert), Some(key)) => {
+            let cert = std::fs::read(cert).with_context(|| format!("cannot read --tls-cert {}", cert.display()))?;
+            let key = std::fs::read(key).with_context(|| format!("cannot read --tls-key {}", key.display()))?;
+            Some(ServerTlsConfig::new().identity(Identity::from_pem(cert, key)))
+        }
+        _ => None,
+    };
+    if !args.listen.ip().is_loopback() && tls.is_none() && !args.insecure {
+        bail!(
+            "--listen {} is not a loopback address: give --tls-cert and --tls-key, or --insecure to serve it unencrypted",
+            args.listen
+        );
+    }
+    let token: Option<Arc<str>> = match &args.token_file {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read --token-file {}", path.display()))?;
+            let token = text.trim();
+            if token.is_empty() {
+                bail!("--token-file {} is empty", path.display());
+            }
+            Some(token.into())
+        }
+        None => None,
+    };
+    if args.gpu_jobs == 0 {
+        bail!("--gpu-jobs must be at least 1");
+    }
+    std::fs::create_dir_all(&args.data_dir)
+        .with_context(|| format!("cannot create --data-dir {}", args.data_dir.display()))?;
+    let entry = robot_entry(&args.robot)?;
+    let name = entry.loaded.profile.name.clone();
+    let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
+    tracing::info!(robot = %name, adapter = %gpu.report, "loaded");
+    let state = Arc::new(ServerState {
+        robots: HashMap::from([(name.clone(), Arc::new(entry))]),
+        default_robot: name,
+        gpu,
+        sessions: Mutex::new(HashMap::new()),
+        gpu_jobs: Semaphore::new(args.gpu_jobs),
+        limits: Limits {
+            max_sessions: args.max_sessions,
+            max_particles: args.max_particles,
+            max_image_pixels: args.max_image_pixels,
+            max_message_bytes: args.max_message_bytes,
+        },
+    });
+    let runtime =
+        tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start the runtime")?;
+    runtime.block_on(serve(args.listen, tls, token, state))
+}
+
+async fn serve(
+    listen: SocketAddr,
+    tls: Option<ServerTlsConfig>,
+    token: Option<Arc<str>>,
+    state: Arc<ServerState>,
+) -> Result<()> {
+    let limit = state.limits.max_message_bytes;
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health.set_serving::<CalibrationServer<calibration::CalibrationService>>().await;
+    health.set_serving::<ReachabilityServer<reachability::ReachabilityService>>().await;
+    health.set_serving::<RobotServer<robot::RobotService>>().await;
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(bodyschema_proto::v1::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    // v1 for grpcurl and current clients, v1alpha for older ones (grpcio-reflection).
+    let reflection_v1 = reflection().build_v1().context("reflection")?;
+    let reflection_v1alpha = reflection().build_v1alpha().context("reflection")?;
+    let listener = tokio::net::TcpListener::bind(listen).await.with_context(|| format!("cannot listen on {listen}"))?;
+    let address = listener.local_addr()?;
+    let mut server = Server::builder();
+    if let Some(tls) = tls {
+        server = server.tls_config(tls).context("TLS")?;
+    }
+    let router = server
+        .layer(tonic::service::InterceptorLayer::new(authenticate(token)))
+        .add_service(health_service)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(
+            CalibrationServer::new(calibration::CalibrationService { state: state.clone() })
+                .max_decoding_message_size(limit),
+        )
+        .add_service(
+            ReachabilityServer::new(reachability::ReachabilityService { state: state.clone() })
+                .max_decoding_message_size(limit),
+        )
+        .add_service(RobotServer::new(robot::RobotService { state: state.clone() }).max_decoding_message_size(limit));
+    // The one line scripts wait for: the address actually bound (port 0 picks one).
+    println!("listening on {address}");
+    use std::io::Write as _;
+    let _ = std::io::stdout().flush();
+    tracing::info!(%address, "serving");
+    router
+        .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown_signal())
+        .await
+        .context("the server failed")?;
+    tracing::info!("stopped");
+    Ok(())
+}

@@ -1,0 +1,167 @@
+//! The `Reachability` service: the maps of the robot's arms, queried and taught by clients.
+
+use std::sync::Arc;
+
+use bodyschema_calib::reach_map::{Attempt, ReachabilityMap};
+use bodyschema_calib::wholebody::PrepareConfig;
+use bodyschema_proto::v1 as pb;
+use bodyschema_proto::v1::reachability_server::Reachability;
+use tonic::{Request, Response, Status};
+
+use super::convert::{finite, gaze, gaze_deg, invalid};
+use super::state::{ArmEntry, RobotEntry, ServerState, lock};
+
+/// Most gaze configurations one `Query` may ask about.
+const MAX_QUERIES: usize = 100_000;
+
+#[derive(Debug, Clone)]
+pub(crate) struct ReachabilityService {
+    pub(crate) state: Arc<ServerState>,
+}
+
+impl ReachabilityService {
+    fn entry(&self, map: Option<&pb::MapRef>) -> Result<(Arc<RobotEntry>, usize), Status> {
+        let map = map.cloned().unwrap_or_default();
+        let robot = self.state.robot(&map.robot, "map.robot")?;
+        let arm = robot.arm(&map.arm, "map.arm")?.arm;
+        let index = robot.arms.iter().position(|a| a.arm == arm).unwrap_or_default();
+        Ok((robot, index))
+    }
+}
+
+fn info(robot: &RobotEntry, arm: &ArmEntry, map: &ReachabilityMap) -> pb::MapInfo {
+    pb::MapInfo {
+        map: Some(pb::MapRef { robot: robot.loaded.profile.name.clone(), arm: arm.arm.name().into() }),
+        attempts: map.attempts().len() as u64,
+        reached: map.attempts().iter().filter(|a| a.reached).count() as u64,
+        receptive_fields: map.receptive_fields() as u32,
+        lower: Some(gaze_deg(&map.lower)),
+        upper: Some(gaze_deg(&map.upper)),
+    }
+}
+
+fn per_degree(gradient: &[f64; 3]) -> pb::Gaze {
+    let k = std::f64::consts::PI / 180.0;
+    pb::Gaze { yaw_deg: gradient[0] * k, pitch_deg: gradient[1] * k, vergence_deg: gradient[2] * k }
+}
+
+fn map_error(field: &str, e: impl std::fmt::Display) -> Status {
+    invalid(field, e)
+}
+
+#[tonic::async_trait]
+impl Reachability for ReachabilityService {
+    async fn query(&self, request: Request<pb::QueryRequest>) -> Result<Response<pb::QueryResponse>, Status> {
+        let request = request.into_inner();
+        if request.gaze.len() > MAX_QUERIES {
+            return Err(invalid(
+                "gaze",
+                format!("{} configurations: at most {MAX_QUERIES} per query", request.gaze.len()),
+            ));
+        }
+        let (robot, arm) = self.entry(request.map.as_ref())?;
+        let gazes: Vec<[f64; 3]> = request
+            .gaze
+            .iter()
+            .enumerate()
+            .map(|(k, g)| gaze(Some(g), &format!("gaze[{k}]")))
+            .collect::<Result<_, _>>()?;
+        let map = lock(&robot.arms[arm].map)?;
+        let results = gazes
+            .iter()
+            .enumerate()
+            .map(|(k, g)| {
+                let e = map.estimate(g).map_err(|e| map_error(&format!("gaze[{k}]"), e))?;
+                Ok(pb::ReachabilityEstimate {
+                    r: e.r,
+                    gradient_per_deg: Some(per_degree(&e.gradient)),
+                    confidence: e.confidence,
+                    inside: e.inside,
+                })
+            })
+            .collect::<Result<_, Status>>()?;
+        Ok(Response::new(pb::QueryResponse { results }))
+    }
+
+    async fn report_outcome(
+        &self,
+        request: Request<pb::ReportOutcomeRequest>,
+    ) -> Result<Response<pb::ReportOutcomeResponse>, Status> {
+        let request = request.into_inner();
+        let (robot, arm) = self.entry(request.map.as_ref())?;
+        let g = gaze(request.gaze.as_ref(), "gaze")?;
+        let r = finite("r", request.r)?;
+        let entry = &robot.arms[arm];
+        let mut map = lock(&entry.map)?;
+        map.update(Attempt { gaze: g, r, reached: request.reached }).map_err(|e| map_error("r", e))?;
+        let r_after = map.r(&g).map_err(|e| map_error("gaze", e))?;
+        Ok(Response::new(pb::ReportOutcomeResponse { map: Some(info(&robot, entry, &map)), r_after }))
+    }
+
+    async fn suggest(&self, request: Request<pb::SuggestRequest>) -> Result<Response<pb::SuggestResponse>, Status> {
+        let request = request.into_inner();
+        let (robot, arm) = self.entry(request.map.as_ref())?;
+        let g = gaze(request.gaze.as_ref(), "gaze")?;
+        let config =
+            PrepareConfig { r_max: finite("r_max", request.r_max.unwrap_or(1.0))?, ..PrepareConfig::default() };
+        let entry = &robot.arms[arm];
+        let map = lock(&entry.map)?;
+        let estimate = map.estimate(&g).map_err(|e| map_error("gaze", e))?;
+        let (gaze_velocity, torso) = entry.body.preparatory_motion(&map, &g, &estimate, &config);
+        Ok(Response::new(pb::SuggestResponse {
+            r: estimate.r,
+            gaze_velocity_deg_s: Some(gaze_deg(&[gaze_velocity[0], gaze_velocity[1], gaze_velocity[2]])),
+            torso_yaw_deg_s: torso[0].to_degrees(),
+            torso_pitch_deg_s: torso[1].to_degrees(),
+            torso_roll_deg_s: torso[2].to_degrees(),
+        }))
+    }
+
+    async fn export_slice(
+        &self,
+        request: Request<pb::ExportSliceRequest>,
+    ) -> Result<Response<pb::ExportSliceResponse>, Status> {
+        let request = request.into_inner();
+        let (robot, arm) = self.entry(request.map.as_ref())?;
+        let pitch = finite("pitch_deg", request.pitch_deg)?;
+        let tolerance = finite("tolerance_deg", request.tolerance_deg.unwrap_or(4.0))?;
+        let map = lock(&robot.arms[arm].map)?.clone();
+        let (png, _) = tokio::task::spawn_blocking(move || crate::reach_setup::slice_png(&map, pitch, tolerance))
+            .await
+            .map_err(|e| Status::internal(format!("drawing the slice failed: {e}")))?
+            .map_err(|e| invalid("pitch_deg", format!("{e:#}")))?;
+        Ok(Response::new(pb::ExportSliceResponse { png }))
+    }
+
+    async fn save_map(&self, request: Request<pb::MapRef>) -> Result<Response<pb::MapBlob>, Status> {
+        let (robot, arm) = self.entry(Some(request.get_ref()))?;
+        let entry = &robot.arms[arm];
+        let json = lock(&entry.map)?.to_json().into_bytes();
+        let map = Some(pb::MapRef { robot: robot.loaded.profile.name.clone(), arm: entry.arm.name().into() });
+        Ok(Response::new(pb::MapBlob { map, json }))
+    }
+
+    async fn load_map(&self, request: Request<pb::MapBlob>) -> Result<Response<pb::MapInfo>, Status> {
+        let request = request.into_inner();
+        let (robot, arm) = self.entry(request.map.as_ref())?;
+        let entry = &robot.arms[arm];
+        let text = std::str::from_utf8(&request.json).map_err(|e| invalid("json", e))?;
+        let map = ReachabilityMap::from_json(text).map_err(|e| invalid("json", e))?;
+        if map.arm != entry.arm.name() {
+            return Err(invalid(
+                "json",
+                format!("the map is for the {} arm, not the {} arm", map.arm, entry.arm.name()),
+            ));
+        }
+        let answer = info(&robot, entry, &map);
+        *lock(&entry.map)? = map;
+        Ok(Response::new(answer))
+    }
+
+    async fn describe_map(&self, request: Request<pb::MapRef>) -> Result<Response<pb::MapInfo>, Status> {
+        let (robot, arm) = self.entry(Some(request.get_ref()))?;
+        let entry = &robot.arms[arm];
+        let map = lock(&entry.map)?;
+        Ok(Response::new(info(&robot, entry, &map)))
+    }
+}

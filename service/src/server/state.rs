@@ -1,0 +1,98 @@
+//! What the server holds: its robots, the one GPU device every session renders on, the
+//! calibration sessions, the reachability maps, and the limits that keep one client from
+//! starving the rest.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use bodyschema_calib::reach_map::ReachabilityMap;
+use bodyschema_calib::wholebody::WholeBody;
+use bodyschema_renderer::Gpu;
+use tokio::sync::Semaphore;
+use tonic::Status;
+
+use crate::calibrator::Calibrator;
+use crate::reach_setup::Arm;
+use crate::robot_args::LoadedRobot;
+
+/// Limits a client cannot exceed; each error says which one.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Limits {
+    pub(crate) max_sessions: usize,
+    pub(crate) max_particles: usize,
+    pub(crate) max_image_pixels: u64,
+    pub(crate) max_message_bytes: usize,
+}
+
+/// A robot the server has loaded, with what the reachability services need per arm.
+#[derive(Debug)]
+pub(crate) struct RobotEntry {
+    pub(crate) loaded: LoadedRobot,
+    pub(crate) arms: Vec<ArmEntry>,
+}
+
+#[derive(Debug)]
+pub(crate) struct ArmEntry {
+    pub(crate) arm: Arm,
+    pub(crate) body: WholeBody,
+    pub(crate) map: Mutex<ReachabilityMap>,
+}
+
+/// One calibration session.
+#[derive(Debug)]
+pub(crate) struct Session {
+    pub(crate) id: String,
+    pub(crate) robot: String,
+    pub(crate) cameras: Vec<String>,
+    pub(crate) filter: bodyschema_proto::v1::FilterParameters,
+    pub(crate) calibrator: Calibrator,
+    pub(crate) frames: u64,
+    pub(crate) frames_used: u64,
+    pub(crate) last_frame_used: bool,
+    pub(crate) last_timestamp_s: f64,
+}
+
+#[derive(Debug)]
+pub(crate) struct ServerState {
+    pub(crate) robots: HashMap<String, Arc<RobotEntry>>,
+    pub(crate) default_robot: String,
+    pub(crate) gpu: Arc<Gpu>,
+    pub(crate) sessions: Mutex<HashMap<String, Arc<Mutex<Session>>>>,
+    /// GPU jobs run one frame at a time each, first come first served, at most this many at
+    /// once: a client streaming fast queues behind the others rather than ahead of them.
+    pub(crate) gpu_jobs: Semaphore,
+    pub(crate) limits: Limits,
+}
+
+/// A poisoned lock means a panic mid-update; the state may be half-written, so say so.
+pub(crate) fn lock<T>(mutex: &Mutex<T>) -> Result<std::sync::MutexGuard<'_, T>, Status> {
+    mutex.lock().map_err(|_| Status::internal("a previous request failed mid-update; restart the server"))
+}
+
+impl ServerState {
+    pub(crate) fn robot(&self, name: &str, field: &str) -> Result<Arc<RobotEntry>, Status> {
+        let name = if name.is_empty() { self.default_robot.as_str() } else { name };
+        self.robots.get(name).cloned().ok_or_else(|| {
+            let known: Vec<_> = self.robots.keys().map(String::as_str).collect();
+            Status::not_found(format!("{field}: no robot '{name}' (loaded: {})", known.join(", ")))
+        })
+    }
+
+    pub(crate) fn session(&self, id: &str, field: &str) -> Result<Arc<Mutex<Session>>, Status> {
+        if id.is_empty() {
+            return Err(super::convert::invalid(field, "empty session id"));
+        }
+        lock(&self.sessions)?.get(id).cloned().ok_or_else(|| Status::not_found(format!("{field}: no session '{id}'")))
+    }
+}
+
+impl RobotEntry {
+    pub(crate) fn arm(&self, name: &str, field: &str) -> Result<&ArmEntry, Status> {
+        let arm =
+            Arm::parse(if name.is_empty() { "right" } else { name }).map_err(|e| super::convert::invalid(field, e))?;
+        self.arms
+            .iter()
+            .find(|a| a.arm == arm)
+            .ok_or_else(|| Status::not_found(format!("{field}: the robot has no {} arm map", arm.name())))
+    }
+}

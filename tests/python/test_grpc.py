@@ -1,0 +1,248 @@
+"""End-to-end test of the gRPC service from Python: the real `bodyschema serve` binary on a
+free loopback port, a simulated set streamed through Calibration (and compared with
+`bodyschema calibrate` on the same frames), Reachability, Robot, health and reflection, bad
+inputs, and the bearer token.
+
+Run by `make test`: .venv-python/bin/python tests/python/test_grpc.py [--server BIN]
+"""
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import unittest
+
+import bodyschema_client as client
+import grpc
+from grpc_health.v1 import health_pb2, health_pb2_grpc
+from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
+
+BINARY = os.environ.get("BODYSCHEMA_BIN", os.path.join(client.REPO, "target", "debug", "bodyschema"))
+FILTER = dict(particles=40, seed=3, window=2)
+
+
+def start_server(data_dir, *extra):
+    """Starts `bodyschema serve` on port 0 and returns (process, address) once it listens."""
+    process = subprocess.Popen(
+        [BINARY, "serve", "--listen", "127.0.0.1:0", "--data-dir", data_dir, *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )
+    found = {}
+
+    def wait_for_address():
+        for line in process.stdout:
+            if line.startswith("listening on "):
+                found["address"] = line.split()[-1]
+                return
+
+    reader = threading.Thread(target=wait_for_address, daemon=True)
+    reader.start()
+    reader.join(timeout=300)
+    if "address" not in found:
+        process.kill()
+        raise RuntimeError("the server did not start listening")
+    return process, found["address"]
+
+
+def stop_server(process):
+    process.terminate()
+    try:
+        process.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+    process.stdout.close()
+
+
+class GrpcTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.TemporaryDirectory()
+        cls.set_dir = os.path.join(cls.tmp.name, "set")
+        subprocess.run([BINARY, "simulate", "--out", cls.set_dir, "--frames", "6", "--seed", "1"],
+                       check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        with open(os.path.join(cls.set_dir, "frames.jsonl")) as f:
+            cls.records = [json.loads(line) for line in f if line.strip()]
+        cls.server, cls.address = start_server(os.path.join(cls.tmp.name, "data"))
+        cls.stubs = client.connect(cls.address)
+
+    @classmethod
+    def tearDownClass(cls):
+        stop_server(cls.server)
+        cls.tmp.cleanup()
+
+    def new_session(self):
+        pb = self.stubs.pb
+        return self.stubs.calibration.CreateSession(pb.CreateSessionRequest(filter=pb.FilterParameters(**FILTER)))
+
+    def test_a_streamed_set_gives_the_estimate_the_cli_gives(self):
+        pb = self.stubs.pb
+        session = self.new_session()
+        self.assertEqual(list(session.cameras), ["left", "right"])
+        self.assertEqual(session.filter.particles, 40)
+        self.assertEqual(session.filter.truncate_px, 10.0, "defaults are filled in")
+        requests = (pb.StreamRequest(session_id=session.session_id, frame=client.frame_message(pb, self.set_dir, r))
+                    for r in self.records)
+        estimates = list(self.stubs.calibration.Stream(requests))
+        self.assertEqual(len(estimates), len(self.records))
+        self.assertEqual([e.frames for e in estimates], list(range(1, len(self.records) + 1)))
+        last = estimates[-1]
+        self.assertEqual(len(last.offsets), 7)
+        self.assertEqual(self.stubs.calibration.GetEstimate(pb.SessionRef(session_id=session.session_id)), last)
+
+        result = os.path.join(self.tmp.name, "result.json")
+        subprocess.run([BINARY, "calibrate", self.set_dir, "--out", result, "--particles", "40", "--seed", "3",
+                        "--window", "2", "--polish-frames", "0"],
+                       check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        with open(result) as f:
+            cli = json.load(f)
+        self.assertEqual(last.frames_used, cli["frames_used"])
+        self.assertEqual({o.joint for o in last.offsets}, set(cli["filter_offsets_deg"]))
+        for offset in last.offsets:
+            self.assertAlmostEqual(offset.offset_deg, cli["filter_offsets_deg"][offset.joint], places=9, msg=offset.joint)
+
+        listed = self.stubs.calibration.ListSessions(pb.ListSessionsRequest()).sessions
+        self.assertIn(session.session_id, [s.session_id for s in listed])
+        reset = self.stubs.calibration.Reset(pb.SessionRef(session_id=session.session_id))
+        self.assertEqual(reset.session_id, session.session_id)
+        self.assertEqual(self.stubs.calibration.GetEstimate(pb.SessionRef(session_id=session.session_id)).frames, 0)
+        self.stubs.calibration.DeleteSession(pb.SessionRef(session_id=session.session_id))
+        with self.assertRaises(grpc.RpcError) as error:
+            self.stubs.calibration.GetEstimate(pb.SessionRef(session_id=session.session_id))
+        self.assertEqual(error.exception.code(), grpc.StatusCode.NOT_FOUND)
+
+    def expect(self, code, text, call, *args):
+        with self.assertRaises(grpc.RpcError) as error:
+            result = call(*args)
+            list(result) if hasattr(result, "__iter__") and not hasattr(result, "DESCRIPTOR") else result
+        self.assertEqual(error.exception.code(), code, error.exception.details())
+        self.assertIn(text, error.exception.details())
+
+    def test_bad_inputs_are_answered_with_the_field_they_concern(self):
+        pb, calibration = self.stubs.pb, self.stubs.calibration
+        session = self.new_session()
+        frame = client.frame_message(pb, self.set_dir, self.records[0])
+
+        def stream(f, session_id=session.session_id):
+            return calibration.Stream(iter([pb.StreamRequest(session_id=session_id, frame=f)]))
+
+        self.expect(grpc.StatusCode.NOT_FOUND, "no session 'nope'", stream, frame, "nope")
+        bad = pb.Frame(); bad.CopyFrom(frame); bad.encoders.joints_deg["r_elbow"] = math.nan
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "frame.encoders.joints_deg[r_elbow]", stream, bad)
+        bad = pb.Frame(); bad.CopyFrom(frame); bad.encoders.joints_deg["no_such_joint"] = 1.0
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "no_such_joint", stream, bad)
+        bad = pb.Frame(); bad.CopyFrom(frame); del bad.images[1]
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "no image for camera 'right'", stream, bad)
+        bad = pb.Frame(); bad.CopyFrom(frame); bad.images[0].image.data = b"not a png"
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "frame.images[0].image", stream, bad)
+        bad = pb.Frame(); bad.CopyFrom(frame)
+        bad.images[0].image.CopyFrom(pb.Image(encoding=pb.Image.RAW8, width=16, height=8, data=bytes(128)))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "camera 'left' is 320×240", stream, bad)
+        bad = pb.Frame(); bad.CopyFrom(frame); bad.images[0].camera = "middle"
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "'middle' is not a camera", stream, bad)
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "filter.particles",
+                    calibration.CreateSession, pb.CreateSessionRequest(filter=pb.FilterParameters(particles=10**6)))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "joints",
+                    calibration.CreateSession, pb.CreateSessionRequest(joints=["r_elbow", "wrong"]))
+        self.expect(grpc.StatusCode.NOT_FOUND, "no robot 'r2d2'",
+                    calibration.CreateSession, pb.CreateSessionRequest(robot="r2d2"))
+        gaze = pb.Gaze(yaw_deg=math.nan)
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "gaze[0].yaw_deg",
+                    self.stubs.reachability.Query, pb.QueryRequest(gaze=[gaze]))
+        # The session survived every refused frame and still takes a good one.
+        estimates = list(stream(frame))
+        self.assertEqual(estimates[0].frames, 1)
+        calibration.DeleteSession(pb.SessionRef(session_id=session.session_id))
+
+    def test_the_reachability_map_learns_from_reported_outcomes(self):
+        pb, reach = self.stubs.pb, self.stubs.reachability
+        right = pb.MapRef(arm="right")
+        info = reach.DescribeMap(right)
+        lower, upper = info.lower, info.upper
+        self.assertLess(lower.yaw_deg, upper.yaw_deg)
+
+        def truth(yaw, pitch, vergence):
+            # Reachable (R > 0.5) when close (large vergence), best straight ahead.
+            return max(0.0, min(1.0, 0.2 + 0.05 * (vergence - 6.0) - 0.004 * abs(yaw + 10.0)))
+
+        grid = [(lower.yaw_deg + (upper.yaw_deg - lower.yaw_deg) * i / 9,
+                 lower.pitch_deg + (upper.pitch_deg - lower.pitch_deg) * j / 4,
+                 lower.vergence_deg + (upper.vergence_deg - lower.vergence_deg) * k / 7)
+                for i in range(10) for j in range(5) for k in range(8)]
+        for g in grid * 2:
+            answer = reach.ReportOutcome(pb.ReportOutcomeRequest(
+                map=right, gaze=pb.Gaze(yaw_deg=g[0], pitch_deg=g[1], vergence_deg=g[2]), r=truth(*g),
+                reached=truth(*g) > 0.5))
+        self.assertEqual(answer.map.attempts, 2 * len(grid))
+        probe = [(-10.0, -15.0, 17.0), (5.0, -10.0, 8.0)]
+        results = reach.Query(pb.QueryRequest(map=right, gaze=[
+            pb.Gaze(yaw_deg=y, pitch_deg=p, vergence_deg=v) for y, p, v in probe])).results
+        for (y, p, v), result in zip(probe, results):
+            self.assertAlmostEqual(result.r, truth(y, p, v), delta=0.1)
+            self.assertTrue(result.inside)
+        self.assertGreater(results[0].gradient_per_deg.vergence_deg, 0.0, "closer is better")
+        suggestion = reach.Suggest(pb.SuggestRequest(map=right, gaze=pb.Gaze(yaw_deg=5.0, pitch_deg=-10.0,
+                                                                             vergence_deg=8.0)))
+        self.assertGreater(suggestion.gaze_velocity_deg_s.vergence_deg, 0.0)
+        self.assertTrue(any(abs(v) > 0 for v in [suggestion.torso_yaw_deg_s, suggestion.torso_pitch_deg_s]))
+        png = reach.ExportSlice(pb.ExportSliceRequest(map=right, pitch_deg=-10.0)).png
+        self.assertEqual(png[:8], b"\x89PNG\r\n\x1a\n")
+        blob = reach.SaveMap(right)
+        self.assertEqual(json.loads(blob.json)["arm"], "right")
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "not the left arm",
+                    reach.LoadMap, pb.MapBlob(map=pb.MapRef(arm="left"), json=blob.json))
+        self.assertEqual(reach.LoadMap(blob).attempts, 2 * len(grid))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "map.arm", reach.DescribeMap, pb.MapRef(arm="middle"))
+
+    def test_robot_health_and_reflection(self):
+        pb = self.stubs.pb
+        description = self.stubs.robot.Describe(pb.DescribeRequest())
+        self.assertEqual(description.name, "icub-like")
+        self.assertIn("r_elbow", [j.name for j in description.joints])
+        self.assertEqual([c.name for c in description.cameras], ["left", "right"])
+        render = self.stubs.robot.Render(pb.RenderRequest(camera="left"))
+        self.assertEqual((render.width, render.height), (320, 240))
+        self.assertEqual(render.png[:4], b"\x89PNG")
+
+        health = health_pb2_grpc.HealthStub(self.stubs.channel)
+        for service in ["", "bodyschema.v1.Calibration", "bodyschema.v1.Reachability"]:
+            status = health.Check(health_pb2.HealthCheckRequest(service=service)).status
+            self.assertEqual(status, health_pb2.HealthCheckResponse.SERVING, service)
+
+        reflection = reflection_pb2_grpc.ServerReflectionStub(self.stubs.channel)
+        answers = reflection.ServerReflectionInfo(iter([reflection_pb2.ServerReflectionRequest(list_services="")]))
+        services = {s.name for answer in answers for s in answer.list_services_response.service}
+        for name in ["bodyschema.v1.Calibration", "bodyschema.v1.Reachability", "bodyschema.v1.Robot",
+                     "grpc.health.v1.Health"]:
+            self.assertIn(name, services)
+
+    def test_a_token_is_required_when_configured(self):
+        token_file = os.path.join(self.tmp.name, "token")
+        with open(token_file, "w") as f:
+            f.write("s3cret\n")
+        process, address = start_server(os.path.join(self.tmp.name, "data-token"), "--token-file", token_file)
+        try:
+            pb = self.stubs.pb
+            for stubs in [client.connect(address), client.connect(address, token="wrong")]:
+                self.expect(grpc.StatusCode.UNAUTHENTICATED, "Bearer", stubs.robot.Describe, pb.DescribeRequest())
+                self.expect(grpc.StatusCode.UNAUTHENTICATED, "Bearer", stubs.calibration.CreateSession,
+                            pb.CreateSessionRequest())
+            good = client.connect(address, token="s3cret")
+            self.assertEqual(good.robot.Describe(pb.DescribeRequest()).name, "icub-like")
+            self.assertEqual(len(good.calibration.ListSessions(pb.ListSessionsRequest()).sessions), 0,
+                             "refused calls created nothing")
+        finally:
+            stop_server(process)
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--server", help="the bodyschema binary (default target/debug/bodyschema)")
+    args, rest = parser.parse_known_args()
+    if args.server:
+        BINARY = args.server
+    unittest.main(argv=[sys.argv[0], *rest], verbosity=2)
