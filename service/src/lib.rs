@@ -3,6 +3,7 @@
 
 pub mod calibrator;
 pub mod cli;
+pub mod hand_geometry;
 pub mod logging;
 pub mod overlay;
 pub mod plots;

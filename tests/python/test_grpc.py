@@ -93,6 +93,7 @@ class GrpcTest(unittest.TestCase):
         last = estimates[-1]
         self.assertEqual(len(last.offsets), 7)
         self.assertEqual(self.stubs.calibration.GetEstimate(pb.SessionRef(session_id=session.session_id)), last)
+        self.check_hand_pose_and_servo(session.session_id, client.frame_message(pb, self.set_dir, self.records[-1]))
 
         result = os.path.join(self.tmp.name, "result.json")
         subprocess.run([BINARY, "calibrate", self.set_dir, "--out", result, "--particles", "40", "--seed", "3",
@@ -114,6 +115,33 @@ class GrpcTest(unittest.TestCase):
         with self.assertRaises(grpc.RpcError) as error:
             self.stubs.calibration.GetEstimate(pb.SessionRef(session_id=session.session_id))
         self.assertEqual(error.exception.code(), grpc.StatusCode.NOT_FOUND)
+
+    def check_hand_pose_and_servo(self, session_id, frame):
+        pb = self.stubs.pb
+        raw_only = self.stubs.hand.Get(pb.HandPoseRequest(encoders=frame.encoders))
+        self.assertEqual(raw_only.raw, raw_only.calibrated, "no session: no offsets")
+        self.assertEqual(len(raw_only.offsets), 0)
+        hand = self.stubs.hand.Get(pb.HandPoseRequest(session_id=session_id, encoders=frame.encoders))
+        self.assertEqual(hand.camera, "left")
+        self.assertEqual(hand.raw, raw_only.raw)
+        self.assertEqual(len(hand.offsets), 7)
+        self.assertNotEqual(hand.raw, hand.calibrated, "the estimate moves the hand")
+        self.assertEqual(len(hand.fingertips), 6, "three fingertips in each of two cameras")
+        self.assertGreater(hand.calibrated.z_m, 0.1, "the hand is in front of the eye")
+
+        step = self.stubs.servo.Step(pb.ServoStepRequest(session_id=session_id, encoders=frame.encoders,
+                                                         desired=hand.calibrated))
+        self.assertEqual(step.status, pb.ServoStepResponse.CONVERGED)
+        self.assertLess(step.translation_error_m, 1e-9)
+        desired = pb.Pose(); desired.CopyFrom(hand.calibrated); desired.z_m -= 0.05
+        step = self.stubs.servo.Step(pb.ServoStepRequest(session_id=session_id, encoders=frame.encoders, desired=desired))
+        self.assertIn(step.status, [pb.ServoStepResponse.MOVING, pb.ServoStepResponse.AT_LIMITS])
+        self.assertAlmostEqual(step.translation_error_m, 0.05, places=6)
+        self.assertEqual(len(step.joint_velocities_deg_s), 7)
+        self.assertGreater(max(abs(v) for v in step.joint_velocities_deg_s.values()), 0.1)
+        desired.qw = math.nan
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "desired.qw", self.stubs.servo.Step,
+                    pb.ServoStepRequest(session_id=session_id, encoders=frame.encoders, desired=desired))
 
     def expect(self, code, text, call, *args):
         with self.assertRaises(grpc.RpcError) as error:
@@ -217,7 +245,7 @@ class GrpcTest(unittest.TestCase):
         answers = reflection.ServerReflectionInfo(iter([reflection_pb2.ServerReflectionRequest(list_services="")]))
         services = {s.name for answer in answers for s in answer.list_services_response.service}
         for name in ["bodyschema.v1.Calibration", "bodyschema.v1.Reachability", "bodyschema.v1.Robot",
-                     "grpc.health.v1.Health"]:
+                     "bodyschema.v1.HandPose", "bodyschema.v1.Servo", "grpc.health.v1.Health"]:
             self.assertIn(name, services)
 
     def test_a_token_is_required_when_configured(self):

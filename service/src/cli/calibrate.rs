@@ -12,6 +12,7 @@ use nalgebra::Point3;
 use serde_json::json;
 
 use crate::calibrator::{Calibrator, CalibratorSettings};
+use crate::hand_geometry::{FINGERTIPS, HandGeometry, HandView};
 use crate::recording::{FrameRecord, Recording, SetFormat};
 use crate::robot_args::{LoadedRobot, RobotArgs};
 
@@ -110,49 +111,6 @@ fn set_robot(recording: &Recording, robot: &RobotArgs, meshes: bool) -> Result<S
     Ok(SetRobot { loaded, cameras, offsets })
 }
 
-const FINGERTIPS: [&str; 3] = ["r_thumb_tip", "r_index_tip", "r_middle_tip"];
-
-/// The hand and fingertip chains of every camera, for the per-frame outputs.
-struct HandGeometry {
-    /// Per camera: the camera → hand chain and the camera → fingertip chains.
-    cameras: Vec<(Camera, Chain, Vec<Chain>)>,
-}
-
-/// The hand pose and the projected fingertips of one camera at one configuration.
-struct HandView {
-    camera_from_hand: nalgebra::Isometry3<f64>,
-    tips: Vec<Option<nalgebra::Point2<f64>>>,
-}
-
-impl HandGeometry {
-    fn new(set: &SetRobot) -> Result<HandGeometry> {
-        let robot = &set.loaded.robot;
-        let cameras = set
-            .cameras
-            .iter()
-            .map(|camera| {
-                let hand = Chain::from_camera(robot, camera, "r_hand")?;
-                let tips = FINGERTIPS.iter().map(|t| Chain::from_camera(robot, camera, t)).collect::<Result<_, _>>()?;
-                Ok((camera.clone(), hand, tips))
-            })
-            .collect::<Result<_>>()?;
-        Ok(HandGeometry { cameras })
-    }
-
-    fn views(&self, q: &[f64]) -> Result<Vec<HandView>> {
-        self.cameras
-            .iter()
-            .map(|(camera, hand, tips)| {
-                let tips = tips
-                    .iter()
-                    .map(|t| Ok(camera.intrinsics.project(&Point3::from(t.forward(q)?.translation.vector))))
-                    .collect::<Result<_>>()?;
-                Ok(HandView { camera_from_hand: hand.forward(q)?, tips })
-            })
-            .collect()
-    }
-}
-
 fn tips_json(view: &HandView) -> serde_json::Value {
     FINGERTIPS
         .iter()
@@ -200,7 +158,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     };
     let mut calibrator =
         Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
-    let geometry = HandGeometry::new(&set)?;
+    let geometry = HandGeometry::new(&set.loaded.robot, &set.cameras)?;
     let mut overlay = match &args.overlay {
         Some(dir) => Some(Overlay::new(dir, args.overlay_every, gpu.clone(), &parts, &set.cameras)?),
         None => None,

@@ -3,6 +3,7 @@
 
 mod calibration;
 mod convert;
+mod hand;
 mod reachability;
 mod robot;
 mod state;
@@ -15,8 +16,10 @@ use std::sync::{Arc, Mutex};
 use anyhow::{Context, Result, bail};
 use bodyschema_calib::reach_map::ReachabilityMap;
 use bodyschema_proto::v1::calibration_server::CalibrationServer;
+use bodyschema_proto::v1::hand_pose_server::HandPoseServer;
 use bodyschema_proto::v1::reachability_server::ReachabilityServer;
 use bodyschema_proto::v1::robot_server::RobotServer;
+use bodyschema_proto::v1::servo_server::ServoServer;
 use bodyschema_renderer::{AdapterChoice, Gpu};
 use tokio::sync::Semaphore;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
@@ -176,6 +179,8 @@ async fn serve(
     health.set_serving::<CalibrationServer<calibration::CalibrationService>>().await;
     health.set_serving::<ReachabilityServer<reachability::ReachabilityService>>().await;
     health.set_serving::<RobotServer<robot::RobotService>>().await;
+    health.set_serving::<HandPoseServer<hand::HandService>>().await;
+    health.set_serving::<ServoServer<hand::HandService>>().await;
     let reflection = || {
         tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(bodyschema_proto::v1::FILE_DESCRIPTOR_SET)
@@ -203,7 +208,9 @@ async fn serve(
             ReachabilityServer::new(reachability::ReachabilityService { state: state.clone() })
                 .max_decoding_message_size(limit),
         )
-        .add_service(RobotServer::new(robot::RobotService { state: state.clone() }).max_decoding_message_size(limit));
+        .add_service(RobotServer::new(robot::RobotService { state: state.clone() }).max_decoding_message_size(limit))
+        .add_service(HandPoseServer::new(hand::HandService { state: state.clone() }).max_decoding_message_size(limit))
+        .add_service(ServoServer::new(hand::HandService { state: state.clone() }).max_decoding_message_size(limit));
     // The one line scripts wait for: the address actually bound (port 0 picks one).
     println!("listening on {address}");
     use std::io::Write as _;
