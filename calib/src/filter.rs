@@ -179,7 +179,9 @@ pub struct FilterSnapshot {
     pub frames_skipped: usize,
 }
 
-#[derive(Debug, Clone)]
+/// The filter's whole state serialises ([`ParticleFilter::to_json`]), so a service can resume
+/// a session after a restart exactly where it was, random stream included.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ParticleFilter {
     config: FilterConfig,
     joints: usize,
@@ -193,8 +195,10 @@ pub struct ParticleFilter {
     typical_edges: f64,
     frames_used: usize,
     frames_skipped: usize,
-    /// Scratch reused every cycle.
+    /// The normalised weights of the last cycle.
     weights: Vec<f64>,
+    /// Scratch reused every cycle.
+    #[serde(skip)]
     chamfer: Vec<f64>,
 }
 
@@ -211,6 +215,27 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 impl ParticleFilter {
+    /// The state as JSON (particles, weights, noise, random stream, estimate).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// Restores a state written by [`ParticleFilter::to_json`], checking its sizes.
+    pub fn from_json(text: &str) -> Result<ParticleFilter, FilterError> {
+        let filter: ParticleFilter =
+            serde_json::from_str(text).map_err(|e| FilterError::Config(format!("filter snapshot: {e}")))?;
+        let m = filter.config.particles;
+        if filter.particles.len() != m * filter.joints || filter.log_weights.len() != m {
+            return Err(FilterError::Config(format!(
+                "filter snapshot: {} offsets and {} weights for {m} particles of {} joints",
+                filter.particles.len(),
+                filter.log_weights.len(),
+                filter.joints
+            )));
+        }
+        Ok(filter)
+    }
+
     pub fn new(config: FilterConfig, joints: usize) -> Result<ParticleFilter, FilterError> {
         config.check()?;
         if joints == 0 {
@@ -885,6 +910,23 @@ mod tests {
             assert!((b.to_degrees() - t).abs() < 0.1, "{:.3}° vs {t}°", b.to_degrees());
         }
         assert!(polish(&start, &[vec![1.0]], &PolishConfig::default(), valley).is_err(), "a short direction");
+    }
+
+    #[test]
+    fn a_restored_snapshot_goes_on_exactly_as_the_original() {
+        let mut original = run(FilterConfig::default(), 5);
+        let mut restored = ParticleFilter::from_json(&original.to_json()).expect("restore");
+        assert_eq!(restored.estimate(), original.estimate());
+        for _ in 0..3 {
+            original.step(1, synthetic(true)).expect("step");
+            restored.step(1, synthetic(true)).expect("step");
+        }
+        assert_eq!(restored.particles(), original.particles());
+        assert_eq!(restored.estimate(), original.estimate());
+        let mut broken: serde_json::Value = serde_json::from_str(&original.to_json()).expect("json");
+        broken["log_weights"] = serde_json::json!([0.0]);
+        assert!(ParticleFilter::from_json(&broken.to_string()).is_err(), "sizes are checked");
+        assert!(ParticleFilter::from_json("{").is_err());
     }
 
     #[test]

@@ -108,6 +108,23 @@ impl Calibrator {
         Ok(())
     }
 
+    /// Goes on from a filter state saved with `filter().to_json()` (after a restart): the
+    /// particle cloud and its random stream come back; the frame window starts empty.
+    pub fn restore_filter(&mut self, snapshot: &str) -> Result<()> {
+        let filter = ParticleFilter::from_json(snapshot)?;
+        if filter.config().particles != self.settings.filter.particles || filter.joints() != self.offsets.len() {
+            bail!(
+                "the snapshot has {} particles of {} joints, the session {} of {}",
+                filter.config().particles,
+                filter.joints(),
+                self.settings.filter.particles,
+                self.offsets.len()
+            );
+        }
+        self.filter = filter;
+        Ok(())
+    }
+
     pub fn cameras(&self) -> &[Camera] {
         &self.cameras
     }

@@ -248,6 +248,91 @@ class GrpcTest(unittest.TestCase):
                      "bodyschema.v1.HandPose", "bodyschema.v1.Servo", "grpc.health.v1.Health"]:
             self.assertIn(name, services)
 
+    def test_a_restart_resumes_sessions_history_and_maps(self):
+        pb = self.stubs.pb
+        data = os.path.join(self.tmp.name, "data-restart")
+        process, address = start_server(data)
+        try:
+            stubs = client.connect(address)
+            session = stubs.calibration.CreateSession(pb.CreateSessionRequest(filter=pb.FilterParameters(**FILTER)))
+            ref = pb.SessionRef(session_id=session.session_id)
+            frames = [pb.StreamRequest(session_id=session.session_id, frame=client.frame_message(pb, self.set_dir, r))
+                      for r in self.records]
+            estimates = list(stubs.calibration.Stream(iter(frames[:3])))
+            right = pb.MapRef(arm="right")
+            for k in range(5):
+                stubs.reachability.ReportOutcome(pb.ReportOutcomeRequest(
+                    map=right, gaze=pb.Gaze(yaw_deg=-10.0 + k, pitch_deg=-15.0, vergence_deg=12.0), r=0.8,
+                    reached=True))
+            r_before = stubs.reachability.Query(pb.QueryRequest(map=right, gaze=[
+                pb.Gaze(yaw_deg=-8.0, pitch_deg=-15.0, vergence_deg=12.0)])).results[0].r
+            history = stubs.calibration.History(pb.HistoryRequest()).entries
+            stubs.channel.close()
+            for how in ["SIGKILL", "SIGTERM"]:
+                if how == "SIGKILL":
+                    process.kill()
+                    process.wait()
+                    process.stdout.close()
+                else:
+                    stop_server(process)
+                process, address = start_server(data)
+                stubs = client.connect(address)
+                self.assertEqual(stubs.calibration.GetEstimate(ref), estimates[-1], how)
+                self.assertEqual(list(stubs.calibration.History(pb.HistoryRequest()).entries), list(history), how)
+                self.assertEqual(stubs.reachability.DescribeMap(right).attempts, 5, how)
+                r_after = stubs.reachability.Query(pb.QueryRequest(map=right, gaze=[
+                    pb.Gaze(yaw_deg=-8.0, pitch_deg=-15.0, vergence_deg=12.0)])).results[0].r
+                self.assertEqual(r_after, r_before, how)
+                stubs.channel.close()
+            # The resumed session goes on taking frames.
+            stubs = client.connect(address)
+            more = list(stubs.calibration.Stream(iter(frames[3:4])))
+            self.assertEqual(more[0].frames, 4)
+            entries = stubs.calibration.History(pb.HistoryRequest()).entries
+            self.assertEqual(len(entries), len(history) + 1)
+            self.assertLessEqual(entries[0].published_s, entries[-1].published_s)
+            self.assertEqual(len(stubs.calibration.History(pb.HistoryRequest(from_s=entries[-1].published_s)).entries), 1)
+        finally:
+            stop_server(process)
+
+    def test_sixteen_clients_streaming_at_once_all_get_their_answers(self):
+        pb = self.stubs.pb
+        frames = [client.frame_message(pb, self.set_dir, r) for r in self.records[:2]]
+        results, errors = {}, []
+
+        def run(k):
+            try:
+                stubs = client.connect(self.address)
+                seed = 10 + k % 4
+                session = stubs.calibration.CreateSession(pb.CreateSessionRequest(
+                    filter=pb.FilterParameters(particles=20, seed=seed, window=1)))
+                answers = list(stubs.calibration.Stream(
+                    pb.StreamRequest(session_id=session.session_id, frame=f) for f in frames))
+                results[k] = (seed, answers)
+                stubs.calibration.DeleteSession(pb.SessionRef(session_id=session.session_id))
+                stubs.channel.close()
+            except Exception as e:  # noqa: BLE001 - reported below with the client's number
+                errors.append((k, e))
+
+        threads = [threading.Thread(target=run, args=(k,)) for k in range(16)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=1200)
+        self.assertEqual(errors, [])
+        self.assertEqual(len(results), 16)
+        by_seed = {}
+        for seed, answers in results.values():
+            self.assertEqual([a.frames for a in answers], [1, 2])
+            offsets = [(o.joint, o.offset_deg) for o in answers[-1].offsets]
+            by_seed.setdefault(seed, []).append(offsets)
+        # The same seed and frames give the same estimate however the sessions interleave.
+        for seed, runs in by_seed.items():
+            self.assertEqual(len(runs), 4)
+            for other in runs[1:]:
+                self.assertEqual(other, runs[0], f"seed {seed}")
+        self.assertNotEqual(by_seed[10][0], by_seed[11][0])
+
     def test_a_token_is_required_when_configured(self):
         token_file = os.path.join(self.tmp.name, "token")
         with open(token_file, "w") as f:

@@ -7,11 +7,13 @@ use bodyschema_calib::filter::FilterConfig;
 use bodyschema_calib::model::{JointOffsets, PartSet};
 use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::calibration_server::Calibration;
+use prost::Message;
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
 use super::convert::{finite, image, invalid, positions};
 use super::state::{ServerState, Session, lock};
+use super::store::StoredSession;
 use crate::calibrator::{Calibrator, CalibratorSettings};
 use crate::recording::DEFAULT_RENDERED_FROM;
 
@@ -160,11 +162,83 @@ impl CalibrationService {
             session.frames_used += outcome.used as u64;
             session.last_frame_used = outcome.used;
             session.last_timestamp_s = timestamp;
-            Ok(estimate_message(&session))
+            let estimate = estimate_message(&session);
+            record(&worker, &session, (!estimate.offsets.is_empty()).then_some(&estimate))?;
+            Ok(estimate)
         })
         .await
         .map_err(|e| Status::internal(format!("the frame's worker failed: {e}")))?
     }
+}
+
+/// A session from its creation request, with the request as it is stored (robot, joints,
+/// cameras and filter settings resolved, so a restart rebuilds the same session).
+pub(crate) async fn open_session(
+    state: &Arc<ServerState>,
+    request: &pb::CreateSessionRequest,
+    id: String,
+) -> Result<(Session, pb::CreateSessionRequest), Status> {
+    let entry = state.robot(&request.robot, "robot")?;
+    let (robot, profile) = (&entry.loaded.robot, &entry.loaded.profile);
+    let joints: Vec<String> =
+        if request.joints.is_empty() { profile.calibrated_joints.names().to_vec() } else { request.joints.clone() };
+    let offsets = JointOffsets::new(robot, &joints).map_err(|e| invalid("joints", e))?;
+    let cameras = if request.cameras.is_empty() {
+        profile.cameras.clone()
+    } else {
+        request
+            .cameras
+            .iter()
+            .enumerate()
+            .map(|(k, name)| profile.camera(name).cloned().map_err(|e| Status::not_found(format!("cameras[{k}]: {e}"))))
+            .collect::<Result<_, _>>()?
+    };
+    if cameras.is_empty() {
+        return Err(invalid("cameras", "the robot profile has no cameras"));
+    }
+    let (filter, settings) = settings(request.filter.as_ref(), state.limits.max_particles)?;
+    let parts = PartSet::below(robot, &cameras, &[DEFAULT_RENDERED_FROM]).map_err(|e| internal(e.into()))?;
+    let stored = pb::CreateSessionRequest {
+        robot: profile.name.clone(),
+        joints: joints.clone(),
+        cameras: cameras.iter().map(|c| c.name.clone()).collect(),
+        filter: Some(filter.clone()),
+    };
+    let gpu = state.gpu.clone();
+    let _turn = state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
+    let calibrator = tokio::task::spawn_blocking(move || Calibrator::new(gpu, parts, cameras, offsets, settings))
+        .await
+        .map_err(|e| Status::internal(format!("creating the session failed: {e}")))?
+        .map_err(internal)?;
+    let session = Session {
+        id,
+        robot: profile.name.clone(),
+        cameras: stored.cameras.clone(),
+        filter,
+        calibrator,
+        frames: 0,
+        frames_used: 0,
+        last_frame_used: false,
+        last_timestamp_s: 0.0,
+    };
+    Ok((session, stored))
+}
+
+/// Saves the session's filter state and counters, and `published` when it is an estimate.
+fn record(state: &ServerState, session: &Session, published: Option<&pb::CalibrationEstimate>) -> Result<(), Status> {
+    let stored = StoredSession {
+        id: session.id.clone(),
+        request: Vec::new(),
+        filter_snapshot: Some(session.calibrator.filter().to_json()),
+        frames: session.frames,
+        frames_used: session.frames_used,
+        last_frame_used: session.last_frame_used,
+        last_timestamp_s: session.last_timestamp_s,
+    };
+    let bytes = published.map(|e| e.encode_to_vec());
+    lock(&state.store)?
+        .record_frame(&stored, &session.robot, bytes.as_deref())
+        .map_err(|e| Status::internal(format!("cannot store the frame's estimate: {e:#}")))
 }
 
 type EstimateStream = Pin<Box<dyn Stream<Item = Result<pb::CalibrationEstimate, Status>> + Send>>;
@@ -175,57 +249,19 @@ impl Calibration for CalibrationService {
         &self,
         request: Request<pb::CreateSessionRequest>,
     ) -> Result<Response<pb::Session>, Status> {
-        let request = request.into_inner();
         let state = self.state.clone();
-        let entry = state.robot(&request.robot, "robot")?;
-        let (robot, profile) = (&entry.loaded.robot, &entry.loaded.profile);
         if lock(&state.sessions)?.len() >= state.limits.max_sessions {
             return Err(Status::resource_exhausted(format!(
                 "the server holds its --max-sessions {} sessions: delete one first",
                 state.limits.max_sessions
             )));
         }
-        let joints: Vec<String> =
-            if request.joints.is_empty() { profile.calibrated_joints.names().to_vec() } else { request.joints.clone() };
-        let offsets = JointOffsets::new(robot, &joints).map_err(|e| invalid("joints", e))?;
-        let cameras = if request.cameras.is_empty() {
-            profile.cameras.clone()
-        } else {
-            request
-                .cameras
-                .iter()
-                .enumerate()
-                .map(|(k, name)| {
-                    profile.camera(name).cloned().map_err(|e| Status::not_found(format!("cameras[{k}]: {e}")))
-                })
-                .collect::<Result<_, _>>()?
-        };
-        if cameras.is_empty() {
-            return Err(invalid("cameras", "the robot profile has no cameras"));
-        }
-        let (filter, settings) = settings(request.filter.as_ref(), state.limits.max_particles)?;
-        let parts = PartSet::below(robot, &cameras, &[DEFAULT_RENDERED_FROM]).map_err(|e| internal(e.into()))?;
         let id = format!("{:016x}", rand::random::<u64>());
-        let robot_name = profile.name.clone();
-        let camera_names = cameras.iter().map(|c| c.name.clone()).collect();
-        let gpu = state.gpu.clone();
-        let _turn = state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
-        let calibrator = tokio::task::spawn_blocking(move || Calibrator::new(gpu, parts, cameras, offsets, settings))
-            .await
-            .map_err(|e| Status::internal(format!("creating the session failed: {e}")))?
-            .map_err(internal)?;
-        let session = Session {
-            id: id.clone(),
-            robot: robot_name,
-            cameras: camera_names,
-            filter,
-            calibrator,
-            frames: 0,
-            frames_used: 0,
-            last_frame_used: false,
-            last_timestamp_s: 0.0,
-        };
+        let (session, stored) = open_session(&state, &request.into_inner(), id.clone()).await?;
         let message = session_message(&session);
+        lock(&state.store)?
+            .put_session(&id, &message.robot, &stored.encode_to_vec())
+            .map_err(|e| Status::internal(format!("cannot store the session: {e:#}")))?;
         tracing::info!(session = %id, robot = %message.robot, joints = message.joints.len(), "session created");
         lock(&state.sessions)?.insert(id, Arc::new(Mutex::new(session)));
         Ok(Response::new(message))
@@ -270,6 +306,7 @@ impl Calibration for CalibrationService {
         let mut session = lock(&session)?;
         session.calibrator.reset().map_err(internal)?;
         (session.frames, session.frames_used, session.last_frame_used) = (0, 0, false);
+        record(&self.state, &session, None)?;
         Ok(Response::new(session_message(&session)))
     }
 
@@ -281,6 +318,7 @@ impl Calibration for CalibrationService {
         lock(&self.state.sessions)?
             .remove(id)
             .ok_or_else(|| Status::not_found(format!("session_id: no session '{id}'")))?;
+        lock(&self.state.store)?.delete_session(id).map_err(|e| Status::internal(format!("{e:#}")))?;
         tracing::info!(session = %id, "session deleted");
         Ok(Response::new(pb::DeleteSessionResponse {}))
     }
@@ -296,5 +334,25 @@ impl Calibration for CalibrationService {
         }
         listed.sort_by(|a, b| a.session_id.cmp(&b.session_id));
         Ok(Response::new(pb::ListSessionsResponse { sessions: listed }))
+    }
+
+    async fn history(&self, request: Request<pb::HistoryRequest>) -> Result<Response<pb::HistoryResponse>, Status> {
+        let request = request.into_inner();
+        let robot = self.state.robot(&request.robot, "robot")?;
+        let from = finite("from_s", request.from_s.unwrap_or(0.0))?;
+        let to = finite("to_s", request.to_s.unwrap_or(f64::MAX))?;
+        let limit = request.limit.unwrap_or(10_000) as usize;
+        let rows = lock(&self.state.store)?
+            .history(&robot.loaded.profile.name, from, to, limit)
+            .map_err(|e| Status::internal(format!("{e:#}")))?;
+        let entries = rows
+            .into_iter()
+            .map(|(published_s, bytes)| {
+                let estimate = pb::CalibrationEstimate::decode(bytes.as_slice())
+                    .map_err(|e| Status::data_loss(format!("a stored estimate does not decode: {e}")))?;
+                Ok(pb::HistoryEntry { published_s, estimate: Some(estimate) })
+            })
+            .collect::<Result<_, Status>>()?;
+        Ok(Response::new(pb::HistoryResponse { entries }))
     }
 }

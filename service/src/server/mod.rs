@@ -7,6 +7,7 @@ mod hand;
 mod reachability;
 mod robot;
 mod state;
+mod store;
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -21,6 +22,7 @@ use bodyschema_proto::v1::reachability_server::ReachabilityServer;
 use bodyschema_proto::v1::robot_server::RobotServer;
 use bodyschema_proto::v1::servo_server::ServoServer;
 use bodyschema_renderer::{AdapterChoice, Gpu};
+use prost::Message;
 use tokio::sync::Semaphore;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic::{Request, Status};
@@ -79,17 +81,60 @@ fn authenticate(token: Option<Arc<str>>) -> impl Fn(Request<()>) -> Result<Reque
     }
 }
 
-fn robot_entry(args: &RobotArgs) -> Result<RobotEntry> {
+/// The robot and its arms' maps: the stored map of an arm when there is one, else an empty
+/// map over the arm's gaze box.
+fn robot_entry(args: &RobotArgs, store: &store::Store) -> Result<RobotEntry> {
     let loaded = args.load(true)?;
     let mut arms = Vec::new();
     for arm in [Arm::Right, Arm::Left] {
         // A robot without this arm (or without a stereo head) serves no map for it.
         let Ok(setup) = ReachSetup::new(&loaded, arm) else { continue };
         let body = setup.whole_body()?;
-        let map = Mutex::new(ReachabilityMap::new(arm.name(), setup.lower, setup.upper)?);
-        arms.push(ArmEntry { arm, body, map });
+        let map = match store.map(&loaded.profile.name, arm.name())? {
+            Some((json, revision)) => {
+                let map = ReachabilityMap::from_json(&json)
+                    .with_context(|| format!("the stored {} arm map (revision {revision})", arm.name()))?;
+                tracing::info!(arm = arm.name(), revision, attempts = map.attempts().len(), "map restored");
+                map
+            }
+            None => ReachabilityMap::new(arm.name(), setup.lower, setup.upper)?,
+        };
+        arms.push(ArmEntry { arm, body, map: Mutex::new(map) });
     }
     Ok(RobotEntry { loaded, arms })
+}
+
+async fn resume_session(state: &Arc<ServerState>, row: &store::StoredSession) -> Result<state::Session> {
+    let request = bodyschema_proto::v1::CreateSessionRequest::decode(row.request.as_slice())
+        .context("its creation request does not decode")?;
+    let (mut session, _) = calibration::open_session(state, &request, row.id.clone())
+        .await
+        .map_err(|e| anyhow::anyhow!("{}", e.message()))?;
+    if let Some(snapshot) = &row.filter_snapshot {
+        session.calibrator.restore_filter(snapshot)?;
+    }
+    (session.frames, session.frames_used, session.last_frame_used, session.last_timestamp_s) =
+        (row.frames, row.frames_used, row.last_frame_used, row.last_timestamp_s);
+    Ok(session)
+}
+
+/// Rebuilds the stored sessions, each with its particle cloud where it was.
+async fn resume_sessions(state: &Arc<ServerState>) -> Result<()> {
+    let stored = state::lock(&state.store).map_err(|e| anyhow::anyhow!("{e}"))?.sessions()?;
+    for row in stored {
+        // A session that cannot come back (its robot is no longer served, its snapshot does not
+        // fit) is left in the database and named in the log; the others resume.
+        match resume_session(state, &row).await {
+            Ok(session) => {
+                tracing::info!(session = %row.id, frames = row.frames, "session resumed");
+                state::lock(&state.sessions)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?
+                    .insert(row.id.clone(), Arc::new(Mutex::new(session)));
+            }
+            Err(e) => tracing::error!(session = %row.id, "cannot resume the stored session: {e:#}"),
+        }
+    }
+    Ok(())
 }
 
 async fn shutdown_signal() {
@@ -146,8 +191,11 @@ pub fn run(args: ServeArgs) -> Result<()> {
     }
     std::fs::create_dir_all(&args.data_dir)
         .with_context(|| format!("cannot create --data-dir {}", args.data_dir.display()))?;
-    let entry = robot_entry(&args.robot)?;
+    let store = store::Store::open(&args.data_dir)?;
+    tracing::info!(data_dir = %args.data_dir.display(), schema = store.schema_version()?, "database open");
+    let entry = robot_entry(&args.robot, &store)?;
     let name = entry.loaded.profile.name.clone();
+    store.put_robot(&name, &robot::describe(&entry).encode_to_vec())?;
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     tracing::info!(robot = %name, adapter = %gpu.report, "loaded");
     let state = Arc::new(ServerState {
@@ -162,10 +210,14 @@ pub fn run(args: ServeArgs) -> Result<()> {
             max_image_pixels: args.max_image_pixels,
             max_message_bytes: args.max_message_bytes,
         },
+        store: Mutex::new(store),
     });
     let runtime =
         tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start the runtime")?;
-    runtime.block_on(serve(args.listen, tls, token, state))
+    runtime.block_on(async {
+        resume_sessions(&state).await?;
+        serve(args.listen, tls, token, state).await
+    })
 }
 
 async fn serve(

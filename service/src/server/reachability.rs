@@ -40,6 +40,13 @@ fn info(robot: &RobotEntry, arm: &ArmEntry, map: &ReachabilityMap) -> pb::MapInf
     }
 }
 
+/// Writes the map to the database (under its lock, so stored revisions follow updates).
+fn store_map(state: &ServerState, robot: &RobotEntry, arm: &ArmEntry, map: &ReachabilityMap) -> Result<(), Status> {
+    lock(&state.store)?
+        .put_map(&robot.loaded.profile.name, arm.arm.name(), &map.to_json())
+        .map_err(|e| Status::internal(format!("cannot store the map: {e:#}")))
+}
+
 fn per_degree(gradient: &[f64; 3]) -> pb::Gaze {
     let k = std::f64::consts::PI / 180.0;
     pb::Gaze { yaw_deg: gradient[0] * k, pitch_deg: gradient[1] * k, vergence_deg: gradient[2] * k }
@@ -94,6 +101,7 @@ impl Reachability for ReachabilityService {
         let entry = &robot.arms[arm];
         let mut map = lock(&entry.map)?;
         map.update(Attempt { gaze: g, r, reached: request.reached }).map_err(|e| map_error("r", e))?;
+        store_map(&self.state, &robot, entry, &map)?;
         let r_after = map.r(&g).map_err(|e| map_error("gaze", e))?;
         Ok(Response::new(pb::ReportOutcomeResponse { map: Some(info(&robot, entry, &map)), r_after }))
     }
@@ -154,7 +162,9 @@ impl Reachability for ReachabilityService {
             ));
         }
         let answer = info(&robot, entry, &map);
-        *lock(&entry.map)? = map;
+        let mut held = lock(&entry.map)?;
+        store_map(&self.state, &robot, entry, &map)?;
+        *held = map;
         Ok(Response::new(answer))
     }
 

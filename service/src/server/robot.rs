@@ -17,7 +17,7 @@ pub(crate) struct RobotService {
     pub(crate) state: Arc<ServerState>,
 }
 
-fn describe(entry: &RobotEntry) -> pb::RobotDescription {
+pub(crate) fn describe(entry: &RobotEntry) -> pb::RobotDescription {
     let (robot, profile) = (&entry.loaded.robot, &entry.loaded.profile);
     pb::RobotDescription {
         name: profile.name.clone(),

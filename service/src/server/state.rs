@@ -62,6 +62,7 @@ pub(crate) struct ServerState {
     /// once: a client streaming fast queues behind the others rather than ahead of them.
     pub(crate) gpu_jobs: Semaphore,
     pub(crate) limits: Limits,
+    pub(crate) store: Mutex<super::store::Store>,
 }
 
 /// A poisoned lock means a panic mid-update; the state may be half-written, so say so.

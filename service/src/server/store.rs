@@ -1,0 +1,261 @@
+//! The server's state that survives a restart, in an embedded SQLite database
+//! (`DATA_DIR/bodyschema.sqlite`, WAL mode): the robots served, every published calibration
+//! estimate (the history users plot to see drift), the live sessions with their particle
+//! clouds, and the reachability maps. Each write is one transaction, so a kill at any moment
+//! loses at most the update in flight. The schema is versioned and migrated on open.
+
+use std::path::Path;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, Result, bail};
+use rusqlite::{Connection, OptionalExtension, params};
+
+/// Migrations in order: the database is at version N when the first N have run.
+const MIGRATIONS: [&str; 1] = ["
+    CREATE TABLE robots (
+        name TEXT PRIMARY KEY,
+        description BLOB NOT NULL,          -- bodyschema.v1.RobotDescription (protobuf)
+        first_served_s REAL NOT NULL,
+        last_served_s REAL NOT NULL
+    );
+    CREATE TABLE estimates (
+        id INTEGER PRIMARY KEY,
+        robot TEXT NOT NULL,
+        session_id TEXT NOT NULL,
+        published_s REAL NOT NULL,          -- wall-clock time (Unix seconds)
+        frame_timestamp_s REAL NOT NULL,    -- the frame's own timestamp
+        frames INTEGER NOT NULL,
+        frames_used INTEGER NOT NULL,
+        estimate BLOB NOT NULL              -- bodyschema.v1.CalibrationEstimate (protobuf)
+    );
+    CREATE INDEX estimates_by_robot_time ON estimates (robot, published_s);
+    CREATE TABLE sessions (
+        id TEXT PRIMARY KEY,
+        robot TEXT NOT NULL,
+        request BLOB NOT NULL,              -- bodyschema.v1.CreateSessionRequest, defaults filled in
+        filter_snapshot TEXT,               -- the particle filter's state (JSON), NULL before a frame
+        frames INTEGER NOT NULL,
+        frames_used INTEGER NOT NULL,
+        last_frame_used INTEGER NOT NULL,
+        last_timestamp_s REAL NOT NULL,
+        updated_s REAL NOT NULL
+    );
+    CREATE TABLE maps (
+        robot TEXT NOT NULL,
+        arm TEXT NOT NULL,
+        revision INTEGER NOT NULL,          -- +1 per update
+        map TEXT NOT NULL,                  -- the map as `reach learn --map-out` writes it
+        updated_s REAL NOT NULL,
+        PRIMARY KEY (robot, arm)
+    );
+"];
+
+pub(crate) fn now_s() -> f64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+}
+
+#[derive(Debug)]
+pub(crate) struct Store {
+    connection: Connection,
+}
+
+/// A session as stored.
+#[derive(Debug)]
+pub(crate) struct StoredSession {
+    pub(crate) id: String,
+    pub(crate) request: Vec<u8>,
+    pub(crate) filter_snapshot: Option<String>,
+    pub(crate) frames: u64,
+    pub(crate) frames_used: u64,
+    pub(crate) last_frame_used: bool,
+    pub(crate) last_timestamp_s: f64,
+}
+
+impl Store {
+    /// Opens (or creates) the database in `data_dir` and migrates it to the current schema.
+    pub(crate) fn open(data_dir: &Path) -> Result<Store> {
+        let path = data_dir.join("bodyschema.sqlite");
+        let connection = Connection::open(&path).with_context(|| format!("cannot open {}", path.display()))?;
+        connection
+            .execute_batch("PRAGMA journal_mode = WAL; PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON;")
+            .with_context(|| format!("{}: cannot switch to WAL", path.display()))?;
+        connection.busy_timeout(std::time::Duration::from_secs(10))?;
+        let mut store = Store { connection };
+        store.migrate().with_context(|| format!("{}: schema migration", path.display()))?;
+        Ok(store)
+    }
+
+    fn migrate(&mut self) -> Result<()> {
+        let version: usize = self.connection.query_row("PRAGMA user_version", [], |r| r.get(0))?;
+        if version > MIGRATIONS.len() {
+            bail!("the database has schema version {version}; this bodyschema knows up to {}", MIGRATIONS.len());
+        }
+        for (k, sql) in MIGRATIONS.iter().enumerate().skip(version) {
+            let transaction = self.connection.transaction()?;
+            transaction.execute_batch(sql)?;
+            transaction.execute_batch(&format!("PRAGMA user_version = {}", k + 1))?;
+            transaction.commit()?;
+            tracing::info!(version = k + 1, "database schema migrated");
+        }
+        Ok(())
+    }
+
+    pub(crate) fn schema_version(&self) -> Result<usize> {
+        Ok(self.connection.query_row("PRAGMA user_version", [], |r| r.get(0))?)
+    }
+
+    pub(crate) fn put_robot(&self, name: &str, description: &[u8]) -> Result<()> {
+        let now = now_s();
+        self.connection.execute(
+            "INSERT INTO robots (name, description, first_served_s, last_served_s) VALUES (?1, ?2, ?3, ?3)
+             ON CONFLICT (name) DO UPDATE SET description = ?2, last_served_s = ?3",
+            params![name, description, now],
+        )?;
+        Ok(())
+    }
+
+    pub(crate) fn put_session(&self, id: &str, robot: &str, request: &[u8]) -> Result<()> {
+        self.connection.execute(
+            "INSERT INTO sessions (id, robot, request, frames, frames_used, last_frame_used, last_timestamp_s, updated_s)
+             VALUES (?1, ?2, ?3, 0, 0, 0, 0, ?4)",
+            params![id, robot, request, now_s()],
+        )?;
+        Ok(())
+    }
+
+    /// After a frame: the session's filter state and, when there is one, the published estimate,
+    /// in one transaction.
+    pub(crate) fn record_frame(&mut self, session: &StoredSession, robot: &str, estimate: Option<&[u8]>) -> Result<()> {
+        let now = now_s();
+        let transaction = self.connection.transaction()?;
+        transaction.execute(
+            "UPDATE sessions SET filter_snapshot = ?2, frames = ?3, frames_used = ?4, last_frame_used = ?5,
+             last_timestamp_s = ?6, updated_s = ?7 WHERE id = ?1",
+            params![
+                session.id,
+                session.filter_snapshot,
+                session.frames as i64,
+                session.frames_used as i64,
+                session.last_frame_used,
+                session.last_timestamp_s,
+                now
+            ],
+        )?;
+        if let Some(estimate) = estimate {
+            transaction.execute(
+                "INSERT INTO estimates (robot, session_id, published_s, frame_timestamp_s, frames, frames_used, estimate)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+                params![
+                    robot,
+                    session.id,
+                    now,
+                    session.last_timestamp_s,
+                    session.frames as i64,
+                    session.frames_used as i64,
+                    estimate
+                ],
+            )?;
+        }
+        transaction.commit()?;
+        Ok(())
+    }
+
+    pub(crate) fn delete_session(&self, id: &str) -> Result<()> {
+        self.connection.execute("DELETE FROM sessions WHERE id = ?1", params![id])?;
+        Ok(())
+    }
+
+    pub(crate) fn sessions(&self) -> Result<Vec<StoredSession>> {
+        let mut statement = self.connection.prepare(
+            "SELECT id, request, filter_snapshot, frames, frames_used, last_frame_used, last_timestamp_s
+             FROM sessions ORDER BY id",
+        )?;
+        let rows = statement.query_map([], |r| {
+            Ok(StoredSession {
+                id: r.get(0)?,
+                request: r.get(1)?,
+                filter_snapshot: r.get(2)?,
+                frames: r.get::<_, i64>(3)? as u64,
+                frames_used: r.get::<_, i64>(4)? as u64,
+                last_frame_used: r.get(5)?,
+                last_timestamp_s: r.get(6)?,
+            })
+        })?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// Published estimates of `robot` with `from_s ≤ published_s ≤ to_s`, oldest first, at most
+    /// `limit`: (published_s, estimate bytes).
+    pub(crate) fn history(&self, robot: &str, from_s: f64, to_s: f64, limit: usize) -> Result<Vec<(f64, Vec<u8>)>> {
+        let mut statement = self.connection.prepare(
+            "SELECT published_s, estimate FROM estimates WHERE robot = ?1 AND published_s >= ?2 AND published_s <= ?3
+             ORDER BY published_s, id LIMIT ?4",
+        )?;
+        let rows = statement.query_map(params![robot, from_s, to_s, limit as i64], |r| Ok((r.get(0)?, r.get(1)?)))?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    pub(crate) fn put_map(&self, robot: &str, arm: &str, map: &str) -> Result<()> {
+        self.connection.execute(
+            "INSERT INTO maps (robot, arm, revision, map, updated_s) VALUES (?1, ?2, 1, ?3, ?4)
+             ON CONFLICT (robot, arm) DO UPDATE SET revision = revision + 1, map = ?3, updated_s = ?4",
+            params![robot, arm, map, now_s()],
+        )?;
+        Ok(())
+    }
+
+    /// The stored map of `robot`'s `arm` and its revision.
+    pub(crate) fn map(&self, robot: &str, arm: &str) -> Result<Option<(String, i64)>> {
+        Ok(self
+            .connection
+            .query_row("SELECT map, revision FROM maps WHERE robot = ?1 AND arm = ?2", params![robot, arm], |r| {
+                Ok((r.get(0)?, r.get(1)?))
+            })
+            .optional()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_store_migrates_once_and_keeps_what_was_written() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        {
+            let mut store = Store::open(dir.path()).expect("open");
+            assert_eq!(store.schema_version().expect("version"), MIGRATIONS.len());
+            store.put_robot("icub-like", b"description").expect("robot");
+            store.put_session("s1", "icub-like", b"request").expect("session");
+            let session = StoredSession {
+                id: "s1".into(),
+                request: vec![],
+                filter_snapshot: Some("{}".into()),
+                frames: 3,
+                frames_used: 2,
+                last_frame_used: true,
+                last_timestamp_s: 0.3,
+            };
+            store.record_frame(&session, "icub-like", Some(b"estimate")).expect("frame");
+            store.put_map("icub-like", "right", "{\"map\":1}").expect("map");
+            store.put_map("icub-like", "right", "{\"map\":2}").expect("map again");
+        }
+        let store = Store::open(dir.path()).expect("reopen");
+        let sessions = store.sessions().expect("sessions");
+        assert_eq!(sessions.len(), 1);
+        assert_eq!((sessions[0].frames, sessions[0].frames_used, sessions[0].last_frame_used), (3, 2, true));
+        assert_eq!(sessions[0].request, b"request");
+        assert_eq!(sessions[0].filter_snapshot.as_deref(), Some("{}"));
+        let history = store.history("icub-like", 0.0, f64::MAX, 10).expect("history");
+        assert_eq!(history.len(), 1);
+        assert_eq!(history[0].1, b"estimate");
+        assert!(store.history("other", 0.0, f64::MAX, 10).expect("history").is_empty());
+        assert_eq!(store.map("icub-like", "right").expect("map"), Some(("{\"map\":2}".into(), 2)));
+        store.delete_session("s1").expect("delete");
+        assert!(store.sessions().expect("sessions").is_empty());
+        // A database from a newer bodyschema is refused, not damaged.
+        store.connection.execute_batch("PRAGMA user_version = 99").expect("bump");
+        drop(store);
+        assert!(Store::open(dir.path()).is_err());
+    }
+}
