@@ -48,6 +48,33 @@ def start_server(data_dir, *extra):
     return process, found["address"]
 
 
+def self_signed_certificate():
+    """A certificate and PKCS#8 key (PEM) for localhost / 127.0.0.1, valid for a day."""
+    import datetime
+    import ipaddress
+
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+
+    key = ec.generate_private_key(ec.SECP256R1())
+    name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "localhost")])
+    now = datetime.datetime.now(datetime.timezone.utc)
+    certificate = (
+        x509.CertificateBuilder().subject_name(name).issuer_name(name).public_key(key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(now - datetime.timedelta(minutes=5)).not_valid_after(now + datetime.timedelta(days=1))
+        .add_extension(x509.SubjectAlternativeName([x509.DNSName("localhost"),
+                                                    x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]), False)
+        .add_extension(x509.BasicConstraints(ca=True, path_length=None), True)
+        .sign(key, hashes.SHA256())
+    )
+    return (certificate.public_bytes(serialization.Encoding.PEM),
+            key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                              serialization.NoEncryption()))
+
+
 def stop_server(process):
     process.terminate()
     try:
@@ -105,6 +132,16 @@ class GrpcTest(unittest.TestCase):
         self.assertEqual({o.joint for o in last.offsets}, set(cli["filter_offsets_deg"]))
         for offset in last.offsets:
             self.assertAlmostEqual(offset.offset_deg, cli["filter_offsets_deg"][offset.joint], places=9, msg=offset.joint)
+
+        # The server reads the same set from its own disk: the same estimate again.
+        replayed = self.new_session()
+        answers = list(self.stubs.calibration.Replay(pb.ReplayRequest(session_id=replayed.session_id,
+                                                                      path=self.set_dir)))
+        self.assertEqual(len(answers), len(self.records))
+        self.assertEqual(list(answers[-1].offsets), list(last.offsets))
+        self.expect(grpc.StatusCode.NOT_FOUND, "path", self.stubs.calibration.Replay,
+                    pb.ReplayRequest(session_id=replayed.session_id, path="/no/such/set"))
+        self.stubs.calibration.DeleteSession(pb.SessionRef(session_id=replayed.session_id))
 
         listed = self.stubs.calibration.ListSessions(pb.ListSessionsRequest()).sessions
         self.assertIn(session.session_id, [s.session_id for s in listed])
@@ -332,6 +369,33 @@ class GrpcTest(unittest.TestCase):
             for other in runs[1:]:
                 self.assertEqual(other, runs[0], f"seed {seed}")
         self.assertNotEqual(by_seed[10][0], by_seed[11][0])
+
+    def test_tls_is_required_off_loopback_and_served_with_a_certificate(self):
+        refused = subprocess.run([BINARY, "serve", "--listen", "0.0.0.0:0", "--data-dir",
+                                  os.path.join(self.tmp.name, "data-open")],
+                                 capture_output=True, text=True, timeout=600)
+        self.assertNotEqual(refused.returncode, 0)
+        self.assertIn("--insecure", refused.stderr)
+        cert, key = self_signed_certificate()
+        cert_file, key_file = os.path.join(self.tmp.name, "cert.pem"), os.path.join(self.tmp.name, "key.pem")
+        with open(cert_file, "wb") as f:
+            f.write(cert)
+        with open(key_file, "wb") as f:
+            f.write(key)
+        process, address = start_server(os.path.join(self.tmp.name, "data-tls"), "--tls-cert", cert_file,
+                                        "--tls-key", key_file)
+        try:
+            pb = self.stubs.pb
+            credentials = grpc.ssl_channel_credentials(root_certificates=cert)
+            secure = grpc.secure_channel(address, credentials, options=[("grpc.ssl_target_name_override", "localhost")])
+            robot = client.robot_pb2_grpc.RobotStub(secure)
+            self.assertEqual(robot.Describe(pb.DescribeRequest(), timeout=60).name, "icub-like")
+            plain = client.robot_pb2_grpc.RobotStub(grpc.insecure_channel(address))
+            with self.assertRaises(grpc.RpcError):
+                plain.Describe(pb.DescribeRequest(), timeout=10)
+            secure.close()
+        finally:
+            stop_server(process)
 
     def test_a_token_is_required_when_configured(self):
         token_file = os.path.join(self.tmp.name, "token")

@@ -15,7 +15,7 @@ use super::convert::{finite, image, invalid, positions};
 use super::state::{ServerState, Session, lock};
 use super::store::StoredSession;
 use crate::calibrator::{Calibrator, CalibratorSettings};
-use crate::recording::DEFAULT_RENDERED_FROM;
+use crate::recording::{DEFAULT_RENDERED_FROM, FrameRecord, Recording, SetFormat};
 
 #[derive(Debug, Clone)]
 pub(crate) struct CalibrationService {
@@ -241,6 +241,35 @@ fn record(state: &ServerState, session: &Session, published: Option<&pb::Calibra
         .map_err(|e| Status::internal(format!("cannot store the frame's estimate: {e:#}")))
 }
 
+/// A recorded frame as a client would stream it (raw images, encoder ports).
+fn replay_frame(recording: &Recording, record: &FrameRecord) -> Result<pb::Frame, Status> {
+    let ports = record
+        .encoders
+        .iter()
+        .map(|(port, values)| pb::PortReading { port: port.clone(), values_deg: values.clone() })
+        .collect();
+    let mut images = Vec::with_capacity(recording.manifest.cameras.len());
+    for camera in &recording.manifest.cameras {
+        let image =
+            recording.image(record, camera).map_err(|e| Status::data_loss(format!("frame {}: {e:#}", record.index)))?;
+        images.push(pb::CameraImage {
+            camera: camera.name.clone(),
+            image: Some(pb::Image {
+                encoding: pb::image::Encoding::Raw8 as i32,
+                width: image.width,
+                height: image.height,
+                channels: image.channels,
+                data: image.data,
+            }),
+        });
+    }
+    Ok(pb::Frame {
+        timestamp_s: record.timestamp,
+        encoders: Some(pb::Encoders { ports, joints_deg: Default::default() }),
+        images,
+    })
+}
+
 type EstimateStream = Pin<Box<dyn Stream<Item = Result<pb::CalibrationEstimate, Status>> + Send>>;
 
 #[tonic::async_trait]
@@ -284,6 +313,51 @@ impl Calibration for CalibrationService {
                 };
                 let failed = answer.is_err();
                 // An error ends the call (gRPC has one status per call); the session stays.
+                if sender.send(answer).await.is_err() || failed {
+                    break;
+                }
+            }
+        });
+        Ok(Response::new(Box::pin(tokio_stream::wrappers::ReceiverStream::new(receiver))))
+    }
+
+    type ReplayStream = EstimateStream;
+
+    async fn replay(&self, request: Request<pb::ReplayRequest>) -> Result<Response<Self::ReplayStream>, Status> {
+        let request = request.into_inner();
+        let session = self.state.session(&request.session_id, "session_id")?;
+        let robot_name = lock(&session)?.robot.clone();
+        let robot = self.state.robot(&robot_name, "robot")?;
+        let format = match request.format.as_str() {
+            "" | "auto" => SetFormat::Auto,
+            "bodyschema" => SetFormat::Bodyschema,
+            "yarp" => SetFormat::Yarp,
+            other => return Err(invalid("format", format!("'{other}' is not auto, bodyschema or yarp"))),
+        };
+        let dir = std::path::PathBuf::from(&request.path);
+        let layout = (!request.layout.is_empty()).then(|| std::path::PathBuf::from(&request.layout));
+        let profile = robot.loaded.profile.clone();
+        let recording =
+            tokio::task::spawn_blocking(move || Recording::open_as(&dir, format, layout.as_deref(), &profile))
+                .await
+                .map_err(|e| Status::internal(format!("reading the set failed: {e}")))?
+                .map_err(|e| Status::not_found(format!("path: {e:#}")))?;
+        let state = self.state.clone();
+        let (sender, receiver) = tokio::sync::mpsc::channel(2);
+        let id = request.session_id.clone();
+        tokio::spawn(async move {
+            for record in &recording.frames {
+                let answer = match replay_frame(&recording, record) {
+                    Ok(frame) => {
+                        CalibrationService::observe(
+                            state.clone(),
+                            pb::StreamRequest { session_id: id.clone(), frame: Some(frame) },
+                        )
+                        .await
+                    }
+                    Err(status) => Err(status),
+                };
+                let failed = answer.is_err();
                 if sender.send(answer).await.is_err() || failed {
                     break;
                 }
