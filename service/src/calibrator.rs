@@ -3,14 +3,14 @@
 //! window of frames on the GPU, and a sample of the used frames is kept so the estimate can
 //! be polished over many arm poses at once.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use bodyschema_calib::filter::{
     Estimate, FilterConfig, FrameOutcome, FrameWindow, ParticleFilter, ParticleScoring, PolishConfig, Polished,
     WindowFrame, polish,
 };
-use bodyschema_calib::model::{Camera, JointOffsets, PartSet};
+use bodyschema_calib::model::{Camera, Intrinsics, JointOffsets, PartSet};
 use bodyschema_calib::scoring::{ChamferSum, DistanceImage};
 use bodyschema_calib::vision::{self, EdgeOptions, Image8};
 use bodyschema_renderer::{AdapterReport, BatchRenderer, Gpu, RendererOptions};
@@ -54,7 +54,7 @@ pub struct Calibrator {
     filter: ParticleFilter,
     window: FrameWindow,
     /// One camera per window slot and camera, slot-major.
-    renderer: BatchRenderer,
+    renderer: SharedRenderer,
     scoring: ParticleScoring,
     kept: Vec<WindowFrame>,
     keep_every: usize,
@@ -70,9 +70,38 @@ fn prior(settings: &CalibratorSettings, joints: usize) -> Result<(ParticleFilter
     Ok((filter, window))
 }
 
+/// A renderer several calibrators can share: each frame takes it for its scoring, so the
+/// sessions of a server use one set of GPU buffers per camera layout.
+pub type SharedRenderer = Arc<Mutex<BatchRenderer>>;
+
+/// The intrinsics of every view a calibrator renders: each window slot × each camera.
+fn window_intrinsics(cameras: &[Camera], window: usize) -> Vec<Intrinsics> {
+    (0..window).flat_map(|_| cameras.iter().map(|c| c.intrinsics)).collect()
+}
+
 impl Calibrator {
+    /// A renderer for calibrators of `parts` seen by `cameras` with a window of `window`.
+    pub fn renderer_for(gpu: Arc<Gpu>, parts: &PartSet, cameras: &[Camera], window: usize) -> Result<SharedRenderer> {
+        let intrinsics = window_intrinsics(cameras, window);
+        Ok(Arc::new(Mutex::new(BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?)))
+    }
+
     pub fn new(
         gpu: Arc<Gpu>,
+        parts: PartSet,
+        cameras: Vec<Camera>,
+        offsets: JointOffsets,
+        settings: CalibratorSettings,
+    ) -> Result<Calibrator> {
+        let renderer = Calibrator::renderer_for(gpu.clone(), &parts, &cameras, settings.window)?;
+        Calibrator::with_renderer(gpu, renderer, parts, cameras, offsets, settings)
+    }
+
+    /// A calibrator on a renderer made by [`Calibrator::renderer_for`] with the same parts,
+    /// cameras and window (possibly shared with others).
+    pub fn with_renderer(
+        gpu: Arc<Gpu>,
+        renderer: SharedRenderer,
         parts: PartSet,
         cameras: Vec<Camera>,
         offsets: JointOffsets,
@@ -82,8 +111,12 @@ impl Calibrator {
             bail!("--truncate-px must be a positive number of pixels, got {}", settings.truncate_px);
         }
         let (filter, window) = prior(&settings, offsets.len())?;
-        let intrinsics: Vec<_> = (0..settings.window).flat_map(|_| cameras.iter().map(|c| c.intrinsics)).collect();
-        let renderer = BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, RendererOptions::default())?;
+        let expected = window_intrinsics(&cameras, settings.window);
+        if renderer.lock().map_err(|_| anyhow!("the shared renderer failed earlier"))?.intrinsics()
+            != expected.as_slice()
+        {
+            bail!("the renderer was made for other cameras or another window than this calibrator's");
+        }
         Ok(Calibrator {
             gpu,
             parts,
@@ -130,7 +163,7 @@ impl Calibrator {
     }
 
     pub fn adapter(&self) -> &AdapterReport {
-        self.renderer.adapter()
+        &self.gpu.report
     }
 
     pub fn filter(&self) -> &ParticleFilter {
@@ -171,12 +204,14 @@ impl Calibrator {
         let newest = WindowFrame { measured, distances };
         let slots = self.window.with_newest(&newest);
         let all: Vec<DistanceImage> = slots.iter().flat_map(|f| f.distances.iter().cloned()).collect();
-        self.renderer.set_distances(&all)?;
-        let (renderer, scoring, parts, offsets) = (&mut self.renderer, &mut self.scoring, &self.parts, &self.offsets);
+        let mut guard = self.renderer.lock().map_err(|_| anyhow!("the shared renderer failed earlier"))?;
+        guard.set_distances(&all)?;
+        let (renderer, scoring, parts, offsets) = (&mut *guard, &mut self.scoring, &self.parts, &self.offsets);
         let outcome = self
             .filter
             .step(slots.len(), |particles, out| scoring.score(renderer, parts, offsets, &slots, particles, out))?;
-        drop(slots);
+        // The renderer is free for other calibrators from here.
+        drop((slots, guard));
         if outcome.used {
             if self.keep_every > 0 && (self.filter.frames_used() - 1).is_multiple_of(self.keep_every) {
                 self.kept.push(newest.clone());

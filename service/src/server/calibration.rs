@@ -204,12 +204,27 @@ pub(crate) async fn open_session(
         cameras: cameras.iter().map(|c| c.name.clone()).collect(),
         filter: Some(filter.clone()),
     };
-    let gpu = state.gpu.clone();
     let _turn = state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
-    let calibrator = tokio::task::spawn_blocking(move || Calibrator::new(gpu, parts, cameras, offsets, settings))
-        .await
-        .map_err(|e| Status::internal(format!("creating the session failed: {e}")))?
-        .map_err(internal)?;
+    let worker = state.clone();
+    let key = (profile.name.clone(), stored.cameras.clone(), settings.window);
+    let calibrator = tokio::task::spawn_blocking(move || -> anyhow::Result<Calibrator> {
+        let shared = lock(&worker.renderers).map_err(|e| anyhow::anyhow!("{}", e.message()))?.get(&key).cloned();
+        let renderer = match shared {
+            Some(renderer) => renderer,
+            None => {
+                let renderer = Calibrator::renderer_for(worker.gpu.clone(), &parts, &cameras, settings.window)?;
+                lock(&worker.renderers)
+                    .map_err(|e| anyhow::anyhow!("{}", e.message()))?
+                    .entry(key)
+                    .or_insert(renderer)
+                    .clone()
+            }
+        };
+        Calibrator::with_renderer(worker.gpu.clone(), renderer, parts, cameras, offsets, settings)
+    })
+    .await
+    .map_err(|e| Status::internal(format!("creating the session failed: {e}")))?
+    .map_err(internal)?;
     let session = Session {
         id,
         robot: profile.name.clone(),

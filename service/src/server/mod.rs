@@ -211,6 +211,7 @@ pub fn run(args: ServeArgs) -> Result<()> {
             max_message_bytes: args.max_message_bytes,
         },
         store: Mutex::new(store),
+        renderers: Mutex::new(HashMap::new()),
     });
     let runtime =
         tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start the runtime")?;

@@ -11,7 +11,7 @@ use bodyschema_renderer::Gpu;
 use tokio::sync::Semaphore;
 use tonic::Status;
 
-use crate::calibrator::Calibrator;
+use crate::calibrator::{Calibrator, SharedRenderer};
 use crate::reach_setup::Arm;
 use crate::robot_args::LoadedRobot;
 
@@ -63,6 +63,9 @@ pub(crate) struct ServerState {
     pub(crate) gpu_jobs: Semaphore,
     pub(crate) limits: Limits,
     pub(crate) store: Mutex<super::store::Store>,
+    /// One renderer per robot, camera list and window, shared by the sessions that have
+    /// them (each frame takes it in turn).
+    pub(crate) renderers: Mutex<HashMap<(String, Vec<String>, usize), SharedRenderer>>,
 }
 
 /// A poisoned lock means a panic mid-update; the state may be half-written, so say so.
