@@ -154,7 +154,7 @@ impl WholeBody {
     }
 
     /// The preparatory motion at `gaze` with the map's `estimate` there: the desired gaze
-    /// velocity J_RS⁺·(R_max − R) (not out of the box the map knows, at most
+    /// velocity J_RS⁺·(R_max − R) (back into the box the map knows when outside it, at most
     /// `max_gaze_speed`) and the torso velocity K_bh·q̇_gaze^d (at most `max_body_speed`).
     pub fn preparatory_motion(
         &self,
@@ -170,8 +170,14 @@ impl WholeBody {
         } else {
             Vector3::zeros()
         };
+        // Outside the box the map is extrapolating: that axis heads back in at full speed; on
+        // its edge, no further out.
         for k in 0..3 {
-            if (gaze[k] <= map.lower[k] && desired[k] < 0.0) || (gaze[k] >= map.upper[k] && desired[k] > 0.0) {
+            if gaze[k] < map.lower[k] {
+                desired[k] = config.max_gaze_speed;
+            } else if gaze[k] > map.upper[k] {
+                desired[k] = -config.max_gaze_speed;
+            } else if (gaze[k] <= map.lower[k] && desired[k] < 0.0) || (gaze[k] >= map.upper[k] && desired[k] > 0.0) {
                 desired[k] = 0.0;
             }
         }
@@ -201,7 +207,7 @@ impl WholeBody {
             let Some(inverse) = jacobian.try_inverse() else { break };
             fixated = x.norm() <= config.fixated_px;
             let mut gaze_velocity = -(inverse * x) * config.gaze_rate;
-            let mut body_velocity = Vector3::zeros();
+            let (mut body_velocity, mut preparing) = (Vector3::zeros(), false);
             // The part of the gaze velocity that a joint at its limit cannot follow.
             let saturated = Vector3::from_fn(|k, _| {
                 let v = gaze_velocity[k];
@@ -221,20 +227,31 @@ impl WholeBody {
                 if r > best_r + config.min_gain {
                     (best_r, best_step) = (r, steps);
                 }
-                if fixated && (r >= config.r_max || steps - best_step >= config.stall_steps) {
+                // It ends fixated, inside the map's box, with R no longer rising; once R has
+                // stopped rising the body holds still so that the gaze settles on the target.
+                let stalled = steps - best_step >= config.stall_steps;
+                if fixated && estimate.inside && (r >= config.r_max || stalled) {
                     break;
                 }
-                let (desired, body) = self.preparatory_motion(map, &gaze, &estimate, config);
-                body_velocity = body;
-                gaze_velocity += desired;
+                if !stalled || !estimate.inside {
+                    (_, body_velocity) = self.preparatory_motion(map, &gaze, &estimate, config);
+                    preparing = true;
+                }
             }
             let body_velocity = limit_norm(body_velocity, config.max_body_speed);
-            let next_gaze = [0, 1, 2].map(|k| (gaze[k] + gaze_velocity[k] * dt).clamp(lower[k], upper[k]));
-            q = self.gaze.apply(&q, &next_gaze);
+            let before = self.torso(&q);
             for k in 0..3 {
                 let v = self.torso[k];
                 q[v] = (q[v] + body_velocity[k] * dt).clamp(self.torso_lower[k], self.torso_upper[k]);
             }
+            if preparing {
+                // Feed-forward of the gaze change the torso's actual motion causes (a torso at
+                // its limit causes none), so that the fixation keeps up.
+                let moved = Vector3::from(self.torso(&q)) - Vector3::from(before);
+                gaze_velocity += self.gaze_per_body * moved / dt;
+            }
+            let next_gaze = [0, 1, 2].map(|k| (gaze[k] + gaze_velocity[k] * dt).clamp(lower[k], upper[k]));
+            q = self.gaze.apply(&q, &next_gaze);
             steps += 1;
         }
         let gaze = self.gaze.gaze_of(&q);

@@ -408,7 +408,7 @@ fn reach_learn_and_bench_lwpr_write_their_json() {
     let final_r: Vec<f64> = value["final_r"].as_array().expect("final_r").iter().filter_map(|v| v.as_f64()).collect();
     assert_eq!(final_r.len(), 6);
     assert!(final_r.iter().all(|r| (0.0..=1.0).contains(r)), "{final_r:?}");
-    // Seed 1 with this map: 5 of 6 reached (each started with R < 0.5 or unfixatable).
+    // Seed 1 with this map: 6 of 6 reached (each started with R < 0.5 or unfixatable).
     let reached = value["reached"].as_u64().expect("reached");
     assert!(reached >= 4, "{reached} of 6 reached: {final_r:?}");
     assert!(value["mean_abs_r_error"].as_f64().is_some_and(|e| e.is_finite() && e < 0.3));
