@@ -23,7 +23,6 @@ demo: deps
 	./target/release/bodyschema evaluate demo-sim demo-sim/result.json --json demo-sim/evaluation.json \
 		--csv demo-sim/error_vs_frames.csv --plot demo-sim/error_vs_frames.png
 
+# The workspace's tests include the Python client's (service/tests/python_client.rs).
 test: deps
 	$(CARGO) test --workspace --no-fail-fast
-	$(CARGO) build -p bodyschema
-	.venv-python/bin/python tests/python/test_grpc.py --server target/debug/bodyschema
