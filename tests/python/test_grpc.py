@@ -284,6 +284,20 @@ class GrpcTest(unittest.TestCase):
         for name in ["bodyschema.v1.Calibration", "bodyschema.v1.Reachability", "bodyschema.v1.Robot",
                      "bodyschema.v1.HandPose", "bodyschema.v1.Servo", "grpc.health.v1.Health"]:
             self.assertIn(name, services)
+        # grpc.reflection.v1, what grpcurl asks first: its messages are v1alpha's on the wire.
+        v1 = self.stubs.channel.stream_stream(
+            "/grpc.reflection.v1.ServerReflection/ServerReflectionInfo",
+            request_serializer=reflection_pb2.ServerReflectionRequest.SerializeToString,
+            response_deserializer=reflection_pb2.ServerReflectionResponse.FromString,
+        )
+        answers = list(v1(iter([reflection_pb2.ServerReflectionRequest(list_services=""),
+                                reflection_pb2.ServerReflectionRequest(
+                                    file_containing_symbol="bodyschema.v1.Calibration")])))
+        self.assertIn("bodyschema.v1.Calibration", {s.name for s in answers[0].list_services_response.service})
+        from google.protobuf import descriptor_pb2
+        files = [descriptor_pb2.FileDescriptorProto.FromString(b)
+                 for b in answers[1].file_descriptor_response.file_descriptor_proto]
+        self.assertIn("bodyschema/v1/calibration.proto", [f.name for f in files])
 
     def test_a_restart_resumes_sessions_history_and_maps(self):
         pb = self.stubs.pb
