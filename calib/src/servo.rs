@@ -6,7 +6,7 @@
 //!
 //! The interaction matrix is derived in one frame, the desired one: ᵈt_h = ᵈR_l·(ˡt_h − ˡt_d)
 //! moves with ᵈR_l·ˡv, and ᵈR_h = ᵈR_l·ˡR_h turns with ᵈω = ᵈR_l·ˡω acting from the left, for
-//! which d(θu)/dt = L_θu·ᵈω with L_θu = I − (θ/2)[u]ₓ + (1 − sinc θ / sinc²(θ/2))[u]ₓ². So
+//! which d(θu)/dt = L_θu·ᵈω with L_θu = I − (θ/2)\[u\]ₓ + (1 − sinc θ / sinc²(θ/2))\[u\]ₓ². So
 //! J_s = diag(ᵈR_l, L_θu·ᵈR_l)·ˡJ_h, ˡJ_h the geometric Jacobian of the hand in the eye
 //! frame; a test holds it against central differences of e(q).
 //!
@@ -229,9 +229,9 @@ fn sinc(x: f64) -> f64 {
     if x.abs() < 1e-4 { 1.0 - x * x / 6.0 } else { x.sin() / x }
 }
 
-/// L_θu = I − (θ/2)[u]ₓ + (1 − sinc θ / sinc²(θ/2))[u]ₓ²: d(θu)/dt for an angular velocity
+/// L_θu = I − (θ/2)\[u\]ₓ + (1 − sinc θ / sinc²(θ/2))\[u\]ₓ²: d(θu)/dt for an angular velocity
 /// expressed in the desired frame (acting on ᵈR_h from the left). Written with θu itself, so
-/// θ = 0 needs no axis: (θ/2)[u]ₓ = [θu/2]ₓ and the last term is c(θ)/θ²·[θu]ₓ², whose
+/// θ = 0 needs no axis: (θ/2)\[u\]ₓ = \[θu/2\]ₓ and the last term is c(θ)/θ²·\[θu\]ₓ², whose
 /// factor tends to 1/12.
 pub fn l_theta_u(theta_u: &Vector3<f64>) -> Matrix3<f64> {
     let theta = theta_u.norm();
