@@ -46,6 +46,14 @@ pub struct Estimate {
     pub inside: bool,
 }
 
+/// A gaze box must be finite and non-empty on every axis (its extents scale LWPR's inputs).
+fn check_box(lower: &[f64; 3], upper: &[f64; 3]) -> Result<(), LwprError> {
+    if (0..3).any(|k| !(lower[k].is_finite() && upper[k].is_finite() && upper[k] > lower[k])) {
+        return Err(LwprError::Config(format!("the gaze box {lower:?}..{upper:?} is empty or not finite")));
+    }
+    Ok(())
+}
+
 impl ReachabilityMap {
     /// An empty map for `arm` over the gaze box [`lower`, `upper`] (radians).
     ///
@@ -54,9 +62,7 @@ impl ReachabilityMap {
     /// 50/250 on the bundled robot: narrower fields (init_D 50–100) end lower after 500
     /// attempts (NMSE 0.05–0.08) but leave most of the box uncovered for the first 50.
     pub fn new(arm: &str, lower: [f64; 3], upper: [f64; 3]) -> Result<ReachabilityMap, LwprError> {
-        if (0..3).any(|k| !(lower[k].is_finite() && upper[k].is_finite() && upper[k] > lower[k])) {
-            return Err(LwprError::Config(format!("the gaze box {lower:?}..{upper:?} is empty or not finite")));
-        }
+        check_box(&lower, &upper)?;
         let norm_in = (0..3).map(|k| upper[k] - lower[k]).collect();
         let lwpr = Lwpr::new(LwprConfig { init_d: 25.0, init_alpha: 250.0, norm_in, ..LwprConfig::new(3) })?;
         Ok(ReachabilityMap { version: VERSION, arm: arm.into(), lower, upper, lwpr, attempts: Vec::new() })
@@ -117,6 +123,7 @@ impl ReachabilityMap {
         if map.version != VERSION {
             return Err(LwprError::Format(format!("reachability map version {} is not {VERSION}", map.version)));
         }
+        check_box(&map.lower, &map.upper)?;
         if map.lwpr.inputs() != 3 {
             return Err(LwprError::Format(format!("the map's LWPR has {} inputs, not 3", map.lwpr.inputs())));
         }
@@ -166,5 +173,8 @@ mod tests {
         text = text.replacen("\"version\":1", "\"version\":9", 1);
         assert!(ReachabilityMap::from_json(&text).is_err());
         assert!(ReachabilityMap::from_json("{}").is_err());
+        let empty_box = map.to_json().replacen("\"upper\":[1.0,1.0,1.0]", "\"upper\":[-1.0,1.0,1.0]", 1);
+        assert_ne!(empty_box, map.to_json(), "the test edits the box");
+        assert!(ReachabilityMap::from_json(&empty_box).is_err(), "a file's empty gaze box is refused");
     }
 }

@@ -213,14 +213,15 @@ impl WholeBody {
                 let v = gaze_velocity[k];
                 if (gaze[k] <= lower[k] + 1e-9 && v < 0.0) || (gaze[k] >= upper[k] - 1e-9 && v > 0.0) { v } else { 0.0 }
             });
-            let estimate = map.estimate(&gaze)?;
-            let r = estimate.r;
             if saturated != Vector3::zeros() {
                 // The body moves the fixating gaze towards the one the joints hold:
                 // q̇_body = −G_w·x with G_w = K_bh·S·G, S selecting the saturated joints.
                 body_velocity = -(self.k_bh * saturated);
                 body_turning_steps += 1;
             } else if x.norm() <= 4.0 * config.fixated_px {
+                // The map is read only here, where the preparation uses it.
+                let estimate = map.estimate(&gaze)?;
+                let r = estimate.r;
                 if fixated && r_first_fixated.is_none() {
                     r_first_fixated = Some(r);
                 }

@@ -172,6 +172,14 @@ fn parse_camera(text: &str, intrinsics: Intrinsics) -> Result<CameraSpec> {
     })
 }
 
+/// A joint's limits at the edge: degrees (metres for prismatic joints); `None` where the
+/// joint has no limit (continuous joints).
+pub fn joint_limits_deg(joint: &Joint) -> (Option<f64>, Option<f64>) {
+    let scale = if joint.kind == JointKind::Prismatic { 1.0 } else { 180.0 / std::f64::consts::PI };
+    let finite = |v: f64| v.is_finite().then_some(v * scale);
+    (finite(joint.limits.lower), finite(joint.limits.upper))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -191,12 +199,4 @@ mod tests {
         assert!(parse_intrinsics("0,240,257,257,160,120").is_err());
         assert!(parse_intrinsics("320.5,240,257,257,160,120").is_err());
     }
-}
-
-/// A joint's limits at the edge: degrees (metres for prismatic joints); `None` where the
-/// joint has no limit (continuous joints).
-pub fn joint_limits_deg(joint: &Joint) -> (Option<f64>, Option<f64>) {
-    let scale = if joint.kind == JointKind::Prismatic { 1.0 } else { 180.0 / std::f64::consts::PI };
-    let finite = |v: f64| v.is_finite().then_some(v * scale);
-    (finite(joint.limits.lower), finite(joint.limits.upper))
 }

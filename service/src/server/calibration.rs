@@ -13,7 +13,7 @@ use tonic::{Request, Response, Status, Streaming};
 
 use super::convert::{finite, image, invalid, positions};
 use super::state::{ServerState, Session, lock};
-use super::store::StoredSession;
+use super::store::{Published, SessionProgress};
 use crate::calibrator::{Calibrator, CalibratorSettings};
 use crate::recording::{DEFAULT_RENDERED_FROM, FrameRecord, Recording, SetFormat};
 
@@ -89,8 +89,14 @@ fn session_message(session: &Session) -> pb::Session {
         robot: session.robot.clone(),
         joints: session.calibrator.offsets().names().to_vec(),
         cameras: session.cameras.clone(),
-        filter: Some(session.filter.clone()),
+        filter: Some(session.filter),
     }
+}
+
+/// Every frame goes through the filter, used or skipped.
+fn frames_seen(session: &Session) -> u64 {
+    let filter = session.calibrator.filter();
+    (filter.frames_used() + filter.frames_skipped()) as u64
 }
 
 fn estimate_message(session: &Session) -> pb::CalibrationEstimate {
@@ -99,8 +105,8 @@ fn estimate_message(session: &Session) -> pb::CalibrationEstimate {
     pb::CalibrationEstimate {
         session_id: session.id.clone(),
         timestamp_s: session.last_timestamp_s,
-        frames: session.frames,
-        frames_used: session.frames_used,
+        frames: frames_seen(session),
+        frames_used: session.calibrator.filter().frames_used() as u64,
         last_frame_used: session.last_frame_used,
         offsets: estimate
             .map(|e| {
@@ -158,8 +164,6 @@ impl CalibrationService {
             let distances =
                 session.calibrator.distances(&images).map_err(|e| invalid("frame.images", format!("{e:#}")))?;
             let outcome = session.calibrator.observe(q, distances).map_err(internal)?;
-            session.frames += 1;
-            session.frames_used += outcome.used as u64;
             session.last_frame_used = outcome.used;
             session.last_timestamp_s = timestamp;
             let estimate = estimate_message(&session);
@@ -202,7 +206,7 @@ pub(crate) async fn open_session(
         robot: profile.name.clone(),
         joints: joints.clone(),
         cameras: cameras.iter().map(|c| c.name.clone()).collect(),
-        filter: Some(filter.clone()),
+        filter: Some(filter),
     };
     let _turn = state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
     let worker = state.clone();
@@ -231,8 +235,6 @@ pub(crate) async fn open_session(
         cameras: stored.cameras.clone(),
         filter,
         calibrator,
-        frames: 0,
-        frames_used: 0,
         last_frame_used: false,
         last_timestamp_s: 0.0,
     };
@@ -241,18 +243,19 @@ pub(crate) async fn open_session(
 
 /// Saves the session's filter state and counters, and `published` when it is an estimate.
 fn record(state: &ServerState, session: &Session, published: Option<&pb::CalibrationEstimate>) -> Result<(), Status> {
-    let stored = StoredSession {
-        id: session.id.clone(),
-        request: Vec::new(),
+    let progress = SessionProgress {
         filter_snapshot: Some(session.calibrator.filter().to_json()),
-        frames: session.frames,
-        frames_used: session.frames_used,
         last_frame_used: session.last_frame_used,
         last_timestamp_s: session.last_timestamp_s,
     };
     let bytes = published.map(|e| e.encode_to_vec());
+    let published = published.zip(bytes.as_deref()).map(|(e, estimate)| Published {
+        frames: e.frames,
+        frames_used: e.frames_used,
+        estimate,
+    });
     lock(&state.store)?
-        .record_frame(&stored, &session.robot, bytes.as_deref())
+        .record_frame(&session.id, &session.robot, &progress, published)
         .map_err(|e| Status::internal(format!("cannot store the frame's estimate: {e:#}")))
 }
 
@@ -287,6 +290,28 @@ fn replay_frame(recording: &Recording, record: &FrameRecord) -> Result<pb::Frame
 
 type EstimateStream = Pin<Box<dyn Stream<Item = Result<pb::CalibrationEstimate, Status>> + Send>>;
 
+/// One estimate per request, in order, until the requests end or one fails: gRPC has one
+/// status per call, so an error ends the call (the session stays as it was).
+fn answer_each(
+    state: Arc<ServerState>,
+    mut requests: impl Stream<Item = Result<pb::StreamRequest, Status>> + Send + Unpin + 'static,
+) -> EstimateStream {
+    let (sender, receiver) = tokio::sync::mpsc::channel(2);
+    tokio::spawn(async move {
+        while let Some(message) = requests.next().await {
+            let answer = match message {
+                Ok(request) => CalibrationService::observe(state.clone(), request).await,
+                Err(status) => Err(status),
+            };
+            let failed = answer.is_err();
+            if sender.send(answer).await.is_err() || failed {
+                break;
+            }
+        }
+    });
+    Box::pin(tokio_stream::wrappers::ReceiverStream::new(receiver))
+}
+
 #[tonic::async_trait]
 impl Calibration for CalibrationService {
     async fn create_session(
@@ -317,23 +342,7 @@ impl Calibration for CalibrationService {
         &self,
         request: Request<Streaming<pb::StreamRequest>>,
     ) -> Result<Response<Self::StreamStream>, Status> {
-        let mut inbound = request.into_inner();
-        let state = self.state.clone();
-        let (sender, receiver) = tokio::sync::mpsc::channel(2);
-        tokio::spawn(async move {
-            while let Some(message) = inbound.next().await {
-                let answer = match message {
-                    Ok(request) => CalibrationService::observe(state.clone(), request).await,
-                    Err(status) => Err(status),
-                };
-                let failed = answer.is_err();
-                // An error ends the call (gRPC has one status per call); the session stays.
-                if sender.send(answer).await.is_err() || failed {
-                    break;
-                }
-            }
-        });
-        Ok(Response::new(Box::pin(tokio_stream::wrappers::ReceiverStream::new(receiver))))
+        Ok(Response::new(answer_each(self.state.clone(), request.into_inner())))
     }
 
     type ReplayStream = EstimateStream;
@@ -357,28 +366,13 @@ impl Calibration for CalibrationService {
                 .await
                 .map_err(|e| Status::internal(format!("reading the set failed: {e}")))?
                 .map_err(|e| Status::not_found(format!("path: {e:#}")))?;
-        let state = self.state.clone();
-        let (sender, receiver) = tokio::sync::mpsc::channel(2);
-        let id = request.session_id.clone();
-        tokio::spawn(async move {
-            for record in &recording.frames {
-                let answer = match replay_frame(&recording, record) {
-                    Ok(frame) => {
-                        CalibrationService::observe(
-                            state.clone(),
-                            pb::StreamRequest { session_id: id.clone(), frame: Some(frame) },
-                        )
-                        .await
-                    }
-                    Err(status) => Err(status),
-                };
-                let failed = answer.is_err();
-                if sender.send(answer).await.is_err() || failed {
-                    break;
-                }
-            }
+        let id = request.session_id;
+        let frames = recording.frames.len();
+        let requests = tokio_stream::iter(0..frames).map(move |k| {
+            let frame = replay_frame(&recording, &recording.frames[k])?;
+            Ok(pb::StreamRequest { session_id: id.clone(), frame: Some(frame) })
         });
-        Ok(Response::new(Box::pin(tokio_stream::wrappers::ReceiverStream::new(receiver))))
+        Ok(Response::new(answer_each(self.state.clone(), requests)))
     }
 
     async fn get_estimate(
@@ -394,7 +388,7 @@ impl Calibration for CalibrationService {
         let session = self.state.session(&request.get_ref().session_id, "session_id")?;
         let mut session = lock(&session)?;
         session.calibrator.reset().map_err(internal)?;
-        (session.frames, session.frames_used, session.last_frame_used) = (0, 0, false);
+        session.last_frame_used = false;
         record(&self.state, &session, None)?;
         Ok(Response::new(session_message(&session)))
     }

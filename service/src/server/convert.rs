@@ -60,7 +60,7 @@ pub(crate) fn image(
     let decoded = match Encoding::try_from(image.encoding).unwrap_or(Encoding::Unspecified) {
         Encoding::Png => crate::recording::decode_png(std::io::Cursor::new(&image.data), field)
             .map_err(|e| invalid(field, format!("{e:#}")))?,
-        Encoding::Jpeg => decode_jpeg(&image.data).map_err(|e| invalid(field, e))?,
+        Encoding::Jpeg => decode_jpeg(&image.data, max_pixels).map_err(|e| invalid(field, e))?,
         Encoding::Raw8 => {
             let channels = if image.channels == 0 { 1 } else { image.channels };
             let expected = u64::from(image.width) * u64::from(image.height) * u64::from(channels);
@@ -95,8 +95,11 @@ pub(crate) fn image(
     Ok(decoded)
 }
 
-fn decode_jpeg(data: &[u8]) -> Result<Image8, String> {
+/// Decodes a grey or RGB JPEG, refusing (before allocating) one larger than `max_pixels`:
+/// the decoder itself has no limit, and a header can claim 65535 × 65535 pixels.
+fn decode_jpeg(data: &[u8], max_pixels: u64) -> Result<Image8, String> {
     let mut decoder = jpeg_decoder::Decoder::new(std::io::Cursor::new(data));
+    decoder.set_max_decoding_buffer_size(usize::try_from(max_pixels.saturating_mul(3)).unwrap_or(usize::MAX));
     let pixels = decoder.decode().map_err(|e| format!("not a JPEG: {e}"))?;
     let info = decoder.info().ok_or("a JPEG without a header")?;
     let channels = match info.pixel_format {

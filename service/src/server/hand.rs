@@ -12,7 +12,7 @@ use tonic::{Request, Response, Status};
 
 use super::convert::{finite, invalid, isometry, pose, positions};
 use super::state::{RobotEntry, ServerState, lock};
-use crate::hand_geometry::{FINGERTIPS, HAND, HandGeometry};
+use crate::hand_geometry::{FINGERTIPS, HAND};
 
 #[derive(Debug, Clone)]
 pub(crate) struct HandService {
@@ -81,8 +81,9 @@ impl HandPose for HandService {
         let k = self.kinematics(&request.session_id, &request.robot, request.encoders.as_ref())?;
         let camera = camera_index(&k.robot, &request.camera)?;
         let cameras = &k.robot.loaded.profile.cameras;
-        let geometry = HandGeometry::new(&k.robot.loaded.robot, cameras)
-            .map_err(|e| Status::failed_precondition(format!("the robot's hand: {e:#}")))?;
+        let geometry = k.robot.hand.as_ref().ok_or_else(|| {
+            Status::failed_precondition("the robot has no hand links seen from its cameras (see the server's log)")
+        })?;
         let internal = |e: anyhow::Error| Status::internal(format!("{e:#}"));
         let (raw, calibrated) =
             (geometry.views(&k.measured).map_err(internal)?, geometry.views(&k.calibrated).map_err(internal)?);

@@ -101,7 +101,10 @@ fn robot_entry(args: &RobotArgs, store: &store::Store) -> Result<RobotEntry> {
         };
         arms.push(ArmEntry { arm, body, map: Mutex::new(map) });
     }
-    Ok(RobotEntry { loaded, arms })
+    let hand = crate::hand_geometry::HandGeometry::new(&loaded.robot, &loaded.profile.cameras)
+        .inspect_err(|e| tracing::warn!("HandPose is off for this robot: {e:#}"))
+        .ok();
+    Ok(RobotEntry { loaded, arms, hand })
 }
 
 async fn resume_session(state: &Arc<ServerState>, row: &store::StoredSession) -> Result<state::Session> {
@@ -110,11 +113,11 @@ async fn resume_session(state: &Arc<ServerState>, row: &store::StoredSession) ->
     let (mut session, _) = calibration::open_session(state, &request, row.id.clone())
         .await
         .map_err(|e| anyhow::anyhow!("{}", e.message()))?;
-    if let Some(snapshot) = &row.filter_snapshot {
+    let progress = &row.progress;
+    if let Some(snapshot) = &progress.filter_snapshot {
         session.calibrator.restore_filter(snapshot)?;
     }
-    (session.frames, session.frames_used, session.last_frame_used, session.last_timestamp_s) =
-        (row.frames, row.frames_used, row.last_frame_used, row.last_timestamp_s);
+    (session.last_frame_used, session.last_timestamp_s) = (progress.last_frame_used, progress.last_timestamp_s);
     Ok(session)
 }
 
@@ -126,7 +129,7 @@ async fn resume_sessions(state: &Arc<ServerState>) -> Result<()> {
         // fit) is left in the database and named in the log; the others resume.
         match resume_session(state, &row).await {
             Ok(session) => {
-                tracing::info!(session = %row.id, frames = row.frames, "session resumed");
+                tracing::info!(session = %row.id, frames_used = session.calibrator.filter().frames_used(), "session resumed");
                 state::lock(&state.sessions)
                     .map_err(|e| anyhow::anyhow!("{e}"))?
                     .insert(row.id.clone(), Arc::new(Mutex::new(session)));

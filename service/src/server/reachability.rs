@@ -23,8 +23,7 @@ impl ReachabilityService {
     fn entry(&self, map: Option<&pb::MapRef>) -> Result<(Arc<RobotEntry>, usize), Status> {
         let map = map.cloned().unwrap_or_default();
         let robot = self.state.robot(&map.robot, "map.robot")?;
-        let arm = robot.arm(&map.arm, "map.arm")?.arm;
-        let index = robot.arms.iter().position(|a| a.arm == arm).unwrap_or_default();
+        let index = robot.arm_index(&map.arm, "map.arm")?;
         Ok((robot, index))
     }
 }

@@ -83,7 +83,8 @@ impl Robot for RobotService {
         let (width, height) = (camera.intrinsics.width, camera.intrinsics.height);
         let png = tokio::task::spawn_blocking(move || -> anyhow::Result<Vec<u8>> {
             // The whole robot as the camera sees it (every link with a mesh).
-            let roots = [worker.loaded.robot.links()[0].name.as_str()];
+            let root = worker.loaded.robot.links().first().ok_or_else(|| anyhow::anyhow!("the robot has no links"))?;
+            let roots = [root.name.as_str()];
             let parts = PartSet::below(&worker.loaded.robot, std::slice::from_ref(&camera), &roots)?;
             let mut renderer =
                 BatchRenderer::new(gpu, &parts.meshes, &[camera.intrinsics], RendererOptions::default())?;

@@ -12,6 +12,7 @@ use tokio::sync::Semaphore;
 use tonic::Status;
 
 use crate::calibrator::{Calibrator, SharedRenderer};
+use crate::hand_geometry::HandGeometry;
 use crate::reach_setup::Arm;
 use crate::robot_args::LoadedRobot;
 
@@ -29,6 +30,8 @@ pub(crate) struct Limits {
 pub(crate) struct RobotEntry {
     pub(crate) loaded: LoadedRobot,
     pub(crate) arms: Vec<ArmEntry>,
+    /// The hand's chains from every camera; `None` for a robot without the hand's links.
+    pub(crate) hand: Option<HandGeometry>,
 }
 
 #[derive(Debug)]
@@ -46,11 +49,13 @@ pub(crate) struct Session {
     pub(crate) cameras: Vec<String>,
     pub(crate) filter: bodyschema_proto::v1::FilterParameters,
     pub(crate) calibrator: Calibrator,
-    pub(crate) frames: u64,
-    pub(crate) frames_used: u64,
+    /// Frames seen and used are the filter's own counts; these are not in the filter.
     pub(crate) last_frame_used: bool,
     pub(crate) last_timestamp_s: f64,
 }
+
+/// What a renderer is made for: the robot, the cameras (in order) and the window length.
+pub(crate) type RendererKey = (String, Vec<String>, usize);
 
 #[derive(Debug)]
 pub(crate) struct ServerState {
@@ -65,7 +70,7 @@ pub(crate) struct ServerState {
     pub(crate) store: Mutex<super::store::Store>,
     /// One renderer per robot, camera list and window, shared by the sessions that have
     /// them (each frame takes it in turn).
-    pub(crate) renderers: Mutex<HashMap<(String, Vec<String>, usize), SharedRenderer>>,
+    pub(crate) renderers: Mutex<HashMap<RendererKey, SharedRenderer>>,
 }
 
 /// A poisoned lock means a panic mid-update; the state may be half-written, so say so.
@@ -91,12 +96,13 @@ impl ServerState {
 }
 
 impl RobotEntry {
-    pub(crate) fn arm(&self, name: &str, field: &str) -> Result<&ArmEntry, Status> {
+    /// Where in `arms` the named arm ("right" when empty) is.
+    pub(crate) fn arm_index(&self, name: &str, field: &str) -> Result<usize, Status> {
         let arm =
             Arm::parse(if name.is_empty() { "right" } else { name }).map_err(|e| super::convert::invalid(field, e))?;
         self.arms
             .iter()
-            .find(|a| a.arm == arm)
+            .position(|a| a.arm == arm)
             .ok_or_else(|| Status::not_found(format!("{field}: the robot has no {} arm map", arm.name())))
     }
 }

@@ -33,9 +33,7 @@ const MIGRATIONS: [&str; 1] = ["
         id TEXT PRIMARY KEY,
         robot TEXT NOT NULL,
         request BLOB NOT NULL,              -- bodyschema.v1.CreateSessionRequest, defaults filled in
-        filter_snapshot TEXT,               -- the particle filter's state (JSON), NULL before a frame
-        frames INTEGER NOT NULL,
-        frames_used INTEGER NOT NULL,
+        filter_snapshot TEXT,               -- the particle filter's state (JSON, with its frame counts)
         last_frame_used INTEGER NOT NULL,
         last_timestamp_s REAL NOT NULL,
         updated_s REAL NOT NULL
@@ -59,16 +57,29 @@ pub(crate) struct Store {
     connection: Connection,
 }
 
-/// A session as stored.
+/// Where a session stands after a frame: its filter's state (frame counts included) and what
+/// the filter does not hold.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct SessionProgress {
+    pub(crate) filter_snapshot: Option<String>,
+    pub(crate) last_frame_used: bool,
+    pub(crate) last_timestamp_s: f64,
+}
+
+/// A session as stored: its creation request and its progress.
 #[derive(Debug)]
 pub(crate) struct StoredSession {
     pub(crate) id: String,
     pub(crate) request: Vec<u8>,
-    pub(crate) filter_snapshot: Option<String>,
+    pub(crate) progress: SessionProgress,
+}
+
+/// An estimate published after a frame (protobuf bytes) with the counts it was made from.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Published<'a> {
     pub(crate) frames: u64,
     pub(crate) frames_used: u64,
-    pub(crate) last_frame_used: bool,
-    pub(crate) last_timestamp_s: f64,
+    pub(crate) estimate: &'a [u8],
 }
 
 impl Store {
@@ -116,8 +127,8 @@ impl Store {
 
     pub(crate) fn put_session(&self, id: &str, robot: &str, request: &[u8]) -> Result<()> {
         self.connection.execute(
-            "INSERT INTO sessions (id, robot, request, frames, frames_used, last_frame_used, last_timestamp_s, updated_s)
-             VALUES (?1, ?2, ?3, 0, 0, 0, 0, ?4)",
+            "INSERT INTO sessions (id, robot, request, last_frame_used, last_timestamp_s, updated_s)
+             VALUES (?1, ?2, ?3, 0, 0, ?4)",
             params![id, robot, request, now_s()],
         )?;
         Ok(())
@@ -125,35 +136,25 @@ impl Store {
 
     /// After a frame: the session's filter state and, when there is one, the published estimate,
     /// in one transaction.
-    pub(crate) fn record_frame(&mut self, session: &StoredSession, robot: &str, estimate: Option<&[u8]>) -> Result<()> {
+    pub(crate) fn record_frame(
+        &mut self,
+        id: &str,
+        robot: &str,
+        progress: &SessionProgress,
+        published: Option<Published<'_>>,
+    ) -> Result<()> {
         let now = now_s();
         let transaction = self.connection.transaction()?;
         transaction.execute(
-            "UPDATE sessions SET filter_snapshot = ?2, frames = ?3, frames_used = ?4, last_frame_used = ?5,
-             last_timestamp_s = ?6, updated_s = ?7 WHERE id = ?1",
-            params![
-                session.id,
-                session.filter_snapshot,
-                session.frames as i64,
-                session.frames_used as i64,
-                session.last_frame_used,
-                session.last_timestamp_s,
-                now
-            ],
+            "UPDATE sessions SET filter_snapshot = ?2, last_frame_used = ?3, last_timestamp_s = ?4, updated_s = ?5
+             WHERE id = ?1",
+            params![id, progress.filter_snapshot, progress.last_frame_used, progress.last_timestamp_s, now],
         )?;
-        if let Some(estimate) = estimate {
+        if let Some(p) = published {
             transaction.execute(
                 "INSERT INTO estimates (robot, session_id, published_s, frame_timestamp_s, frames, frames_used, estimate)
                  VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
-                params![
-                    robot,
-                    session.id,
-                    now,
-                    session.last_timestamp_s,
-                    session.frames as i64,
-                    session.frames_used as i64,
-                    estimate
-                ],
+                params![robot, id, now, progress.last_timestamp_s, p.frames as i64, p.frames_used as i64, p.estimate],
             )?;
         }
         transaction.commit()?;
@@ -167,18 +168,17 @@ impl Store {
 
     pub(crate) fn sessions(&self) -> Result<Vec<StoredSession>> {
         let mut statement = self.connection.prepare(
-            "SELECT id, request, filter_snapshot, frames, frames_used, last_frame_used, last_timestamp_s
-             FROM sessions ORDER BY id",
+            "SELECT id, request, filter_snapshot, last_frame_used, last_timestamp_s FROM sessions ORDER BY id",
         )?;
         let rows = statement.query_map([], |r| {
             Ok(StoredSession {
                 id: r.get(0)?,
                 request: r.get(1)?,
-                filter_snapshot: r.get(2)?,
-                frames: r.get::<_, i64>(3)? as u64,
-                frames_used: r.get::<_, i64>(4)? as u64,
-                last_frame_used: r.get(5)?,
-                last_timestamp_s: r.get(6)?,
+                progress: SessionProgress {
+                    filter_snapshot: r.get(2)?,
+                    last_frame_used: r.get(3)?,
+                    last_timestamp_s: r.get(4)?,
+                },
             })
         })?;
         Ok(rows.collect::<Result<_, _>>()?)
@@ -227,25 +227,21 @@ mod tests {
             assert_eq!(store.schema_version().expect("version"), MIGRATIONS.len());
             store.put_robot("icub-like", b"description").expect("robot");
             store.put_session("s1", "icub-like", b"request").expect("session");
-            let session = StoredSession {
-                id: "s1".into(),
-                request: vec![],
-                filter_snapshot: Some("{}".into()),
-                frames: 3,
-                frames_used: 2,
-                last_frame_used: true,
-                last_timestamp_s: 0.3,
-            };
-            store.record_frame(&session, "icub-like", Some(b"estimate")).expect("frame");
+            let progress =
+                SessionProgress { filter_snapshot: Some("{}".into()), last_frame_used: true, last_timestamp_s: 0.3 };
+            let published = Published { frames: 3, frames_used: 2, estimate: b"estimate" };
+            store.record_frame("s1", "icub-like", &progress, Some(published)).expect("frame");
             store.put_map("icub-like", "right", "{\"map\":1}").expect("map");
             store.put_map("icub-like", "right", "{\"map\":2}").expect("map again");
         }
         let store = Store::open(dir.path()).expect("reopen");
         let sessions = store.sessions().expect("sessions");
         assert_eq!(sessions.len(), 1);
-        assert_eq!((sessions[0].frames, sessions[0].frames_used, sessions[0].last_frame_used), (3, 2, true));
         assert_eq!(sessions[0].request, b"request");
-        assert_eq!(sessions[0].filter_snapshot.as_deref(), Some("{}"));
+        assert_eq!(
+            sessions[0].progress,
+            SessionProgress { filter_snapshot: Some("{}".into()), last_frame_used: true, last_timestamp_s: 0.3 }
+        );
         let history = store.history("icub-like", 0.0, f64::MAX, 10).expect("history");
         assert_eq!(history.len(), 1);
         assert_eq!(history[0].1, b"estimate");
