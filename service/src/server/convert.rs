@@ -143,3 +143,43 @@ pub(crate) fn gaze(g: Option<&pb::Gaze>, field: &str) -> Result<[f64; 3], Status
 pub(crate) fn gaze_deg(g: &[f64; 3]) -> pb::Gaze {
     pb::Gaze { yaw_deg: g[0].to_degrees(), pitch_deg: g[1].to_degrees(), vergence_deg: g[2].to_degrees() }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opencv::core::{Mat, Scalar, Vector};
+    use opencv::prelude::*;
+
+    fn jpeg(width: i32, height: i32) -> Vec<u8> {
+        let mat =
+            Mat::new_rows_cols_with_default(height, width, opencv::core::CV_8UC1, Scalar::all(90.0)).expect("an image");
+        let mut bytes = Vector::<u8>::new();
+        opencv::imgcodecs::imencode(".jpg", &mat, &mut bytes, &Vector::new()).expect("JPEG encoding");
+        bytes.to_vec()
+    }
+
+    #[test]
+    fn a_jpeg_decodes_to_the_camera_size_and_one_over_the_pixel_limit_is_refused_before_decoding() {
+        let loaded = crate::robot_args::RobotArgs::bundled().load(false).expect("the bundled robot");
+        let camera = loaded.profile.camera("left").expect("left camera");
+        let message =
+            pb::Image { encoding: pb::image::Encoding::Jpeg as i32, data: jpeg(320, 240), ..Default::default() };
+        let decoded = image(Some(&message), camera, 1 << 24, "frame.images[0].image").expect("decodes");
+        assert_eq!((decoded.width, decoded.height, decoded.channels), (320, 240, 1));
+        assert!(decoded.data.iter().all(|&p| p.abs_diff(90) <= 2), "the grey level survives JPEG");
+        // The size fields are left out, so only the decoder's own limit can stop it.
+        let error = image(Some(&message), camera, 1000, "frame.images[0].image").expect_err("over the limit");
+        assert_eq!(error.code(), tonic::Code::InvalidArgument);
+        assert!(error.message().starts_with("frame.images[0].image"), "{}", error.message());
+        assert!(
+            error.message().contains("exceeds maximum allowed size"),
+            "the decoder stopped it: {}",
+            error.message()
+        );
+        let wrong = pb::Image { data: jpeg(64, 48), ..message.clone() };
+        let error = image(Some(&wrong), camera, 1 << 24, "f").expect_err("wrong size");
+        assert!(error.message().contains("camera 'left' is 320×240"), "{}", error.message());
+        let broken = pb::Image { data: b"not a jpeg".to_vec(), ..message };
+        assert!(image(Some(&broken), camera, 1 << 24, "f").expect_err("broken").message().contains("not a JPEG"));
+    }
+}
