@@ -101,21 +101,41 @@ pub fn cluttered_background(width: u32, height: u32, clutter: f64, seed: u64) ->
     image
 }
 
-/// The camera image: the robot's shaded colour render (`rgb`, with `covered` marking its
-/// pixels) over the background, a 3×3 blur, then Gaussian sensor noise of `noise` grey
-/// levels. RGB, row-major.
+/// The camera image: the robot's shaded colour render over the background, a 3×3 blur, then
+/// Gaussian sensor noise of `noise` grey levels. RGB, row-major, `width × height`.
+///
+/// The robot is rendered `samples` times finer in each direction (`rgb`, with `covered`
+/// marking its sub-pixels, `width·samples × height·samples`) and each pixel averages its
+/// sub-pixels, as a camera's pixel integrates the light over its area: the outline falls
+/// between pixels wherever it really lies, not on the pixel grid the scorer renders on (an
+/// edge detector on grid-aligned steps would localise every outline half a pixel off to the
+/// same side). The background is given at the image's own resolution.
+#[allow(clippy::too_many_arguments)]
 pub fn camera_image(
     width: u32,
     height: u32,
+    samples: u32,
     background: &[u8],
     rgb: &[[u8; 3]],
     covered: &[bool],
     noise: f64,
     rng: &mut ChaCha8Rng,
 ) -> Vec<u8> {
-    let (w, h) = (width as usize, height as usize);
-    let composed: Vec<[f32; 3]> =
-        (0..w * h).map(|i| if covered[i] { rgb[i].map(f32::from) } else { [background[i] as f32; 3] }).collect();
+    let (w, h, s) = (width as usize, height as usize, samples.max(1) as usize);
+    let composed: Vec<[f32; 3]> = (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let mut sum = [0.0f32; 3];
+            for sy in y * s..(y + 1) * s {
+                for sx in x * s..(x + 1) * s {
+                    let k = sy * w * s + sx;
+                    let p = if covered[k] { rgb[k].map(f32::from) } else { [background[i] as f32; 3] };
+                    sum = [sum[0] + p[0], sum[1] + p[1], sum[2] + p[2]];
+                }
+            }
+            sum.map(|c| c / (s * s) as f32)
+        })
+        .collect();
     let mut out = Vec::with_capacity(w * h * 3);
     for y in 0..h {
         for x in 0..w {
@@ -167,9 +187,24 @@ mod tests {
         let covered: Vec<bool> = (0..w * h).map(|i| (i % w) > 40).collect();
         let rgb = vec![[200u8, 40, 40]; (w * h) as usize];
         let mut rng = ChaCha8Rng::seed_from_u64(2);
-        let image = camera_image(w, h, &background, &rgb, &covered, 3.0, &mut rng);
+        let image = camera_image(w, h, 1, &background, &rgb, &covered, 3.0, &mut rng);
         assert_eq!(image.len(), (w * h * 3) as usize);
         let pixel = |x: u32, y: u32| &image[((y * w + x) * 3) as usize..((y * w + x) * 3 + 3) as usize];
         assert!(pixel(55, 20)[0] > 180 && pixel(55, 20)[1] < 70, "the robot's colour shows");
+    }
+
+    #[test]
+    fn a_pixel_averages_its_sub_pixels() {
+        // A white half-plane over a black wall whose edge lies a third into pixel column 2,
+        // rendered 3× finer: that column is two thirds white, the others black or white.
+        let (w, h, s) = (6u32, 4u32, 3u32);
+        let background = vec![0u8; (w * h) as usize];
+        let covered: Vec<bool> = (0..w * s * h * s).map(|i| (i % (w * s)) >= 7).collect();
+        let rgb = vec![[240u8; 3]; covered.len()];
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let image = camera_image(w, h, s, &background, &rgb, &covered, 0.0, &mut rng);
+        let row: Vec<u8> = (0..w).map(|x| image[((w + x) * 3) as usize]).collect();
+        // After the 3×3 blur: columns 0..6 hold 0, 0, 160, 240, 240, 240 before blurring.
+        assert_eq!(row, vec![0, 53, 133, 213, 240, 240]);
     }
 }

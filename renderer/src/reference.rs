@@ -7,7 +7,7 @@ use nalgebra::Isometry3;
 
 use crate::BatchRenderer;
 use crate::batch::to_score_error;
-use crate::edges::is_edge;
+use crate::edges::edge_weight;
 
 #[derive(Debug)]
 pub struct ReferenceScorer {
@@ -58,9 +58,10 @@ impl Scorer for ReferenceScorer {
             let mut sum = ChamferSum::default();
             for y in 0..h {
                 for x in 0..w {
-                    if is_edge(image.packed(), w, h, x, y, depth_jump) {
-                        sum.weighted += distance.data[y * w + x] as f64;
-                        sum.edge_pixels += 1.0;
+                    let weight = edge_weight(image.packed(), w, h, x, y, depth_jump);
+                    if weight > 0.0 {
+                        sum.weighted += weight * distance.data[y * w + x] as f64;
+                        sum.edge_pixels += weight;
                     }
                 }
             }

@@ -100,8 +100,8 @@ struct ScoreParams {
 const WORKGROUP: u32 = 64u;
 var<workgroup> partial: array<vec2<f32>, 64>;
 
-// A covered pixel is a model edge when a 4-neighbour is background (silhouette) or belongs to
-// another part lying more than depth_jump behind it (occlusion boundary, drawn on the near side).
+// The near side of an outline: a covered pixel whose 4-neighbour is background (silhouette)
+// or belongs to another part lying more than depth_jump behind it (occlusion boundary).
 fn edge_against(center: u32, neighbour: u32) -> bool {
     if (neighbour == 0u) {
         return true;
@@ -110,20 +110,38 @@ fn edge_against(center: u32, neighbour: u32) -> bool {
     return other_part && (neighbour & 0xFFFFFu) > (center & 0xFFFFFu) + score.depth_jump;
 }
 
-// (D, 1) when the pixel at (x, y) is a model edge, else (0, 0). Neighbours outside the
+// How much of the pixel's edge term an outline next to it carries: a half for the near side
+// and a half for the far side (the background, or the part behind). An outline runs between
+// two pixel centres, and an edge detector puts it on whichever pixel the real edge is
+// nearer; counting only the near side would score every outline half a pixel inside
+// itself, and the fit would grow the model to make up for it.
+fn side_weight(center: u32, neighbour: u32) -> vec2<f32> {
+    var w = vec2<f32>(0.0, 0.0);
+    if (center != 0u && edge_against(center, neighbour)) {
+        w.x = 0.5;
+    }
+    if (neighbour != 0u && edge_against(neighbour, center)) {
+        w.y = 0.5;
+    }
+    return w;
+}
+
+// (w·D, w) for the pixel at (x, y), w its edge weight in {0, ½, 1}. Neighbours outside the
 // image are not background: the image border is no edge.
 fn pixel_score(center: u32, left: u32, right: u32, up: u32, down: u32, x: u32, y: u32, layer: u32) -> vec2<f32> {
-    if (center == 0u || x >= score.tile_width) {
+    if (x >= score.tile_width) {
         return vec2<f32>(0.0, 0.0);
     }
-    let edge = (x > 0u && edge_against(center, left))
-        || (x + 1u < score.tile_width && edge_against(center, right))
-        || (y > 0u && edge_against(center, up))
-        || (y + 1u < score.tile_height && edge_against(center, down));
-    if (!edge) {
+    var sides = vec2<f32>(0.0, 0.0);
+    if (x > 0u) { sides = max(sides, side_weight(center, left)); }
+    if (x + 1u < score.tile_width) { sides = max(sides, side_weight(center, right)); }
+    if (y > 0u) { sides = max(sides, side_weight(center, up)); }
+    if (y + 1u < score.tile_height) { sides = max(sides, side_weight(center, down)); }
+    let weight = sides.x + sides.y;
+    if (weight == 0.0) {
         return vec2<f32>(0.0, 0.0);
     }
-    return vec2<f32>(distances[(layer * score.tile_height + y) * score.tile_width + x], 1.0);
+    return vec2<f32>(weight * distances[(layer * score.tile_height + y) * score.tile_width + x], weight);
 }
 
 // One workgroup per view: Σ E·D and Σ E over the tile, reduced in workgroup memory.
@@ -144,9 +162,6 @@ fn cs_score(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_i
         for (var k = rect.x / 4u + lane; k < (rect.z + 3u) / 4u; k += WORKGROUP) {
             let at = base + y * pitch + k;
             let centers = tiles[at];
-            if (all(centers == vec4<u32>(0u))) {
-                continue;
-            }
             var up = vec4<u32>(0u);
             var down = vec4<u32>(0u);
             if (y > 0u) { up = tiles[at - pitch]; }
@@ -155,6 +170,10 @@ fn cs_score(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_i
             var right = 0u;
             if (k > 0u) { left = tiles[at - 1u].w; }
             if (k + 1u < pitch) { right = tiles[at + 1u].x; }
+            // Background with no model next to it: no edge.
+            if (all((centers | up | down) == vec4<u32>(0u)) && (left | right) == 0u) {
+                continue;
+            }
             // Each pixel against its left, right, upper and lower neighbour, written out four
             // times: indexing vectors by a loop variable spills them to memory on llvmpipe.
             let x = 4u * k;

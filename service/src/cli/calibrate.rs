@@ -35,6 +35,14 @@ pub struct CalibrateArgs {
     /// Likelihood sharpness λ in exp(−λ·d̄), per pixel
     #[arg(long, default_value_t = 1.0)]
     lambda: f64,
+    /// Standard deviation of the particles' initial offsets, degrees: about half the
+    /// largest offset expected
+    #[arg(long, default_value_t = FilterConfig::default().initial_spread_deg)]
+    initial_spread: f64,
+    /// No weighing leaves fewer effective particles than this fraction of them (the
+    /// likelihood is tempered when it would): higher explores longer
+    #[arg(long, default_value_t = FilterConfig::default().min_ess)]
+    min_ess: f64,
     /// Distances beyond this many pixels count as this (truncated Chamfer); 255: no cap
     #[arg(long, default_value_t = 10.0)]
     truncate_px: f64,
@@ -148,6 +156,8 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
             seed: args.seed,
             cycles: args.cycles,
             lambda: args.lambda,
+            initial_spread_deg: args.initial_spread,
+            min_ess: args.min_ess,
             ..Default::default()
         },
         window: args.window,

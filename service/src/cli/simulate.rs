@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::model::{Camera, PartSet, Robot};
+use bodyschema_calib::gaze::GazeModel;
+use bodyschema_calib::model::{Camera, Chain, Intrinsics, PartSet, Robot};
 use bodyschema_calib::sim::{self, Babbling, DEFAULT_OFFSETS_DEG};
 use bodyschema_calib::vision::Image8;
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
@@ -15,7 +16,8 @@ use rand::SeedableRng;
 use crate::recording::{CameraEntry, FORMAT, FrameRecord, GroundTruth, Manifest, PortEntry, RecordingWriter, VERSION};
 use crate::robot_args::RobotArgs;
 
-/// Where the head looks and the arm babbles: the right hand in front of both eyes.
+/// Where the head looks and the arm babbles: the right hand in front of both eyes. The
+/// head's values are iCub's port order: neck pitch, roll, yaw, eyes' tilt, version, vergence.
 pub(crate) const HEAD: [f64; 6] = [-25.0, 0.0, -20.0, -10.0, 0.0, 5.0];
 pub(crate) const ARM: [f64; 7] = [-50.0, 25.0, 30.0, 70.0, -20.0, -10.0, 0.0];
 pub(crate) const HAND: [f64; 9] = [10.0, 30.0, 10.0, 20.0, 30.0, 20.0, 30.0, 20.0, 40.0];
@@ -62,8 +64,26 @@ pub(crate) fn parse_offsets(text: &str, joints: &[String]) -> Result<Vec<f64>> {
     Ok(values)
 }
 
+/// Sub-pixels per pixel in each direction of the simulated cameras' renders.
+const SUB_PIXELS: u32 = 3;
+
+/// The intrinsics of an image `samples` times finer in each direction (the pixel origin at
+/// the top-left corner, so everything scales alike).
+fn supersampled(k: &Intrinsics, samples: u32) -> Intrinsics {
+    let s = samples as f64;
+    Intrinsics {
+        width: k.width * samples,
+        height: k.height * samples,
+        fx: k.fx * s,
+        fy: k.fy * s,
+        cx: k.cx * s,
+        cy: k.cy * s,
+    }
+}
+
 /// The simulated cameras: shaded colour renders of the robot's rendered links over a
-/// cluttered wall, blurred, with sensor noise (what `simulate` writes and `servo-sim` sees).
+/// cluttered wall, each pixel averaging 3×3 sub-pixels, blurred, with sensor noise (what
+/// `simulate` writes and `servo-sim` sees).
 pub(crate) struct CameraSimulator {
     parts: PartSet,
     colours: Vec<[f32; 3]>,
@@ -101,7 +121,8 @@ impl CameraSimulator {
             })
             .collect();
         let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
-        let renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+        let fine: Vec<_> = intrinsics.iter().map(|k| supersampled(k, SUB_PIXELS)).collect();
+        let renderer = BatchRenderer::new(gpu, &parts.meshes, &fine, RendererOptions::default())?;
         let backgrounds = intrinsics
             .iter()
             .enumerate()
@@ -136,17 +157,62 @@ impl CameraSimulator {
                     })
                     .collect();
                 let data = sim::camera_image(
-                    view.width,
-                    view.height,
+                    view.width / SUB_PIXELS,
+                    view.height / SUB_PIXELS,
+                    SUB_PIXELS,
                     background,
                     &rgb,
                     &covered,
                     self.noise,
                     &mut self.noise_rng,
                 );
-                Ok(Image8 { width: view.width, height: view.height, channels: 3, data })
+                Ok(Image8 { width: view.width / SUB_PIXELS, height: view.height / SUB_PIXELS, channels: 3, data })
             })
             .collect()
+    }
+}
+
+/// The babbling's amplitude per arm joint (degrees, shoulder pitch to wrist yaw): the wrist
+/// turns furthest, because a wrist offset shows only in how the hand turns.
+const BABBLING_AMPLITUDE_DEG: [f64; 7] = [12.0, 12.0, 12.0, 12.0, 30.0, 20.0, 15.0];
+
+/// The head keeps the hand in view, as iCub's gaze controller does when it tracks its hand:
+/// each frame it fixates the real hand's centre (halfway from the wrist to the middle
+/// fingertip) with neck yaw, neck pitch and vergence. While the arm swings away, the head
+/// keeps looking where the babbling would have put the hand, so the hand leaves the view.
+struct HandTracking {
+    gaze: GazeModel,
+    wrist: Chain,
+    fingertip: Chain,
+}
+
+impl HandTracking {
+    fn new(robot: &Robot, cameras: &[Camera]) -> Result<HandTracking> {
+        let camera = |name: &str| {
+            cameras.iter().find(|c| c.name == name).with_context(|| format!("the robot profile has no '{name}' camera"))
+        };
+        let gaze = GazeModel::new(
+            robot,
+            "root_link",
+            camera("left")?,
+            camera("right")?,
+            ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"],
+        )?;
+        Ok(HandTracking {
+            gaze,
+            wrist: Chain::new(robot, "root_link", crate::hand_geometry::HAND)?,
+            fingertip: Chain::new(robot, "root_link", "r_middle_tip")?,
+        })
+    }
+
+    /// `q` with the gaze joints fixating the hand as it stands in `q`; `q` unchanged when the
+    /// hand is out of the head's reach.
+    fn look_at_hand(&self, q: &[f64]) -> Result<Vec<f64>> {
+        let centre = (self.wrist.forward(q)?.translation.vector + self.fingertip.forward(q)?.translation.vector) / 2.0;
+        Ok(match self.gaze.fixate(q, &centre.into()) {
+            Ok(gaze) => self.gaze.apply(q, &gaze),
+            Err(_) => q.to_vec(),
+        })
     }
 }
 
@@ -193,13 +259,29 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
         frames: args.frames,
     };
     let mut writer = RecordingWriter::create(&args.out, &manifest)?;
-    // Babble ±12° around the reach pose; every 15th stretch the arm swings down out of view.
-    let babbling = Babbling::new(&ARM, &[12.0; 7], &[45.0, -20.0, 0.0, -50.0, 0.0, 0.0, 0.0], 15, args.seed);
+    // Babble around the reach pose; every 15th stretch the arm swings down out of view.
+    let away = [45.0, -20.0, 0.0, -50.0, 0.0, 0.0, 0.0];
+    let babbling = Babbling::new(&ARM, &BABBLING_AMPLITUDE_DEG, &away, 15, args.seed);
+    let in_view = Babbling::new(&ARM, &BABBLING_AMPLITUDE_DEG, &[0.0; 7], 0, args.seed);
+    let tracking = HandTracking::new(robot, &profile.cameras)?;
     let progress = crate::progress::bar(args.frames as u64, "simulating");
     for t in 0..args.frames {
+        // Where the head looks: at the real hand of the babbling pose without the swing away.
+        let mut looking = robot.home_positions();
+        profile.encoders.apply("head", &HEAD, &mut looking)?;
+        let in_view_arm: Vec<f64> = in_view.at(t).into_iter().chain(HAND).collect();
+        profile.encoders.apply("right_arm", &in_view_arm, &mut looking)?;
+        profile.calibrated_joints.apply(&mut looking, &truth)?;
+        // Rounded to a micro-degree, as an encoder would report (no 1e-15 residues in the file).
+        let head: Vec<f64> = profile
+            .encoders
+            .encode("head", &tracking.look_at_hand(&looking)?)?
+            .iter()
+            .map(|v| (v * 1e6).round() / 1e6)
+            .collect();
         let arm: Vec<f64> = babbling.at(t).into_iter().chain(HAND).collect();
         let mut measured = robot.home_positions();
-        profile.encoders.apply("head", &HEAD, &mut measured)?;
+        profile.encoders.apply("head", &head, &mut measured)?;
         profile.encoders.apply("right_arm", &arm, &mut measured)?;
         let mut real = measured.clone();
         profile.calibrated_joints.apply(&mut real, &truth)?;
@@ -210,7 +292,7 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
             images.insert(camera.name.clone(), file);
         }
         let encoders = BTreeMap::from([
-            ("head".to_owned(), HEAD.to_vec()),
+            ("head".to_owned(), head),
             ("torso".to_owned(), vec![0.0; 3]),
             ("right_arm".to_owned(), arm),
         ]);
