@@ -49,7 +49,8 @@ impl DistanceImage {
     }
 }
 
-/// Σ E·D (`weighted`) and Σ E (`edge_pixels`) of one hypothesis seen by one camera.
+/// Σ E·D (`weighted`) and Σ E (`edge_pixels`) of one hypothesis seen by one camera. E is a
+/// pixel's edge weight: ½ for each side of an outline it lies on.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ChamferSum {
     pub weighted: f64,
@@ -57,8 +58,6 @@ pub struct ChamferSum {
 }
 
 impl ChamferSum {
-    /// The Chamfer mean d̄ = Σ E·D / Σ E, or `None` when the model shows no edge in the image
-    /// (a hypothesis whose arm is out of view must not get a free score).
     /// The sums of several views (or frames) added up.
     pub fn total<'a>(sums: impl IntoIterator<Item = &'a ChamferSum>) -> ChamferSum {
         sums.into_iter().fold(ChamferSum::default(), |a, v| ChamferSum {
@@ -67,6 +66,8 @@ impl ChamferSum {
         })
     }
 
+    /// The Chamfer mean d̄ = Σ E·D / Σ E, or `None` when the model shows no edge in the image
+    /// (a hypothesis whose arm is out of view must not get a free score).
     pub fn mean(&self) -> Option<f64> {
         (self.edge_pixels > 0.0).then(|| self.weighted / self.edge_pixels)
     }

@@ -37,7 +37,8 @@ impl ViewImages {
         self.packed.iter().map(|&p| if p == 0 { 0.0 } else { (p & DEPTH_MASK) as f32 * DEPTH_UNIT }).collect()
     }
 
-    /// 255 on the model's edges (the pixels the Chamfer score sums over), 0 elsewhere.
+    /// 255 on the near side of the model's outlines, 0 elsewhere (the Chamfer score sums over
+    /// these and the pixels just across each outline, a half each).
     pub fn edges(&self) -> Vec<u8> {
         let (w, h) = (self.width as usize, self.height as usize);
         (0..w * h).map(|i| if is_edge(&self.packed, w, h, i % w, i / w, self.depth_jump) { 255 } else { 0 }).collect()

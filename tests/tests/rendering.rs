@@ -153,3 +153,72 @@ fn bad_scoring_input_is_an_error_not_a_panic() {
     let clamped = DistanceImage::new(2, 1, vec![300.0, f32::NAN]).expect("image");
     assert_eq!(clamped.data, vec![255.0, 255.0]);
 }
+
+/// A camera that integrates light over each pixel sees a square's outline wherever it truly
+/// lies; the model, rasterised on the pixel grid, draws it between two pixel centres. Scoring
+/// both of those pixels (a half each) finds the square at its true depth; scoring the near
+/// side alone (the pixels the model covers) finds it too close, grown by half a pixel on
+/// every side — the bias that used to pull the wrist's offsets off by a degree.
+#[test]
+fn the_chamfer_fit_finds_a_square_at_its_true_depth_not_grown_by_half_a_pixel() {
+    use bodyschema_calib::vision::{self, EdgeOptions, Image8};
+    let camera = Intrinsics::ICUB_320X240;
+    let samples = 3u32;
+    let fine = Intrinsics {
+        width: camera.width * samples,
+        height: camera.height * samples,
+        fx: camera.fx * samples as f64,
+        fy: camera.fy * samples as f64,
+        cx: camera.cx * samples as f64,
+        cy: camera.cy * samples as f64,
+    };
+    let square = mesh::cuboid([0.06, 0.06, 0.0001]);
+    let mut fine_renderer =
+        BatchRenderer::new(gpu(), std::slice::from_ref(&square), &[fine], RendererOptions::default())
+            .expect("renderer");
+    let mut renderer = BatchRenderer::new(gpu(), &[square], &[camera], RendererOptions::default()).expect("renderer");
+    let depths_mm: Vec<f64> = (-10..=10).map(|k| 2.0 * k as f64).collect();
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let (mut both_sides, mut near_side) = (Vec::new(), Vec::new());
+    for (centre, spin) in [(Vector3::new(0.0123, -0.0071, 0.5), 0.3), (Vector3::new(-0.031, 0.022, 0.45), -0.7)] {
+        let pose =
+            |dz_mm: f64| Isometry3::new(centre + Vector3::z() * dz_mm / 1000.0, Vector3::z() * spin).cast::<f32>();
+        // The camera's image: a bright square on a dark wall, each pixel the mean of 3×3.
+        let covered = fine_renderer.render_images(&[pose(0.0)], false).expect("render")[0].silhouette();
+        let s = samples as usize;
+        let data: Vec<u8> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let inside = (0..s * s).filter(|k| covered[(y * s + k / s) * w * s + x * s + k % s] != 0).count();
+                (50.0 + 150.0 * inside as f64 / (s * s) as f64).round() as u8
+            })
+            .collect();
+        let image = Image8 { width: camera.width, height: camera.height, channels: 1, data };
+        let distances = vision::distance_to_edges(&image, &EdgeOptions::default()).expect("edges").truncated(10.0);
+        renderer.set_distance_images(std::slice::from_ref(&distances)).expect("distances");
+        let poses: Vec<_> = depths_mm.iter().map(|&dz| pose(dz)).collect();
+        let mut sums = vec![ChamferSum::default(); poses.len()];
+        renderer.score(&poses, &mut sums).expect("score");
+        both_sides.push(sums.iter().map(|s| s.mean().expect("edges")).collect::<Vec<_>>());
+        let views = renderer.render_images(&poses, false).expect("render");
+        near_side.push(
+            views
+                .iter()
+                .map(|v| {
+                    let edges = v.edges();
+                    let n = edges.iter().filter(|&&e| e != 0).count() as f64;
+                    edges.iter().zip(&distances.data).filter(|(e, _)| **e != 0).map(|(_, d)| *d as f64).sum::<f64>() / n
+                })
+                .collect::<Vec<_>>(),
+        );
+    }
+    let best = |per_pose: &[Vec<f64>]| {
+        let total: Vec<f64> = (0..depths_mm.len()).map(|k| per_pose.iter().map(|d| d[k]).sum()).collect();
+        let k = (0..total.len()).min_by(|&a, &b| total[a].total_cmp(&total[b])).expect("depths");
+        depths_mm[k]
+    };
+    let (fit, near_fit) = (best(&both_sides), best(&near_side));
+    println!("best depth offset: both sides {fit} mm, near side alone {near_fit} mm");
+    assert!(fit.abs() <= 2.0, "both sides put the square {fit} mm off its depth");
+    assert!(near_fit <= -4.0, "the near side alone should grow the square (came out {near_fit} mm)");
+}
