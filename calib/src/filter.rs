@@ -13,6 +13,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::scoring::{ChamferSum, DistanceImage};
 
+/// The default [`FilterConfig::missing_edge_fraction`].
+pub const DEFAULT_MISSING_EDGE_FRACTION: f64 = 0.5;
+
+fn default_missing_edge_fraction() -> f64 {
+    DEFAULT_MISSING_EDGE_FRACTION
+}
+
 /// Settings; the defaults are the source authors' except where their offsets of up to 20°
 /// need a wider initial spread.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -38,10 +45,15 @@ pub struct FilterConfig {
     pub kde_alpha: f64,
     /// A frame whose best particles show fewer model edge pixels (all cameras) is skipped.
     pub min_edge_pixels: f64,
-    /// A particle showing fewer edge pixels than the median particle is charged this
-    /// distance (pixels) for each missing one: otherwise pushing the hand out of the image
-    /// or behind the arm hides its misfit and lowers d̄.
+    /// A particle showing fewer edge pixels than `missing_edge_fraction` of the median
+    /// particle's is charged this distance (pixels) for each missing one: otherwise pushing
+    /// the hand out of the image or behind the arm hides its misfit and lowers d̄. The
+    /// fraction leaves alone the differences a pose makes anyway (a hand turned edge-on
+    /// shows fewer edges than one seen flat); charging those too favours hypotheses that
+    /// look bigger, which is how a wrist pitched 20° toward the camera used to win.
     pub missing_edge_px: f64,
+    #[serde(default = "default_missing_edge_fraction")]
+    pub missing_edge_fraction: f64,
     /// Offsets are kept within ± this (degrees): encoder offsets beyond it are not offsets.
     pub max_offset_deg: f64,
     /// A cycle never leaves fewer than this fraction of M effective particles: λ is lowered
@@ -51,6 +63,10 @@ pub struct FilterConfig {
     /// kernel shrinkage, which keeps the cloud's variance), within [noise_min, the schedule's
     /// noise]; 0: every joint gets the schedule's noise and no shrinkage.
     pub jitter_of_spread: f64,
+    /// On the first frame that shows the hand, this many times M draws from the prior are
+    /// scored and the M best start the filter (1 or 0: the M draws alone).
+    #[serde(default)]
+    pub screening: usize,
     pub seed: u64,
 }
 
@@ -71,9 +87,11 @@ impl Default for FilterConfig {
             kde_alpha: 1.0,
             min_edge_pixels: 60.0,
             missing_edge_px: 10.0,
+            missing_edge_fraction: DEFAULT_MISSING_EDGE_FRACTION,
             max_offset_deg: 30.0,
             min_ess: 0.3,
             jitter_of_spread: 0.3,
+            screening: 8,
             seed: 1,
         }
     }
@@ -264,6 +282,14 @@ impl ParticleFilter {
         &self.config
     }
 
+    /// Changes the missing-edge charge from the next frame on (it follows the distance cap
+    /// when the cap changes over a run).
+    pub fn set_missing_edge_px(&mut self, px: f64) {
+        if px.is_finite() && px >= 0.0 {
+            self.config.missing_edge_px = px;
+        }
+    }
+
     pub fn joints(&self) -> usize {
         self.joints
     }
@@ -332,6 +358,9 @@ impl ParticleFilter {
             resamples: 0,
             lambda: self.config.lambda,
         };
+        if self.frames_used == 0 && self.config.screening > 1 && !self.screen(slots, &mut score, &mut outcome)? {
+            return Ok(outcome);
+        }
         for cycle in 0..self.config.cycles {
             score(&self.particles, &mut per_slot)?;
             let sums = window_sums(&per_slot, slots);
@@ -342,7 +371,7 @@ impl ParticleFilter {
             if cycle == 0 {
                 // The hand must be visible: judge by the best-fitting particles' edges.
                 let best = (0..m).min_by(|&a, &b| self.chamfer[a].total_cmp(&self.chamfer[b])).unwrap_or(0);
-                outcome.best_edge_pixels = per_slot[best * slots].edge_pixels;
+                outcome.best_edge_pixels = per_slot[best * slots].visible_pixels;
                 if outcome.best_edge_pixels < self.config.min_edge_pixels {
                     self.frames_skipped += 1;
                     outcome.used = false;
@@ -391,6 +420,46 @@ impl ParticleFilter {
         self.frames_used += 1;
         outcome.noise_deg = self.noise_rad.to_degrees();
         Ok(outcome)
+    }
+
+    /// Screening of the prior on the first frame that shows the hand: `screening`·M
+    /// offsets (the M particles and fresh draws from the prior) are scored on the frame and
+    /// the M that fit it best become the particles. Why: M draws leave a 7-joint prior
+    /// sparsely covered, and the filter then settles in whichever basin its few good
+    /// draws lie in (a wrist pitch off by 20° that the shoulder makes up for fits far
+    /// better than the truth's neighbourhood when no particle is near the truth). `false`
+    /// when the hand is not visible enough: the frame is skipped and the particles stay.
+    fn screen(
+        &mut self,
+        slots: usize,
+        score: &mut impl FnMut(&[f64], &mut [ChamferSum]) -> Result<(), FilterError>,
+        outcome: &mut FrameOutcome,
+    ) -> Result<bool, FilterError> {
+        let (m, j) = (self.config.particles, self.joints);
+        let n = m * self.config.screening;
+        let spread = self.config.initial_spread_deg.to_radians();
+        let bound = self.config.max_offset_deg.to_radians();
+        let mut candidates = self.particles.clone();
+        candidates.extend((0..(n - m) * j).map(|_| (spread * normal(&mut self.rng)).clamp(-bound, bound)));
+        let mut per_slot = vec![ChamferSum::default(); n * slots];
+        score(&candidates, &mut per_slot)?;
+        let sums = window_sums(&per_slot, slots);
+        let mut counts: Vec<f64> = sums.iter().map(|s| s.edge_pixels).collect();
+        counts.sort_by(f64::total_cmp);
+        self.typical_edges = counts[n / 2];
+        let chamfer: Vec<f64> = sums.iter().map(|s| self.charged_mean(s)).collect();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| chamfer[a].total_cmp(&chamfer[b]));
+        outcome.best_edge_pixels = per_slot[order[0] * slots].visible_pixels;
+        if outcome.best_edge_pixels < self.config.min_edge_pixels {
+            self.frames_skipped += 1;
+            outcome.used = false;
+            outcome.noise_deg = self.noise_rad.to_degrees();
+            return Ok(false);
+        }
+        self.particles = order[..m].iter().flat_map(|&c| candidates[c * j..(c + 1) * j].iter().copied()).collect();
+        self.log_weights.iter_mut().for_each(|lw| *lw = 0.0);
+        Ok(true)
     }
 
     /// The Cholesky factor L of the jitter's covariance h²·Σ + σ_min²·I, Σ the weighted
@@ -463,10 +532,11 @@ impl ParticleFilter {
         if sum.edge_pixels == 0.0 {
             return DistanceImage::MAX as f64;
         }
-        let missing = (self.typical_edges - sum.edge_pixels).max(0.0);
+        let missing = (self.config.missing_edge_fraction * self.typical_edges - sum.edge_pixels).max(0.0);
         let charged = ChamferSum {
             weighted: sum.weighted + missing * self.config.missing_edge_px,
             edge_pixels: sum.edge_pixels + missing,
+            ..*sum
         };
         charged.mean().map_or(DistanceImage::MAX as f64, |d| d.min(DistanceImage::MAX as f64))
     }
@@ -603,10 +673,17 @@ pub struct PolishConfig {
     /// better, down to the smallest (degrees).
     pub initial_step_deg: f64,
     pub min_step_deg: f64,
-    /// The missing-edge charge, as in [`FilterConfig::missing_edge_px`].
+    /// The missing-edge charge, as in [`FilterConfig::missing_edge_px`] and
+    /// [`FilterConfig::missing_edge_fraction`] (the start's edge pixels are the reference).
     pub missing_edge_px: f64,
+    pub missing_edge_fraction: f64,
     /// Offsets are kept within ± this (degrees).
     pub max_offset_deg: f64,
+    /// Before the pattern search: CMA-ES generations of this many candidates, from a
+    /// spread of `initial_step_deg` until it falls below `min_step_deg` (0: none).
+    pub population: usize,
+    pub generations: usize,
+    pub seed: u64,
 }
 
 impl Default for PolishConfig {
@@ -616,7 +693,11 @@ impl Default for PolishConfig {
             initial_step_deg: 2.0,
             min_step_deg: 0.05,
             missing_edge_px: 10.0,
+            missing_edge_fraction: DEFAULT_MISSING_EDGE_FRACTION,
             max_offset_deg: 30.0,
+            population: 16,
+            generations: 80,
+            seed: 1,
         }
     }
 }
@@ -628,6 +709,8 @@ pub struct Polished {
     /// d̄ over all the frames scored, at the start and at the end (pixels).
     pub start_chamfer_px: f64,
     pub chamfer_px: f64,
+    /// CMA-ES generations, then pattern-search steps.
+    pub generations: usize,
     pub iterations: usize,
 }
 
@@ -676,13 +759,33 @@ pub fn polish(
         if s.edge_pixels == 0.0 {
             return DistanceImage::MAX as f64;
         }
-        let missing = (typical - s.edge_pixels).max(0.0);
+        let missing = (config.missing_edge_fraction * typical - s.edge_pixels).max(0.0);
         (s.weighted + missing * config.missing_edge_px) / (s.edge_pixels + missing)
     };
     let bound = config.max_offset_deg.to_radians();
-    let mut x = start.to_vec();
-    let mut fx = charged(&first[0]);
-    let start_chamfer_px = fx;
+    let start_chamfer_px = charged(&first[0]);
+    // A population first: it follows a valley whose floor slants across several joints and
+    // crosses ridges of the size of its spread, which probes along fixed axes do not.
+    let (mut x, mut fx, generations) = if config.population > 0 && config.generations > 0 {
+        let cma = crate::cmaes::CmaConfig {
+            population: config.population,
+            initial_sigma: config.initial_step_deg.to_radians(),
+            min_sigma: config.min_step_deg.to_radians(),
+            generations: config.generations,
+            bound,
+            seed: config.seed,
+        };
+        let mut sums = Vec::new();
+        let found = crate::cmaes::minimise(start, &cma, |candidates, values| {
+            sums.resize(values.len(), ChamferSum::default());
+            score(candidates, &mut sums)?;
+            values.iter_mut().zip(&sums).for_each(|(v, s)| *v = charged(s));
+            Ok::<(), FilterError>(())
+        })?;
+        (found.best, found.value, found.generations)
+    } else {
+        (start.to_vec(), start_chamfer_px, 0)
+    };
     let mut step = config.initial_step_deg.to_radians();
     let mut iterations = 0;
     let mut sums = Vec::new();
@@ -719,7 +822,7 @@ pub fn polish(
             step *= 0.5;
         }
     }
-    Ok(Polished { offsets: x, start_chamfer_px, chamfer_px: fx, iterations })
+    Ok(Polished { offsets: x, start_chamfer_px, chamfer_px: fx, generations, iterations })
 }
 
 /// One frame as the filter scores it: the measured joints and a distance image per camera.
@@ -849,7 +952,7 @@ mod tests {
                 let error: f64 =
                     beta.iter().zip(TRUTH_DEG).map(|(b, t)| (b.to_degrees() - t).powi(2)).sum::<f64>().sqrt();
                 let edges = if visible { 400.0 } else { 0.0 };
-                *slot = ChamferSum { weighted: edges * (0.8 + 2.0 * error), edge_pixels: edges };
+                *slot = ChamferSum { weighted: edges * (0.8 + 2.0 * error), edge_pixels: edges, visible_pixels: edges };
             }
             Ok(())
         }
@@ -899,7 +1002,11 @@ mod tests {
                 let d: Vec<f64> = b.iter().zip([4.0, -4.0, 1.0]).map(|(v, t)| v.to_degrees() - t).collect();
                 let along = (d[0] + d[1]) / 2f64.sqrt();
                 let across = ((d[0] - d[1]) / 2f64.sqrt()).hypot(d[2]);
-                *slot = ChamferSum { weighted: 100.0 * (1.0 + 20.0 * across + 0.2 * along.abs()), edge_pixels: 100.0 };
+                *slot = ChamferSum {
+                    weighted: 100.0 * (1.0 + 20.0 * across + 0.2 * along.abs()),
+                    edge_pixels: 100.0,
+                    visible_pixels: 100.0,
+                };
             }
             Ok(())
         };
@@ -954,6 +1061,46 @@ mod tests {
         assert_eq!((after.frames_used, after.frames_skipped), (3, 10));
     }
 
+    /// Each particle's distance to the truth (degrees), sorted.
+    fn errors_deg(filter: &ParticleFilter) -> Vec<f64> {
+        let mut errors: Vec<f64> = (0..filter.config().particles)
+            .map(|m| {
+                filter.particle(m).iter().zip(TRUTH_DEG).map(|(b, t)| (b.to_degrees() - t).powi(2)).sum::<f64>().sqrt()
+            })
+            .collect();
+        errors.sort_by(f64::total_cmp);
+        errors
+    }
+
+    #[test]
+    fn screening_starts_the_cloud_from_the_best_of_many_prior_draws() {
+        let first_frame = |screening: usize| {
+            let config = FilterConfig { screening, cycles: 1, min_ess: 0.0, resample_below: 0.0, ..Default::default() };
+            let mut filter = ParticleFilter::new(config, 7).expect("filter");
+            // The hand is not seen at first: that frame is skipped, the screening waits.
+            assert!(!filter.step(1, synthetic(false)).expect("step").used);
+            assert!(filter.step(1, synthetic(true)).expect("step").used);
+            errors_deg(&filter)
+        };
+        let (plain, screened) = (first_frame(1), first_frame(8));
+        let median = |e: &[f64]| e[e.len() / 2];
+        // The M best of 8·M draws: the screened median beats the plain cloud's best eighth.
+        assert!(median(&screened) < plain[plain.len() / 8], "{} vs {}", median(&screened), plain[plain.len() / 8]);
+    }
+
+    #[test]
+    fn the_missing_edge_charge_spares_what_a_pose_changes_and_charges_hiding() {
+        let mut filter = ParticleFilter::new(FilterConfig::default(), 7).expect("filter");
+        filter.typical_edges = 1000.0;
+        let d = |edges: f64| {
+            filter.charged_mean(&ChamferSum { weighted: 2.0 * edges, edge_pixels: edges, visible_pixels: edges })
+        };
+        assert_eq!(d(1000.0), 2.0);
+        assert_eq!(d(850.0), 2.0, "15 % fewer edges than the median is not charged");
+        // Half the hand hidden: 300 pixels below 80 % of the median, charged 10 px each.
+        assert_eq!(d(500.0), (1000.0 + 300.0 * 10.0) / 800.0);
+    }
+
     #[test]
     fn a_snapshot_restores_the_filter_bit_for_bit() {
         let mut original = run(FilterConfig::default(), 3);
@@ -982,9 +1129,9 @@ mod tests {
             ParticleFilter::new(FilterConfig { particles: 4, cycles: 1, ..Default::default() }, 7).expect("filter");
         filter
             .step(1, |_, out| {
-                out[0] = ChamferSum { weighted: 0.0, edge_pixels: 0.0 }; // out of view
+                out[0] = ChamferSum::default(); // out of view
                 for s in &mut out[1..] {
-                    *s = ChamferSum { weighted: 4000.0, edge_pixels: 200.0 }; // d̄ = 20 px
+                    *s = ChamferSum { weighted: 4000.0, edge_pixels: 200.0, visible_pixels: 200.0 }; // d̄ = 20 px
                 }
                 Ok(())
             })
@@ -1022,7 +1169,7 @@ mod tests {
                 let mut earlier = vec![ChamferSum::default(); out.len() / 2];
                 visible_before(particles, &mut earlier)?;
                 for (pair, e) in out.chunks_exact_mut(2).zip(earlier) {
-                    pair[0] = ChamferSum { weighted: 0.0, edge_pixels: 0.0 };
+                    pair[0] = ChamferSum::default();
                     pair[1] = e;
                 }
                 Ok(())

@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod cmaes;
 pub mod filter;
 pub mod gaze;
 pub mod lwpr;

@@ -36,6 +36,24 @@ impl DistanceImage {
         self.data[(y * self.width + x) as usize]
     }
 
+    /// The image with `margin` pixels added on every side, holding its largest value: the
+    /// distance a model edge beyond the image's border scores.
+    pub fn padded(&self, margin: u32) -> DistanceImage {
+        if margin == 0 {
+            return self.clone();
+        }
+        let outside = self.data.iter().copied().fold(0.0f32, f32::max);
+        let (w, m) = (self.width as usize, margin as usize);
+        let width = self.width + 2 * margin;
+        let height = self.height + 2 * margin;
+        let mut data = vec![outside; width as usize * height as usize];
+        for (y, row) in self.data.chunks_exact(w).enumerate() {
+            let start = (y + m) * width as usize + m;
+            data[start..start + w].copy_from_slice(row);
+        }
+        DistanceImage { width, height, data }
+    }
+
     /// Every distance capped at `limit` pixels (a truncated Chamfer distance): a model edge
     /// with no image edge near it costs `limit`, however far the nearest clutter is. Without
     /// the cap, an outline the camera does not show (an arm as grey as the wall behind it)
@@ -55,6 +73,8 @@ impl DistanceImage {
 pub struct ChamferSum {
     pub weighted: f64,
     pub edge_pixels: f64,
+    /// Σ E over the pixels inside the image (a renderer's margin excluded).
+    pub visible_pixels: f64,
 }
 
 impl ChamferSum {
@@ -63,6 +83,7 @@ impl ChamferSum {
         sums.into_iter().fold(ChamferSum::default(), |a, v| ChamferSum {
             weighted: a.weighted + v.weighted,
             edge_pixels: a.edge_pixels + v.edge_pixels,
+            visible_pixels: a.visible_pixels + v.visible_pixels,
         })
     }
 

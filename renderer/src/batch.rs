@@ -25,11 +25,16 @@ pub struct RendererOptions {
     /// Near and far planes (metres): nothing of an arm in front of the eyes is clipped.
     pub near_m: f32,
     pub far_m: f32,
+    /// Pixels rendered beyond each side of the image. An edge there scores the farthest
+    /// distance its camera's distance image holds and counts in [`ChamferSum::edge_pixels`]
+    /// but not in [`ChamferSum::visible_pixels`]: a hypothesis that moves the hand out of
+    /// the image is charged for it, instead of hiding its misfit.
+    pub margin_px: u32,
 }
 
 impl Default for RendererOptions {
     fn default() -> Self {
-        RendererOptions { max_views_per_submission: 512, depth_edge_m: 0.01, near_m: 0.005, far_m: 20.0 }
+        RendererOptions { max_views_per_submission: 512, depth_edge_m: 0.01, near_m: 0.005, far_m: 20.0, margin_px: 0 }
     }
 }
 
@@ -63,7 +68,8 @@ struct ScoreParams {
     tile_stride: u32,
     cameras: u32,
     depth_jump: u32,
-    _pad: [u32; 2],
+    margin: u32,
+    _pad: u32,
 }
 
 /// Bytes of one tile copied out of the atlas (rows padded for the copy).
@@ -133,7 +139,10 @@ impl AtlasLayout {
 pub struct BatchRenderer {
     gpu: Arc<Gpu>,
     scene: Scene,
+    /// The cameras as rendered: with the margin around each image.
     cameras: Vec<Intrinsics>,
+    /// The cameras as given.
+    requested: Vec<Intrinsics>,
     options: RendererOptions,
     layout: AtlasLayout,
     depth_jump: u32,
@@ -193,6 +202,30 @@ impl BatchRenderer {
                 first.width, first.height
             )));
         }
+        if first.width.saturating_add(2 * options.margin_px) > max
+            || first.height.saturating_add(2 * options.margin_px) > max
+        {
+            return Err(RenderError::Input(format!(
+                "a margin of {} pixels makes the tiles too large",
+                options.margin_px
+            )));
+        }
+        let requested = cameras.to_vec();
+        // The tiles hold the image and its margin: the same cameras with the principal
+        // point moved in by the margin.
+        let m = options.margin_px;
+        let padded: Vec<Intrinsics> = cameras
+            .iter()
+            .map(|c| Intrinsics {
+                width: c.width + 2 * m,
+                height: c.height + 2 * m,
+                cx: c.cx + m as f64,
+                cy: c.cy + m as f64,
+                ..*c
+            })
+            .collect();
+        let cameras = &padded[..];
+        let first = &cameras[0];
         let valid_planes = options.near_m > 0.0 && options.far_m > options.near_m && options.far_m.is_finite();
         if !valid_planes || !(options.depth_edge_m >= 0.0) {
             return Err(RenderError::Input(format!("invalid renderer options {options:?}")));
@@ -370,7 +403,8 @@ impl BatchRenderer {
                     tile_stride: (tile_bytes(first.width, first.height) / 16) as u32,
                     cameras: cameras.len() as u32,
                     depth_jump,
-                    _pad: [0; 2],
+                    margin: options.margin_px,
+                    _pad: 0,
                 }),
                 usage: wgpu::BufferUsages::UNIFORM,
             },
@@ -387,7 +421,7 @@ impl BatchRenderer {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let sums_size = (layout.capacity * std::mem::size_of::<[f32; 2]>()) as u64;
+        let sums_size = (layout.capacity * std::mem::size_of::<[f32; 4]>()) as u64;
         let sums = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("chamfer sums"),
             size: sums_size,
@@ -438,6 +472,7 @@ impl BatchRenderer {
             gpu,
             scene,
             cameras: cameras.to_vec(),
+            requested,
             options,
             layout,
             depth_jump,
@@ -482,8 +517,9 @@ impl BatchRenderer {
         &self.options
     }
 
+    /// The cameras as given (without the margin).
     pub fn intrinsics(&self) -> &[Intrinsics] {
-        &self.cameras
+        &self.requested
     }
 
     /// Number of views in `camera_from_part`, checking it holds whole hypotheses.
@@ -654,19 +690,21 @@ impl BatchRenderer {
                 pass.set_bind_group(0, &self.score_bind_group, &[]);
                 pass.dispatch_workgroups(count as u32, 1, 1);
             }
-            let bytes = (count * std::mem::size_of::<[f32; 2]>()) as u64;
+            let bytes = (count * std::mem::size_of::<[f32; 4]>()) as u64;
             encoder.copy_buffer_to_buffer(&self.sums, 0, &self.sums_readback, 0, bytes);
             self.gpu.queue.submit([encoder.finish()]);
-            let sums: Vec<[f32; 2]> = read_buffer(&self.gpu.device, &self.sums_readback, bytes)?;
-            for (slot, [weighted, edges]) in out[first..first + count].iter_mut().zip(sums) {
-                *slot = ChamferSum { weighted: weighted as f64, edge_pixels: edges as f64 };
+            let sums: Vec<[f32; 4]> = read_buffer(&self.gpu.device, &self.sums_readback, bytes)?;
+            for (slot, [weighted, edges, visible, _]) in out[first..first + count].iter_mut().zip(sums) {
+                *slot =
+                    ChamferSum { weighted: weighted as f64, edge_pixels: edges as f64, visible_pixels: visible as f64 };
             }
             first += count;
         }
         Ok(())
     }
 
-    /// Uploads one distance image per camera (each clamped to 255 by [`DistanceImage`]).
+    /// Uploads one distance image per camera (each clamped to 255 by [`DistanceImage`]), the
+    /// size of the cameras' images; the margin around each gets the image's largest value.
     pub fn set_distances(&mut self, images: &[DistanceImage]) -> Result<(), RenderError> {
         if images.len() != self.cameras.len() {
             return Err(RenderError::Input(format!(
@@ -676,7 +714,8 @@ impl BatchRenderer {
                 images.len()
             )));
         }
-        let (w, h) = (self.layout.tile_width, self.layout.tile_height);
+        let (w, h) = (self.requested[0].width, self.requested[0].height);
+        let m = self.options.margin_px;
         for (layer, image) in images.iter().enumerate() {
             if (image.width, image.height) != (w, h) || image.data.len() != (w * h) as usize {
                 return Err(RenderError::Input(format!(
@@ -684,8 +723,9 @@ impl BatchRenderer {
                     image.width, image.height
                 )));
             }
-            let offset = (layer * image.data.len() * 4) as u64;
-            self.gpu.queue.write_buffer(&self.distances, offset, bytemuck::cast_slice(&image.data));
+            let padded = image.padded(m);
+            let offset = (layer * padded.data.len() * 4) as u64;
+            self.gpu.queue.write_buffer(&self.distances, offset, bytemuck::cast_slice(&padded.data));
         }
         self.distances_ready = true;
         Ok(())

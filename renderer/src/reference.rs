@@ -52,8 +52,10 @@ impl Scorer for ReferenceScorer {
         }
         let cameras = self.distances.len();
         let depth_jump = crate::edges::depth_jump_units(self.renderer.options().depth_edge_m);
+        let m = self.renderer.options().margin_px as usize;
+        let padded: Vec<DistanceImage> = self.distances.iter().map(|d| d.padded(m as u32)).collect();
         for (view, (image, slot)) in images.iter().zip(out.iter_mut()).enumerate() {
-            let distance = &self.distances[view % cameras];
+            let distance = &padded[view % cameras];
             let (w, h) = (image.width as usize, image.height as usize);
             let mut sum = ChamferSum::default();
             for y in 0..h {
@@ -62,6 +64,9 @@ impl Scorer for ReferenceScorer {
                     if weight > 0.0 {
                         sum.weighted += weight * distance.data[y * w + x] as f64;
                         sum.edge_pixels += weight;
+                        if (m..w - m).contains(&x) && (m..h - m).contains(&y) {
+                            sum.visible_pixels += weight;
+                        }
                     }
                 }
             }

@@ -82,8 +82,9 @@ struct ScoreParams {
     tile_stride: u32,
     cameras: u32,
     depth_jump: u32,
+    // Pixels of margin around the image on each side of the tile.
+    margin: u32,
     _pad0: u32,
-    _pad1: u32,
 }
 
 // The tiles copied out of the atlas, one after the other: on software rasterisers plain
@@ -93,12 +94,13 @@ struct ScoreParams {
 // One distance image per camera, row-major, one after the other.
 @group(0) @binding(1) var<storage, read> distances: array<f32>;
 @group(0) @binding(2) var<uniform> score: ScoreParams;
-@group(0) @binding(3) var<storage, read_write> sums: array<vec2<f32>>;
+// Per view: Σ E·D, Σ E, Σ E inside the image (the margin excluded), unused.
+@group(0) @binding(3) var<storage, read_write> sums: array<vec4<f32>>;
 // Per view, the pixel rectangle [x0, x1) × [y0, y1) that holds everything it covers.
 @group(0) @binding(4) var<storage, read> rects: array<vec4<u32>>;
 
 const WORKGROUP: u32 = 64u;
-var<workgroup> partial: array<vec2<f32>, 64>;
+var<workgroup> partial: array<vec4<f32>, 64>;
 
 // The near side of an outline: a covered pixel whose 4-neighbour is background (silhouette)
 // or belongs to another part lying more than depth_jump behind it (occlusion boundary).
@@ -126,11 +128,11 @@ fn side_weight(center: u32, neighbour: u32) -> vec2<f32> {
     return w;
 }
 
-// (w·D, w) for the pixel at (x, y), w its edge weight in {0, ½, 1}. Neighbours outside the
-// image are not background: the image border is no edge.
-fn pixel_score(center: u32, left: u32, right: u32, up: u32, down: u32, x: u32, y: u32, layer: u32) -> vec2<f32> {
+// (w·D, w, w inside the image, 0) for the pixel at (x, y), w its edge weight in {0, ½, 1}.
+// Neighbours outside the tile are not background: the tile's border is no edge.
+fn pixel_score(center: u32, left: u32, right: u32, up: u32, down: u32, x: u32, y: u32, layer: u32) -> vec4<f32> {
     if (x >= score.tile_width) {
-        return vec2<f32>(0.0, 0.0);
+        return vec4<f32>(0.0);
     }
     var sides = vec2<f32>(0.0, 0.0);
     if (x > 0u) { sides = max(sides, side_weight(center, left)); }
@@ -139,9 +141,12 @@ fn pixel_score(center: u32, left: u32, right: u32, up: u32, down: u32, x: u32, y
     if (y + 1u < score.tile_height) { sides = max(sides, side_weight(center, down)); }
     let weight = sides.x + sides.y;
     if (weight == 0.0) {
-        return vec2<f32>(0.0, 0.0);
+        return vec4<f32>(0.0);
     }
-    return vec2<f32>(weight * distances[(layer * score.tile_height + y) * score.tile_width + x], weight);
+    let m = score.margin;
+    let inside = x >= m && y >= m && x + m < score.tile_width && y + m < score.tile_height;
+    let d = distances[(layer * score.tile_height + y) * score.tile_width + x];
+    return vec4<f32>(weight * d, weight, select(0.0, weight, inside), 0.0);
 }
 
 // One workgroup per view: Σ E·D and Σ E over the tile, reduced in workgroup memory.
@@ -154,7 +159,7 @@ fn cs_score(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_i
     let w = score.tile_width;
     let h = score.tile_height;
     let rect = rects[view];
-    var acc = vec2<f32>(0.0, 0.0);
+    var acc = vec4<f32>(0.0);
     // Lanes walk along the rows of the view's rectangle, four pixels each: neighbouring
     // lanes read neighbouring memory and no lane divides (integer division is scalar on
     // SIMD software rasterisers).

@@ -24,6 +24,10 @@ pub struct CalibratorSettings {
     pub window_spacing: usize,
     /// Distances beyond this count as this (pixels).
     pub truncate_px: f64,
+    /// Coarse to fine: the cap starts at this (pixels) and falls linearly to `truncate_px`
+    /// over the first `coarse_frames` used frames (0 frames: `truncate_px` throughout).
+    pub truncate_start_px: f64,
+    pub coarse_frames: usize,
     /// Every this many used frames one is kept for [`Calibrator::polish`] (0: none kept).
     pub keep_every: usize,
     /// At most this many frames are kept; beyond, every other kept frame is dropped and
@@ -38,6 +42,8 @@ impl Default for CalibratorSettings {
             window: 4,
             window_spacing: 4,
             truncate_px: 10.0,
+            truncate_start_px: 40.0,
+            coarse_frames: 20,
             keep_every: 2,
             keep_at_most: 40,
         }
@@ -74,6 +80,12 @@ fn prior(settings: &CalibratorSettings, joints: usize) -> Result<(ParticleFilter
 /// sessions of a server use one set of GPU buffers per camera layout.
 pub type SharedRenderer = Arc<Mutex<BatchRenderer>>;
 
+/// How a calibrator's renderer scores: with a margin around each image wide enough that a
+/// hand pushed out of view by a hypothesis still has its edges charged, not hidden.
+fn scoring_options() -> RendererOptions {
+    RendererOptions { margin_px: 48, ..RendererOptions::default() }
+}
+
 /// The intrinsics of every view a calibrator renders: each window slot × each camera.
 fn window_intrinsics(cameras: &[Camera], window: usize) -> Vec<Intrinsics> {
     (0..window).flat_map(|_| cameras.iter().map(|c| c.intrinsics)).collect()
@@ -83,7 +95,7 @@ impl Calibrator {
     /// A renderer for calibrators of `parts` seen by `cameras` with a window of `window`.
     pub fn renderer_for(gpu: Arc<Gpu>, parts: &PartSet, cameras: &[Camera], window: usize) -> Result<SharedRenderer> {
         let intrinsics = window_intrinsics(cameras, window);
-        Ok(Arc::new(Mutex::new(BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?)))
+        Ok(Arc::new(Mutex::new(BatchRenderer::new(gpu, &parts.meshes, &intrinsics, scoring_options())?)))
     }
 
     pub fn new(
@@ -109,6 +121,9 @@ impl Calibrator {
     ) -> Result<Calibrator> {
         if !(settings.truncate_px > 0.0) {
             bail!("--truncate-px must be a positive number of pixels, got {}", settings.truncate_px);
+        }
+        if !(settings.truncate_start_px > 0.0) {
+            bail!("--truncate-start-px must be a positive number of pixels, got {}", settings.truncate_start_px);
         }
         let (filter, window) = prior(&settings, offsets.len())?;
         let expected = window_intrinsics(&cameras, settings.window);
@@ -194,16 +209,39 @@ impl Calibrator {
             .map(|(image, camera)| {
                 let distances = vision::distance_to_edges(image, &EdgeOptions::default())
                     .with_context(|| format!("camera '{}'", camera.name))?;
-                Ok(distances.truncated(self.settings.truncate_px as f32))
+                Ok(distances.truncated(self.widest_cap() as f32))
             })
             .collect()
+    }
+
+    /// The largest distance cap the frames are scored with; frames are kept capped at it.
+    fn widest_cap(&self) -> f64 {
+        if self.settings.coarse_frames == 0 {
+            self.settings.truncate_px
+        } else {
+            self.settings.truncate_start_px.max(self.settings.truncate_px)
+        }
+    }
+
+    /// The distance cap (pixels) for the next frame: wide while the particles are still
+    /// spread over centimetres of hand position, so an outline tens of pixels from its
+    /// image is pulled toward it rather than charged the same as one anywhere else; then
+    /// narrow, so clutter and outlines the camera does not show stop pulling the fit.
+    pub fn distance_cap(&self) -> f64 {
+        let (start, end, frames) =
+            (self.widest_cap(), self.settings.truncate_px, self.settings.coarse_frames.max(1) as f64);
+        let progress = (self.filter.frames_used() as f64 / frames).min(1.0);
+        start + (end - start) * progress
     }
 
     /// One frame: measured joint positions and one distance image per camera.
     pub fn observe(&mut self, measured: Vec<f64>, distances: Vec<DistanceImage>) -> Result<FrameOutcome> {
         let newest = WindowFrame { measured, distances };
         let slots = self.window.with_newest(&newest);
-        let all: Vec<DistanceImage> = slots.iter().flat_map(|f| f.distances.iter().cloned()).collect();
+        let cap = self.distance_cap();
+        self.filter.set_missing_edge_px(cap);
+        let all: Vec<DistanceImage> =
+            slots.iter().flat_map(|f| f.distances.iter().map(|d| d.clone().truncated(cap as f32))).collect();
         let mut guard = self.renderer.lock().map_err(|_| anyhow!("the shared renderer failed earlier"))?;
         guard.set_distances(&all)?;
         let (renderer, scoring, parts, offsets) = (&mut *guard, &mut self.scoring, &self.parts, &self.offsets);
@@ -239,12 +277,18 @@ impl Calibrator {
         }
         let start = start.unwrap_or(&estimate.offsets).to_vec();
         let intrinsics: Vec<_> = self.kept.iter().flat_map(|_| self.cameras.iter().map(|c| c.intrinsics)).collect();
-        let mut renderer =
-            BatchRenderer::new(self.gpu.clone(), &self.parts.meshes, &intrinsics, RendererOptions::default())?;
-        let distances: Vec<DistanceImage> = self.kept.iter().flat_map(|f| f.distances.iter().cloned()).collect();
+        let mut renderer = BatchRenderer::new(self.gpu.clone(), &self.parts.meshes, &intrinsics, scoring_options())?;
+        let cap = self.settings.truncate_px;
+        let distances: Vec<DistanceImage> =
+            self.kept.iter().flat_map(|f| f.distances.iter().map(|d| d.clone().truncated(cap as f32))).collect();
         renderer.set_distances(&distances)?;
         let frames: Vec<&WindowFrame> = self.kept.iter().collect();
-        let config = PolishConfig { missing_edge_px: self.filter.config().missing_edge_px, ..*config };
+        let config = PolishConfig {
+            missing_edge_px: cap.min(self.settings.filter.missing_edge_px),
+            missing_edge_fraction: self.settings.filter.missing_edge_fraction,
+            seed: self.settings.filter.seed,
+            ..*config
+        };
         let (scoring, parts, offsets) = (&mut self.scoring, &self.parts, &self.offsets);
         let mut per_frame = Vec::new();
         let polished = polish(&start, &self.filter.principal_axes(), &config, |candidates, out| {

@@ -82,25 +82,44 @@ fn gpu_chamfer_sums_equal_the_cpu_reference_and_out_of_view_arms_score_no_edges(
     poses.extend(behind);
     let views = poses.len() / scene.parts.links.len();
 
-    let mut gpu_scorer = scene.renderer(RendererOptions::default());
-    let mut reference = ReferenceScorer::new(scene.renderer(RendererOptions::default()));
-    gpu_scorer.set_distance_images(&images).expect("images");
-    reference.set_distance_images(&images).expect("images");
-    let (mut fast, mut slow) = (vec![ChamferSum::default(); views], vec![ChamferSum::default(); views]);
-    gpu_scorer.score(&poses, &mut fast).expect("gpu");
-    reference.score(&poses, &mut slow).expect("cpu");
+    let mut by_margin = Vec::new();
+    for margin_px in [0, 40] {
+        let options = RendererOptions { margin_px, ..RendererOptions::default() };
+        let mut gpu_scorer = scene.renderer(options);
+        let mut reference = ReferenceScorer::new(scene.renderer(options));
+        gpu_scorer.set_distance_images(&images).expect("images");
+        reference.set_distance_images(&images).expect("images");
+        let (mut fast, mut slow) = (vec![ChamferSum::default(); views], vec![ChamferSum::default(); views]);
+        gpu_scorer.score(&poses, &mut fast).expect("gpu");
+        reference.score(&poses, &mut slow).expect("cpu");
 
-    let visible = fast[..views - 2].iter().filter(|s| s.edge_pixels > 100.0).count();
-    assert!(visible > views / 2, "most hypotheses show the arm: {visible} of {views}");
-    for (view, (f, s)) in fast.iter().zip(&slow).enumerate() {
-        assert_eq!(f.edge_pixels, s.edge_pixels, "view {view}: edge pixel counts differ");
-        let relative = (f.weighted - s.weighted).abs() / s.weighted.max(1.0);
-        assert!(relative < 1e-3, "view {view}: Σ E·D {} on the GPU vs {} on the CPU", f.weighted, s.weighted);
+        let visible = fast[..views - 2].iter().filter(|s| s.visible_pixels > 100.0).count();
+        assert!(visible > views / 2, "most hypotheses show the arm: {visible} of {views}");
+        for (view, (f, s)) in fast.iter().zip(&slow).enumerate() {
+            assert_eq!(f.edge_pixels, s.edge_pixels, "margin {margin_px}, view {view}: edge pixel counts differ");
+            assert_eq!(f.visible_pixels, s.visible_pixels, "margin {margin_px}, view {view}: visible counts differ");
+            let relative = (f.weighted - s.weighted).abs() / s.weighted.max(1.0);
+            assert!(relative < 1e-3, "view {view}: Σ E·D {} on the GPU vs {} on the CPU", f.weighted, s.weighted);
+        }
+        for s in &fast[views - 2..] {
+            assert_eq!(*s, ChamferSum::default(), "an arm out of view has no edges");
+            assert_eq!(s.mean(), None, "and no Chamfer mean");
+        }
+        by_margin.push(fast);
     }
-    for s in &fast[views - 2..] {
-        assert_eq!(*s, ChamferSum::default(), "an arm out of view has no edges");
-        assert_eq!(s.mean(), None, "and no Chamfer mean");
+    // The margin adds the edges beyond the image's border, at the image's largest distance;
+    // what lies inside is scored as before, but for the border's own pixels.
+    let mut cut_by_the_border = 0;
+    for (plain, wide) in by_margin[0].iter().zip(&by_margin[1]) {
+        // Up to the pixels along the border next to model parts just beyond it.
+        assert!((plain.visible_pixels - wide.visible_pixels).abs() <= 0.02 * plain.visible_pixels + 2.0);
+        assert!(wide.edge_pixels >= wide.visible_pixels);
+        if wide.edge_pixels > wide.visible_pixels {
+            cut_by_the_border += 1;
+            assert!(wide.weighted > plain.weighted, "edges beyond the border cost");
+        }
     }
+    assert!(cut_by_the_border > 0, "some hypotheses reach beyond the image");
 }
 
 #[test]

@@ -46,6 +46,12 @@ pub struct CalibrateArgs {
     /// Distances beyond this many pixels count as this (truncated Chamfer); 255: no cap
     #[arg(long, default_value_t = 10.0)]
     truncate_px: f64,
+    /// Coarse to fine: the cap starts at this many pixels and falls to --truncate-px over
+    /// the first --coarse-frames used frames, so a hand far from its image is drawn to it
+    #[arg(long, default_value_t = CalibratorSettings::default().truncate_start_px)]
+    truncate_start_px: f64,
+    #[arg(long, default_value_t = CalibratorSettings::default().coarse_frames)]
+    coarse_frames: usize,
     /// Frames (spread over the set) of the final descent on d̄ from the filter's estimate;
     /// 0: report the filter's estimate as it is
     #[arg(long, default_value_t = 40)]
@@ -163,6 +169,8 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         window: args.window,
         window_spacing: args.window_spacing,
         truncate_px: args.truncate_px,
+        truncate_start_px: args.truncate_start_px,
+        coarse_frames: args.coarse_frames,
         keep_every: if args.polish_frames > 0 { 1 } else { 0 },
         keep_at_most: args.polish_frames,
     };
@@ -255,6 +263,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         "filter_offsets_deg": by_joint(&estimate.offsets),
         "polish": polished.as_ref().map(|p| json!({
             "frames": calibrator.kept_frames(),
+            "generations": p.generations,
             "iterations": p.iterations,
             "start_chamfer_px": p.start_chamfer_px,
             "chamfer_px": p.chamfer_px,
@@ -268,6 +277,8 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         "particles": args.particles,
         "cycles": args.cycles,
         "truncate_px": args.truncate_px,
+        "truncate_start_px": args.truncate_start_px,
+        "coarse_frames": args.coarse_frames,
         "window": args.window,
         "window_spacing": args.window_spacing,
         "seed": args.seed,

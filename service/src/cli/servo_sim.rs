@@ -232,7 +232,8 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
         progress.inc(1);
     }
     let full = PolishConfig::default();
-    let again = PolishConfig { initial_step_deg: 0.5, iterations: 20, ..Default::default() };
+    // The re-polish during the reaches starts near its answer: probes alone, no population.
+    let again = PolishConfig { initial_step_deg: 0.5, iterations: 20, population: 0, ..Default::default() };
     let mut beta = match calibrator.polish(None, &full)? {
         Some(p) => p.offsets,
         None => calibrator.estimate().map_or(vec![0.0; joints.len()], |e| e.offsets.clone()),

@@ -174,7 +174,7 @@ impl CameraSimulator {
 
 /// The babbling's amplitude per arm joint (degrees, shoulder pitch to wrist yaw): the wrist
 /// turns furthest, because a wrist offset shows only in how the hand turns.
-const BABBLING_AMPLITUDE_DEG: [f64; 7] = [12.0, 12.0, 12.0, 12.0, 30.0, 20.0, 15.0];
+const BABBLING_AMPLITUDE_DEG: [f64; 7] = [20.0, 15.0, 20.0, 20.0, 30.0, 20.0, 15.0];
 
 /// The head keeps the hand in view, as iCub's gaze controller does when it tracks its hand:
 /// each frame it fixates the real hand's centre (halfway from the wrist to the middle

@@ -76,6 +76,9 @@ fn settings(
         window,
         window_spacing,
         truncate_px: positive("filter.truncate_px", filled.truncate_px)?,
+        // The same coarse-to-fine distance cap as `bodyschema calibrate`'s.
+        truncate_start_px: base.truncate_start_px,
+        coarse_frames: base.coarse_frames,
         // The service publishes the filter's estimate; it keeps no frames for a polish.
         keep_every: 0,
         keep_at_most: 0,
