@@ -193,6 +193,8 @@ pub struct FilterSnapshot {
     pub rng_word_pos: u128,
     pub estimate: Option<Estimate>,
     pub typical_edges: f64,
+    #[serde(default)]
+    pub typical_outside: f64,
     pub frames_used: usize,
     pub frames_skipped: usize,
 }
@@ -211,6 +213,9 @@ pub struct ParticleFilter {
     estimate: Option<Estimate>,
     /// The median particle's edge pixels in the last cycle (the missing-edge charge's base).
     typical_edges: f64,
+    /// The median particle's edge pixels beyond the image (a renderer's margin).
+    #[serde(default)]
+    typical_outside: f64,
     frames_used: usize,
     frames_skipped: usize,
     /// The normalised weights of the last cycle.
@@ -271,6 +276,7 @@ impl ParticleFilter {
             rng,
             estimate: None,
             typical_edges: 0.0,
+            typical_outside: 0.0,
             frames_used: 0,
             frames_skipped: 0,
             weights: Vec::with_capacity(config.particles),
@@ -364,9 +370,7 @@ impl ParticleFilter {
         for cycle in 0..self.config.cycles {
             score(&self.particles, &mut per_slot)?;
             let sums = window_sums(&per_slot, slots);
-            let mut counts: Vec<f64> = sums.iter().map(|s| s.edge_pixels).collect();
-            counts.sort_by(f64::total_cmp);
-            self.typical_edges = counts[m / 2];
+            (self.typical_edges, self.typical_outside) = typical_counts(&sums);
             self.chamfer = sums.iter().map(|s| self.charged_mean(s)).collect();
             if cycle == 0 {
                 // The hand must be visible: judge by the best-fitting particles' edges.
@@ -444,9 +448,7 @@ impl ParticleFilter {
         let mut per_slot = vec![ChamferSum::default(); n * slots];
         score(&candidates, &mut per_slot)?;
         let sums = window_sums(&per_slot, slots);
-        let mut counts: Vec<f64> = sums.iter().map(|s| s.edge_pixels).collect();
-        counts.sort_by(f64::total_cmp);
-        self.typical_edges = counts[n / 2];
+        (self.typical_edges, self.typical_outside) = typical_counts(&sums);
         let chamfer: Vec<f64> = sums.iter().map(|s| self.charged_mean(s)).collect();
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by(|&a, &b| chamfer[a].total_cmp(&chamfer[b]));
@@ -526,19 +528,15 @@ impl ParticleFilter {
         lo
     }
 
-    /// d̄ of a particle's window sum, charged `missing_edge_px` for each edge pixel it shows
-    /// fewer than the cloud's median particle; no edges at all scores the worst.
+    /// A particle's window sum scored against the cloud's median particle (see
+    /// [`charged_mean`]).
     fn charged_mean(&self, sum: &ChamferSum) -> f64 {
-        if sum.edge_pixels == 0.0 {
-            return DistanceImage::MAX as f64;
-        }
-        let missing = (self.config.missing_edge_fraction * self.typical_edges - sum.edge_pixels).max(0.0);
-        let charged = ChamferSum {
-            weighted: sum.weighted + missing * self.config.missing_edge_px,
-            edge_pixels: sum.edge_pixels + missing,
-            ..*sum
-        };
-        charged.mean().map_or(DistanceImage::MAX as f64, |d| d.min(DistanceImage::MAX as f64))
+        charged_mean(
+            sum,
+            (self.typical_edges, self.typical_outside),
+            self.config.missing_edge_px,
+            self.config.missing_edge_fraction,
+        )
     }
 
     /// Weights from log-weights, normalised; log-weights re-centred so they never underflow.
@@ -627,6 +625,7 @@ impl ParticleFilter {
             rng_word_pos: self.rng.get_word_pos(),
             estimate: self.estimate.clone(),
             typical_edges: self.typical_edges,
+            typical_outside: self.typical_outside,
             frames_used: self.frames_used,
             frames_skipped: self.frames_skipped,
         }
@@ -656,12 +655,45 @@ impl ParticleFilter {
             rng,
             estimate: snapshot.estimate,
             typical_edges: snapshot.typical_edges,
+            typical_outside: snapshot.typical_outside,
             frames_used: snapshot.frames_used,
             frames_skipped: snapshot.frames_skipped,
             weights: Vec::with_capacity(m),
             chamfer: Vec::with_capacity(m),
         })
     }
+}
+
+/// The median of the sums' edge pixels, and of their edge pixels beyond the image.
+fn typical_counts(sums: &[ChamferSum]) -> (f64, f64) {
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(0.0)
+    };
+    (
+        median(sums.iter().map(|s| s.edge_pixels).collect()),
+        median(sums.iter().map(|s| s.edge_pixels - s.visible_pixels).collect()),
+    )
+}
+
+/// d̄ over a hypothesis's edges inside the image, charged `charge_px` for each edge pixel
+/// it has beyond the image more than the typical hypothesis (`typical` = its edge pixels
+/// in all and beyond the image), and for each it shows fewer in all than `fraction` of the
+/// typical. The first charge is for moving the hand out of view, the second for hiding it
+/// behind the arm: either would otherwise hide its misfit. What lies beyond the image for
+/// every hypothesis alike (the upper arm below the border) is not charged. No edge in the
+/// image, uncharged, scores the worst.
+pub fn charged_mean(sum: &ChamferSum, typical: (f64, f64), charge_px: f64, fraction: f64) -> f64 {
+    let worst = DistanceImage::MAX as f64;
+    let outside = sum.edge_pixels - sum.visible_pixels;
+    let moved_out = (outside - typical.1).max(0.0);
+    let hidden = (fraction * typical.0 - sum.edge_pixels).max(0.0);
+    let charged = moved_out + hidden;
+    let pixels = sum.visible_pixels + charged;
+    if sum.visible_pixels <= 0.0 || pixels <= 0.0 {
+        return worst;
+    }
+    ((sum.weighted + charged * charge_px) / pixels).min(worst)
 }
 
 /// Settings of [`polish`].
@@ -754,14 +786,8 @@ pub fn polish(
     }
     let mut first = vec![ChamferSum::default(); 1];
     score(start, &mut first)?;
-    let typical = first[0].edge_pixels;
-    let charged = |s: &ChamferSum| {
-        if s.edge_pixels == 0.0 {
-            return DistanceImage::MAX as f64;
-        }
-        let missing = (config.missing_edge_fraction * typical - s.edge_pixels).max(0.0);
-        (s.weighted + missing * config.missing_edge_px) / (s.edge_pixels + missing)
-    };
+    let typical = typical_counts(&first);
+    let charged = |s: &ChamferSum| charged_mean(s, typical, config.missing_edge_px, config.missing_edge_fraction);
     let bound = config.max_offset_deg.to_radians();
     let start_chamfer_px = charged(&first[0]);
     // A population first: it follows a valley whose floor slants across several joints and
@@ -1089,16 +1115,20 @@ mod tests {
     }
 
     #[test]
-    fn the_missing_edge_charge_spares_what_a_pose_changes_and_charges_hiding() {
-        let mut filter = ParticleFilter::new(FilterConfig::default(), 7).expect("filter");
-        filter.typical_edges = 1000.0;
-        let d = |edges: f64| {
-            filter.charged_mean(&ChamferSum { weighted: 2.0 * edges, edge_pixels: edges, visible_pixels: edges })
+    fn the_charges_spare_what_a_pose_changes_and_charge_hiding_the_hand() {
+        // 2 px on every edge inside the image; the typical hypothesis shows 1000 edge
+        // pixels, 100 of them beyond the image.
+        let d = |edges: f64, visible: f64| {
+            let sum = ChamferSum { weighted: 2.0 * visible, edge_pixels: edges, visible_pixels: visible };
+            charged_mean(&sum, (1000.0, 100.0), 10.0, DEFAULT_MISSING_EDGE_FRACTION)
         };
-        assert_eq!(d(1000.0), 2.0);
-        assert_eq!(d(850.0), 2.0, "15 % fewer edges than the median is not charged");
-        // Half the hand hidden: 300 pixels below 80 % of the median, charged 10 px each.
-        assert_eq!(d(500.0), (1000.0 + 300.0 * 10.0) / 800.0);
+        assert_eq!(d(1000.0, 900.0), 2.0);
+        assert_eq!(d(700.0, 600.0), 2.0, "30 % fewer edges than the median is not charged");
+        // Hidden behind the arm: 300 pixels in all, 200 below half the median.
+        assert_eq!(d(300.0, 200.0), (400.0 + 200.0 * 10.0) / 400.0);
+        // Moved out of view: 400 pixels beyond the image, 300 more than typical.
+        assert_eq!(d(1000.0, 600.0), (1200.0 + 300.0 * 10.0) / 900.0);
+        assert_eq!(d(500.0, 0.0), DistanceImage::MAX as f64, "nothing in view scores the worst");
     }
 
     #[test]

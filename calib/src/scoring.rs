@@ -73,7 +73,8 @@ impl DistanceImage {
 pub struct ChamferSum {
     pub weighted: f64,
     pub edge_pixels: f64,
-    /// Σ E over the pixels inside the image (a renderer's margin excluded).
+    /// Σ E over the pixels inside the image (a renderer's margin excluded); `weighted` sums
+    /// over these alone.
     pub visible_pixels: f64,
 }
 

@@ -25,10 +25,10 @@ pub struct RendererOptions {
     /// Near and far planes (metres): nothing of an arm in front of the eyes is clipped.
     pub near_m: f32,
     pub far_m: f32,
-    /// Pixels rendered beyond each side of the image. An edge there scores the farthest
-    /// distance its camera's distance image holds and counts in [`ChamferSum::edge_pixels`]
-    /// but not in [`ChamferSum::visible_pixels`]: a hypothesis that moves the hand out of
-    /// the image is charged for it, instead of hiding its misfit.
+    /// Pixels rendered beyond each side of the image. An edge there counts in
+    /// [`ChamferSum::edge_pixels`] but not in [`ChamferSum::visible_pixels`] nor in
+    /// [`ChamferSum::weighted`], so a scorer can tell a hypothesis that moves the hand out
+    /// of the image from one that fits it.
     pub margin_px: u32,
 }
 
@@ -704,7 +704,7 @@ impl BatchRenderer {
     }
 
     /// Uploads one distance image per camera (each clamped to 255 by [`DistanceImage`]), the
-    /// size of the cameras' images; the margin around each gets the image's largest value.
+    /// size of the cameras' images (the margin's pixels read no distance).
     pub fn set_distances(&mut self, images: &[DistanceImage]) -> Result<(), RenderError> {
         if images.len() != self.cameras.len() {
             return Err(RenderError::Input(format!(

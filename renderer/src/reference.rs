@@ -54,6 +54,7 @@ impl Scorer for ReferenceScorer {
         let depth_jump = crate::edges::depth_jump_units(self.renderer.options().depth_edge_m);
         let m = self.renderer.options().margin_px as usize;
         let padded: Vec<DistanceImage> = self.distances.iter().map(|d| d.padded(m as u32)).collect();
+        // Distances are read inside the image only; the margin's pixels just count.
         for (view, (image, slot)) in images.iter().zip(out.iter_mut()).enumerate() {
             let distance = &padded[view % cameras];
             let (w, h) = (image.width as usize, image.height as usize);
@@ -62,9 +63,9 @@ impl Scorer for ReferenceScorer {
                 for x in 0..w {
                     let weight = edge_weight(image.packed(), w, h, x, y, depth_jump);
                     if weight > 0.0 {
-                        sum.weighted += weight * distance.data[y * w + x] as f64;
                         sum.edge_pixels += weight;
                         if (m..w - m).contains(&x) && (m..h - m).contains(&y) {
+                            sum.weighted += weight * distance.data[y * w + x] as f64;
                             sum.visible_pixels += weight;
                         }
                     }

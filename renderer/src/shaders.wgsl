@@ -94,7 +94,7 @@ struct ScoreParams {
 // One distance image per camera, row-major, one after the other.
 @group(0) @binding(1) var<storage, read> distances: array<f32>;
 @group(0) @binding(2) var<uniform> score: ScoreParams;
-// Per view: Σ E·D, Σ E, Σ E inside the image (the margin excluded), unused.
+// Per view: Σ E·D inside the image, Σ E, Σ E inside the image (the margin excluded), unused.
 @group(0) @binding(3) var<storage, read_write> sums: array<vec4<f32>>;
 // Per view, the pixel rectangle [x0, x1) × [y0, y1) that holds everything it covers.
 @group(0) @binding(4) var<storage, read> rects: array<vec4<u32>>;
@@ -128,7 +128,8 @@ fn side_weight(center: u32, neighbour: u32) -> vec2<f32> {
     return w;
 }
 
-// (w·D, w, w inside the image, 0) for the pixel at (x, y), w its edge weight in {0, ½, 1}.
+// (w·D inside the image, w, w inside the image, 0) for the pixel at (x, y), w its edge
+// weight in {0, ½, 1}.
 // Neighbours outside the tile are not background: the tile's border is no edge.
 fn pixel_score(center: u32, left: u32, right: u32, up: u32, down: u32, x: u32, y: u32, layer: u32) -> vec4<f32> {
     if (x >= score.tile_width) {
@@ -146,7 +147,7 @@ fn pixel_score(center: u32, left: u32, right: u32, up: u32, down: u32, x: u32, y
     let m = score.margin;
     let inside = x >= m && y >= m && x + m < score.tile_width && y + m < score.tile_height;
     let d = distances[(layer * score.tile_height + y) * score.tile_width + x];
-    return vec4<f32>(weight * d, weight, select(0.0, weight, inside), 0.0);
+    return vec4<f32>(select(0.0, weight * d, inside), weight, select(0.0, weight, inside), 0.0);
 }
 
 // One workgroup per view: Σ E·D and Σ E over the tile, reduced in workgroup memory.

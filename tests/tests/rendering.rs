@@ -107,8 +107,8 @@ fn gpu_chamfer_sums_equal_the_cpu_reference_and_out_of_view_arms_score_no_edges(
         }
         by_margin.push(fast);
     }
-    // The margin adds the edges beyond the image's border, at the image's largest distance;
-    // what lies inside is scored as before, but for the border's own pixels.
+    // The margin counts the edges beyond the image's border; what lies inside is scored as
+    // before, but for the border's own pixels.
     let mut cut_by_the_border = 0;
     for (plain, wide) in by_margin[0].iter().zip(&by_margin[1]) {
         // Up to the pixels along the border next to model parts just beyond it.
@@ -116,7 +116,7 @@ fn gpu_chamfer_sums_equal_the_cpu_reference_and_out_of_view_arms_score_no_edges(
         assert!(wide.edge_pixels >= wide.visible_pixels);
         if wide.edge_pixels > wide.visible_pixels {
             cut_by_the_border += 1;
-            assert!(wide.weighted > plain.weighted, "edges beyond the border cost");
+            assert!((wide.weighted - plain.weighted).abs() <= 0.02 * plain.weighted + 20.0, "no distance read beyond");
         }
     }
     assert!(cut_by_the_border > 0, "some hypotheses reach beyond the image");
