@@ -234,7 +234,7 @@ fn broken_recorded_sets_give_errors_naming_the_frame_and_field() {
     calibrate("000001-left.png is not a PNG");
     std::fs::copy(set.join("frames/000000-left.png"), set.join("frames/000001-left.png")).expect("copy");
 
-    std::fs::write(set.join("frames.jsonl"), frames.replacen("\"head\":[-25.0", "\"head\":[NaN", 1)).expect("write");
+    std::fs::write(set.join("frames.jsonl"), frames.replacen("\"head\":[", "\"head\":[NaN,", 1)).expect("write");
     calibrate("frames.jsonl: line 1");
     let nan_encoder = frames.replacen("\"torso\":[0.0,0.0,0.0]", "\"torso\":[0.0,1e999,0.0]", 1);
     std::fs::write(set.join("frames.jsonl"), nan_encoder).expect("write");
