@@ -375,11 +375,7 @@ impl ParticleFilter {
             if cycle == 0 {
                 // The hand must be visible: judge by the best-fitting particles' edges.
                 let best = (0..m).min_by(|&a, &b| self.chamfer[a].total_cmp(&self.chamfer[b])).unwrap_or(0);
-                outcome.best_edge_pixels = per_slot[best * slots].visible_pixels;
-                if outcome.best_edge_pixels < self.config.min_edge_pixels {
-                    self.frames_skipped += 1;
-                    outcome.used = false;
-                    outcome.noise_deg = self.noise_rad.to_degrees();
+                if !self.hand_visible(per_slot[best * slots].visible_pixels, &mut outcome) {
                     return Ok(outcome);
                 }
             }
@@ -452,11 +448,7 @@ impl ParticleFilter {
         let chamfer: Vec<f64> = sums.iter().map(|s| self.charged_mean(s)).collect();
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by(|&a, &b| chamfer[a].total_cmp(&chamfer[b]));
-        outcome.best_edge_pixels = per_slot[order[0] * slots].visible_pixels;
-        if outcome.best_edge_pixels < self.config.min_edge_pixels {
-            self.frames_skipped += 1;
-            outcome.used = false;
-            outcome.noise_deg = self.noise_rad.to_degrees();
+        if !self.hand_visible(per_slot[order[0] * slots].visible_pixels, outcome) {
             return Ok(false);
         }
         self.particles = order[..m].iter().flat_map(|&c| candidates[c * j..(c + 1) * j].iter().copied()).collect();
@@ -526,6 +518,19 @@ impl ParticleFilter {
             if ess(mid) >= target { lo = mid } else { hi = mid }
         }
         lo
+    }
+
+    /// Whether the best particle's `visible` edge pixels (newest frame) show the hand well
+    /// enough to use the frame; when not, the frame is counted and reported as skipped.
+    fn hand_visible(&mut self, visible: f64, outcome: &mut FrameOutcome) -> bool {
+        outcome.best_edge_pixels = visible;
+        if visible >= self.config.min_edge_pixels {
+            return true;
+        }
+        self.frames_skipped += 1;
+        outcome.used = false;
+        outcome.noise_deg = self.noise_rad.to_degrees();
+        false
     }
 
     /// A particle's window sum scored against the cloud's median particle (see

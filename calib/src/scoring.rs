@@ -36,8 +36,8 @@ impl DistanceImage {
         self.data[(y * self.width + x) as usize]
     }
 
-    /// The image with `margin` pixels added on every side, holding its largest value: the
-    /// distance a model edge beyond the image's border scores.
+    /// The image with `margin` pixels added on every side (holding its largest value), laid
+    /// out as a renderer with that margin reads it; scorers read no distance there.
     pub fn padded(&self, margin: u32) -> DistanceImage {
         if margin == 0 {
             return self.clone();

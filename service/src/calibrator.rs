@@ -68,10 +68,8 @@ pub struct Calibrator {
 
 /// A filter at its prior and an empty frame window.
 fn prior(settings: &CalibratorSettings, joints: usize) -> Result<(ParticleFilter, FrameWindow)> {
-    let filter = ParticleFilter::new(
-        FilterConfig { missing_edge_px: settings.truncate_px.min(settings.filter.missing_edge_px), ..settings.filter },
-        joints,
-    )?;
+    // The missing-edge charge follows the distance cap, set before each frame (`observe`).
+    let filter = ParticleFilter::new(settings.filter, joints)?;
     let window = FrameWindow::new(settings.window, settings.window_spacing).context("--window")?;
     Ok((filter, window))
 }

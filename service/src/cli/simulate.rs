@@ -72,8 +72,8 @@ const SUB_PIXELS: u32 = 3;
 fn supersampled(k: &Intrinsics, samples: u32) -> Intrinsics {
     let s = samples as f64;
     Intrinsics {
-        width: k.width * samples,
-        height: k.height * samples,
+        width: k.width.saturating_mul(samples),
+        height: k.height.saturating_mul(samples),
         fx: k.fx * s,
         fy: k.fy * s,
         cx: k.cx * s,
