@@ -720,6 +720,11 @@ pub struct PolishConfig {
     /// spread of `initial_step_deg` until it falls below `min_step_deg` (0: none).
     pub population: usize,
     pub generations: usize,
+    /// The CMA-ES stage charges missing and moved-out edges against each generation's
+    /// median candidate (as the filter does against its cloud's) instead of the start:
+    /// for a search whose start is far off, whose hand may be out of view.
+    #[serde(default)]
+    pub charge_against_population: bool,
     pub seed: u64,
 }
 
@@ -734,6 +739,7 @@ impl Default for PolishConfig {
             max_offset_deg: 30.0,
             population: 16,
             generations: 80,
+            charge_against_population: false,
             seed: 1,
         }
     }
@@ -810,7 +816,9 @@ pub fn polish(
         let found = crate::cmaes::minimise(start, &cma, |candidates, values| {
             sums.resize(values.len(), ChamferSum::default());
             score(candidates, &mut sums)?;
-            values.iter_mut().zip(&sums).for_each(|(v, s)| *v = charged(s));
+            let reference = if config.charge_against_population { typical_counts(&sums) } else { typical };
+            let charge = |s| charged_mean(s, reference, config.missing_edge_px, config.missing_edge_fraction);
+            values.iter_mut().zip(&sums).for_each(|(v, s)| *v = charge(s));
             Ok::<(), FilterError>(())
         })?;
         (found.best, found.value, found.generations)

@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 use anyhow::{Context, Result, anyhow, bail};
 use bodyschema_calib::filter::{
     Estimate, FilterConfig, FrameOutcome, FrameWindow, ParticleFilter, ParticleScoring, PolishConfig, Polished,
-    WindowFrame, polish,
+    WindowFrame, charged_mean, polish,
 };
 use bodyschema_calib::model::{Camera, Intrinsics, JointOffsets, PartSet};
 use bodyschema_calib::scoring::{ChamferSum, DistanceImage};
@@ -64,6 +64,19 @@ pub struct Calibrator {
     scoring: ParticleScoring,
     kept: Vec<WindowFrame>,
     keep_every: usize,
+}
+
+/// What [`Calibrator::search`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Searched {
+    pub offsets: Vec<f64>,
+    pub generations: usize,
+    /// d̄ over the kept frames at the fine cap, of the search's offsets and of the filter's
+    /// estimate, both charged against the better of the two.
+    pub chamfer_px: f64,
+    pub filter_chamfer_px: f64,
+    /// The search's offsets fit better and replace the filter's estimate as the polish's start.
+    pub adopted: bool,
 }
 
 /// A filter at its prior and an empty frame window.
@@ -265,6 +278,46 @@ impl Calibrator {
         Ok(outcome)
     }
 
+    /// A wide search over all the kept frames, for when the filter settled in a wrong basin
+    /// (large offsets put every early particle's hand far from the image's, and a basin
+    /// that fits the first frames can hide the hand in the later ones): CMA-ES from the
+    /// prior's centre with the prior's spread, on distances capped at the coarse cap, so
+    /// outlines tens of pixels off still pull, each candidate charged against its
+    /// generation's median. `None` with nothing kept or estimated yet, or `generations` 0.
+    pub fn search(&mut self, generations: usize, population: usize) -> Result<Option<Searched>> {
+        let Some(estimate) = self.filter.estimate().map(|e| e.offsets.clone()) else { return Ok(None) };
+        if self.kept.is_empty() || generations == 0 {
+            return Ok(None);
+        }
+        let config = PolishConfig {
+            iterations: 0,
+            initial_step_deg: self.settings.filter.initial_spread_deg,
+            // The polish takes over from the scale it starts at.
+            min_step_deg: PolishConfig::default().initial_step_deg,
+            population,
+            generations,
+            charge_against_population: true,
+            ..PolishConfig::default()
+        };
+        let centre = vec![0.0; estimate.len()];
+        let searched = self.descend(&centre, &[], &config, self.widest_cap())?;
+        // Judged as the polish will judge them, at the fine cap, each charged against the
+        // better of the two: the more edges shown, the fewer beyond the image.
+        let fine = self.settings.truncate_px;
+        let sums = self.kept_sums(&[searched.offsets.clone(), estimate], fine)?;
+        let outside = |s: &ChamferSum| s.edge_pixels - s.visible_pixels;
+        let reference = (sums[0].edge_pixels.max(sums[1].edge_pixels), outside(&sums[0]).min(outside(&sums[1])));
+        let [chamfer_px, filter_chamfer_px] =
+            [0, 1].map(|k| charged_mean(&sums[k], reference, fine, self.settings.filter.missing_edge_fraction));
+        Ok(Some(Searched {
+            offsets: searched.offsets,
+            generations: searched.generations,
+            chamfer_px,
+            filter_chamfer_px,
+            adopted: chamfer_px < filter_chamfer_px,
+        }))
+    }
+
     /// Descent on d̄ over all the kept frames from `start` (the filter's estimate when
     /// `None`), along the joints and the cloud's principal axes. `None` when no frame is kept
     /// or nothing was estimated yet.
@@ -274,22 +327,43 @@ impl Calibrator {
             return Ok(None);
         }
         let start = start.unwrap_or(&estimate.offsets).to_vec();
+        let axes = self.filter.principal_axes();
+        Ok(Some(self.descend(&start, &axes, config, self.settings.truncate_px)?))
+    }
+
+    /// A renderer of the kept frames with their distances capped at `cap` pixels.
+    fn kept_renderer(&self, cap: f64) -> Result<BatchRenderer> {
         let intrinsics: Vec<_> = self.kept.iter().flat_map(|_| self.cameras.iter().map(|c| c.intrinsics)).collect();
         let mut renderer = BatchRenderer::new(self.gpu.clone(), &self.parts.meshes, &intrinsics, scoring_options())?;
-        let cap = self.settings.truncate_px;
         let distances: Vec<DistanceImage> =
             self.kept.iter().flat_map(|f| f.distances.iter().map(|d| d.clone().truncated(cap as f32))).collect();
         renderer.set_distances(&distances)?;
+        Ok(renderer)
+    }
+
+    /// Each of `candidates`' sums over all the kept frames at the cap `cap`.
+    fn kept_sums(&mut self, candidates: &[Vec<f64>], cap: f64) -> Result<Vec<ChamferSum>> {
+        let mut renderer = self.kept_renderer(cap)?;
+        let frames: Vec<&WindowFrame> = self.kept.iter().collect();
+        let flat: Vec<f64> = candidates.concat();
+        let mut per_frame = vec![ChamferSum::default(); candidates.len() * frames.len()];
+        self.scoring.score(&mut renderer, &self.parts, &self.offsets, &frames, &flat, &mut per_frame)?;
+        Ok(per_frame.chunks_exact(frames.len()).map(ChamferSum::total).collect())
+    }
+
+    /// [`polish`] over all the kept frames with their distances capped at `cap` pixels.
+    fn descend(&mut self, start: &[f64], axes: &[Vec<f64>], config: &PolishConfig, cap: f64) -> Result<Polished> {
+        let mut renderer = self.kept_renderer(cap)?;
         let frames: Vec<&WindowFrame> = self.kept.iter().collect();
         let config = PolishConfig {
-            missing_edge_px: cap.min(self.settings.filter.missing_edge_px),
+            missing_edge_px: cap,
             missing_edge_fraction: self.settings.filter.missing_edge_fraction,
             seed: self.settings.filter.seed,
             ..*config
         };
         let (scoring, parts, offsets) = (&mut self.scoring, &self.parts, &self.offsets);
         let mut per_frame = Vec::new();
-        let polished = polish(&start, &self.filter.principal_axes(), &config, |candidates, out| {
+        let polished = polish(start, axes, &config, |candidates, out| {
             per_frame.resize(out.len() * frames.len(), ChamferSum::default());
             scoring.score(&mut renderer, parts, offsets, &frames, candidates, &mut per_frame)?;
             for (sum, views) in out.iter_mut().zip(per_frame.chunks_exact(frames.len())) {
@@ -297,6 +371,6 @@ impl Calibrator {
             }
             Ok(())
         })?;
-        Ok(Some(polished))
+        Ok(polished)
     }
 }

@@ -16,6 +16,9 @@ use crate::hand_geometry::{FINGERTIPS, HandGeometry, HandView};
 use crate::recording::{FrameRecord, Recording, SetFormat};
 use crate::robot_args::{LoadedRobot, RobotArgs};
 
+/// Candidates per generation of the wide search.
+const SEARCH_POPULATION: usize = 48;
+
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
     /// The recorded set: the project's format or a yarpdatadumper dump
@@ -56,6 +59,11 @@ pub struct CalibrateArgs {
     /// 0: report the filter's estimate as it is
     #[arg(long, default_value_t = 40)]
     polish_frames: usize,
+    /// Generations at most of the wide search over the polish's frames (CMA-ES from zero
+    /// offsets with --initial-spread), which replaces the filter's estimate as the polish's
+    /// start when it fits them better; 0: no search
+    #[arg(long, default_value_t = 150)]
+    search_generations: usize,
     /// Write a picture per frame (or every --overlay-every frames): the camera images with
     /// the model's outline and fingertips before (red) and after (green) calibration
     #[arg(long, value_name = "DIR")]
@@ -228,15 +236,30 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     progress.finish_and_clear();
     let seconds_per_frame = start.elapsed().as_secs_f64() / recording.frames.len() as f64;
     let estimate = calibrator.estimate().context("no frame showed the hand: nothing was estimated")?.clone();
+    let search_start = std::time::Instant::now();
+    let searched = calibrator.search(args.search_generations, SEARCH_POPULATION)?;
+    let search_seconds = search_start.elapsed().as_secs_f64();
+    if let Some(s) = &searched {
+        tracing::info!(
+            seconds = search_seconds,
+            generations = s.generations,
+            search_px = s.chamfer_px,
+            filter_px = s.filter_chamfer_px,
+            adopted = s.adopted,
+            "searched the polish's frames"
+        );
+    }
+    let start = searched.as_ref().filter(|s| s.adopted).map(|s| s.offsets.as_slice());
     let polish_start = std::time::Instant::now();
-    let polished = calibrator.polish(None, &PolishConfig::default())?;
+    let polished = calibrator.polish(start, &PolishConfig::default())?;
+    let polish_seconds = polish_start.elapsed().as_secs_f64();
     if let Some(polished) = &polished {
         tracing::info!(
             frames = calibrator.kept_frames(),
             iterations = polished.iterations,
             from_px = polished.start_chamfer_px,
             to_px = polished.chamfer_px,
-            seconds = polish_start.elapsed().as_secs_f64(),
+            seconds = polish_seconds,
             "polished the estimate"
         );
     }
@@ -267,6 +290,15 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
             "iterations": p.iterations,
             "start_chamfer_px": p.start_chamfer_px,
             "chamfer_px": p.chamfer_px,
+            "seconds": polish_seconds,
+        })),
+        "search": searched.as_ref().map(|s| json!({
+            "offsets_deg": by_joint(&s.offsets),
+            "generations": s.generations,
+            "chamfer_px": s.chamfer_px,
+            "filter_chamfer_px": s.filter_chamfer_px,
+            "adopted": s.adopted,
+            "seconds": search_seconds,
         })),
         "mean_deg": by_joint(&estimate.mean),
         "std_deg": by_joint(&estimate.std),
