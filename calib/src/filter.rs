@@ -1145,6 +1145,42 @@ mod tests {
     }
 
     #[test]
+    fn a_search_from_a_hidden_start_charges_against_its_population_and_finds_the_hand() {
+        // The hand leaves the view when the first three offsets all exceed 15°: 300 of its
+        // 400 edge pixels go beyond the image, and the 100 left (the arm) fit at 1 px, better
+        // than anything in view but the truth's neighbourhood (0.8 px + 0.1 px per degree).
+        let scene = |particles: &[f64], out: &mut [ChamferSum]| {
+            for (beta, slot) in particles.chunks_exact(7).zip(out.iter_mut()) {
+                let deg: Vec<f64> = beta.iter().map(|b| b.to_degrees()).collect();
+                *slot = if deg[..3].iter().all(|&v| v > 15.0) {
+                    ChamferSum { weighted: 100.0, edge_pixels: 400.0, visible_pixels: 100.0 }
+                } else {
+                    let error: f64 = deg.iter().zip(TRUTH_DEG).map(|(b, t)| (b - t).powi(2)).sum::<f64>().sqrt();
+                    ChamferSum { weighted: 400.0 * (0.8 + 0.1 * error), edge_pixels: 400.0, visible_pixels: 400.0 }
+                };
+            }
+            Ok(())
+        };
+        let start = [20f64, 20.0, 20.0, 0.0, 0.0, 0.0, 0.0].map(f64::to_radians);
+        let search = |charge_against_population| {
+            let config = PolishConfig {
+                iterations: 0,
+                initial_step_deg: 10.0,
+                min_step_deg: 0.5,
+                population: 48,
+                generations: 300,
+                charge_against_population,
+                ..PolishConfig::default()
+            };
+            let found = polish(&start, &[], &config, scene).expect("search");
+            found.offsets.iter().zip(TRUTH_DEG).map(|(b, t)| (b.to_degrees() - t).abs()).fold(0.0, f64::max)
+        };
+        // Charged against the start, which hides the hand itself, hiding costs nothing.
+        assert!(search(false) > 10.0, "the start-charged search left the hidden pocket: {}", search(false));
+        assert!(search(true) < 1.0, "the population-charged search is {}° off", search(true));
+    }
+
+    #[test]
     fn a_snapshot_restores_the_filter_bit_for_bit() {
         let mut original = run(FilterConfig::default(), 3);
         let snapshot = original.snapshot();

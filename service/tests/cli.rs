@@ -173,6 +173,7 @@ fn simulate_calibrate_and_evaluate_run_end_to_end_on_a_small_set() {
     }
     assert_eq!(value["joints"].as_array().map(Vec::len), Some(7));
     assert_eq!(value["history"].as_array().map(Vec::len), Some(3));
+    assert!(value["search"]["adopted"].is_boolean(), "the wide search is reported: {}", value["search"]);
     let last = &value["history"][2];
     assert_eq!(last["hand_in_camera"]["translation_m"].as_array().map(Vec::len), Some(3));
     for camera in ["left", "right"] {
