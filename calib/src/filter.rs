@@ -712,6 +712,10 @@ pub struct PolishConfig {
     pub min_step_deg: f64,
     /// The missing-edge charge, as in [`FilterConfig::missing_edge_px`] and
     /// [`FilterConfig::missing_edge_fraction`] (the start's edge pixels are the reference).
+    /// The polish charges every edge its start shows and a candidate hides (fraction 1):
+    /// its start is one hypothesis near the answer, not a cloud of poses that differ in
+    /// how much outline they show, and any edge it may hide for free is an edge whose
+    /// misfit it may hide (a hand whose outline the camera barely shows turns to show less).
     pub missing_edge_px: f64,
     pub missing_edge_fraction: f64,
     /// Offsets are kept within ± this (degrees).
@@ -735,7 +739,7 @@ impl Default for PolishConfig {
             initial_step_deg: 2.0,
             min_step_deg: 0.05,
             missing_edge_px: 10.0,
-            missing_edge_fraction: DEFAULT_MISSING_EDGE_FRACTION,
+            missing_edge_fraction: 1.0,
             max_offset_deg: 30.0,
             population: 16,
             generations: 80,
@@ -1056,6 +1060,37 @@ mod tests {
             assert!((b.to_degrees() - t).abs() < 0.1, "{:.3}° vs {t}°", b.to_degrees());
         }
         assert!(polish(&start, &[vec![1.0]], &PolishConfig::default(), valley).is_err(), "a short direction");
+    }
+
+    #[test]
+    fn the_polish_does_not_hide_edges_that_fit_badly() {
+        // A hand of 100 edge pixels at the true offsets (0°): 60 whose image edges are found,
+        // 1 px off plus 0.2 px per degree of the first offset, and 40 whose image edges are
+        // missing (6 px off), which turn out of view as the first offset grows to 5°. Hiding
+        // them lowers the plain mean (2.0 px at 5° against 3.0 px at the truth).
+        let turning = |particles: &[f64], out: &mut [ChamferSum]| {
+            for (b, slot) in particles.chunks_exact(2).zip(out.iter_mut()) {
+                let (turn, other) = (b[0].to_degrees(), b[1].to_degrees());
+                let faint = 40.0 * (1.0 - turn / 5.0).clamp(0.0, 1.0);
+                let fitting = 60.0 * (1.0 + 0.2 * turn.abs() + 0.5 * other.abs());
+                *slot = ChamferSum {
+                    weighted: fitting + 6.0 * faint,
+                    edge_pixels: 60.0 + faint,
+                    visible_pixels: 60.0 + faint,
+                };
+            }
+            Ok(())
+        };
+        // The start shows every edge (the polish charges against its start's).
+        let start = [-1.0f64.to_radians(), 0.5f64.to_radians()];
+        let polished = polish(&start, &[], &PolishConfig::default(), turning).expect("polish");
+        for b in &polished.offsets {
+            assert!(b.to_degrees().abs() < 0.1, "every edge the start shows is charged: {:.3}°", b.to_degrees());
+        }
+        // Charged only below half the start's edges, the hand turns its faint edges away.
+        let lenient = PolishConfig { missing_edge_fraction: 0.5, ..PolishConfig::default() };
+        let hidden = polish(&start, &[], &lenient, turning).expect("polish");
+        assert!(hidden.offsets[0].to_degrees() > 4.0, "{:.3}°", hidden.offsets[0].to_degrees());
     }
 
     #[test]

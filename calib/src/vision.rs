@@ -1,6 +1,7 @@
 //! Image edges and their distance transform with OpenCV: the observation side of the
-//! Chamfer score (Vicente et al. 2017: 3×3 blur, Canny(65, 195), L2 distance transform with
-//! a 5×5 mask, clamped to 255).
+//! Chamfer score (after Vicente et al. 2017: 3×3 blur, Canny, L2 distance transform with a
+//! 5×5 mask, clamped to 255; their Canny thresholds were 65/195, ours are lower: see
+//! [`EdgeOptions`]).
 
 use opencv::core::{self, Mat, Size};
 use opencv::imgproc;
@@ -55,7 +56,14 @@ impl Image8 {
     }
 }
 
-/// Edge detection settings; the defaults are the source authors'.
+/// Edge detection settings. The blur and the distance mask are the source authors'; the
+/// Canny thresholds are lower than their 65/195. An edge starts only where the blurred
+/// gradient (Sobel, L1) passes the high threshold, about three times the step's contrast:
+/// 195 misses every step under about 65 grey levels, and a mid-grey hand against a wall
+/// of a similar grey then shows almost none of its outline (the simulator's sets: the
+/// fingers vanish and only the thumb and the wrist's dark joint remain). A fit to the edges
+/// that remain is pulled off the truth: on `simulate --seed 1`, a polish started at the
+/// true offsets moved the hand 6.1 mm away at 65/195 and 1.5 mm at 30/90.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdgeOptions {
     /// Blur with a 3×3 Gaussian before Canny.
@@ -68,7 +76,7 @@ pub struct EdgeOptions {
 
 impl Default for EdgeOptions {
     fn default() -> Self {
-        EdgeOptions { blur: true, canny_low: 65.0, canny_high: 195.0, precise_distance: false }
+        EdgeOptions { blur: true, canny_low: 30.0, canny_high: 90.0, precise_distance: false }
     }
 }
 

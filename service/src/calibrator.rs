@@ -28,6 +28,8 @@ pub struct CalibratorSettings {
     /// over the first `coarse_frames` used frames (0 frames: `truncate_px` throughout).
     pub truncate_start_px: f64,
     pub coarse_frames: usize,
+    /// How each camera image's edges are found.
+    pub edges: EdgeOptions,
     /// Every this many used frames one is kept for [`Calibrator::polish`] (0: none kept).
     pub keep_every: usize,
     /// At most this many frames are kept; beyond, every other kept frame is dropped and
@@ -44,6 +46,7 @@ impl Default for CalibratorSettings {
             truncate_px: 10.0,
             truncate_start_px: 40.0,
             coarse_frames: 20,
+            edges: EdgeOptions::default(),
             keep_every: 2,
             keep_at_most: 40,
         }
@@ -136,6 +139,10 @@ impl Calibrator {
         if !(settings.truncate_start_px > 0.0) {
             bail!("--truncate-start-px must be a positive number of pixels, got {}", settings.truncate_start_px);
         }
+        let (low, high) = (settings.edges.canny_low, settings.edges.canny_high);
+        if !(low.is_finite() && high.is_finite() && 0.0 <= low && low <= high) {
+            bail!("the Canny thresholds (--canny-low {low}, --canny-high {high}) must be finite with 0 ≤ low ≤ high");
+        }
         let (filter, window) = prior(&settings, offsets.len())?;
         let expected = window_intrinsics(&cameras, settings.window);
         if renderer.lock().map_err(|_| anyhow!("the shared renderer failed earlier"))?.intrinsics()
@@ -218,7 +225,7 @@ impl Calibrator {
             .iter()
             .zip(&self.cameras)
             .map(|(image, camera)| {
-                let distances = vision::distance_to_edges(image, &EdgeOptions::default())
+                let distances = vision::distance_to_edges(image, &self.settings.edges)
                     .with_context(|| format!("camera '{}'", camera.name))?;
                 Ok(distances.truncated(self.widest_cap() as f32))
             })
@@ -297,6 +304,8 @@ impl Calibrator {
             population,
             generations,
             charge_against_population: true,
+            // Against a population of far-apart candidates, as the filter charges its cloud.
+            missing_edge_fraction: self.settings.filter.missing_edge_fraction,
             ..PolishConfig::default()
         };
         let centre = vec![0.0; estimate.len()];
@@ -355,12 +364,7 @@ impl Calibrator {
     fn descend(&mut self, start: &[f64], axes: &[Vec<f64>], config: &PolishConfig, cap: f64) -> Result<Polished> {
         let mut renderer = self.kept_renderer(cap)?;
         let frames: Vec<&WindowFrame> = self.kept.iter().collect();
-        let config = PolishConfig {
-            missing_edge_px: cap,
-            missing_edge_fraction: self.settings.filter.missing_edge_fraction,
-            seed: self.settings.filter.seed,
-            ..*config
-        };
+        let config = PolishConfig { missing_edge_px: cap, seed: self.settings.filter.seed, ..*config };
         let (scoring, parts, offsets) = (&mut self.scoring, &self.parts, &self.offsets);
         let mut per_frame = Vec::new();
         let polished = polish(start, axes, &config, |candidates, out| {

@@ -247,6 +247,8 @@ fn broken_recorded_sets_give_errors_naming_the_frame_and_field() {
     std::fs::write(set.join("manifest.json"), manifest.replacen("\"width\": 320", "\"width\": 640", 1)).expect("write");
     calibrate("camera 0 is 640×240");
     std::fs::write(set.join("manifest.json"), &manifest).expect("restore");
+    let output = bodyschema(&["calibrate", &set_arg, "--canny-low", "100", "--canny-high", "50"]);
+    assert!(stderr(&output).contains("--canny-low 100, --canny-high 50"), "{}", stderr(&output));
     let output = bodyschema(&["calibrate", "/nonexistent/set"]);
     assert!(stderr(&output).contains("/nonexistent/set is not a recorded set"), "{}", stderr(&output));
 }

@@ -112,6 +112,7 @@ class GrpcTest(unittest.TestCase):
         self.assertEqual(list(session.cameras), ["left", "right"])
         self.assertEqual(session.filter.particles, 40)
         self.assertEqual(session.filter.truncate_px, 10.0, "defaults are filled in")
+        self.assertEqual((session.filter.canny_low, session.filter.canny_high), (30.0, 90.0))
         requests = (pb.StreamRequest(session_id=session.session_id, frame=client.frame_message(pb, self.set_dir, r))
                     for r in self.records)
         estimates = list(self.stubs.calibration.Stream(requests))
@@ -211,6 +212,8 @@ class GrpcTest(unittest.TestCase):
         self.expect(grpc.StatusCode.INVALID_ARGUMENT, "'middle' is not a camera", stream, bad)
         self.expect(grpc.StatusCode.INVALID_ARGUMENT, "filter.particles",
                     calibration.CreateSession, pb.CreateSessionRequest(filter=pb.FilterParameters(particles=10**6)))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "filter.canny_low",
+                    calibration.CreateSession, pb.CreateSessionRequest(filter=pb.FilterParameters(canny_low=100)))
         self.expect(grpc.StatusCode.INVALID_ARGUMENT, "joints",
                     calibration.CreateSession, pb.CreateSessionRequest(joints=["r_elbow", "wrong"]))
         self.expect(grpc.StatusCode.NOT_FOUND, "no robot 'r2d2'",

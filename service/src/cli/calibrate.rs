@@ -7,6 +7,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result, bail};
 use bodyschema_calib::filter::{FilterConfig, PolishConfig};
 use bodyschema_calib::model::{Camera, Chain, JointOffsets, PartSet};
+use bodyschema_calib::vision::EdgeOptions;
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
 use nalgebra::Point3;
 use serde_json::json;
@@ -55,6 +56,13 @@ pub struct CalibrateArgs {
     truncate_start_px: f64,
     #[arg(long, default_value_t = CalibratorSettings::default().coarse_frames)]
     coarse_frames: usize,
+    /// Canny's hysteresis thresholds on the (blurred) gray images: an edge starts where the
+    /// gradient exceeds the high one and goes on while it exceeds the low one. Lower them
+    /// when the arm's outline is faint against the background (see the overlays)
+    #[arg(long, default_value_t = EdgeOptions::default().canny_low)]
+    canny_low: f64,
+    #[arg(long, default_value_t = EdgeOptions::default().canny_high)]
+    canny_high: f64,
     /// Frames (spread over the set) of the final descent on d̄ from the filter's estimate;
     /// 0: report the filter's estimate as it is
     #[arg(long, default_value_t = 40)]
@@ -179,6 +187,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         truncate_px: args.truncate_px,
         truncate_start_px: args.truncate_start_px,
         coarse_frames: args.coarse_frames,
+        edges: EdgeOptions { canny_low: args.canny_low, canny_high: args.canny_high, ..EdgeOptions::default() },
         keep_every: if args.polish_frames > 0 { 1 } else { 0 },
         keep_at_most: args.polish_frames,
     };
@@ -311,6 +320,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         "truncate_px": args.truncate_px,
         "truncate_start_px": args.truncate_start_px,
         "coarse_frames": args.coarse_frames,
+        "canny": [args.canny_low, args.canny_high],
         "window": args.window,
         "window_spacing": args.window_spacing,
         "seed": args.seed,

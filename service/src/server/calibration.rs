@@ -5,6 +5,7 @@ use std::sync::{Arc, Mutex};
 
 use bodyschema_calib::filter::FilterConfig;
 use bodyschema_calib::model::{JointOffsets, PartSet};
+use bodyschema_calib::vision::EdgeOptions;
 use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::calibration_server::Calibration;
 use prost::Message;
@@ -42,6 +43,8 @@ fn settings(
         window_spacing: Some(given.window_spacing.unwrap_or(base.window_spacing as u32)),
         truncate_px: Some(given.truncate_px.unwrap_or(base.truncate_px)),
         prior_std_deg: Some(given.prior_std_deg.unwrap_or(defaults.initial_spread_deg)),
+        canny_low: Some(given.canny_low.unwrap_or(base.edges.canny_low)),
+        canny_high: Some(given.canny_high.unwrap_or(base.edges.canny_high)),
     };
     let particles = filled.particles.unwrap_or_default() as usize;
     if !(2..=max_particles).contains(&particles) {
@@ -62,6 +65,11 @@ fn settings(
     if window_spacing == 0 {
         return Err(invalid("filter.window_spacing", "must be at least 1"));
     }
+    let canny_low = finite("filter.canny_low", filled.canny_low.unwrap_or_default())?;
+    let canny_high = finite("filter.canny_high", filled.canny_high.unwrap_or_default())?;
+    if canny_low < 0.0 || canny_low > canny_high {
+        return Err(invalid("filter.canny_low", format!("{canny_low} is not in 0..={canny_high} (filter.canny_high)")));
+    }
     let settings = CalibratorSettings {
         // One cycle per frame, as `bodyschema calibrate` runs by default: the same frames and
         // seed give the same estimate here and there.
@@ -79,6 +87,7 @@ fn settings(
         // The same coarse-to-fine distance cap as `bodyschema calibrate`'s.
         truncate_start_px: base.truncate_start_px,
         coarse_frames: base.coarse_frames,
+        edges: EdgeOptions { canny_low, canny_high, ..base.edges },
         // The service publishes the filter's estimate; it keeps no frames for a polish.
         keep_every: 0,
         keep_at_most: 0,
