@@ -1,18 +1,23 @@
 //! Overlay pictures in the style of the source paper's figure 3: the camera image, dimmed,
 //! with the model's outline and fingertips drawn over it before calibration (red) and after
-//! (green), the cameras side by side.
+//! (green), the cameras side by side. The image's own edges, the ones the score measures
+//! distances to, are drawn under them (blue): where the arm's outline has none, the fit
+//! cannot see it, and the edge thresholds are too high for the images.
 
 use bodyschema_calib::vision::Image8;
 use nalgebra::Point2;
 
 pub const BEFORE: [u8; 3] = [255, 64, 64];
 pub const AFTER: [u8; 3] = [64, 255, 96];
+pub const IMAGE_EDGES: [u8; 3] = [70, 140, 255];
 
-/// One camera's layers: its image, the model's edge maps (255 on an edge) and the projected
-/// fingertips, before and after calibration. The maps have the image's size.
+/// One camera's layers: its image and its edges, the model's edge maps (non-zero on an
+/// edge) and the projected fingertips, before and after calibration. The maps have the
+/// image's size.
 #[derive(Debug)]
 pub struct OverlayView<'a> {
     pub image: &'a Image8,
+    pub image_edges: &'a [u8],
     pub edges_before: &'a [u8],
     pub edges_after: &'a [u8],
     pub tips_before: &'a [Point2<f64>],
@@ -40,7 +45,8 @@ pub fn compose(views: &[OverlayView<'_>]) -> (u32, u32, Vec<u8>) {
                 put(x, y, [v, v, v]);
             }
         }
-        for (edges, colour) in [(view.edges_before, BEFORE), (view.edges_after, AFTER)] {
+        for (edges, colour) in [(view.image_edges, IMAGE_EDGES), (view.edges_before, BEFORE), (view.edges_after, AFTER)]
+        {
             for (i, _) in edges.iter().enumerate().filter(|(_, e)| **e > 0) {
                 put((i % w as usize) as i64, (i / w as usize) as i64, colour);
             }
@@ -69,10 +75,14 @@ mod tests {
         let mut before = vec![0u8; 12];
         before[5] = 255; // (1, 1)
         let after = vec![0u8; 12];
+        let mut found = vec![0u8; 12];
+        found[5] = 255;
+        found[6] = 255; // (2, 1), under no model edge
         let tip = [Point2::new(2.0, 0.0)];
         let views = [
             OverlayView {
                 image: &image,
+                image_edges: &found,
                 edges_before: &before,
                 edges_after: &after,
                 tips_before: &[],
@@ -80,6 +90,7 @@ mod tests {
             },
             OverlayView {
                 image: &image,
+                image_edges: &after,
                 edges_before: &after,
                 edges_after: &after,
                 tips_before: &[],
@@ -89,7 +100,8 @@ mod tests {
         let (w, h, rgb) = compose(&views);
         assert_eq!((w, h), (8, 3));
         let px = |x: usize, y: usize| &rgb[(y * 8 + x) * 3..(y * 8 + x) * 3 + 3];
-        assert_eq!(px(1, 1), BEFORE);
+        assert_eq!(px(1, 1), BEFORE, "the model's outline over the image's edges");
+        assert_eq!(px(2, 1), IMAGE_EDGES);
         assert_eq!(px(0, 0), [60, 60, 60], "the image, dimmed");
         assert_eq!(px(4 + 2, 0), AFTER, "the second view's tip, shifted by the first view's width");
     }

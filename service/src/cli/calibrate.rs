@@ -7,7 +7,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result, bail};
 use bodyschema_calib::filter::{FilterConfig, PolishConfig};
 use bodyschema_calib::model::{Camera, Chain, JointOffsets, PartSet};
-use bodyschema_calib::vision::EdgeOptions;
+use bodyschema_calib::vision::{self, EdgeOptions};
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
 use nalgebra::Point3;
 use serde_json::json;
@@ -195,7 +195,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
     let geometry = HandGeometry::new(&set.loaded.robot, &set.cameras)?;
     let mut overlay = match &args.overlay {
-        Some(dir) => Some(Overlay::new(dir, args.overlay_every, gpu.clone(), &parts, &set.cameras)?),
+        Some(dir) => Some(Overlay::new(dir, args.overlay_every, gpu.clone(), &parts, &set.cameras, settings.edges)?),
         None => None,
     };
     let mut history = Vec::new();
@@ -342,17 +342,25 @@ struct Overlay {
     every: usize,
     renderer: BatchRenderer,
     poses: Vec<nalgebra::Isometry3<f32>>,
+    edge_options: EdgeOptions,
 }
 
 impl Overlay {
-    fn new(dir: &Path, every: usize, gpu: Arc<Gpu>, parts: &PartSet, cameras: &[Camera]) -> Result<Overlay> {
+    fn new(
+        dir: &Path,
+        every: usize,
+        gpu: Arc<Gpu>,
+        parts: &PartSet,
+        cameras: &[Camera],
+        edge_options: EdgeOptions,
+    ) -> Result<Overlay> {
         if every == 0 {
             bail!("--overlay-every must be at least 1");
         }
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
         let renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
-        Ok(Overlay { dir: dir.to_owned(), every, renderer, poses: Vec::new() })
+        Ok(Overlay { dir: dir.to_owned(), every, renderer, poses: Vec::new(), edge_options })
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -377,11 +385,20 @@ impl Overlay {
         let images: Vec<_> =
             recording.manifest.cameras.iter().map(|c| recording.image(frame, c)).collect::<Result<_>>()?;
         let edges: Vec<Vec<u8>> = rendered.iter().map(|v| v.edges()).collect();
+        let image_edges: Vec<Vec<u8>> = images
+            .iter()
+            .zip(&recording.manifest.cameras)
+            .map(|(image, camera)| {
+                vision::edges(image, &self.edge_options)
+                    .with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))
+            })
+            .collect::<Result<_>>()?;
         let tips = |view: &HandView| view.tips.iter().flatten().copied().collect::<Vec<_>>();
         let tips: Vec<(Vec<_>, Vec<_>)> = before.iter().zip(after).map(|(b, a)| (tips(b), tips(a))).collect();
         let views: Vec<crate::overlay::OverlayView<'_>> = (0..cameras)
             .map(|c| crate::overlay::OverlayView {
                 image: &images[c],
+                image_edges: &image_edges[c],
                 edges_before: &edges[c],
                 edges_after: &edges[cameras + c],
                 tips_before: &tips[c].0,
