@@ -15,6 +15,9 @@ const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
 pub struct Series {
     pub name: String,
     pub points: Vec<(f64, f64)>,
+    /// A point drawn as a dot in the series' colour, not joined to the line (a final
+    /// result that no step of the line reached).
+    pub dot: Option<(f64, f64)>,
 }
 
 /// Registers the label font once; a missing font is an error that says what to install.
@@ -35,7 +38,8 @@ fn register_font() -> Result<()> {
 pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series]) -> Result<()> {
     register_font()?;
     let finite = |&(x, y): &(f64, f64)| x.is_finite() && y.is_finite();
-    let points: Vec<(f64, f64)> = series.iter().flat_map(|s| s.points.iter().copied().filter(finite)).collect();
+    let points: Vec<(f64, f64)> =
+        series.iter().flat_map(|s| s.points.iter().chain(&s.dot).copied().filter(finite)).collect();
     if points.is_empty() {
         bail!("{}: nothing to plot", path.display());
     }
@@ -45,6 +49,10 @@ pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series:
     }
     if x1 <= x0 {
         x1 = x0 + 1.0;
+    }
+    if series.iter().any(|s| s.dot.is_some()) {
+        // Room for the dots at the right end.
+        x1 += (x1 - x0) * 0.02;
     }
     let pad = ((y1 - y0) * 0.05).max(1e-9);
     let (y0, y1) = (y0 - pad, y1 + pad);
@@ -64,6 +72,7 @@ pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series:
                 .draw_series(LineSeries::new(s.points.iter().copied().filter(finite), colour.stroke_width(2)))?
                 .label(s.name.clone())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
+            chart.draw_series(s.dot.filter(finite).map(|p| Circle::new(p, 5, colour.filled())))?;
         }
         chart
             .configure_series_labels()
@@ -158,8 +167,8 @@ mod tests {
         let dir = tempfile::tempdir().expect("temp dir");
         let path = dir.path().join("plot.png");
         let series = vec![
-            Series { name: "a".into(), points: (0..20).map(|i| (i as f64, (i as f64).sqrt())).collect() },
-            Series { name: "b".into(), points: vec![(0.0, 1.0), (5.0, f64::NAN), (19.0, 0.5)] },
+            Series { name: "a".into(), points: (0..20).map(|i| (i as f64, (i as f64).sqrt())).collect(), dot: None },
+            Series { name: "b".into(), points: vec![(0.0, 1.0), (5.0, f64::NAN), (19.0, 0.5)], dot: Some((21.0, 0.1)) },
         ];
         line_plot(&path, "test", "frame", "error [°]", &series).expect("plot");
         let image = crate::recording::read_png(&path).expect("a PNG");

@@ -464,8 +464,11 @@ fn error_history(result: &serde_json::Value, truth: &[f64], what: &Path) -> Resu
         .collect()
 }
 
+/// Each joint's error against frames, as CSV and as a plot; the plot marks `final_errors`
+/// (the result's, after the search and the polish) with a dot just after the last frame.
 fn write_error_history(
     history: &[(usize, Option<Vec<f64>>)],
+    final_errors: &[f64],
     names: &[String],
     csv: Option<&Path>,
     plot: Option<&Path>,
@@ -482,15 +485,23 @@ fn write_error_history(
         std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
     }
     if let Some(path) = plot {
+        let after_last = history.iter().map(|(f, _)| *f).max().unwrap_or(0) as f64 + 1.0;
         let series: Vec<crate::plots::Series> = names
             .iter()
             .enumerate()
             .map(|(j, name)| crate::plots::Series {
                 name: name.clone(),
                 points: history.iter().filter_map(|(f, e)| e.as_ref().map(|e| (*f as f64, e[j]))).collect(),
+                dot: final_errors.get(j).map(|e| (after_last, *e)),
             })
             .collect();
-        crate::plots::line_plot(path, "absolute offset error per joint", "frame", "|error| [°]", &series)?;
+        crate::plots::line_plot(
+            path,
+            "absolute offset error per joint: the filter's, frame by frame; the result's (dots)",
+            "frame",
+            "|error| [°]",
+            &series,
+        )?;
     }
     Ok(())
 }
@@ -522,12 +533,11 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
     let result: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{} is not JSON", args.result.display()))?;
     let estimate = offsets_from(&result["offsets_deg"], &names, &args.result)?;
+    let errors: Vec<f64> = estimate.iter().zip(&truth).map(|(e, t)| (e - t).abs().to_degrees()).collect();
     if args.csv.is_some() || args.plot.is_some() {
         let history = error_history(&result, &truth, &args.result)?;
-        write_error_history(&history, &names, args.csv.as_deref(), args.plot.as_deref())?;
+        write_error_history(&history, &errors, &names, args.csv.as_deref(), args.plot.as_deref())?;
     }
-
-    let errors: Vec<f64> = estimate.iter().zip(&truth).map(|(e, t)| (e - t).abs().to_degrees()).collect();
     let mut sorted = errors.clone();
     sorted.sort_by(f64::total_cmp);
     let median = if sorted.len() % 2 == 1 {

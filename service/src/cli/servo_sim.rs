@@ -376,6 +376,7 @@ fn write_trace(dir: &std::path::Path, pose: usize, trace: &[TraceSample], joints
     let series = |name: &str, f: &dyn Fn(&TraceSample) -> f64| crate::plots::Series {
         name: name.to_owned(),
         points: trace.iter().map(|s| (s.time_s, f(s))).collect(),
+        dot: None,
     };
     crate::plots::line_plot(
         &dir.join(format!("pose{pose}_error.png")),
@@ -395,6 +396,7 @@ fn write_trace(dir: &std::path::Path, pose: usize, trace: &[TraceSample], joints
         .map(|(j, name)| crate::plots::Series {
             name: name.clone(),
             points: trace.iter().map(|s| (s.time_s, s.velocities[j])).collect(),
+            dot: None,
         })
         .collect();
     crate::plots::line_plot(
