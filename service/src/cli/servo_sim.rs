@@ -10,11 +10,10 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::filter::{DEFAULT_MISSING_EDGE_FRACTION, FilterConfig, PolishConfig};
+use bodyschema_calib::filter::{FilterConfig, PolishConfig};
 use bodyschema_calib::model::{Chain, JointOffsets};
 use bodyschema_calib::servo::{self, Gain, RunStatus, ServoConfig, ServoModel};
 use bodyschema_calib::sim::{Babbling, DEFAULT_OFFSETS_DEG};
-use bodyschema_calib::vision::EdgeOptions;
 use bodyschema_renderer::{AdapterChoice, Gpu};
 use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -216,13 +215,8 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
         3.0,
         args.seed,
     )?;
-    // This experiment keeps the edge thresholds and the polish's charge it was measured with
-    // (the source's 65/195, hidden edges charged below half the start's): it has no wide
-    // search, and with calibrate's 30/90 and full charge its calibration settled in a wrong
-    // basin (shoulder pitch +1.8° for −10°; 94.5 mm closed loop against 4.5 mm, seed 1).
     let settings = CalibratorSettings {
         filter: FilterConfig { particles: args.particles, cycles: 1, seed: args.seed, ..Default::default() },
-        edges: EdgeOptions { canny_low: 65.0, canny_high: 195.0, ..EdgeOptions::default() },
         keep_at_most: 20,
         ..Default::default()
     };
@@ -237,9 +231,9 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
         calibrator.observe(measured, distances)?;
         progress.inc(1);
     }
-    let full = PolishConfig { missing_edge_fraction: DEFAULT_MISSING_EDGE_FRACTION, ..Default::default() };
+    let full = PolishConfig::default();
     // The re-polish during the reaches starts near its answer: probes alone, no population.
-    let again = PolishConfig { initial_step_deg: 0.5, iterations: 20, population: 0, ..full };
+    let again = PolishConfig { initial_step_deg: 0.5, iterations: 20, population: 0, ..Default::default() };
     let mut beta = match calibrator.polish(None, &full)? {
         Some(p) => p.offsets,
         None => calibrator.estimate().map_or(vec![0.0; joints.len()], |e| e.offsets.clone()),
