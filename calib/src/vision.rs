@@ -92,15 +92,23 @@ fn gray_mat(width: u32, height: u32, data: &[u8]) -> Result<Mat, VisionError> {
     Ok(Mat::new_rows_cols_with_data(height as i32, width as i32, data)?.try_clone()?)
 }
 
+impl EdgeOptions {
+    /// The thresholds are finite with 0 ≤ low ≤ high.
+    pub fn checked(self) -> Result<EdgeOptions, VisionError> {
+        let (low, high) = (self.canny_low, self.canny_high);
+        if !(low.is_finite() && high.is_finite() && 0.0 <= low && low <= high) {
+            return Err(VisionError::Input(format!(
+                "Canny thresholds {low} and {high} must be finite with 0 ≤ low ≤ high"
+            )));
+        }
+        Ok(self)
+    }
+}
+
 /// Canny edges: 255 on an edge, 0 elsewhere.
 pub fn edges(image: &Image8, options: &EdgeOptions) -> Result<Vec<u8>, VisionError> {
     let image = image.clone().checked()?;
-    if !(options.canny_low.is_finite() && options.canny_high.is_finite() && options.canny_low <= options.canny_high) {
-        return Err(VisionError::Input(format!(
-            "Canny thresholds {} and {} must be finite with low ≤ high",
-            options.canny_low, options.canny_high
-        )));
-    }
+    let options = options.checked()?;
     let gray = gray_mat(image.width, image.height, &image.to_gray())?;
     let source = if options.blur {
         let mut blurred = Mat::default();

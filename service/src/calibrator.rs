@@ -139,10 +139,9 @@ impl Calibrator {
         if !(settings.truncate_start_px > 0.0) {
             bail!("--truncate-start-px must be a positive number of pixels, got {}", settings.truncate_start_px);
         }
-        let (low, high) = (settings.edges.canny_low, settings.edges.canny_high);
-        if !(low.is_finite() && high.is_finite() && 0.0 <= low && low <= high) {
-            bail!("the Canny thresholds (--canny-low {low}, --canny-high {high}) must be finite with 0 ≤ low ≤ high");
-        }
+        settings.edges.checked().with_context(|| {
+            format!("--canny-low {}, --canny-high {}", settings.edges.canny_low, settings.edges.canny_high)
+        })?;
         let (filter, window) = prior(&settings, offsets.len())?;
         let expected = window_intrinsics(&cameras, settings.window);
         if renderer.lock().map_err(|_| anyhow!("the shared renderer failed earlier"))?.intrinsics()

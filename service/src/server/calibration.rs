@@ -65,11 +65,13 @@ fn settings(
     if window_spacing == 0 {
         return Err(invalid("filter.window_spacing", "must be at least 1"));
     }
-    let canny_low = finite("filter.canny_low", filled.canny_low.unwrap_or_default())?;
-    let canny_high = finite("filter.canny_high", filled.canny_high.unwrap_or_default())?;
-    if canny_low < 0.0 || canny_low > canny_high {
-        return Err(invalid("filter.canny_low", format!("{canny_low} is not in 0..={canny_high} (filter.canny_high)")));
+    let edges = EdgeOptions {
+        canny_low: filled.canny_low.unwrap_or_default(),
+        canny_high: filled.canny_high.unwrap_or_default(),
+        ..base.edges
     }
+    .checked()
+    .map_err(|e| invalid("filter.canny_low", e.to_string()))?;
     let settings = CalibratorSettings {
         // One cycle per frame, as `bodyschema calibrate` runs by default: the same frames and
         // seed give the same estimate here and there.
@@ -87,7 +89,7 @@ fn settings(
         // The same coarse-to-fine distance cap as `bodyschema calibrate`'s.
         truncate_start_px: base.truncate_start_px,
         coarse_frames: base.coarse_frames,
-        edges: EdgeOptions { canny_low, canny_high, ..base.edges },
+        edges,
         // The service publishes the filter's estimate; it keeps no frames for a polish.
         keep_every: 0,
         keep_at_most: 0,
