@@ -19,7 +19,7 @@ use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
-use super::simulate::{ARM, CameraSimulator, HAND, HEAD, parse_offsets};
+use super::simulate::{ARM, BABBLING_AMPLITUDE_DEG, CameraSimulator, HAND, HEAD, HandTracking, parse_offsets};
 use crate::calibrator::{Calibrator, CalibratorSettings};
 use crate::robot_args::{LoadedRobot, RobotArgs};
 
@@ -224,10 +224,19 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
         Calibrator::new(gpu, cameras.parts().clone(), profile.cameras.clone(), world.offsets.clone(), settings)?;
     let total = args.warmup_frames + args.poses * args.max_steps;
     let progress = crate::progress::bar(total as u64, "servo-sim");
-    let babbling = Babbling::new(&ARM, &[12.0; 7], &[0.0; 7], 0, args.seed);
+    // The warm-up babbles as `simulate` does, with the head tracking the hand: narrow
+    // babbling under a still head (12°, as before) left seed 1's shoulder pitch at +3° for
+    // −10° and the wrist yaw at the prior's bound.
+    let babbling = Babbling::new(&ARM, &BABBLING_AMPLITUDE_DEG, &[0.0; 7], 0, args.seed);
+    let tracking = HandTracking::new(robot, &profile.cameras)?;
     for t in 0..args.warmup_frames {
-        let measured = configuration(&babbling.at(t))?;
-        let distances = calibrator.distances(&cameras.images(&world.real(&measured)?)?)?;
+        let still_head = configuration(&babbling.at(t))?;
+        let real_still = world.real(&still_head)?;
+        let real = tracking.look_at_hand(&real_still)?;
+        // Only the gaze joints moved: the encoders read the head's motion as it is.
+        let measured: Vec<f64> =
+            still_head.iter().zip(real.iter().zip(&real_still)).map(|(m, (r, s))| m + (r - s)).collect();
+        let distances = calibrator.distances(&cameras.images(&real)?)?;
         calibrator.observe(measured, distances)?;
         progress.inc(1);
     }

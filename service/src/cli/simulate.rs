@@ -174,20 +174,20 @@ impl CameraSimulator {
 
 /// The babbling's amplitude per arm joint (degrees, shoulder pitch to wrist yaw): the wrist
 /// turns furthest, because a wrist offset shows only in how the hand turns.
-const BABBLING_AMPLITUDE_DEG: [f64; 7] = [20.0, 15.0, 20.0, 20.0, 30.0, 20.0, 15.0];
+pub(super) const BABBLING_AMPLITUDE_DEG: [f64; 7] = [20.0, 15.0, 20.0, 20.0, 30.0, 20.0, 15.0];
 
 /// The head keeps the hand in view, as iCub's gaze controller does when it tracks its hand:
 /// each frame it fixates the real hand's centre (halfway from the wrist to the middle
 /// fingertip) with neck yaw, neck pitch and vergence. While the arm swings away, the head
 /// keeps looking where the babbling would have put the hand, so the hand leaves the view.
-struct HandTracking {
+pub(super) struct HandTracking {
     gaze: GazeModel,
     wrist: Chain,
     fingertip: Chain,
 }
 
 impl HandTracking {
-    fn new(robot: &Robot, cameras: &[Camera]) -> Result<HandTracking> {
+    pub(super) fn new(robot: &Robot, cameras: &[Camera]) -> Result<HandTracking> {
         let camera = |name: &str| {
             cameras.iter().find(|c| c.name == name).with_context(|| format!("the robot profile has no '{name}' camera"))
         };
@@ -207,7 +207,7 @@ impl HandTracking {
 
     /// `q` with the gaze joints fixating the hand as it stands in `q`; `q` unchanged when the
     /// hand is out of the head's reach.
-    fn look_at_hand(&self, q: &[f64]) -> Result<Vec<f64>> {
+    pub(super) fn look_at_hand(&self, q: &[f64]) -> Result<Vec<f64>> {
         let centre = (self.wrist.forward(q)?.translation.vector + self.fingertip.forward(q)?.translation.vector) / 2.0;
         Ok(match self.gaze.fixate(q, &centre.into()) {
             Ok(gaze) => self.gaze.apply(q, &gaze),
