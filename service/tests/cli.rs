@@ -254,7 +254,7 @@ fn broken_recorded_sets_give_errors_naming_the_frame_and_field() {
 }
 
 #[test]
-fn servo_sim_writes_the_table_and_the_trace() {
+fn servo_sim_calibrates_while_it_reaches_and_writes_the_table_and_the_trace() {
     let dir = tempfile::tempdir().expect("tempdir");
     let json = dir.path().join("servo.json");
     let out = dir.path().join("trace");
@@ -263,13 +263,13 @@ fn servo_sim_writes_the_table_and_the_trace() {
         "--poses",
         "1",
         "--particles",
-        "16",
+        "32",
         "--warmup-frames",
-        "3",
+        "16",
         "--max-steps",
-        "8",
+        "20",
         "--polish-every",
-        "4",
+        "10",
         "--json",
         json.to_str().expect("utf-8"),
         "--out",
@@ -286,10 +286,21 @@ fn servo_sim_writes_the_table_and_the_trace() {
         }
         assert!(value[key]["mean"].is_number() && value[key]["std"].is_number());
     }
-    // The uncalibrated kinematics put the fingertips centimetres off with the default offsets.
-    assert!(value["open_loop_mm"]["mean"].as_f64().expect("mean") > 10.0);
+    // The uncalibrated kinematics put the fingertips centimetres off with the default offsets;
+    // 16 babbling frames calibrate the arm well enough for the closed loop to do far better
+    // (seed 1: 34.7 mm open, 8.3 mm closed after 20 steps, every offset within 1°).
+    let open_mm = value["open_loop_mm"]["mean"].as_f64().expect("mean");
+    let closed_mm = value["closed_loop_mm"]["mean"].as_f64().expect("mean");
+    assert!(open_mm > 10.0, "open loop {open_mm} mm");
+    assert!(closed_mm < 0.5 * open_mm, "closed loop {closed_mm} mm, open loop {open_mm} mm");
+    let truth = value["true_offsets_deg"].as_object().expect("truth");
+    for (joint, found) in value["final_offsets_deg"].as_object().expect("offsets") {
+        let error = found.as_f64().expect("deg") - truth[joint].as_f64().expect("deg");
+        assert!(error.abs() < 2.0, "{joint}: {error:.2}° off");
+    }
+    let steps = value["closed_loop_mm"]["poses"][0]["steps"].as_u64().expect("steps") as usize;
     let csv = std::fs::read_to_string(out.join("pose1_trace.csv")).expect("trace");
-    assert_eq!(csv.lines().count(), 1 + 8, "a header and a line per control step");
+    assert_eq!(csv.lines().count(), 1 + steps, "a header and a line per control step");
     assert!(out.join("pose1_error.png").is_file() && out.join("pose1_velocities.png").is_file());
     let bad = bodyschema(&["servo-sim", "--poses", "7"]);
     assert!(!bad.status.success() && stderr(&bad).contains("--poses"));
