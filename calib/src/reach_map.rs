@@ -3,7 +3,10 @@
 //! can I reach what I am fixating?" and, through its gradient J_RS, which way to move the
 //! gaze (and so the body) to reach better.
 //!
-//! The map keeps the attempts it learnt from, so that a slice of it can show them.
+//! The map keeps the attempts it learnt from, so that a slice of it can show them, and
+//! rehearses them: each new attempt is followed by updates on earlier ones. A robot makes a
+//! few hundred attempts, seconds each, where LWPR is built for long streams; the reference
+//! library's examples likewise pass over a finite training set many times.
 
 use serde::{Deserialize, Serialize};
 
@@ -32,7 +35,19 @@ pub struct ReachabilityMap {
     pub upper: [f64; 3],
     lwpr: Lwpr,
     attempts: Vec<Attempt>,
+    /// Earlier attempts LWPR is updated on after each new one (0 in maps written before
+    /// rehearsal existed, which learn as they did).
+    #[serde(default)]
+    rehearsals: usize,
 }
+
+/// Earlier attempts rehearsed after each new one. On the bundled robot (`reach learn`, mean
+/// NMSE over seeds 1–5 after 25/50/200/500 attempts): 20 gives 0.27/0.11/0.074/0.059, 10
+/// 0.28/0.11/0.075/0.060 and 40 0.27/0.10/0.071/0.058; without rehearsal init_D 50 leaves
+/// most of the box without a trustworthy field after 25 attempts (1.6/0.27/0.094/0.076),
+/// and the wider init_D 25 gives 0.31/0.18/0.110/0.098. LWPR's statistics then count an
+/// attempt several times, so its confidence is narrower than a single pass would give.
+const REHEARSALS: usize = 20;
 
 /// An estimate of R with its gradient ∂R/∂q_gaze (J_RS, per radian).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,23 +72,40 @@ fn check_box(lower: &[f64; 3], upper: &[f64; 3]) -> Result<(), LwprError> {
 impl ReachabilityMap {
     /// An empty map for `arm` over the gaze box [`lower`, `upper`] (radians).
     ///
-    /// LWPR runs on inputs scaled by the box's extent, so that its settings see a unit cube;
-    /// init_D 25 with a faster metric (alpha 250) learnt best of init_D 4–100 × alpha
-    /// 50/250 on the bundled robot: narrower fields (init_D 50–100) end lower after 500
-    /// attempts (NMSE 0.05–0.08) but leave most of the box uncovered for the first 50.
+    /// LWPR runs on inputs scaled by the box's extent, so that its settings see a unit cube.
+    /// With rehearsal, init_D 50 (alpha 250) learnt best of 40/50/60: 40 ends at NMSE 0.063
+    /// after 500 attempts, 60 at 0.053 but 0.30 after 25 (0.27 with 50).
     pub fn new(arm: &str, lower: [f64; 3], upper: [f64; 3]) -> Result<ReachabilityMap, LwprError> {
         check_box(&lower, &upper)?;
         let norm_in = (0..3).map(|k| upper[k] - lower[k]).collect();
-        let lwpr = Lwpr::new(LwprConfig { init_d: 25.0, init_alpha: 250.0, norm_in, ..LwprConfig::new(3) })?;
-        Ok(ReachabilityMap { version: VERSION, arm: arm.into(), lower, upper, lwpr, attempts: Vec::new() })
+        let lwpr = Lwpr::new(LwprConfig { init_d: 50.0, init_alpha: 250.0, norm_in, ..LwprConfig::new(3) })?;
+        Ok(ReachabilityMap {
+            version: VERSION,
+            arm: arm.into(),
+            lower,
+            upper,
+            lwpr,
+            attempts: Vec::new(),
+            rehearsals: REHEARSALS,
+        })
     }
 
-    /// Learns from one attempt (rejects a non-finite gaze or an R outside [0, 1]).
+    /// Learns from one attempt, then rehearses up to [`REHEARSALS`] earlier ones drawn
+    /// uniformly, with a generator seeded by the attempt count so that the same attempts give
+    /// the same map (rejects a non-finite gaze or an R outside [0, 1]; a rejected attempt
+    /// changes nothing).
     pub fn update(&mut self, attempt: Attempt) -> Result<(), LwprError> {
+        use rand::{Rng, SeedableRng};
         if !(0.0..=1.0).contains(&attempt.r) {
             return Err(LwprError::Input(format!("R = {} is outside [0, 1]", attempt.r)));
         }
         self.lwpr.update(&attempt.gaze, attempt.r)?;
+        let earlier = self.attempts.len();
+        let mut draw = rand_chacha::ChaCha8Rng::seed_from_u64(earlier as u64);
+        for _ in 0..self.rehearsals.min(earlier) {
+            let old = self.attempts[draw.random_range(0..earlier)];
+            self.lwpr.update(&old.gaze, old.r)?;
+        }
         self.attempts.push(attempt);
         Ok(())
     }
@@ -160,6 +192,48 @@ mod tests {
         let restored = ReachabilityMap::from_json(&map.to_json()).expect("restore");
         assert_eq!(restored, map);
         assert_eq!(restored.r(&probe).expect("r").to_bits(), map.r(&probe).expect("r").to_bits());
+    }
+
+    #[test]
+    fn each_attempt_is_followed_by_rehearsals_and_a_map_from_before_rehearsal_learns_without() {
+        use rand::{Rng, SeedableRng};
+        let (lower, upper) = ([-1.0, -1.0, 0.0], [1.0, 1.0, 0.4]);
+        let draws: Vec<[f64; 3]> = {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+            (0..60).map(|_| [0, 1, 2].map(|k| rng.random_range(lower[k]..upper[k]))).collect()
+        };
+        let learn = |rehearsals: usize| {
+            let mut map = ReachabilityMap::new("right", lower, upper).expect("map");
+            map.rehearsals = rehearsals;
+            for g in &draws {
+                map.update(Attempt { gaze: *g, r: bump(g), reached: bump(g) > 0.5 }).expect("update");
+            }
+            map
+        };
+        let map = learn(REHEARSALS);
+        let expected: usize = (0..draws.len()).map(|k| 1 + k.min(REHEARSALS)).sum();
+        assert_eq!(map.lwpr.updates(), expected as u64);
+        assert_eq!(learn(REHEARSALS), map, "the same attempts give the same map");
+        // Rehearsal is what lets 60 attempts cover the box: without it the error is larger.
+        let error = |m: &ReachabilityMap| {
+            let grid: Vec<[f64; 3]> =
+                (0..125).map(|i| [i % 5, i / 5 % 5, i / 25].map(|k| -0.8 + 0.4 * k as f64)).collect();
+            grid.iter()
+                .map(|g| {
+                    (m.r(&[g[0], g[1], 0.2 + 0.25 * g[2]]).expect("r") - bump(&[g[0], g[1], 0.2 + 0.25 * g[2]])).powi(2)
+                })
+                .sum::<f64>()
+        };
+        let (with, without) = (error(&map), error(&learn(0)));
+        assert!(with < 0.8 * without, "squared error {with} with rehearsal, {without} without");
+        // A file written before rehearsal existed has no count: it learns one update per attempt.
+        let text = map.to_json();
+        let old_text = text.replacen(&format!(",\"rehearsals\":{REHEARSALS}"), "", 1);
+        assert_ne!(old_text, text, "the test removes the count");
+        let mut old = ReachabilityMap::from_json(&old_text).expect("old map");
+        let before = old.lwpr.updates();
+        old.update(Attempt { gaze: [0.1, 0.2, 0.3], r: 0.4, reached: false }).expect("update");
+        assert_eq!(old.lwpr.updates(), before + 1);
     }
 
     #[test]
