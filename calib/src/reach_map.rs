@@ -42,12 +42,23 @@ pub struct ReachabilityMap {
 }
 
 /// Earlier attempts rehearsed after each new one. On the bundled robot (`reach learn`, mean
-/// NMSE over seeds 1–5 after 25/50/200/500 attempts): 20 gives 0.27/0.11/0.074/0.059, 10
-/// 0.28/0.11/0.075/0.060 and 40 0.27/0.10/0.071/0.058; without rehearsal init_D 50 leaves
+/// NMSE over seeds 1–5 after 25/50/200/500 attempts, the box's extent as input scales): 20
+/// gives 0.27/0.11/0.074/0.059, 10 0.28/0.11/0.075/0.060 and 40 0.27/0.10/0.071/0.058;
+/// with [`INPUT_SCALES`], 20 gives 0.15/0.09/0.055/0.040 and 40 0.15/0.09/0.053/0.041.
+/// Without rehearsal init_D 50 leaves
 /// most of the box without a trustworthy field after 25 attempts (1.6/0.27/0.094/0.076),
 /// and the wider init_D 25 gives 0.31/0.18/0.110/0.098. LWPR's statistics then count an
 /// attempt several times, so its confidence is narrower than a single pass would give.
 const REHEARSALS: usize = 20;
+
+/// LWPR's input scales per gaze axis [yaw, pitch, vergence], as fractions of the box's
+/// extent: R changes fastest with vergence (the target's distance decides whether the arm
+/// reaches it) and slowest with pitch. A Gaussian process fitted to 6000 attempts chose
+/// length scales of 0.2, 0.4 and 0.1 of the box; LWPR's fields shaped so learnt best of
+/// the scales tried (`reach learn`, seeds 1–5, mean NMSE after 25/50/200/500 attempts):
+/// [1, 1.5, 0.7] 0.15/0.09/0.055/0.040, [1, 2, 0.5] 0.21/0.11/0.055/0.043, [1, 1.5, 0.5]
+/// 0.25/0.10/0.052/0.038, [1, 1, 1] (the box's extent alone) 0.27/0.11/0.074/0.059.
+const INPUT_SCALES: [f64; 3] = [1.0, 1.5, 0.7];
 
 /// An estimate of R with its gradient ∂R/∂q_gaze (J_RS, per radian).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,12 +83,13 @@ fn check_box(lower: &[f64; 3], upper: &[f64; 3]) -> Result<(), LwprError> {
 impl ReachabilityMap {
     /// An empty map for `arm` over the gaze box [`lower`, `upper`] (radians).
     ///
-    /// LWPR runs on inputs scaled by the box's extent, so that its settings see a unit cube.
-    /// With rehearsal, init_D 50 (alpha 250) learnt best of 40/50/60: 40 ends at NMSE 0.063
-    /// after 500 attempts, 60 at 0.053 but 0.30 after 25 (0.27 with 50).
+    /// LWPR runs on inputs scaled by the box's extent times [`INPUT_SCALES`], so that its
+    /// settings see about a unit cube. With rehearsal, init_D 50 (alpha 250) learnt best of
+    /// 40/50/60 (isotropic scales): 40 ends at NMSE 0.063 after 500 attempts, 60 at 0.053 but
+    /// 0.30 after 25 (0.27 with 50).
     pub fn new(arm: &str, lower: [f64; 3], upper: [f64; 3]) -> Result<ReachabilityMap, LwprError> {
         check_box(&lower, &upper)?;
-        let norm_in = (0..3).map(|k| upper[k] - lower[k]).collect();
+        let norm_in = (0..3).map(|k| (upper[k] - lower[k]) * INPUT_SCALES[k]).collect();
         let lwpr = Lwpr::new(LwprConfig { init_d: 50.0, init_alpha: 250.0, norm_in, ..LwprConfig::new(3) })?;
         Ok(ReachabilityMap {
             version: VERSION,
@@ -167,9 +179,10 @@ impl ReachabilityMap {
 mod tests {
     use super::*;
 
-    /// A smooth stand-in for R: high near the box's centre, falling off to its sides.
+    /// A smooth stand-in for R: high near the box's centre, falling off to its sides, over
+    /// the box fastest in vergence and slowest in pitch, as R does.
     fn bump(g: &[f64; 3]) -> f64 {
-        0.9 * (-(g[0] * g[0] + 2.0 * g[1] * g[1] + 4.0 * (g[2] - 0.2).powi(2))).exp()
+        0.9 * (-(g[0] * g[0] + 0.5 * g[1] * g[1] + 50.0 * (g[2] - 0.2).powi(2))).exp()
     }
 
     #[test]
@@ -183,9 +196,15 @@ mod tests {
             map.update(Attempt { gaze: g, r: bump(&g), reached: bump(&g) > 0.5 }).expect("update");
         }
         assert_eq!(map.attempts().len(), 3000);
+        // Over a grid inside the box (the edges have data on one side only).
+        let grid: Vec<[f64; 3]> = (0..405)
+            .map(|i| [-0.8 + 0.2 * (i % 9) as f64, -0.8 + 0.2 * (i / 9 % 9) as f64, 0.04 + 0.08 * (i / 81) as f64])
+            .collect();
+        let rms =
+            (grid.iter().map(|g| (map.r(g).expect("r") - bump(g)).powi(2)).sum::<f64>() / grid.len() as f64).sqrt();
+        assert!(rms < 0.04, "RMS error {rms} over the grid");
         let probe = [0.4, -0.3, 0.2];
         let estimate = map.estimate(&probe).expect("estimate");
-        assert!((estimate.r - bump(&probe)).abs() < 0.05, "{} vs {}", estimate.r, bump(&probe));
         // Uphill is towards the centre in yaw and pitch.
         assert!(estimate.gradient[0] < 0.0 && estimate.gradient[1] > 0.0, "{:?}", estimate.gradient);
         assert!(estimate.inside && !map.estimate(&[1.5, 0.0, 0.2]).expect("outside").inside);
