@@ -45,10 +45,10 @@ pub struct ReachabilityMap {
 /// NMSE over seeds 1–5 after 25/50/200/500 attempts, the box's extent as input scales): 20
 /// gives 0.27/0.11/0.074/0.059, 10 0.28/0.11/0.075/0.060 and 40 0.27/0.10/0.071/0.058;
 /// with [`INPUT_SCALES`], 20 gives 0.15/0.09/0.055/0.040 and 40 0.15/0.09/0.053/0.041.
-/// Without rehearsal init_D 50 leaves
-/// most of the box without a trustworthy field after 25 attempts (1.6/0.27/0.094/0.076),
-/// and the wider init_D 25 gives 0.31/0.18/0.110/0.098. LWPR's statistics then count an
-/// attempt several times, so its confidence is narrower than a single pass would give.
+/// Without rehearsal init_D 50 leaves most of the box without a trustworthy field after 25
+/// attempts (1.6/0.27/0.094/0.076), and the wider init_D 25 gives 0.31/0.18/0.110/0.098.
+/// LWPR's statistics count a rehearsed attempt several times, so its confidence is
+/// narrower than a single pass would give.
 const REHEARSALS: usize = 20;
 
 /// LWPR's input scales per gaze axis [yaw, pitch, vergence], as fractions of the box's
