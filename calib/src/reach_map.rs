@@ -51,6 +51,10 @@ pub struct ReachabilityMap {
 /// narrower than a single pass would give.
 const REHEARSALS: usize = 20;
 
+/// The most rehearsals a map file may ask for: each costs an LWPR update (about 1 µs) per
+/// attempt, so a file cannot make learning from one attempt take long.
+const MAX_REHEARSALS: usize = 1000;
+
 /// LWPR's input scales per gaze axis [yaw, pitch, vergence], as fractions of the box's
 /// extent: R changes fastest with vergence (the target's distance decides whether the arm
 /// reaches it) and slowest with pitch. A Gaussian process fitted to 6000 attempts chose
@@ -168,6 +172,20 @@ impl ReachabilityMap {
             return Err(LwprError::Format(format!("reachability map version {} is not {VERSION}", map.version)));
         }
         check_box(&map.lower, &map.upper)?;
+        if map.rehearsals > MAX_REHEARSALS {
+            return Err(LwprError::Format(format!(
+                "the map asks for {} rehearsals per attempt; at most {MAX_REHEARSALS}",
+                map.rehearsals
+            )));
+        }
+        // Rehearsal feeds the stored attempts back to LWPR: they must be attempts it accepts.
+        if let Some(bad) =
+            map.attempts.iter().position(|a| !(0.0..=1.0).contains(&a.r) || !a.gaze.iter().all(|g| g.is_finite()))
+        {
+            return Err(LwprError::Format(format!(
+                "the map's attempt {bad} has a non-finite gaze or R outside [0, 1]"
+            )));
+        }
         if map.lwpr.inputs() != 3 {
             return Err(LwprError::Format(format!("the map's LWPR has {} inputs, not 3", map.lwpr.inputs())));
         }
@@ -269,5 +287,13 @@ mod tests {
         let empty_box = map.to_json().replacen("\"upper\":[1.0,1.0,1.0]", "\"upper\":[-1.0,1.0,1.0]", 1);
         assert_ne!(empty_box, map.to_json(), "the test edits the box");
         assert!(ReachabilityMap::from_json(&empty_box).is_err(), "a file's empty gaze box is refused");
+        let greedy = map.to_json().replacen(&format!("\"rehearsals\":{REHEARSALS}"), "\"rehearsals\":1000000000", 1);
+        assert_ne!(greedy, map.to_json(), "the test edits the rehearsal count");
+        assert!(ReachabilityMap::from_json(&greedy).is_err(), "a file cannot make each update take long");
+        map.update(Attempt { gaze: [0.1, 0.2, 0.3], r: 0.4, reached: false }).expect("update");
+        let bad_attempt = map.to_json().replacen("\"r\":0.4", "\"r\":7.0", 1);
+        assert_ne!(bad_attempt, map.to_json(), "the test edits the attempt");
+        let error = ReachabilityMap::from_json(&bad_attempt).expect_err("a stored attempt LWPR would refuse");
+        assert!(error.to_string().contains("attempt 0"), "{error}");
     }
 }
