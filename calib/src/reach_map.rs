@@ -72,6 +72,8 @@ pub struct Estimate {
     pub gradient: [f64; 3],
     /// LWPR's confidence (one standard deviation of R).
     pub confidence: f64,
+    /// ∂confidence/∂q_gaze (per radian).
+    pub confidence_gradient: [f64; 3],
     /// Whether q_gaze is inside the box the map was learnt on.
     pub inside: bool,
 }
@@ -135,18 +137,23 @@ impl ReachabilityMap {
     /// prediction is smooth: Gaussian weights on local linear models).
     pub fn estimate(&self, gaze: &[f64; 3]) -> Result<Estimate, LwprError> {
         let centre = self.lwpr.predict(gaze)?;
-        let mut gradient = [0.0; 3];
-        for (k, slope) in gradient.iter_mut().enumerate() {
+        let (mut gradient, mut confidence_gradient) = ([0.0; 3], [0.0; 3]);
+        for k in 0..3 {
             let h = 1e-4 * (self.upper[k] - self.lower[k]);
             let (mut plus, mut minus) = (*gaze, *gaze);
             plus[k] += h;
             minus[k] -= h;
-            *slope = (self.lwpr.predict(&plus)?.value - self.lwpr.predict(&minus)?.value) / (2.0 * h);
+            let (plus, minus) = (self.lwpr.predict(&plus)?, self.lwpr.predict(&minus)?);
+            gradient[k] = (plus.value - minus.value) / (2.0 * h);
+            // No field active on one side (an infinite confidence): no slope to follow.
+            let slope = (plus.confidence - minus.confidence) / (2.0 * h);
+            confidence_gradient[k] = if slope.is_finite() { slope } else { 0.0 };
         }
         Ok(Estimate {
             r: centre.value.clamp(0.0, 1.0),
             gradient,
             confidence: centre.confidence,
+            confidence_gradient,
             inside: (0..3).all(|k| gaze[k] >= self.lower[k] && gaze[k] <= self.upper[k]),
         })
     }
@@ -226,6 +233,9 @@ mod tests {
         // Uphill is towards the centre in yaw and pitch.
         assert!(estimate.gradient[0] < 0.0 && estimate.gradient[1] > 0.0, "{:?}", estimate.gradient);
         assert!(estimate.inside && !map.estimate(&[1.5, 0.0, 0.2]).expect("outside").inside);
+        // Where no field is active σ is infinite, and its gradient is no number to climb.
+        let nowhere = map.estimate(&[50.0, 50.0, 50.0]).expect("far away");
+        assert!(nowhere.confidence.is_infinite() && nowhere.confidence_gradient.iter().all(|g| *g == 0.0));
         let restored = ReachabilityMap::from_json(&map.to_json()).expect("restore");
         assert_eq!(restored, map);
         assert_eq!(restored.r(&probe).expect("r").to_bits(), map.r(&probe).expect("r").to_bits());

@@ -5,11 +5,17 @@
 //!
 //! With the target fixated, the map's gradient J_RS gives the desired gaze velocity
 //! q̇_gaze^d = J_RS⁺·(R_max − R), and the torso [yaw, pitch, roll] moves with
-//! q̇_body = K_bh·q̇_gaze^d. K_bh is a constant: the inverse of ∂q_gaze/∂q_body, the change of
-//! the fixating gaze per torso motion, taken once at the home posture. The gaze controller
-//! q̇_gaze = −G·x keeps the target fixated meanwhile (with q̇_gaze^d as feed-forward). When
-//! a gaze joint is at its limit and x still pushes it there, the body takes over that part:
-//! q̇_body = −G_w·x with G_w = K_bh·S·G, S selecting the saturated gaze joints.
+//! q̇_body = K_bh·q̇_gaze^d. K_bh is a constant, the transpose of ∂q_gaze/∂q_body (the change
+//! of the fixating gaze per torso motion) taken once at the home posture: see
+//! [`WholeBody::k_bh`] for why not its inverse. The gaze controller q̇_gaze = −G·x keeps the
+//! target fixated meanwhile (with the gaze change the torso causes as feed-forward). When a
+//! gaze joint is at its limit and x still pushes it there before the target is fixated, the
+//! body takes over that part: q̇_body = −G_w·x with G_w = K_bh·S·G, S selecting the saturated
+//! gaze joints.
+//!
+//! Two departures from the paper, both because the map is least accurate where it has seen
+//! least: the climb is on the map's lower confidence bound R − κ·σ (σ LWPR's confidence)
+//! rather than on R, and it stays a margin inside the gaze box the map was learnt on.
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
@@ -39,14 +45,16 @@ pub struct WholeBody {
     torso_lower: [f64; 3],
     torso_upper: [f64; 3],
     /// q̇_body = K_bh·q̇_gaze^d (rows: torso yaw, pitch, roll; columns: gaze yaw, pitch,
-    /// vergence).
+    /// vergence): (∂q_gaze/∂q_body)ᵀ. The torso cannot change vergence by itself (the
+    /// singular values of ∂q_gaze/∂q_body on the bundled robot are 1.23, 0.90 and 0.004), and R
+    /// changes fastest with vergence, so an inverse asks for large torso motion (mostly roll,
+    /// to its limit) for a small vergence change and the climb stalls. With the transpose
+    /// the gaze changes by ∂q_gaze/∂q_body·K_bh·q̇_gaze^d, positive semi-definite in
+    /// q̇_gaze^d: every torso joint moves as far as it helps, and R never falls to first order.
     pub k_bh: Matrix3<f64>,
-    /// ∂q_gaze/∂q_body at the home posture, which K_bh inverts.
+    /// ∂q_gaze/∂q_body at the home posture.
     pub gaze_per_body: Matrix3<f64>,
 }
-
-/// Damping of K_bh's pseudo-inverse (radians of gaze per radian of torso).
-const BODY_DAMPING: f64 = 0.1;
 
 /// Gains and stopping rules of [`WholeBody::prepare`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,6 +74,18 @@ pub struct PrepareConfig {
     /// The preparation ends when R has not gained `min_gain` in this many steps.
     pub stall_steps: usize,
     pub min_gain: f64,
+    /// κ of the lower confidence bound R − κ·σ the preparation climbs. Measured with
+    /// `bodyschema reach wholebody --map M --seed S` on the maps of `reach learn --seed S`,
+    /// seeds 1–10, 25 targets each: climbing R with an inverse K_bh (the earlier design)
+    /// reached 243 of 250 targets with mean |R_actual − R_estimated| 0.042, the map
+    /// overestimating R at the box's edges and where its fields had few attempts. With the
+    /// transposed K_bh, the margin and 120 stall steps, κ = 0 (R itself) reached 247 and
+    /// 0.040, κ = 1 250 and 0.026, κ = 1.5 249 and 0.019, κ = 2 247 and 0.018, κ = 2.5 236
+    /// and 0.019: a larger κ holds the gaze back from targets near the edge of the
+    /// reachable space.
+    pub confidence_weight: f64,
+    /// How far inside the map's gaze box the climb stays, as a fraction of its extent.
+    pub box_margin: f64,
 }
 
 impl Default for PrepareConfig {
@@ -78,8 +98,10 @@ impl Default for PrepareConfig {
             max_body_speed: 0.4,
             fixated_px: 2.0,
             max_steps: 1500,
-            stall_steps: 60,
+            stall_steps: 120,
             min_gain: 0.002,
+            confidence_weight: 1.5,
+            box_margin: 0.05,
         }
     }
 }
@@ -98,6 +120,17 @@ pub struct Prepared {
     pub steps: usize,
     /// Steps in which the body turned the head (a gaze joint at its limit).
     pub body_turning_steps: usize,
+}
+
+/// The lower confidence bound R − κ·σ of an estimate and its gradient; R and its gradient
+/// where no field is active (σ infinite).
+fn lower_bound(estimate: &Estimate, kappa: f64) -> (f64, Vector3<f64>) {
+    let (r, grad) = (estimate.r, Vector3::from(estimate.gradient));
+    if estimate.confidence.is_finite() {
+        (r - kappa * estimate.confidence, grad - Vector3::from(estimate.confidence_gradient) * kappa)
+    } else {
+        (r, grad)
+    }
 }
 
 fn limit_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
@@ -135,15 +168,10 @@ impl WholeBody {
             let gk = Vector3::from(body.gaze.fixate(&q, reference)?);
             gaze_per_body.set_column(k, &((gk - g0) / h));
         }
-        // Torso yaw and roll both mostly turn the gaze sideways, so ∂q_gaze/∂q_body is close
-        // to singular: a damped pseudo-inverse keeps K_bh from asking for large torso motion
-        // along its weak direction.
-        let damping2 = BODY_DAMPING * BODY_DAMPING;
-        let jjt = gaze_per_body * gaze_per_body.transpose() + Matrix3::identity() * damping2;
-        let inverse = jjt
-            .try_inverse()
-            .ok_or_else(|| WholeBodyError::Singular("the torso cannot move the gaze at the home posture".into()))?;
-        body.k_bh = gaze_per_body.transpose() * inverse;
+        if gaze_per_body.amax() < 1e-6 {
+            return Err(WholeBodyError::Singular("the torso cannot move the gaze at the home posture".into()));
+        }
+        body.k_bh = gaze_per_body.transpose();
         body.gaze_per_body = gaze_per_body;
         Ok(body)
     }
@@ -154,8 +182,9 @@ impl WholeBody {
     }
 
     /// The preparatory motion at `gaze` with the map's `estimate` there: the desired gaze
-    /// velocity J_RS⁺·(R_max − R) (back into the box the map knows when outside it, at most
-    /// `max_gaze_speed`) and the torso velocity K_bh·q̇_gaze^d (at most `max_body_speed`).
+    /// velocity J⁺·(R_max − B) up the lower confidence bound B = R − κ·σ, J its gradient
+    /// (back into the box less the margin when outside it, at most `max_gaze_speed`), and
+    /// the torso velocity K_bh·q̇_gaze^d (at most `max_body_speed`).
     pub fn preparatory_motion(
         &self,
         map: &ReachabilityMap,
@@ -163,21 +192,23 @@ impl WholeBody {
         estimate: &Estimate,
         config: &PrepareConfig,
     ) -> (Vector3<f64>, Vector3<f64>) {
-        let grad = Vector3::from(estimate.gradient);
-        // J_RS⁺ of a 1 × 3 J_RS is J_RSᵀ/|J_RS|².
+        let (bound, grad) = lower_bound(estimate, config.confidence_weight);
+        // J⁺ of a 1 × 3 J is Jᵀ/|J|².
         let mut desired = if grad.norm_squared() > 1e-12 {
-            grad * ((config.r_max - estimate.r) / grad.norm_squared())
+            grad * ((config.r_max - bound) / grad.norm_squared())
         } else {
             Vector3::zeros()
         };
-        // Outside the box the map is extrapolating: that axis heads back in at full speed; on
-        // its edge, no further out.
+        // Near and past the box's edges the map is extrapolating: outside the margin that axis
+        // heads back in at full speed; on it, no further out.
         for k in 0..3 {
-            if gaze[k] < map.lower[k] {
+            let margin = config.box_margin * (map.upper[k] - map.lower[k]);
+            let (lower, upper) = (map.lower[k] + margin, map.upper[k] - margin);
+            if gaze[k] < lower {
                 desired[k] = config.max_gaze_speed;
-            } else if gaze[k] > map.upper[k] {
+            } else if gaze[k] > upper {
                 desired[k] = -config.max_gaze_speed;
-            } else if (gaze[k] <= map.lower[k] && desired[k] < 0.0) || (gaze[k] >= map.upper[k] && desired[k] > 0.0) {
+            } else if (gaze[k] <= lower && desired[k] < 0.0) || (gaze[k] >= upper && desired[k] > 0.0) {
                 desired[k] = 0.0;
             }
         }
@@ -198,7 +229,7 @@ impl WholeBody {
         let (lower, upper) = self.gaze.limits();
         let dt = config.period_s;
         let mut q = q0.to_vec();
-        let (mut r_first_fixated, mut best_r, mut best_step) = (None, f64::NEG_INFINITY, 0);
+        let (mut r_first_fixated, mut best_bound, mut best_step) = (None, f64::NEG_INFINITY, 0);
         let (mut steps, mut body_turning_steps, mut fixated) = (0, 0, false);
         while steps < config.max_steps {
             let gaze = self.gaze.gaze_of(&q);
@@ -213,7 +244,9 @@ impl WholeBody {
                 let v = gaze_velocity[k];
                 if (gaze[k] <= lower[k] + 1e-9 && v < 0.0) || (gaze[k] >= upper[k] - 1e-9 && v > 0.0) { v } else { 0.0 }
             });
-            if saturated != Vector3::zeros() {
+            // Only before the target is fixated: once it is, the residual x still pushes a joint
+            // that rests on its limit by a vanishing amount, which must not stop the climb.
+            if !fixated && saturated != Vector3::zeros() {
                 // The body moves the fixating gaze towards the one the joints hold:
                 // q̇_body = −G_w·x with G_w = K_bh·S·G, S selecting the saturated joints.
                 body_velocity = -(self.k_bh * saturated);
@@ -221,17 +254,18 @@ impl WholeBody {
             } else if x.norm() <= 4.0 * config.fixated_px {
                 // The map is read only here, where the preparation uses it.
                 let estimate = map.estimate(&gaze)?;
-                let r = estimate.r;
                 if fixated && r_first_fixated.is_none() {
-                    r_first_fixated = Some(r);
+                    r_first_fixated = Some(estimate.r);
                 }
-                if r > best_r + config.min_gain {
-                    (best_r, best_step) = (r, steps);
+                let (bound, _) = lower_bound(&estimate, config.confidence_weight);
+                if bound > best_bound + config.min_gain {
+                    (best_bound, best_step) = (bound, steps);
                 }
-                // It ends fixated, inside the map's box, with R no longer rising; once R has
-                // stopped rising the body holds still so that the gaze settles on the target.
+                // It ends fixated, inside the map's box, with the bound no longer rising; once
+                // it has stopped rising the body holds still so that the gaze settles on the
+                // target.
                 let stalled = steps - best_step >= config.stall_steps;
-                if fixated && estimate.inside && (r >= config.r_max || stalled) {
+                if fixated && estimate.inside && (bound >= config.r_max || stalled) {
                     break;
                 }
                 if !stalled || !estimate.inside {
@@ -263,7 +297,7 @@ impl WholeBody {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reach_map::ReachabilityMap;
+    use crate::reach_map::{Attempt, ReachabilityMap};
 
     #[test]
     fn the_body_turns_the_head_onto_a_target_the_neck_cannot_reach() {
@@ -278,9 +312,10 @@ mod tests {
         let reference = gaze.fixation(&start).expect("fixation").expect("the axes meet");
         let body = WholeBody::new(&robot, gaze.clone(), ["torso_yaw", "torso_pitch", "torso_roll"], &home, &reference)
             .expect("body");
-        // K_bh is a (damped) inverse of ∂q_gaze/∂q_body along its strong directions.
+        // K_bh = (∂q_gaze/∂q_body)ᵀ; the torso turns the fixating gaze in yaw and pitch.
+        assert_eq!(body.k_bh, body.gaze_per_body.transpose());
         let product = body.gaze_per_body * body.k_bh;
-        assert!((product[(0, 0)] - 1.0).abs() < 0.1 && (product[(1, 1)] - 1.0).abs() < 0.1, "{product}");
+        assert!(product[(0, 0)] > 0.5 && product[(1, 1)] > 0.5, "{product}");
         // A point the eyes see, past the neck's yaw limit: fixating it needs the torso.
         // (Which way of the torso adds to the neck's yaw depends on the joints' axes.)
         let yaw = robot.variable_index("torso_yaw").expect("torso yaw");
@@ -301,5 +336,43 @@ mod tests {
         let x = gaze.stereo_error(&prepared.q, &target).expect("x").expect("seen");
         assert!(x.norm() <= PrepareConfig::default().fixated_px, "{x}");
         assert!(body.torso(&prepared.q)[0].abs() > 0.05, "the torso turned: {:?}", body.torso(&prepared.q));
+    }
+
+    #[test]
+    fn the_preparation_climbs_the_map_and_keeps_the_target_fixated() {
+        use rand::{Rng, SeedableRng};
+        let (robot, profile) = crate::bundled_for_tests();
+        let (l, r) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));
+        let gaze = GazeModel::new(&robot, "root_link", l, r, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])
+            .expect("gaze");
+        let home = robot.home_positions();
+        let (lower, upper) = ([-0.6, -0.5, 0.1], [0.2, 0.1, 0.34]);
+        // R highest at yaw −0.2, pitch −0.2, vergence 0.22, and falling fastest in vergence.
+        let bump = |g: &[f64; 3]| {
+            0.95 * (-(4.0 * (g[0] + 0.2).powi(2) + 2.0 * (g[1] + 0.2).powi(2) + 60.0 * (g[2] - 0.22).powi(2))).exp()
+        };
+        let mut map = ReachabilityMap::new("right", lower, upper).expect("map");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..1500 {
+            let g = [0, 1, 2].map(|k| rng.random_range(lower[k]..upper[k]));
+            map.update(Attempt { gaze: g, r: bump(&g), reached: bump(&g) > 0.5 }).expect("update");
+        }
+        let start_gaze = [0.1, -0.35, 0.15];
+        let start = gaze.apply(&home, &start_gaze);
+        let target = gaze.fixation(&start).expect("fixation").expect("the axes meet");
+        let reference = gaze.fixation(&gaze.apply(&home, &[-0.2, -0.2, 0.22])).expect("fixation").expect("meet");
+        let body = WholeBody::new(&robot, gaze.clone(), ["torso_yaw", "torso_pitch", "torso_roll"], &home, &reference)
+            .expect("body");
+        let r_start = map.r(&start_gaze).expect("r");
+        let prepared = body.prepare(&map, &start, &target, &PrepareConfig::default()).expect("prepare");
+        assert!(prepared.fixated, "{prepared:?}");
+        assert!(prepared.r > r_start + 0.2, "R {r_start} → {}: {prepared:?}", prepared.r);
+        assert!((prepared.r - bump(&prepared.gaze)).abs() < 0.1, "the map is right where the climb ends");
+        // Vergence is what the torso can barely change: an inverse of ∂q_gaze/∂q_body rolled
+        // the torso by 0.54 rad here for it; the transpose moves each joint as far as it helps.
+        let roll = body.torso(&prepared.q)[2];
+        assert!(roll.abs() < 0.25, "torso roll {roll}");
+        let x = gaze.stereo_error(&prepared.q, &target).expect("x").expect("seen");
+        assert!(x.norm() <= PrepareConfig::default().fixated_px, "{x}");
     }
 }

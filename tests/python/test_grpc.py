@@ -257,6 +257,13 @@ class GrpcTest(unittest.TestCase):
                                                                              vergence_deg=8.0)))
         self.assertGreater(suggestion.gaze_velocity_deg_s.vergence_deg, 0.0)
         self.assertTrue(any(abs(v) > 0 for v in [suggestion.torso_yaw_deg_s, suggestion.torso_pitch_deg_s]))
+        # κ = 0 climbs R itself, as the paper does; a negative κ is refused.
+        on_r = reach.Suggest(pb.SuggestRequest(map=right, gaze=pb.Gaze(yaw_deg=5.0, pitch_deg=-10.0, vergence_deg=8.0),
+                                               confidence_weight=0.0))
+        self.assertGreater(on_r.gaze_velocity_deg_s.vergence_deg, 0.0)
+        self.assertAlmostEqual(on_r.r, suggestion.r)
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "confidence_weight", reach.Suggest,
+                    pb.SuggestRequest(map=right, gaze=pb.Gaze(yaw_deg=5.0), confidence_weight=-1.0))
         png = reach.ExportSlice(pb.ExportSliceRequest(map=right, pitch_deg=-10.0)).png
         self.assertEqual(png[:8], b"\x89PNG\r\n\x1a\n")
         blob = reach.SaveMap(right)

@@ -109,8 +109,14 @@ impl Reachability for ReachabilityService {
         let request = request.into_inner();
         let (robot, arm) = self.entry(request.map.as_ref())?;
         let g = gaze(request.gaze.as_ref(), "gaze")?;
+        let defaults = PrepareConfig::default();
+        let confidence_weight =
+            finite("confidence_weight", request.confidence_weight.unwrap_or(defaults.confidence_weight))?;
+        if confidence_weight < 0.0 {
+            return Err(invalid("confidence_weight", format!("{confidence_weight} is negative")));
+        }
         let config =
-            PrepareConfig { r_max: finite("r_max", request.r_max.unwrap_or(1.0))?, ..PrepareConfig::default() };
+            PrepareConfig { r_max: finite("r_max", request.r_max.unwrap_or(1.0))?, confidence_weight, ..defaults };
         let entry = &robot.arms[arm];
         let map = lock(&entry.map)?;
         let estimate = map.estimate(&g).map_err(|e| map_error("gaze", e))?;
