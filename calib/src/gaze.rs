@@ -243,11 +243,7 @@ mod tests {
     use super::*;
 
     fn model() -> (Robot, GazeModel) {
-        let (robot, profile) = crate::bundled_for_tests();
-        let (left, right) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));
-        let gaze =
-            GazeModel::new(&robot, "root_link", left, right, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])
-                .expect("gaze");
+        let (robot, _, gaze) = crate::bundled_gaze_for_tests();
         (robot, gaze)
     }
 

@@ -34,3 +34,14 @@ pub(crate) fn bundled_for_tests() -> (model::Robot, model::RobotProfile) {
     let profile = model::RobotProfile::load(&root.join("meshes/icub-like/profile.toml"), &robot).expect("its profile");
     (robot, profile)
 }
+
+/// The bundled robot with the gaze of its head (neck yaw and pitch, the two eyes' pans).
+#[cfg(test)]
+pub(crate) fn bundled_gaze_for_tests() -> (model::Robot, model::RobotProfile, gaze::GazeModel) {
+    let (robot, profile) = bundled_for_tests();
+    let (left, right) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));
+    let gaze =
+        gaze::GazeModel::new(&robot, "root_link", left, right, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])
+            .expect("gaze");
+    (robot, profile, gaze)
+}

@@ -255,12 +255,9 @@ mod tests {
     use crate::RIGHT_ARM as ARM;
 
     fn setup() -> (Robot, ReachModel, StereoEyes, GazeModel) {
-        let (robot, profile) = crate::bundled_for_tests();
+        let (robot, profile, gaze) = crate::bundled_gaze_for_tests();
         let model = ReachModel::new(&robot, "root_link", "r_hand", &ARM).expect("model");
         let eyes = StereoEyes::new(&robot, &profile.cameras, "root_link").expect("eyes");
-        let (l, r) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));
-        let gaze = GazeModel::new(&robot, "root_link", l, r, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])
-            .expect("gaze");
         (robot, model, eyes, gaze)
     }
 

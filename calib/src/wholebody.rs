@@ -301,10 +301,7 @@ mod tests {
 
     #[test]
     fn the_body_turns_the_head_onto_a_target_the_neck_cannot_reach() {
-        let (robot, profile) = crate::bundled_for_tests();
-        let (l, r) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));
-        let gaze = GazeModel::new(&robot, "root_link", l, r, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])
-            .expect("gaze");
+        let (robot, _, gaze) = crate::bundled_gaze_for_tests();
         let home = robot.home_positions();
         let (lower, upper) = gaze.limits();
         let centre = [0, 1, 2].map(|k| 0.5 * (lower[k] + upper[k]));
@@ -341,10 +338,7 @@ mod tests {
     #[test]
     fn the_preparation_climbs_the_map_and_keeps_the_target_fixated() {
         use rand::{Rng, SeedableRng};
-        let (robot, profile) = crate::bundled_for_tests();
-        let (l, r) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));
-        let gaze = GazeModel::new(&robot, "root_link", l, r, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])
-            .expect("gaze");
+        let (robot, _, gaze) = crate::bundled_gaze_for_tests();
         let home = robot.home_positions();
         let (lower, upper) = ([-0.6, -0.5, 0.1], [0.2, 0.1, 0.34]);
         // R highest at yaw −0.2, pitch −0.2, vergence 0.22, and falling fastest in vergence.
