@@ -7,6 +7,13 @@
 //! rehearses them: each new attempt is followed by updates on earlier ones. A robot makes a
 //! few hundred attempts, seconds each, where LWPR is built for long streams; the reference
 //! library's examples likewise pass over a finite training set many times.
+//!
+//! The fields start wide, so that a few attempts cover the box, and narrow as attempts
+//! accumulate: whenever the count doubles (25, 50, 100, …) the map refits a fresh LWPR with
+//! a narrower init_D on all its attempts. A field's D barely adapts in a few thousand
+//! updates (after 500 attempts the median D of a map that never refits is still its
+//! initial 50), and fields narrow enough for 500 attempts leave most of the box uncovered
+//! after 25.
 
 use serde::{Deserialize, Serialize};
 
@@ -39,6 +46,10 @@ pub struct ReachabilityMap {
     /// rehearsal existed, which learn as they did).
     #[serde(default)]
     rehearsals: usize,
+    /// Whether the map refits with narrower fields as attempts accumulate (false in maps
+    /// written before refitting existed, which learn as they did).
+    #[serde(default)]
+    refits: bool,
 }
 
 /// Earlier attempts rehearsed after each new one. On the bundled robot (`reach learn`, mean
@@ -50,6 +61,23 @@ pub struct ReachabilityMap {
 /// LWPR's statistics count a rehearsed attempt several times, so its confidence is
 /// narrower than a single pass would give.
 const REHEARSALS: usize = 20;
+
+/// The map refits when its attempt count is `REFIT_FIRST`·2^k, up to `REFIT_LAST` (a refit
+/// costs (1 + [`REHEARSALS`]) LWPR updates per attempt, about 0.2 s at the last).
+const REFIT_FIRST: usize = 25;
+const REFIT_LAST: usize = 6400;
+
+/// init_D of a map learnt from n attempts: `INIT_D`·(n/`REFIT_FIRST`)^`REFIT_WIDTH_EXPONENT`
+/// (at least `INIT_D`), init_alpha 5·init_D. Mean NMSE after 25/50/200/500 attempts
+/// (`reach learn`, seeds 1–5 | seeds 6–20): without refits 0.147/0.092/0.055/0.040 |
+/// 0.226/0.158/0.062/0.049, with exponent 0.5 0.122/0.101/0.046/0.027 |
+/// 0.227/0.159/0.053/0.031. Other orders of the refits' passes move the figures after 25
+/// and 50 attempts by ±0.02 (after 50, seeds 1–5: 0.081 to 0.101) and those after 200 and 500
+/// by 0.002. In trials with other orders, 2/7 (the bandwidth rate of local linear
+/// regression in three dimensions) ended at 0.034 after 500 attempts and 0.6 at 0.026 with
+/// 0.091 after 50.
+const INIT_D: f64 = 50.0;
+const REFIT_WIDTH_EXPONENT: f64 = 0.5;
 
 /// The most rehearsals a map file may ask for: each costs an LWPR update (about 1 µs) per
 /// attempt, so a file cannot make learning from one attempt take long.
@@ -63,6 +91,13 @@ const MAX_REHEARSALS: usize = 1000;
 /// [1, 1.5, 0.7] 0.15/0.09/0.055/0.040, [1, 2, 0.5] 0.21/0.11/0.055/0.043, [1, 1.5, 0.5]
 /// 0.25/0.10/0.052/0.038, [1, 1, 1] (the box's extent alone) 0.27/0.11/0.074/0.059.
 const INPUT_SCALES: [f64; 3] = [1.0, 1.5, 0.7];
+
+/// The map's LWPR settings for a map learnt from `attempts` attempts.
+fn lwpr_config(attempts: usize, norm_in: Vec<f64>) -> LwprConfig {
+    let narrowing = (attempts as f64 / REFIT_FIRST as f64).max(1.0).powf(REFIT_WIDTH_EXPONENT);
+    let init_d = INIT_D * narrowing;
+    LwprConfig { init_d, init_alpha: 5.0 * init_d, norm_in, ..LwprConfig::new(3) }
+}
 
 /// An estimate of R with its gradient ∂R/∂q_gaze (J_RS, per radian).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,12 +126,12 @@ impl ReachabilityMap {
     ///
     /// LWPR runs on inputs scaled by the box's extent times [`INPUT_SCALES`], so that its
     /// settings see about a unit cube. With rehearsal, init_D 50 (alpha 250) learnt best of
-    /// 40/50/60 (isotropic scales): 40 ends at NMSE 0.063 after 500 attempts, 60 at 0.053 but
-    /// 0.30 after 25 (0.27 with 50).
+    /// 40/50/60 (isotropic scales, no refits): 40 ends at NMSE 0.063 after 500 attempts, 60
+    /// at 0.053 but 0.30 after 25 (0.27 with 50).
     pub fn new(arm: &str, lower: [f64; 3], upper: [f64; 3]) -> Result<ReachabilityMap, LwprError> {
         check_box(&lower, &upper)?;
         let norm_in = (0..3).map(|k| (upper[k] - lower[k]) * INPUT_SCALES[k]).collect();
-        let lwpr = Lwpr::new(LwprConfig { init_d: 50.0, init_alpha: 250.0, norm_in, ..LwprConfig::new(3) })?;
+        let lwpr = Lwpr::new(lwpr_config(0, norm_in))?;
         Ok(ReachabilityMap {
             version: VERSION,
             arm: arm.into(),
@@ -105,6 +140,7 @@ impl ReachabilityMap {
             lwpr,
             attempts: Vec::new(),
             rehearsals: REHEARSALS,
+            refits: true,
         })
     }
 
@@ -125,6 +161,33 @@ impl ReachabilityMap {
             self.lwpr.update(&old.gaze, old.r)?;
         }
         self.attempts.push(attempt);
+        let n = self.attempts.len();
+        if self.refits
+            && (REFIT_FIRST..=REFIT_LAST).contains(&n)
+            && n.is_multiple_of(REFIT_FIRST)
+            && (n / REFIT_FIRST).is_power_of_two()
+        {
+            self.refit()?;
+        }
+        Ok(())
+    }
+
+    /// Replaces LWPR with one of fields as narrow as the attempts now allow, learnt from
+    /// (1 + [`REHEARSALS`]) passes over them in an order seeded by their count.
+    fn refit(&mut self) -> Result<(), LwprError> {
+        use rand::SeedableRng;
+        use rand::seq::SliceRandom;
+        let n = self.attempts.len();
+        let mut fresh = Lwpr::new(lwpr_config(n, self.lwpr.config().norm_in.clone()))?;
+        let mut order: Vec<usize> = (0..n).collect();
+        let mut draw = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
+        for _ in 0..=REHEARSALS {
+            order.shuffle(&mut draw);
+            for &i in &order {
+                fresh.update(&self.attempts[i].gaze, self.attempts[i].r)?;
+            }
+        }
+        self.lwpr = fresh;
         Ok(())
     }
 
@@ -249,9 +312,11 @@ mod tests {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
             (0..60).map(|_| [0, 1, 2].map(|k| rng.random_range(lower[k]..upper[k]))).collect()
         };
+        // Without refits, which replace the model (tested below).
         let learn = |rehearsals: usize| {
             let mut map = ReachabilityMap::new("right", lower, upper).expect("map");
             map.rehearsals = rehearsals;
+            map.refits = false;
             for g in &draws {
                 map.update(Attempt { gaze: *g, r: bump(g), reached: bump(g) > 0.5 }).expect("update");
             }
@@ -275,12 +340,66 @@ mod tests {
         assert!(with < 0.8 * without, "squared error {with} with rehearsal, {without} without");
         // A file written before rehearsal existed has no count: it learns one update per attempt.
         let text = map.to_json();
-        let old_text = text.replacen(&format!(",\"rehearsals\":{REHEARSALS}"), "", 1);
+        let old_text = text.replacen(&format!(",\"rehearsals\":{REHEARSALS},\"refits\":false"), "", 1);
         assert_ne!(old_text, text, "the test removes the count");
         let mut old = ReachabilityMap::from_json(&old_text).expect("old map");
         let before = old.lwpr.updates();
         old.update(Attempt { gaze: [0.1, 0.2, 0.3], r: 0.4, reached: false }).expect("update");
         assert_eq!(old.lwpr.updates(), before + 1);
+    }
+
+    /// A cliff in R, as at the edge of the reachable space: high inside a ball, low outside.
+    fn cliff(g: &[f64; 3]) -> f64 {
+        let distance = (g[0] * g[0] + g[1] * g[1] + (4.0 * (g[2] - 0.2)).powi(2)).sqrt();
+        0.5 + 0.4 * ((0.6 - distance) / 0.08).tanh()
+    }
+
+    #[test]
+    fn the_map_refits_with_narrower_fields_as_attempts_double() {
+        use rand::{Rng, SeedableRng};
+        let (lower, upper) = ([-1.0, -1.0, 0.0], [1.0, 1.0, 0.4]);
+        let draws: Vec<[f64; 3]> = {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+            (0..400).map(|_| [0, 1, 2].map(|k| rng.random_range(lower[k]..upper[k]))).collect()
+        };
+        let attempt = |g: &[f64; 3]| Attempt { gaze: *g, r: cliff(g), reached: cliff(g) > 0.5 };
+        let mut map = ReachabilityMap::new("right", lower, upper).expect("map");
+        let passes = (1 + REHEARSALS) as u64;
+        for (k, g) in draws[..49].iter().enumerate() {
+            map.update(attempt(g)).expect("update");
+            if k + 1 == REFIT_FIRST {
+                assert_eq!(map.lwpr.updates(), REFIT_FIRST as u64 * passes, "refit on the 25 attempts");
+                assert_eq!(map.lwpr.config().init_d, INIT_D);
+            }
+        }
+        // A file from before refits existed learns on without them.
+        let mut old = ReachabilityMap::from_json(&map.to_json().replacen(",\"refits\":true", "", 1)).expect("old");
+        assert!(!old.refits);
+        let before = old.lwpr.updates();
+        old.update(attempt(&draws[49])).expect("update");
+        assert_eq!(old.lwpr.updates(), before + passes, "one update and its rehearsals");
+        map.update(attempt(&draws[49])).expect("update");
+        assert_eq!(map.lwpr.updates(), 50 * passes, "refit on the 50 attempts");
+        assert!((map.lwpr.config().init_d - INIT_D * 2f64.powf(REFIT_WIDTH_EXPONENT)).abs() < 1e-9);
+        for g in &draws[50..] {
+            map.update(attempt(g)).expect("update");
+        }
+        // Narrower fields follow the cliff better than the fields that covered the first 25.
+        let mut unrefined = ReachabilityMap::new("right", lower, upper).expect("map");
+        unrefined.refits = false;
+        for g in &draws {
+            unrefined.update(attempt(g)).expect("update");
+        }
+        let grid: Vec<[f64; 3]> = (0..729).map(|i| [i % 9, i / 9 % 9, i / 81].map(|k| -0.8 + 0.2 * k as f64)).collect();
+        let error = |m: &ReachabilityMap| {
+            grid.iter()
+                .map(|g| [g[0], g[1], 0.2 + 0.2 * g[2]])
+                .map(|g| (m.r(&g).expect("r") - cliff(&g)).powi(2))
+                .sum::<f64>()
+        };
+        let (refined, wide) = (error(&map), error(&unrefined));
+        assert!(refined < 0.8 * wide, "squared error {refined} with refits, {wide} without");
+        assert_eq!(ReachabilityMap::from_json(&map.to_json()).expect("restore"), map);
     }
 
     #[test]

@@ -5,13 +5,13 @@
 //!
 //! With the target fixated, the map's gradient J_RS gives the desired gaze velocity
 //! q̇_gaze^d = J_RS⁺·(R_max − R), and the torso [yaw, pitch, roll] moves with
-//! q̇_body = K_bh·q̇_gaze^d. K_bh is a constant, the transpose of ∂q_gaze/∂q_body (the change
-//! of the fixating gaze per torso motion) taken once at the home posture: see
+//! q̇_body = K_bh·q̇_gaze^d. K_bh is a constant, twice the transpose of ∂q_gaze/∂q_body (the
+//! change of the fixating gaze per torso motion) taken once at the home posture: see
 //! [`WholeBody::k_bh`] for why not its inverse. The gaze controller q̇_gaze = −G·x keeps the
 //! target fixated meanwhile (with the gaze change the torso causes as feed-forward). When a
 //! gaze joint is at its limit and x still pushes it there before the target is fixated, the
-//! body takes over that part: q̇_body = −G_w·x with G_w = K_bh·S·G, S selecting the saturated
-//! gaze joints.
+//! body takes over that part: q̇_body = −G_w·x with G_w = (∂q_gaze/∂q_body)ᵀ·S·G, S selecting
+//! the saturated gaze joints.
 //!
 //! Two departures from the paper, both because the map is least accurate where it has seen
 //! least: the climb is on the map's lower confidence bound R − κ·σ (σ LWPR's confidence)
@@ -45,7 +45,7 @@ pub struct WholeBody {
     torso_lower: [f64; 3],
     torso_upper: [f64; 3],
     /// q̇_body = K_bh·q̇_gaze^d (rows: torso yaw, pitch, roll; columns: gaze yaw, pitch,
-    /// vergence): (∂q_gaze/∂q_body)ᵀ. The torso cannot change vergence by itself (the
+    /// vergence): [`CLIMB_GAIN`]·(∂q_gaze/∂q_body)ᵀ. The torso cannot change vergence by itself (the
     /// singular values of ∂q_gaze/∂q_body on the bundled robot are 1.23, 0.90 and 0.004), and R
     /// changes fastest with vergence, so an inverse asks for large torso motion (mostly roll,
     /// to its limit) for a small vergence change and the climb stalls. With the transpose
@@ -55,6 +55,13 @@ pub struct WholeBody {
     /// ∂q_gaze/∂q_body at the home posture.
     pub gaze_per_body: Matrix3<f64>,
 }
+
+/// K_bh's gain over (∂q_gaze/∂q_body)ᵀ. Along vergence, the direction R rises fastest, the
+/// torso moves the gaze slowly: with gain 1, 34 of 250 climbs ran out of their 1 500 steps
+/// (13 with gain 2). `reach wholebody`, seeds 1–10 on maps that refit: gain 1 reached 242 of
+/// 250 targets with mean |R_actual − R_estimated| 0.026/0.024 (seeds 1–5/6–10), 1.5 245 and
+/// 0.017/0.022, 2 246 and 0.015/0.021, 3 246 and 0.017/0.020, 4 246 and 0.017/0.018.
+const CLIMB_GAIN: f64 = 2.0;
 
 /// Gains and stopping rules of [`WholeBody::prepare`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -76,13 +83,11 @@ pub struct PrepareConfig {
     pub min_gain: f64,
     /// κ of the lower confidence bound R − κ·σ the preparation climbs. Measured with
     /// `bodyschema reach wholebody --map M --seed S` on the maps of `reach learn --seed S`,
-    /// seeds 1–10, 25 targets each: climbing R with an inverse K_bh (the earlier design)
-    /// reached 243 of 250 targets with mean |R_actual − R_estimated| 0.042, the map
-    /// overestimating R at the box's edges and where its fields had few attempts. With the
-    /// transposed K_bh, the margin and 120 stall steps, κ = 0 (R itself) reached 247 and
-    /// 0.040, κ = 1 250 and 0.026, κ = 1.5 249 and 0.019, κ = 2 247 and 0.018, κ = 2.5 236
-    /// and 0.019: a larger κ holds the gaze back from targets near the edge of the
-    /// reachable space.
+    /// seeds 1–10, 25 targets each, reached and mean |R_actual − R_estimated| (seeds 1–5 /
+    /// 6–10): κ = 0 (R itself) 247 and 0.032/0.038, κ = 1 248 and 0.023/0.028, κ = 1.5 246 and
+    /// 0.015/0.021, κ = 2 243 and 0.012/0.019, κ = 2.5 240 and 0.013/0.017. A larger κ holds
+    /// the gaze back from targets near the edge of the reachable space; the earlier design
+    /// (an inverse K_bh climbing R, maps that did not refit) reached 243 with 0.046/0.038.
     pub confidence_weight: f64,
     /// How far inside the map's gaze box the climb stays, as a fraction of its extent.
     pub box_margin: f64,
@@ -171,7 +176,7 @@ impl WholeBody {
         if gaze_per_body.amax() < 1e-6 {
             return Err(WholeBodyError::Singular("the torso cannot move the gaze at the home posture".into()));
         }
-        body.k_bh = gaze_per_body.transpose();
+        body.k_bh = gaze_per_body.transpose() * CLIMB_GAIN;
         body.gaze_per_body = gaze_per_body;
         Ok(body)
     }
@@ -248,8 +253,9 @@ impl WholeBody {
             // that rests on its limit by a vanishing amount, which must not stop the climb.
             if !fixated && saturated != Vector3::zeros() {
                 // The body moves the fixating gaze towards the one the joints hold:
-                // q̇_body = −G_w·x with G_w = K_bh·S·G, S selecting the saturated joints.
-                body_velocity = -(self.k_bh * saturated);
+                // q̇_body = −G_w·x with G_w = (∂q_gaze/∂q_body)ᵀ·S·G, S selecting the saturated
+                // joints.
+                body_velocity = -(self.gaze_per_body.transpose() * saturated);
                 body_turning_steps += 1;
             } else if x.norm() <= 4.0 * config.fixated_px {
                 // The map is read only here, where the preparation uses it.
@@ -309,9 +315,9 @@ mod tests {
         let reference = gaze.fixation(&start).expect("fixation").expect("the axes meet");
         let body = WholeBody::new(&robot, gaze.clone(), ["torso_yaw", "torso_pitch", "torso_roll"], &home, &reference)
             .expect("body");
-        // K_bh = (∂q_gaze/∂q_body)ᵀ; the torso turns the fixating gaze in yaw and pitch.
-        assert_eq!(body.k_bh, body.gaze_per_body.transpose());
-        let product = body.gaze_per_body * body.k_bh;
+        // K_bh ∝ (∂q_gaze/∂q_body)ᵀ; the torso turns the fixating gaze in yaw and pitch.
+        assert_eq!(body.k_bh, body.gaze_per_body.transpose() * CLIMB_GAIN);
+        let product = body.gaze_per_body * body.gaze_per_body.transpose();
         assert!(product[(0, 0)] > 0.5 && product[(1, 1)] > 0.5, "{product}");
         // A point the eyes see, past the neck's yaw limit: fixating it needs the torso.
         // (Which way of the torso adds to the neck's yaw depends on the joints' axes.)
