@@ -63,6 +63,14 @@ pub struct WholeBody {
 /// 0.017/0.022, 2 246 and 0.015/0.021, 3 246 and 0.017/0.020, 4 246 and 0.017/0.018.
 const CLIMB_GAIN: f64 = 2.0;
 
+/// When the climb on the bound stalls with R below this, it goes on climbing R itself (κ = 0).
+/// Near the edge of the reachable space σ is smallest where the map has seen many attempts
+/// fail, and the bound can hold the climb there: `reach wholebody`, seeds 1–10, 246 of 250
+/// targets reached without this, 248 with 0.5 and 249 with 0.7 (the one left stops at the
+/// yaw margin; mean |R_actual − R_estimated| 0.015/0.021 without, 0.015/0.022 with 0.7,
+/// seeds 1–5/6–10).
+const CLIMB_R_BELOW: f64 = 0.7;
+
 /// Gains and stopping rules of [`WholeBody::prepare`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PrepareConfig {
@@ -221,9 +229,10 @@ impl WholeBody {
         (desired, limit_norm(self.k_bh * desired, config.max_body_speed))
     }
 
-    /// Moves gaze and torso from `q0` until `target` (root frame) is fixated and the map's R
-    /// stops rising (or reaches `r_max`). Ends early, not fixated, when the target leaves
-    /// an eye's view.
+    /// Moves gaze and torso from `q0` until `target` (root frame) is fixated and the map's
+    /// lower confidence bound stops rising (or reaches `r_max`); if it stops with R below
+    /// [`CLIMB_R_BELOW`], the climb goes on up R itself. Ends early, not fixated, when the
+    /// target leaves an eye's view.
     pub fn prepare(
         &self,
         map: &ReachabilityMap,
@@ -235,6 +244,8 @@ impl WholeBody {
         let dt = config.period_s;
         let mut q = q0.to_vec();
         let (mut r_first_fixated, mut best_bound, mut best_step) = (None, f64::NEG_INFINITY, 0);
+        // The settings the climb runs with: κ drops to 0 if the bound traps it.
+        let mut climb = *config;
         let (mut steps, mut body_turning_steps, mut fixated) = (0, 0, false);
         while steps < config.max_steps {
             let gaze = self.gaze.gaze_of(&q);
@@ -263,7 +274,7 @@ impl WholeBody {
                 if fixated && r_first_fixated.is_none() {
                     r_first_fixated = Some(estimate.r);
                 }
-                let (bound, _) = lower_bound(&estimate, config.confidence_weight);
+                let (bound, _) = lower_bound(&estimate, climb.confidence_weight);
                 if bound > best_bound + config.min_gain {
                     (best_bound, best_step) = (bound, steps);
                 }
@@ -271,11 +282,17 @@ impl WholeBody {
                 // it has stopped rising the body holds still so that the gaze settles on the
                 // target.
                 let stalled = steps - best_step >= config.stall_steps;
+                if stalled && estimate.r < CLIMB_R_BELOW && climb.confidence_weight > 0.0 {
+                    // The bound has trapped the climb short of a good R: it goes on up R.
+                    climb.confidence_weight = 0.0;
+                    (best_bound, best_step) = (f64::NEG_INFINITY, steps);
+                }
+                let stalled = steps - best_step >= config.stall_steps;
                 if fixated && estimate.inside && (bound >= config.r_max || stalled) {
                     break;
                 }
                 if !stalled || !estimate.inside {
-                    (_, body_velocity) = self.preparatory_motion(map, &gaze, &estimate, config);
+                    (_, body_velocity) = self.preparatory_motion(map, &gaze, &estimate, &climb);
                     preparing = true;
                 }
             }
