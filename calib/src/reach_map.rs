@@ -275,12 +275,9 @@ mod tests {
 
     #[test]
     fn the_map_learns_a_smooth_r_its_gradient_points_uphill_and_it_restores_exactly() {
-        use rand::{Rng, SeedableRng};
         let (lower, upper) = ([-1.0, -1.0, 0.0], [1.0, 1.0, 0.4]);
         let mut map = ReachabilityMap::new("right", lower, upper).expect("map");
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        for _ in 0..3000 {
-            let g = [0, 1, 2].map(|k| rng.random_range(lower[k]..upper[k]));
+        for g in draws(lower, upper, 3000, 3) {
             map.update(Attempt { gaze: g, r: bump(&g), reached: bump(&g) > 0.5 }).expect("update");
         }
         assert_eq!(map.attempts().len(), 3000);
@@ -304,14 +301,17 @@ mod tests {
         assert_eq!(restored.r(&probe).expect("r").to_bits(), map.r(&probe).expect("r").to_bits());
     }
 
+    /// `count` gazes drawn uniformly in the box [`lower`, `upper`] with generator `seed`.
+    fn draws(lower: [f64; 3], upper: [f64; 3], count: usize, seed: u64) -> Vec<[f64; 3]> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..count).map(|_| [0, 1, 2].map(|k| rng.random_range(lower[k]..upper[k]))).collect()
+    }
+
     #[test]
     fn each_attempt_is_followed_by_rehearsals_and_a_map_from_before_rehearsal_learns_without() {
-        use rand::{Rng, SeedableRng};
         let (lower, upper) = ([-1.0, -1.0, 0.0], [1.0, 1.0, 0.4]);
-        let draws: Vec<[f64; 3]> = {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-            (0..60).map(|_| [0, 1, 2].map(|k| rng.random_range(lower[k]..upper[k]))).collect()
-        };
+        let draws = draws(lower, upper, 60, 5);
         // Without refits, which replace the model (tested below).
         let learn = |rehearsals: usize| {
             let mut map = ReachabilityMap::new("right", lower, upper).expect("map");
@@ -356,12 +356,8 @@ mod tests {
 
     #[test]
     fn the_map_refits_with_narrower_fields_as_attempts_double() {
-        use rand::{Rng, SeedableRng};
         let (lower, upper) = ([-1.0, -1.0, 0.0], [1.0, 1.0, 0.4]);
-        let draws: Vec<[f64; 3]> = {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-            (0..400).map(|_| [0, 1, 2].map(|k| rng.random_range(lower[k]..upper[k]))).collect()
-        };
+        let draws = draws(lower, upper, 400, 9);
         let attempt = |g: &[f64; 3]| Attempt { gaze: *g, r: cliff(g), reached: cliff(g) > 0.5 };
         let mut map = ReachabilityMap::new("right", lower, upper).expect("map");
         let passes = (1 + REHEARSALS) as u64;
