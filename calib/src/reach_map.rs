@@ -62,6 +62,13 @@ pub struct ReachabilityMap {
 /// narrower than a single pass would give.
 const REHEARSALS: usize = 20;
 
+/// Known limit: past about 1 000 attempts the NMSE rises again (`reach learn`, seeds 1–3:
+/// 0.025 after 500, 0.026 after 1 000, 0.053 after 3 200; without refits 0.038, 0.035,
+/// 0.036), as D's adaptation, at init_alpha 5·init_D, widens the refitted fields. With
+/// init_alpha held at 250 the map goes on improving (0.024, 0.017, 0.013) but the whole-body
+/// experiment gets worse (242 of 250 targets reached, mean |ΔR| 0.031/0.026 on seeds 1–5/6–10,
+/// against 249 and 0.015/0.022).
+///
 /// The map refits when its attempt count is `REFIT_FIRST`·2^k, up to `REFIT_LAST` (a refit
 /// costs (1 + [`REHEARSALS`]) LWPR updates per attempt, about 0.2 s at the last).
 const REFIT_FIRST: usize = 25;

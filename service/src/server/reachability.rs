@@ -97,12 +97,19 @@ impl Reachability for ReachabilityService {
         let (robot, arm) = self.entry(request.map.as_ref())?;
         let g = gaze(request.gaze.as_ref(), "gaze")?;
         let r = finite("r", request.r)?;
-        let entry = &robot.arms[arm];
-        let mut map = lock(&entry.map)?;
-        map.update(Attempt { gaze: g, r, reached: request.reached }).map_err(|e| map_error("r", e))?;
-        store_map(&self.state, &robot, entry, &map)?;
-        let r_after = map.r(&g).map_err(|e| map_error("gaze", e))?;
-        Ok(Response::new(pb::ReportOutcomeResponse { map: Some(info(&robot, entry, &map)), r_after }))
+        let state = Arc::clone(&self.state);
+        // Off the async workers: an update that lands on a refit (the attempts doubled)
+        // relearns the whole map, and the map is written to the store.
+        tokio::task::spawn_blocking(move || {
+            let entry = &robot.arms[arm];
+            let mut map = lock(&entry.map)?;
+            map.update(Attempt { gaze: g, r, reached: request.reached }).map_err(|e| map_error("r", e))?;
+            store_map(&state, &robot, entry, &map)?;
+            let r_after = map.r(&g).map_err(|e| map_error("gaze", e))?;
+            Ok(Response::new(pb::ReportOutcomeResponse { map: Some(info(&robot, entry, &map)), r_after }))
+        })
+        .await
+        .map_err(|e| Status::internal(format!("the map update failed: {e}")))?
     }
 
     async fn suggest(&self, request: Request<pb::SuggestRequest>) -> Result<Response<pb::SuggestResponse>, Status> {
