@@ -62,13 +62,6 @@ pub struct ReachabilityMap {
 /// narrower than a single pass would give.
 const REHEARSALS: usize = 20;
 
-/// Known limit: past about 1 000 attempts the NMSE rises again (`reach learn`, seeds 1–3:
-/// 0.025 after 500, 0.026 after 1 000, 0.053 after 3 200; without refits 0.038, 0.035,
-/// 0.036), as D's adaptation, at init_alpha 5·init_D, widens the refitted fields. With
-/// init_alpha held at 250 the map goes on improving (0.024, 0.017, 0.013) but the whole-body
-/// experiment gets worse (242 of 250 targets reached, mean |ΔR| 0.031/0.026 on seeds 1–5/6–10,
-/// against 249 and 0.015/0.022).
-///
 /// The map refits when its attempt count is `REFIT_FIRST`·2^k, up to `REFIT_LAST` (a refit
 /// costs (1 + [`REHEARSALS`]) LWPR updates per attempt, about 0.2 s at the last).
 const REFIT_FIRST: usize = 25;
@@ -84,6 +77,15 @@ const REFIT_LAST: usize = 6400;
 /// regression in three dimensions) ended at 0.034 after 500 attempts and 0.6 at 0.026 with
 /// 0.091 after 50.
 const INIT_D: f64 = 50.0;
+
+/// init_alpha grows with init_D up to this (reached at the refit on 400 attempts). Larger
+/// steps let D's adaptation widen the refitted fields again, and the map got worse with
+/// more attempts (`reach learn`, seeds 1–3, NMSE after 500/1 000/3 200 attempts: 0.025,
+/// 0.026, 0.053; with this cap 0.025, 0.023, 0.030; without refits 0.038, 0.035, 0.036). A
+/// cap of 500 gives 0.024, 0.019, 0.019, but its maps after 500 attempts, different from
+/// these, reached 246 of 250 targets in the whole-body experiment (mean |ΔR| 0.023/0.026 on
+/// seeds 1–5/6–10) against 249 (0.015/0.022).
+const MAX_INIT_ALPHA: f64 = 1000.0;
 const REFIT_WIDTH_EXPONENT: f64 = 0.5;
 
 /// The most rehearsals a map file may ask for: each costs an LWPR update (about 1 µs) per
@@ -103,7 +105,7 @@ const INPUT_SCALES: [f64; 3] = [1.0, 1.5, 0.7];
 fn lwpr_config(attempts: usize, norm_in: Vec<f64>) -> LwprConfig {
     let narrowing = (attempts as f64 / REFIT_FIRST as f64).max(1.0).powf(REFIT_WIDTH_EXPONENT);
     let init_d = INIT_D * narrowing;
-    LwprConfig { init_d, init_alpha: 5.0 * init_d, norm_in, ..LwprConfig::new(3) }
+    LwprConfig { init_d, init_alpha: (5.0 * init_d).min(MAX_INIT_ALPHA), norm_in, ..LwprConfig::new(3) }
 }
 
 /// An estimate of R with its gradient ∂R/∂q_gaze (J_RS, per radian).
