@@ -63,13 +63,14 @@ pub struct ReachabilityMap {
 const REHEARSALS: usize = 20;
 
 /// The map refits when its attempt count is `REFIT_FIRST`·2^k, up to `REFIT_LAST` (a refit
-/// costs (1 + [`REHEARSALS`]) LWPR updates per attempt, about 0.2 s at the last).
+/// costs (1 + [`REHEARSALS`]) LWPR updates per attempt: tens of milliseconds at 400 attempts,
+/// seconds at the last, where the map has about a thousand fields).
 const REFIT_FIRST: usize = 25;
 const REFIT_LAST: usize = 6400;
 
 /// init_D of a map learnt from n attempts: `INIT_D`·(n/`REFIT_FIRST`)^`REFIT_WIDTH_EXPONENT`
-/// (at least `INIT_D`), init_alpha 5·init_D. Mean NMSE after 25/50/200/500 attempts
-/// (`reach learn`, seeds 1–5 | seeds 6–20): without refits 0.147/0.092/0.055/0.040 |
+/// (at least `INIT_D`), init_alpha 5·init_D up to [`MAX_INIT_ALPHA`]. Mean NMSE after
+/// 25/50/200/500 attempts (`reach learn`, seeds 1–5 | seeds 6–20): without refits 0.147/0.092/0.055/0.040 |
 /// 0.226/0.158/0.062/0.049, with exponent 0.5 0.122/0.101/0.046/0.027 |
 /// 0.227/0.159/0.053/0.031. Other orders of the refits' passes move the figures after 25
 /// and 50 attempts by ±0.02 (after 50, seeds 1–5: 0.081 to 0.101) and those after 200 and 500
@@ -77,6 +78,7 @@ const REFIT_LAST: usize = 6400;
 /// regression in three dimensions) ended at 0.034 after 500 attempts and 0.6 at 0.026 with
 /// 0.091 after 50.
 const INIT_D: f64 = 50.0;
+const REFIT_WIDTH_EXPONENT: f64 = 0.5;
 
 /// init_alpha grows with init_D up to this (reached at the refit on 400 attempts). Larger
 /// steps let D's adaptation widen the refitted fields again, and the map got worse with
@@ -86,7 +88,6 @@ const INIT_D: f64 = 50.0;
 /// these, reached 246 of 250 targets in the whole-body experiment (mean |ΔR| 0.023/0.026 on
 /// seeds 1–5/6–10) against 249 (0.015/0.022).
 const MAX_INIT_ALPHA: f64 = 1000.0;
-const REFIT_WIDTH_EXPONENT: f64 = 0.5;
 
 /// The most rehearsals a map file may ask for: each costs an LWPR update (about 1 µs) per
 /// attempt, so a file cannot make learning from one attempt take long.

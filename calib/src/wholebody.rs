@@ -281,13 +281,12 @@ impl WholeBody {
                 // It ends fixated, inside the map's box, with the bound no longer rising; once
                 // it has stopped rising the body holds still so that the gaze settles on the
                 // target.
-                let stalled = steps - best_step >= config.stall_steps;
+                let mut stalled = steps - best_step >= config.stall_steps;
                 if stalled && estimate.r < CLIMB_R_BELOW && climb.confidence_weight > 0.0 {
                     // The bound has trapped the climb short of a good R: it goes on up R.
                     climb.confidence_weight = 0.0;
-                    (best_bound, best_step) = (f64::NEG_INFINITY, steps);
+                    (best_bound, best_step, stalled) = (f64::NEG_INFINITY, steps, false);
                 }
-                let stalled = steps - best_step >= config.stall_steps;
                 if fixated && estimate.inside && (bound >= config.r_max || stalled) {
                     break;
                 }
