@@ -97,9 +97,42 @@ impl ReachModel {
         crate::model::joint_range_cost(&self.joints, &self.lower, &self.upper, q)
     }
 
+    /// The damped pseudo-inverse of `jacobian` for the task step `pinv·e`, with the columns
+    /// of joints that rest on a limit and that the step would push past it zeroed (again
+    /// until the step pushes none out); returns the reduced Jacobian and its pseudo-inverse.
+    /// Clamping alone lets a joint on its limit take its share of every step and lose it,
+    /// and the arm stalls short of targets at the edge of its workspace: in `reach learn`
+    /// runs, stage 1 stopped centimetres short of targets it reaches with the joint taken out.
+    fn free_pseudo_inverse(
+        &self,
+        q: &[f64],
+        mut jacobian: DMatrix<f64>,
+        e: &DVector<f64>,
+        damping2: f64,
+    ) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+        let rows = jacobian.nrows();
+        loop {
+            let jjt = &jacobian * jacobian.transpose() + DMatrix::identity(rows, rows) * damping2;
+            let pinv = jacobian.transpose() * jjt.try_inverse()?;
+            let dq = &pinv * e;
+            let mut blocked = false;
+            for (k, &v) in self.joints.iter().enumerate() {
+                let pushed_out = (q[v] <= self.lower[k] && dq[k] < 0.0) || (q[v] >= self.upper[k] && dq[k] > 0.0);
+                if pushed_out && jacobian.column(k).iter().any(|x| *x != 0.0) {
+                    jacobian.column_mut(k).fill(0.0);
+                    blocked = true;
+                }
+            }
+            if !blocked {
+                return Some((jacobian, pinv));
+            }
+        }
+    }
+
     /// Two-stage IK inside the joint box: damped least squares towards `target` (stage 1),
     /// then descent on M(q) in the position task's null space with the position held
-    /// (stage 2). Returns the configuration and its distance to the target.
+    /// (stage 2), joints on a limit that a step pushes outwards held there. Returns the
+    /// configuration and its distance to the target.
     pub fn solve(&self, q0: &[f64], target: &Point3<f64>, config: &ReachConfig) -> Result<(Vec<f64>, f64), ModelError> {
         let mut q = q0.to_vec();
         self.clamp(&mut q);
@@ -107,11 +140,10 @@ impl ReachModel {
         let damping2 = 1e-4;
         let step = |q: &mut Vec<f64>, comfort: f64| -> Result<f64, ModelError> {
             let error = target - self.hand(q)?;
-            let j = self.jacobian(q)?;
-            let jjt = &j * j.transpose() + DMatrix::identity(3, 3) * damping2;
-            let Some(inverse) = jjt.try_inverse() else { return Ok(error.norm()) };
-            let pinv = j.transpose() * inverse;
             let e = DVector::from_column_slice(error.as_slice());
+            let Some((j, pinv)) = self.free_pseudo_inverse(q, self.jacobian(q)?, &e, damping2) else {
+                return Ok(error.norm());
+            };
             let mut dq = &pinv * e;
             if comfort > 0.0 {
                 let (_, gradient) = self.joint_cost(q);
@@ -179,6 +211,10 @@ impl StereoEyes {
     }
 }
 
+/// How many times the visual loop halves a step that does not lower the error before it
+/// stops.
+const VISUAL_STEP_HALVINGS: usize = 6;
+
 /// One attempt: IK from `q` (head already fixating `target`), then the visual loop on the
 /// stereo pixel error between hand and target with the numerical visuo-arm Jacobian and
 /// null-space limit avoidance, then the label.
@@ -198,10 +234,10 @@ pub fn attempt(
         Ok(stereo_pixels(&eyes.cameras, q, &model.hand(q)?)?
             .map(|px| DVector::from_iterator(4, px.iter().zip(&goal).map(|(a, b)| a - b))))
     };
-    let mut error_px = f64::INFINITY;
+    let pixel_error = |e: &DVector<f64>| (0..2).map(|c| e.fixed_rows::<2>(2 * c).norm()).sum::<f64>() / 2.0;
+    let Some(mut e) = visual(&q)? else { return Ok(label(model, &q, target, f64::INFINITY, config)) };
+    let mut error_px = pixel_error(&e);
     for _ in 0..config.iterations {
-        let Some(e) = visual(&q)? else { break };
-        error_px = (0..2).map(|c| (e[2 * c].powi(2) + e[2 * c + 1].powi(2)).sqrt()).sum::<f64>() / 2.0;
         if error_px <= config.reached_px * 0.5 {
             break;
         }
@@ -212,17 +248,33 @@ pub fn attempt(
             let Some(ek) = visual(&qk)? else { return Ok(label(model, &q, target, error_px, config)) };
             jacobian.set_column(k, &((ek - &e) / 1e-5));
         }
-        let jjt = &jacobian * jacobian.transpose() + DMatrix::identity(4, 4) * 1e-2;
-        let Some(inverse) = jjt.try_inverse() else { break };
-        let pinv = jacobian.transpose() * inverse;
+        let Some((jacobian, pinv)) = model.free_pseudo_inverse(&q, jacobian, &(-&e), 1e-2) else { break };
         let (_, gradient) = model.joint_cost(&q);
         let null = DMatrix::identity(n, n) - &pinv * &jacobian;
         let dq = -(&pinv * &e) * 0.5 - null * DVector::from_vec(gradient) * 0.02;
-        let scale = (dq.amax() / 0.05).max(1.0);
-        for (k, &v) in model.joints.iter().enumerate() {
-            q[v] += dq[k] / scale;
+        // The step is halved until the visual error falls; where none of them lowers it the
+        // loop has settled. Without this, steps at the edge of the workspace, where the
+        // linearisation fails and joints clamp, walked the hand away from targets it had
+        // come near, and the label recorded the worse error.
+        let mut fraction = 1.0 / (dq.amax() / 0.05).max(1.0);
+        let mut improved = None;
+        for _ in 0..VISUAL_STEP_HALVINGS {
+            let mut trial = q.clone();
+            for (k, &v) in model.joints.iter().enumerate() {
+                trial[v] += dq[k] * fraction;
+            }
+            model.clamp(&mut trial);
+            if let Some(trial_e) = visual(&trial)? {
+                let trial_px = pixel_error(&trial_e);
+                if trial_px < error_px {
+                    improved = Some((trial, trial_e, trial_px));
+                    break;
+                }
+            }
+            fraction *= 0.5;
         }
-        model.clamp(&mut q);
+        let Some((next_q, next_e, next_px)) = improved else { break };
+        (q, e, error_px) = (next_q, next_e, next_px);
     }
     Ok(label(model, &q, target, error_px, config))
 }
@@ -315,5 +367,74 @@ mod tests {
         let g = gaze.fixate(&home, &far).expect("fixate");
         let outcome = attempt(&model, &eyes, &gaze.apply(&home, &g), &far, &ReachConfig::default()).expect("attempt");
         assert!(!outcome.reached && outcome.r < 0.5, "{outcome:?}");
+    }
+
+    /// The rest posture `reach learn` starts its attempts from.
+    fn rest(robot: &Robot) -> Vec<f64> {
+        let mut q = robot.home_positions();
+        for (name, deg) in ARM.iter().zip([-30.0, 30.0, 0.0, 45.0, 0.0, 0.0, 0.0]) {
+            q[robot.variable_index(name).expect("joint")] = f64::to_radians(deg);
+        }
+        q
+    }
+
+    #[test]
+    fn the_ik_meets_epsilon_where_the_solution_has_a_joint_on_its_limit() {
+        let (robot, model, _, _) = setup();
+        let start = rest(&robot);
+        let config = ReachConfig::default();
+        // Hands put where the arm reaches across towards the body, shoulder roll on its lower
+        // limit: plain clamping stalled 6–7 mm short of each of these.
+        let mut worst: f64 = 0.0;
+        for (pitch, yaw) in [(-95.5, 80.0), (-95.5, 85.0), (-90.0, 80.0), (-90.0, 85.0), (-80.0, 80.0), (-80.0, 85.0)] {
+            let mut q = start.clone();
+            for (name, deg) in ARM.iter().zip([pitch, 0.0, yaw, 20.0, 5.0, -22.0, 7.0]) {
+                q[robot.variable_index(name).expect("joint")] = f64::to_radians(deg);
+            }
+            model.clamp(&mut q);
+            let target = model.hand(&q).expect("fk");
+            let (solution, distance) = model.solve(&start, &target, &config).expect("ik");
+            worst = worst.max(distance);
+            for (k, &v) in model.joints.iter().enumerate() {
+                assert!(solution[v] >= model.lower[k] && solution[v] <= model.upper[k], "joint {k} inside its limits");
+            }
+        }
+        assert!(worst <= config.epsilon_m, "worst distance {worst} m");
+    }
+
+    #[test]
+    fn the_visual_loop_never_ends_farther_than_it_started() {
+        let (robot, model, eyes, gaze) = setup();
+        let start = rest(&robot);
+        let config = ReachConfig::default();
+        // Just out of reach across the body, where steps of the loop used to walk the hand
+        // away, and far out in front.
+        for target in
+            [Point3::new(-0.328, -0.061, 0.236), Point3::new(-0.338, -0.040, 0.232), Point3::new(-0.6, 0.1, 0.3)]
+        {
+            let g = gaze.fixate(&start, &target).expect("fixate");
+            let head = gaze.apply(&start, &g);
+            let (after_ik, _) = model.solve(&head, &target, &config).expect("ik");
+            let px = |q: &[f64]| -> f64 {
+                let hand =
+                    stereo_pixels(&eyes.cameras, q, &model.hand(q).expect("fk")).expect("project").expect("seen");
+                let goal = stereo_pixels(&eyes.cameras, q, &target).expect("project").expect("seen");
+                (0..2).map(|c| (hand[2 * c] - goal[2 * c]).hypot(hand[2 * c + 1] - goal[2 * c + 1])).sum::<f64>() / 2.0
+            };
+            let outcome = attempt(&model, &eyes, &head, &target, &config).expect("attempt");
+            assert!(
+                outcome.visual_error_px <= px(&after_ik) + 1e-9,
+                "{target:?}: {} px after the IK, {outcome:?}",
+                px(&after_ik)
+            );
+            let mut end = head.clone();
+            for (&v, value) in model.joints.iter().zip(&outcome.q_arm) {
+                end[v] = *value;
+            }
+            assert!(
+                (outcome.visual_error_px - px(&end)).abs() < 1e-9,
+                "the label's error is the final configuration's"
+            );
+        }
     }
 }

@@ -82,13 +82,14 @@ impl ReachSetup {
             }
         }
         // Yaw over the arm's half of the view and a little past the middle, pitch from level
-        // to looking down, vergence for 0.2 to 0.7 m.
+        // to looking down, vergence for 0.2 to 0.45 m: about 60 % of it reachable, as in the
+        // paper's experiment (vergence down to 0.1 rad, 0.7 m, left 45 % reachable).
         let (lo, hi) = gaze.limits();
         let (yaw_lo, yaw_hi) = match arm_side {
             Arm::Right => (-0.6, 0.2),
             Arm::Left => (-0.2, 0.6),
         };
-        let lower = [f64::max(yaw_lo, lo[0]), (-0.7f64).max(lo[1]), 0.1f64.max(lo[2])];
+        let lower = [f64::max(yaw_lo, lo[0]), (-0.7f64).max(lo[1]), 0.15f64.max(lo[2])];
         let upper = [f64::min(yaw_hi, hi[0]), 0.1f64.min(hi[1]), 0.34f64.min(hi[2])];
         Ok(ReachSetup { robot, arm_name: arm_side.name(), gaze, arm, eyes, rest, lower, upper })
     }

@@ -246,7 +246,7 @@ class GrpcTest(unittest.TestCase):
                 map=right, gaze=pb.Gaze(yaw_deg=g[0], pitch_deg=g[1], vergence_deg=g[2]), r=truth(*g),
                 reached=truth(*g) > 0.5))
         self.assertEqual(answer.map.attempts, 2 * len(grid))
-        probe = [(-10.0, -15.0, 17.0), (5.0, -10.0, 8.0)]
+        probe = [(-10.0, -15.0, 17.0), (5.0, -10.0, 9.0)]
         results = reach.Query(pb.QueryRequest(map=right, gaze=[
             pb.Gaze(yaw_deg=y, pitch_deg=p, vergence_deg=v) for y, p, v in probe])).results
         for (y, p, v), result in zip(probe, results):
@@ -254,11 +254,11 @@ class GrpcTest(unittest.TestCase):
             self.assertTrue(result.inside)
         self.assertGreater(results[0].gradient_per_deg.vergence_deg, 0.0, "closer is better")
         suggestion = reach.Suggest(pb.SuggestRequest(map=right, gaze=pb.Gaze(yaw_deg=5.0, pitch_deg=-10.0,
-                                                                             vergence_deg=8.0)))
+                                                                             vergence_deg=9.0)))
         self.assertGreater(suggestion.gaze_velocity_deg_s.vergence_deg, 0.0)
         self.assertTrue(any(abs(v) > 0 for v in [suggestion.torso_yaw_deg_s, suggestion.torso_pitch_deg_s]))
         # κ = 0 climbs R itself, as the paper does; a negative κ is refused.
-        on_r = reach.Suggest(pb.SuggestRequest(map=right, gaze=pb.Gaze(yaw_deg=5.0, pitch_deg=-10.0, vergence_deg=8.0),
+        on_r = reach.Suggest(pb.SuggestRequest(map=right, gaze=pb.Gaze(yaw_deg=5.0, pitch_deg=-10.0, vergence_deg=9.0),
                                                confidence_weight=0.0))
         self.assertGreater(on_r.gaze_velocity_deg_s.vergence_deg, 0.0)
         self.assertAlmostEqual(on_r.r, suggestion.r)
