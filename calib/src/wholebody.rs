@@ -357,28 +357,41 @@ mod tests {
         assert!(body.torso(&prepared.q)[0].abs() > 0.05, "the torso turned: {:?}", body.torso(&prepared.q));
     }
 
-    #[test]
-    fn the_preparation_climbs_the_map_and_keeps_the_target_fixated() {
+    /// R highest at yaw −0.2, pitch −0.2, vergence 0.22, and falling fastest in vergence.
+    fn bump(g: &[f64; 3]) -> f64 {
+        0.95 * (-(4.0 * (g[0] + 0.2).powi(2) + 2.0 * (g[1] + 0.2).powi(2) + 60.0 * (g[2] - 0.22).powi(2))).exp()
+    }
+
+    /// A map learnt from 1 500 attempts labelled with [`bump`] over `lower`..`upper`.
+    fn bump_map(lower: [f64; 3], upper: [f64; 3]) -> ReachabilityMap {
         use rand::{Rng, SeedableRng};
-        let (robot, _, gaze) = crate::bundled_gaze_for_tests();
-        let home = robot.home_positions();
-        let (lower, upper) = ([-0.6, -0.5, 0.1], [0.2, 0.1, 0.34]);
-        // R highest at yaw −0.2, pitch −0.2, vergence 0.22, and falling fastest in vergence.
-        let bump = |g: &[f64; 3]| {
-            0.95 * (-(4.0 * (g[0] + 0.2).powi(2) + 2.0 * (g[1] + 0.2).powi(2) + 60.0 * (g[2] - 0.22).powi(2))).exp()
-        };
         let mut map = ReachabilityMap::new("right", lower, upper).expect("map");
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         for _ in 0..1500 {
             let g = [0, 1, 2].map(|k| rng.random_range(lower[k]..upper[k]));
             map.update(Attempt { gaze: g, r: bump(&g), reached: bump(&g) > 0.5 }).expect("update");
         }
-        let start_gaze = [0.1, -0.35, 0.15];
-        let start = gaze.apply(&home, &start_gaze);
-        let target = gaze.fixation(&start).expect("fixation").expect("the axes meet");
+        map
+    }
+
+    /// The bundled robot's gaze carried by its torso, K_bh taken fixating the bump's peak.
+    fn bundled_body() -> (Robot, GazeModel, WholeBody) {
+        let (robot, _, gaze) = crate::bundled_gaze_for_tests();
+        let home = robot.home_positions();
         let reference = gaze.fixation(&gaze.apply(&home, &[-0.2, -0.2, 0.22])).expect("fixation").expect("meet");
         let body = WholeBody::new(&robot, gaze.clone(), ["torso_yaw", "torso_pitch", "torso_roll"], &home, &reference)
             .expect("body");
+        (robot, gaze, body)
+    }
+
+    #[test]
+    fn the_preparation_climbs_the_map_and_keeps_the_target_fixated() {
+        let (robot, gaze, body) = bundled_body();
+        let home = robot.home_positions();
+        let map = bump_map([-0.6, -0.5, 0.1], [0.2, 0.1, 0.34]);
+        let start_gaze = [0.1, -0.35, 0.15];
+        let start = gaze.apply(&home, &start_gaze);
+        let target = gaze.fixation(&start).expect("fixation").expect("the axes meet");
         let r_start = map.r(&start_gaze).expect("r");
         let prepared = body.prepare(&map, &start, &target, &PrepareConfig::default()).expect("prepare");
         assert!(prepared.fixated, "{prepared:?}");
@@ -390,5 +403,47 @@ mod tests {
         assert!(roll.abs() < 0.25, "torso roll {roll}");
         let x = gaze.stereo_error(&prepared.q, &target).expect("x").expect("seen");
         assert!(x.norm() <= PrepareConfig::default().fixated_px, "{x}");
+    }
+
+    #[test]
+    fn a_target_fixated_with_the_neck_on_its_limit_is_still_climbed() {
+        let (robot, gaze, body) = bundled_body();
+        let home = robot.home_positions();
+        let (limits_lower, _) = gaze.limits();
+        // The box reaches down to the neck's pitch limit, and the target is fixated there.
+        let map = bump_map([-0.6, limits_lower[1], 0.1], [0.2, 0.1, 0.34]);
+        let start_gaze = [0.1, limits_lower[1], 0.17];
+        let start = gaze.apply(&home, &start_gaze);
+        let target = gaze.fixation(&start).expect("fixation").expect("the axes meet");
+        let r_start = map.r(&start_gaze).expect("r");
+        let prepared = body.prepare(&map, &start, &target, &PrepareConfig::default()).expect("prepare");
+        // The stereo error left at a fixation pushes the neck into its limit by a vanishing
+        // amount; that once held the body-turning branch on and the map was never read.
+        assert!(prepared.fixated && prepared.body_turning_steps == 0, "{prepared:?}");
+        assert!(prepared.r > r_start + 0.1, "R {r_start} → {}: {prepared:?}", prepared.r);
+    }
+
+    #[test]
+    fn the_climb_stays_inside_the_box_margin() {
+        let (_, _, body) = bundled_body();
+        let (lower, upper) = ([-0.6, -0.5, 0.1], [0.2, 0.1, 0.34]);
+        let map = ReachabilityMap::new("right", lower, upper).expect("map");
+        let config = PrepareConfig::default();
+        let edge = upper[0] - config.box_margin * (upper[0] - lower[0]);
+        // R rising towards +yaw; no confidence, so the climb is on R.
+        let estimate = Estimate {
+            r: 0.5,
+            gradient: [1.0, 0.0, 0.0],
+            confidence: f64::INFINITY,
+            confidence_gradient: [0.0; 3],
+            inside: true,
+        };
+        let yaw_velocity = |yaw: f64| body.preparatory_motion(&map, &[yaw, -0.2, 0.22], &estimate, &config).0[0];
+        assert!(yaw_velocity(edge - 0.01) > 0.0, "inside the margin it climbs");
+        assert_eq!(yaw_velocity(edge), 0.0, "on the margin, no further out");
+        assert_eq!(yaw_velocity(edge + 0.01), -config.max_gaze_speed, "past it, back in at full speed");
+        let falling = Estimate { gradient: [-1.0, 0.0, 0.0], ..estimate };
+        let back = body.preparatory_motion(&map, &[edge, -0.2, 0.22], &falling, &config).0[0];
+        assert!(back < 0.0, "on the margin it may climb back in");
     }
 }
