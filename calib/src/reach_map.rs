@@ -14,6 +14,13 @@
 //! updates (after 500 attempts the median D of a map that never refits is still its
 //! initial 50), and fields narrow enough for 500 attempts leave most of the box uncovered
 //! after 25.
+//!
+//! The figures in the comments below were measured on the attempts of an earlier
+//! `reach learn` (a gaze box out to 0.7 m, 45 % reachable; an IK and a visual loop that only
+//! clamped joints at their limits). On the current attempts (out to 0.45 m, 58 % reachable)
+//! the map gives 0.14/0.09/0.048/0.035 after 25/50/200/500 attempts (seeds 1–5); vergence
+//! scales of 0.6 and 0.8, pitch scales of 1.2 and 1.8, init_D 40 and 60, width exponents of
+//! 0.4 and 0.6 and an init_alpha cap of 500, one at a time, gave 0.033 to 0.036 after 500.
 
 use serde::{Deserialize, Serialize};
 
