@@ -6,8 +6,8 @@
 //! stochastic gradient of the penalised leave-one-out cost, a field is created where no
 //! field is active enough and one of two overlapping fields is pruned, and the forgetting
 //! factor anneals towards one. Inputs and the output are normalised by given scales.
-//!
-//! Meta-learning of the learning rates is not implemented (the reference's default is off).
+//! Optionally (`meta`, off by default as in the reference), each element of M learns its own
+//! learning rate by the reference's second-order meta-learning.
 
 // Index loops over fields, projections and inputs read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
@@ -38,16 +38,36 @@ pub struct LwprConfig {
     pub w_cutoff: f64,
     /// Whether D adapts.
     pub update_d: bool,
+    /// Whether each M element's learning rate adapts (the reference's meta-learning, an
+    /// incremental delta-bar-delta on log α), and its rate.
+    #[serde(default)]
+    pub meta: bool,
+    #[serde(default = "default_meta_rate")]
+    pub meta_rate: f64,
     /// Input and output scales: the model learns on x / norm_in and y / norm_out.
     pub norm_in: Vec<f64>,
     pub norm_out: f64,
 }
 
+/// The reference's meta_rate (also for model files written before meta-learning existed).
+fn default_meta_rate() -> f64 {
+    250.0
+}
+
 impl LwprConfig {
-    /// The settings of the LWPR literature's "cross" benchmark (init_D = 50·I,
-    /// init_alpha = 250, w_gen = 0.2; the rest the reference defaults).
-    pub fn cross_benchmark() -> LwprConfig {
+    /// The settings of the reference library's "cross" example (init_D = 50·I,
+    /// init_alpha = 250, w_gen = 0.2; the rest the reference defaults, meta-learning off).
+    /// On the same samples our model's nMSE equals a transcription of the reference's C code
+    /// to 9 digits.
+    pub fn cross_example() -> LwprConfig {
         LwprConfig { init_d: 50.0, init_alpha: 250.0, w_gen: 0.2, ..LwprConfig::new(2) }
+    }
+
+    /// [`LwprConfig::cross_example`] with the reference's meta-learning at its default rate:
+    /// median nMSE over seeds 1–30 of [`cross_benchmark`] 0.0185 against 0.0224 without, the
+    /// same number of fields (transcription of the reference's C code, on our samples).
+    pub fn cross_benchmark() -> LwprConfig {
+        LwprConfig { meta: true, ..LwprConfig::cross_example() }
     }
 
     /// The reference defaults for `inputs` inputs, unit scales.
@@ -64,9 +84,43 @@ impl LwprConfig {
             add_threshold: 0.5,
             w_cutoff: 0.001,
             update_d: true,
+            meta: false,
+            meta_rate: default_meta_rate(),
             norm_in: vec![1.0; inputs],
             norm_out: 1.0,
         }
+    }
+
+    /// Refuses settings LWPR cannot learn with (also those read from a model file).
+    fn validate(&self) -> Result<(), LwprError> {
+        let positive = [
+            ("init_d", self.init_d),
+            ("init_alpha", self.init_alpha),
+            ("w_gen", self.w_gen),
+            ("w_prune", self.w_prune),
+            ("add_threshold", self.add_threshold),
+            ("norm_out", self.norm_out),
+        ];
+        if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+            return Err(LwprError::Config(format!("{name} must be a positive number, got {v}")));
+        }
+        for (name, v) in
+            [("init_lambda", self.init_lambda), ("final_lambda", self.final_lambda), ("tau_lambda", self.tau_lambda)]
+        {
+            if !(v > 0.0 && v <= 1.0) {
+                return Err(LwprError::Config(format!("{name} must be in (0, 1], got {v}")));
+            }
+        }
+        if self.norm_in.is_empty() || self.norm_in.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(LwprError::Config("norm_in needs one positive scale per input".into()));
+        }
+        if self.meta && !(self.meta_rate.is_finite() && self.meta_rate > 0.0) {
+            return Err(LwprError::Config(format!("meta_rate must be a positive number, got {}", self.meta_rate)));
+        }
+        if !(self.penalty >= 0.0 && self.w_cutoff >= 0.0) {
+            return Err(LwprError::Config("penalty and w_cutoff must not be negative".into()));
+        }
+        Ok(())
     }
 }
 
@@ -110,6 +164,12 @@ struct Field {
     ss_p: f64,
     lambda: f64,
     trustworthy: bool,
+    /// With meta-learning, per M element: b = ln α and the memory trace of dM/db (empty
+    /// without).
+    #[serde(default)]
+    meta_b: Vec<f64>,
+    #[serde(default)]
+    meta_h: Vec<f64>,
 }
 
 /// A trained model; serialises (versioned) and restores exactly.
@@ -140,6 +200,11 @@ impl Field {
             Some(t) => (t.m.clone(), t.alpha.clone()),
             None => (vec![config.init_d.sqrt(); n], vec![config.init_alpha; n]),
         };
+        let (meta_b, meta_h) = if config.meta {
+            (alpha.iter().map(|a| (a + 1e-10).ln()).collect(), vec![0.0; n])
+        } else {
+            (Vec::new(), Vec::new())
+        };
         let mut u = vec![0.0; projections * n];
         let mut p = vec![0.0; projections * n];
         for r in 0..projections {
@@ -168,6 +233,8 @@ impl Field {
             ss_p: 0.0,
             lambda: config.init_lambda,
             trustworthy: false,
+            meta_b,
+            meta_h,
         }
     }
 
@@ -301,6 +368,9 @@ impl Field {
     /// Gradient step on M of the penalised leave-one-out cost (diagonal D = M²), with the
     /// reference's safety heuristics: a transient multiplier that damps steps while the
     /// leave-one-out error is unreliable, and a halved rate for steps over a tenth of M.
+    /// With meta-learning the rates first follow the reference's second-order rule (its
+    /// `lwpr_aux_update_distance_metric`, diagonal case); a halved rate is not written back
+    /// to b, so the next step's exp(b) replaces it, as there.
     fn update_metric(&mut self, config: &LwprConfig, x: &[f64], w: f64, e_cv: f64, e: f64, s: &[f64]) {
         let n = x.len();
         let lambda = self.lambda;
@@ -321,15 +391,37 @@ impl Field {
                 - (0..=last).map(|k| 2.0 * ps(k) * e * self.h[k]).sum::<f64>()
                 - (0..=last).map(|k| 2.0 * ps(k) * ps(k) * self.r[k]).sum::<f64>())
                 / big_w;
-        // w = exp(−q/2): dw/dq = −w/2; q = Σ (M_ii·dx_i)², dq/dM_ii = 2·M_ii·dx_i².
-        let dw_dq = -0.5 * w;
+        // ∂²J1/∂w², for meta-learning only.
+        let dd_j1_dw_dw = if config.meta {
+            let s_pse: f64 = (0..=last).map(|k| s[k] * ps(k) * e).sum();
+            let mut v = 2.0 * (e * e * h / w - e_cv * e_cv / big_w) + big_e / (big_w * big_w);
+            for k in 0..=last {
+                v += 4.0 * (ps(k) * e / big_w + ps(k) * s_pse) * self.h[k];
+            }
+            v / big_w
+        } else {
+            0.0
+        };
+        // w = exp(−q/2): dw/dq = −w/2, d²w/dq² = w/4; q = Σ (M_ii·dx_i)², dq/dM_ii = 2·M_ii·dx_i².
+        let (dw_dq, ddw_dq_dq) = (-0.5 * w, 0.25 * w);
         let max_m = self.m.iter().map(|v| v.abs()).fold(0.0, f64::max);
         for i in 0..n {
             let dx = x[i] - self.centre[i];
-            let dw_dm = dw_dq * dx * dx * 2.0 * self.m[i];
+            let dq_dm = 2.0 * self.m[i] * dx * dx;
+            let dw_dm = dw_dq * dq_dm;
             let d_ii = self.m[i] * self.m[i];
             let dj2_dm = 2.0 * penalty * d_ii * 2.0 * self.m[i];
             let dj_dm = dw_dm * dj1_dw + w / big_w * dj2_dm;
+            if config.meta {
+                let ddw_dm_dm = ddw_dq_dq * dq_dm * dq_dm + 2.0 * dw_dq * dx * dx;
+                let ddj2_dm_dm = 2.0 * penalty * (2.0 * d_ii + (2.0 * self.m[i]).powi(2));
+                let ddj_dm_dm = w / big_w * ddj2_dm_dm + ddw_dm_dm * dj1_dw + dw_dm * dw_dm * dd_j1_dw_dw;
+                let step = (config.meta_rate * transient * dj_dm * self.meta_h[i]).clamp(-0.1, 0.1);
+                self.meta_b[i] = (self.meta_b[i] - step).clamp(-10.0, 10.0);
+                self.alpha[i] = self.meta_b[i].exp();
+                let decay = (1.0 - self.alpha[i] * ddj_dm_dm * transient).max(0.0);
+                self.meta_h[i] = self.meta_h[i] * decay - self.alpha[i] * transient * dj_dm;
+            }
             let delta = self.alpha[i] * dj_dm * transient;
             if delta > 0.1 * max_m {
                 self.alpha[i] /= 2.0;
@@ -412,32 +504,7 @@ pub struct Prediction {
 
 impl Lwpr {
     pub fn new(config: LwprConfig) -> Result<Lwpr, LwprError> {
-        let positive = [
-            ("init_d", config.init_d),
-            ("init_alpha", config.init_alpha),
-            ("w_gen", config.w_gen),
-            ("w_prune", config.w_prune),
-            ("add_threshold", config.add_threshold),
-            ("norm_out", config.norm_out),
-        ];
-        if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-            return Err(LwprError::Config(format!("{name} must be a positive number, got {v}")));
-        }
-        for (name, v) in [
-            ("init_lambda", config.init_lambda),
-            ("final_lambda", config.final_lambda),
-            ("tau_lambda", config.tau_lambda),
-        ] {
-            if !(v > 0.0 && v <= 1.0) {
-                return Err(LwprError::Config(format!("{name} must be in (0, 1], got {v}")));
-            }
-        }
-        if config.norm_in.is_empty() || config.norm_in.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-            return Err(LwprError::Config("norm_in needs one positive scale per input".into()));
-        }
-        if !(config.penalty >= 0.0 && config.w_cutoff >= 0.0) {
-            return Err(LwprError::Config("penalty and w_cutoff must not be negative".into()));
-        }
+        config.validate()?;
         Ok(Lwpr { version: VERSION, config, fields: Vec::new(), updates: 0, pruned: 0, scratch: Scratch::default() })
     }
 
@@ -562,6 +629,7 @@ impl Lwpr {
         if model.version != VERSION {
             return Err(LwprError::Format(format!("version {} is not {VERSION}", model.version)));
         }
+        model.config.validate().map_err(|e| LwprError::Format(e.to_string()))?;
         let n = model.inputs();
         let consistent = |f: &Field| {
             let k = f.beta.len();
@@ -572,6 +640,7 @@ impl Lwpr {
                 && [f.ss_s2.len(), f.ss_y_res.len(), f.sum_e_cv2.len(), f.n_data.len(), f.h.len(), f.r.len()]
                     .iter()
                     .all(|&l| l == k)
+                && [f.meta_b.len(), f.meta_h.len()].iter().all(|&l| l == if model.config.meta { n } else { 0 })
         };
         if model.config.norm_in.is_empty() || !model.fields.iter().all(consistent) {
             return Err(LwprError::Format("a receptive field's sizes do not match the model's inputs".into()));
@@ -645,6 +714,22 @@ mod tests {
     }
 
     #[test]
+    fn meta_learning_adapts_the_rates_and_learns_the_cross_function_better() {
+        let (meta, with) = cross_benchmark(LwprConfig::cross_benchmark(), 20_000, 1).expect("benchmark");
+        let (plain, without) = cross_benchmark(LwprConfig::cross_example(), 20_000, 1).expect("benchmark");
+        // The reference's C code gives 0.017532 and 0.020673 on these samples.
+        assert!((with.nmse - 0.017532).abs() < 1e-5 && (without.nmse - 0.020673).abs() < 1e-5, "{with:?} {without:?}");
+        let rates = |m: &Lwpr| m.fields.iter().flat_map(|f| f.alpha.clone()).collect::<Vec<_>>();
+        assert!(rates(&plain).iter().all(|a| *a <= 250.0), "without meta a rate only halves");
+        assert!(rates(&meta).iter().any(|a| *a > 400.0), "meta-learning raises rates where D must grow");
+        for f in &meta.fields {
+            for (a, b) in f.alpha.iter().zip(&f.meta_b) {
+                assert!(*a == b.exp() || (*a - 0.5 * b.exp()).abs() < 1e-9 * a, "α = exp(b), or half of it");
+            }
+        }
+    }
+
+    #[test]
     fn with_a_fixed_metric_the_fields_keep_their_width() {
         let (model, _) = cross_benchmark(LwprConfig { update_d: false, ..LwprConfig::cross_benchmark() }, 3000, 4)
             .expect("benchmark");
@@ -671,6 +756,13 @@ mod tests {
             "a field with a short vector is refused, not a panic later"
         );
         assert!(Lwpr::new(LwprConfig { init_d: -1.0, ..LwprConfig::new(2) }).is_err());
+        // A file's settings are checked as a new model's are, and meta-learning needs its traces.
+        let mut bad_rate = restored.clone();
+        bad_rate.config.meta_rate = f64::NAN;
+        assert!(Lwpr::from_json(&bad_rate.to_json()).is_err());
+        let mut no_traces = restored;
+        no_traces.fields[0].meta_h.clear();
+        assert!(Lwpr::from_json(&no_traces.to_json()).is_err());
     }
 
     #[test]

@@ -19,8 +19,8 @@
 //! `reach learn` (a gaze box out to 0.7 m, 45 % reachable; an IK and a visual loop that only
 //! clamped joints at their limits). On the current attempts (out to 0.45 m, 58 % reachable)
 //! the map gives 0.14/0.09/0.048/0.035 after 25/50/200/500 attempts (seeds 1–5); vergence
-//! scales of 0.6 and 0.8, pitch scales of 1.2 and 1.8, init_D 40 and 60, width exponents of
-//! 0.4 and 0.6 and an init_alpha cap of 500, one at a time, gave 0.033 to 0.036 after 500.
+//! scales of 0.6 and 0.8, pitch scales of 1.2 and 1.8, init_D 40 and 60 and width exponents
+//! of 0.4 and 0.6 gave 0.035–0.039 after 500 attempts there, no better.
 
 use serde::{Deserialize, Serialize};
 

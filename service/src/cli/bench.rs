@@ -55,6 +55,9 @@ pub enum BenchCommand {
     Lwpr {
         #[arg(long, default_value_t = 20_000)]
         samples: usize,
+        /// Without meta-learning: exactly the reference library's cross example
+        #[arg(long)]
+        no_meta: bool,
         /// Runs with seeds seed, seed+1, ...
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -71,7 +74,7 @@ pub(super) fn run(command: BenchCommand) -> Result<()> {
         BenchCommand::Render { particles, seconds, naive_limit, seed, json } => {
             super::bench_render::run(&particles, seconds, naive_limit, seed, &json)
         }
-        BenchCommand::Lwpr { samples, seed, runs, json } => lwpr(samples, seed, runs, &json),
+        BenchCommand::Lwpr { samples, no_meta, seed, runs, json } => lwpr(samples, !no_meta, seed, runs, &json),
     }
 }
 
@@ -154,12 +157,12 @@ pub(crate) fn machine() -> String {
     format!("{cpu}, {cores} cores")
 }
 
-fn lwpr(samples: usize, seed: u64, runs: u64, json_path: &std::path::Path) -> Result<()> {
+fn lwpr(samples: usize, meta: bool, seed: u64, runs: u64, json_path: &std::path::Path) -> Result<()> {
     use bodyschema_calib::lwpr::{LwprConfig, cross_benchmark};
     if runs == 0 || samples == 0 {
         anyhow::bail!("--runs and --samples must be at least 1");
     }
-    let config = LwprConfig::cross_benchmark();
+    let config = if meta { LwprConfig::cross_benchmark() } else { LwprConfig::cross_example() };
     let mut results = Vec::new();
     for s in seed..seed + runs {
         let (_, result) = cross_benchmark(config.clone(), samples, s)?;
@@ -188,6 +191,7 @@ fn lwpr(samples: usize, seed: u64, runs: u64, json_path: &std::path::Path) -> Re
         })).collect::<Vec<_>>(),
         "settings": {"init_d": config.init_d, "init_alpha": config.init_alpha, "w_gen": config.w_gen,
                      "w_prune": config.w_prune, "penalty": config.penalty, "diag_only": true,
+                     "meta": config.meta, "meta_rate": config.meta_rate,
                      "noise": "uniform ±0.05", "test": "noiseless 41×41 grid on [−1, 1]²"},
         "machine": machine(),
     });
