@@ -166,9 +166,9 @@ struct Field {
     trustworthy: bool,
     /// With meta-learning, per M element: b = ln α and the memory trace of dM/db (empty
     /// without).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     meta_b: Vec<f64>,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     meta_h: Vec<f64>,
 }
 
