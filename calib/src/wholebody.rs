@@ -414,6 +414,23 @@ mod tests {
     }
 
     #[test]
+    fn a_climb_the_confidence_bound_traps_below_the_fallback_goes_on_up_r() {
+        let (robot, gaze, body) = bundled_body();
+        let home = robot.home_positions();
+        let map = bump_map([-0.6, -0.5, 0.1], [0.2, 0.1, 0.34]);
+        let start_gaze = [0.1, -0.35, 0.15];
+        let start = gaze.apply(&home, &start_gaze);
+        let target = gaze.fixation(&start).expect("fixation").expect("the axes meet");
+        // So heavy a κ that the bound R − κσ is all σ: it stalls where the map is surest,
+        // whatever R is there; the climb then goes on up R itself.
+        let config = PrepareConfig { confidence_weight: 1e3, ..PrepareConfig::default() };
+        let prepared = body.prepare(&map, &start, &target, &config).expect("prepare");
+        assert!(prepared.fixated, "{prepared:?}");
+        assert!(prepared.r >= CLIMB_R_BELOW, "R {} at the end: {prepared:?}", prepared.r);
+        assert!(bump(&prepared.gaze) >= CLIMB_R_BELOW, "and truly: {}", bump(&prepared.gaze));
+    }
+
+    #[test]
     fn a_target_fixated_with_the_neck_on_its_limit_is_still_climbed() {
         let (robot, gaze, body) = bundled_body();
         let home = robot.home_positions();
