@@ -18,9 +18,10 @@
 //! The figures in the comments below were measured on the attempts of an earlier
 //! `reach learn` (a gaze box out to 0.7 m, 45 % reachable; an IK and a visual loop that only
 //! clamped joints at their limits). On the current attempts (out to 0.45 m, 58 % reachable)
-//! the map gives 0.14/0.09/0.048/0.035 after 25/50/200/500 attempts (seeds 1–5); vergence
+//! the map gives 0.14/0.09/0.048/0.034 after 25/50/200/500 attempts (seeds 1–5); vergence
 //! scales of 0.6 and 0.8, pitch scales of 1.2 and 1.8, init_D 40 and 60 and width exponents
-//! of 0.4 and 0.6 gave 0.035–0.039 after 500 attempts there, no better.
+//! of 0.4 and 0.6, one at a time (with an init_alpha cap of 1 000), gave 0.033 to 0.036
+//! after 500.
 
 use serde::{Deserialize, Serialize};
 
@@ -87,14 +88,16 @@ const REFIT_LAST: usize = 6400;
 const INIT_D: f64 = 50.0;
 const REFIT_WIDTH_EXPONENT: f64 = 0.5;
 
-/// init_alpha grows with init_D up to this (reached at the refit on 400 attempts). Larger
-/// steps let D's adaptation widen the refitted fields again, and the map got worse with
-/// more attempts (`reach learn`, seeds 1–3, NMSE after 500/1 000/3 200 attempts: 0.025,
-/// 0.026, 0.053; with this cap 0.025, 0.023, 0.030; without refits 0.038, 0.035, 0.036). A
-/// cap of 500 gives 0.024, 0.019, 0.019, but its maps after 500 attempts, different from
-/// these, reached 246 of 250 targets in the whole-body experiment (mean |ΔR| 0.023/0.026 on
-/// seeds 1–5/6–10) against 249 (0.015/0.022).
-const MAX_INIT_ALPHA: f64 = 1000.0;
+/// init_alpha grows with init_D up to this (reached at the refit on 100 attempts). Larger
+/// steps let D's adaptation widen the refitted fields again, and the map gets worse with
+/// more attempts. On the current attempts (`reach learn`, seeds 1–3, NMSE after
+/// 500/1 000/3 200/6 400 attempts): a cap of 1 000 gives 0.034/0.032/0.039/0.044, 750
+/// 0.034/0.029/0.033/0.040, 500 0.034/0.027/0.025/0.032, 250 0.036/0.025/0.019/–. The
+/// whole-body experiment (`reach wholebody`, targets reached of 250 on seeds 1–10 and on
+/// 11–20, mean |ΔR|) is about as good with 500 (249 and 246, 0.012/0.018) as with 1 000
+/// (250 and 246, 0.011/0.017); with 250 it drops to 245 on seeds 1–10. (On the earlier
+/// attempts, 1 000 had been kept because 500 reached 246 there against 249.)
+const MAX_INIT_ALPHA: f64 = 500.0;
 
 /// The most rehearsals a map file may ask for: each costs an LWPR update (about 1 µs) per
 /// attempt, so a file cannot make learning from one attempt take long.

@@ -20,10 +20,10 @@
 //! The figures in the comments below were measured on maps of an earlier `reach learn` (a
 //! gaze box out to 0.7 m; an IK and a visual loop that only clamped joints at their
 //! limits). On the current maps (`reach wholebody --map M --seed S`, seeds 1–10, 250 targets,
-//! mean |R_actual − R_estimated| on seeds 1–5/6–10): κ = 0 reaches all 250 with 0.024/0.026,
-//! κ = 1 all with 0.016/0.016, κ = 1.5 all with 0.011/0.012, κ = 2 all with 0.008/0.010;
-//! without the fallback below R = 0.7, 248; with gain 1, 250 and 0.012/0.012, with gain 3,
-//! 249.
+//! mean |R_actual − R_estimated| on seeds 1–5/6–10): κ = 1.5 reaches 249 with 0.012/0.012,
+//! κ = 0 249 with 0.026/0.035, κ = 1 249 with 0.016/0.017, κ = 2 249 with 0.012/0.009;
+//! without the fallback below R = 0.7, 240; with gain 1, 249 and 0.016/0.014, with gain 3,
+//! 249 and 0.012/0.011.
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
