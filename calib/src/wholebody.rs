@@ -392,15 +392,21 @@ mod tests {
         (robot, gaze, body)
     }
 
-    #[test]
-    fn the_preparation_climbs_the_map_and_keeps_the_target_fixated() {
+    /// The climb from gaze [0.1, −0.35, 0.15], low on the bump, fixating what it sees there:
+    /// the gaze model, the body, the map, the start posture, the target and R at the start.
+    fn low_on_the_bump() -> (GazeModel, WholeBody, ReachabilityMap, Vec<f64>, Point3<f64>, f64) {
         let (robot, gaze, body) = bundled_body();
-        let home = robot.home_positions();
         let map = bump_map([-0.6, -0.5, 0.1], [0.2, 0.1, 0.34]);
         let start_gaze = [0.1, -0.35, 0.15];
-        let start = gaze.apply(&home, &start_gaze);
+        let start = gaze.apply(&robot.home_positions(), &start_gaze);
         let target = gaze.fixation(&start).expect("fixation").expect("the axes meet");
         let r_start = map.r(&start_gaze).expect("r");
+        (gaze, body, map, start, target, r_start)
+    }
+
+    #[test]
+    fn the_preparation_climbs_the_map_and_keeps_the_target_fixated() {
+        let (gaze, body, map, start, target, r_start) = low_on_the_bump();
         let prepared = body.prepare(&map, &start, &target, &PrepareConfig::default()).expect("prepare");
         assert!(prepared.fixated, "{prepared:?}");
         assert!(prepared.r > r_start + 0.2, "R {r_start} → {}: {prepared:?}", prepared.r);
@@ -415,12 +421,7 @@ mod tests {
 
     #[test]
     fn a_climb_the_confidence_bound_traps_below_the_fallback_goes_on_up_r() {
-        let (robot, gaze, body) = bundled_body();
-        let home = robot.home_positions();
-        let map = bump_map([-0.6, -0.5, 0.1], [0.2, 0.1, 0.34]);
-        let start_gaze = [0.1, -0.35, 0.15];
-        let start = gaze.apply(&home, &start_gaze);
-        let target = gaze.fixation(&start).expect("fixation").expect("the axes meet");
+        let (_, body, map, start, target, _) = low_on_the_bump();
         // So heavy a κ that the bound R − κσ is all σ: it stalls where the map is surest,
         // whatever R is there; the climb then goes on up R itself.
         let config = PrepareConfig { confidence_weight: 1e3, ..PrepareConfig::default() };
