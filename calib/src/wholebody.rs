@@ -392,12 +392,15 @@ mod tests {
         (robot, gaze, body)
     }
 
-    /// The climb from gaze [0.1, −0.35, 0.15], low on the bump, fixating what it sees there:
-    /// the gaze model, the body, the map, the start posture, the target and R at the start.
-    fn low_on_the_bump() -> (GazeModel, WholeBody, ReachabilityMap, Vec<f64>, Point3<f64>, f64) {
+    /// A climb on a [`bump_map`] from `lower`..[0.2, 0.1, 0.34] starting at `start_gaze`,
+    /// fixating what the eyes see there: the gaze model, the body, the map, the start
+    /// posture, the target and R at the start.
+    fn climb_from(
+        lower: [f64; 3],
+        start_gaze: [f64; 3],
+    ) -> (GazeModel, WholeBody, ReachabilityMap, Vec<f64>, Point3<f64>, f64) {
         let (robot, gaze, body) = bundled_body();
-        let map = bump_map([-0.6, -0.5, 0.1], [0.2, 0.1, 0.34]);
-        let start_gaze = [0.1, -0.35, 0.15];
+        let map = bump_map(lower, [0.2, 0.1, 0.34]);
         let start = gaze.apply(&robot.home_positions(), &start_gaze);
         let target = gaze.fixation(&start).expect("fixation").expect("the axes meet");
         let r_start = map.r(&start_gaze).expect("r");
@@ -406,7 +409,7 @@ mod tests {
 
     #[test]
     fn the_preparation_climbs_the_map_and_keeps_the_target_fixated() {
-        let (gaze, body, map, start, target, r_start) = low_on_the_bump();
+        let (gaze, body, map, start, target, r_start) = climb_from([-0.6, -0.5, 0.1], [0.1, -0.35, 0.15]);
         let prepared = body.prepare(&map, &start, &target, &PrepareConfig::default()).expect("prepare");
         assert!(prepared.fixated, "{prepared:?}");
         assert!(prepared.r > r_start + 0.2, "R {r_start} → {}: {prepared:?}", prepared.r);
@@ -421,7 +424,7 @@ mod tests {
 
     #[test]
     fn a_climb_the_confidence_bound_traps_below_the_fallback_goes_on_up_r() {
-        let (_, body, map, start, target, _) = low_on_the_bump();
+        let (_, body, map, start, target, _) = climb_from([-0.6, -0.5, 0.1], [0.1, -0.35, 0.15]);
         // So heavy a κ that the bound R − κσ is all σ: it stalls where the map is surest,
         // whatever R is there; the climb then goes on up R itself.
         let config = PrepareConfig { confidence_weight: 1e3, ..PrepareConfig::default() };
@@ -433,15 +436,10 @@ mod tests {
 
     #[test]
     fn a_target_fixated_with_the_neck_on_its_limit_is_still_climbed() {
-        let (robot, gaze, body) = bundled_body();
-        let home = robot.home_positions();
-        let (limits_lower, _) = gaze.limits();
+        let (limits_lower, _) = crate::bundled_gaze_for_tests().2.limits();
         // The box reaches down to the neck's pitch limit, and the target is fixated there.
-        let map = bump_map([-0.6, limits_lower[1], 0.1], [0.2, 0.1, 0.34]);
-        let start_gaze = [0.1, limits_lower[1], 0.17];
-        let start = gaze.apply(&home, &start_gaze);
-        let target = gaze.fixation(&start).expect("fixation").expect("the axes meet");
-        let r_start = map.r(&start_gaze).expect("r");
+        let (_, body, map, start, target, r_start) =
+            climb_from([-0.6, limits_lower[1], 0.1], [0.1, limits_lower[1], 0.17]);
         let prepared = body.prepare(&map, &start, &target, &PrepareConfig::default()).expect("prepare");
         // The stereo error left at a fixation pushes the neck into its limit by a vanishing
         // amount; that once held the body-turning branch on and the map was never read.
