@@ -91,13 +91,25 @@ const REFIT_WIDTH_EXPONENT: f64 = 0.5;
 /// init_alpha grows with init_D up to this (reached at the refit on 100 attempts). Larger
 /// steps let D's adaptation widen the refitted fields again, and the map gets worse with
 /// more attempts. On the current attempts (`reach learn`, seeds 1–3, NMSE after
-/// 500/1 000/3 200/6 400 attempts): a cap of 1 000 gives 0.034/0.032/0.039/0.044, 750
-/// 0.034/0.029/0.033/0.040, 500 0.034/0.027/0.025/0.032, 250 0.036/0.025/0.019/–. The
-/// whole-body experiment (`reach wholebody`, targets reached of 250 on seeds 1–10 and on
-/// 11–20, mean |ΔR|) is about as good with 500 (249 and 246, 0.012/0.018) as with 1 000
-/// (250 and 246, 0.011/0.017); with 250 it drops to 245 on seeds 1–10. (On the earlier
-/// attempts, 1 000 had been kept because 500 reached 246 there against 249.)
+/// 500/1 000/3 200/6 400 attempts, before [`ALPHA_FALLS_AFTER`]): a cap of 1 000 gives
+/// 0.034/0.032/0.039/0.044, 750 0.034/0.029/0.033/0.040, 500 0.034/0.027/0.025/0.032, 250
+/// 0.036/0.025/0.019/–. The whole-body experiment (`reach wholebody`, targets reached of 250
+/// on seeds 1–10 and on 11–20, mean |ΔR|) is about as good with 500 (249 and 246,
+/// 0.012/0.018) as with 1 000 (250 and 246, 0.011/0.017); with 250 it drops to 245 on seeds
+/// 1–10. (On the earlier attempts, 1 000 had been kept because 500 reached 246 there
+/// against 249.)
 const MAX_INIT_ALPHA: f64 = 500.0;
+
+/// Past this many attempts a refit's init_alpha falls as 1/n (the Robbins–Monro rate): the
+/// rehearsals pass over each stored attempt again and again, and a constant rate keeps
+/// moving D as far on the hundredth pass as on the first. With a constant rate the map got
+/// worse between refits once they were hundreds of attempts apart (`reach learn`, seeds
+/// 1–3, NMSE after 1 600/3 199/3 200/6 399/6 400/12 800 attempts:
+/// 0.023/0.028/0.025/0.034/0.032/0.038); falling as 1/n from here it gives
+/// 0.020/0.019/0.018/0.017/0.014/0.013, and from 200 or 800 the same to ±0.002 after 3 200 and
+/// 6 400. Maps learnt from up to this many attempts, as in the experiments, are unchanged;
+/// falling as 1/√n instead gives 0.019 after 6 399 and 0.015 after 6 400.
+const ALPHA_FALLS_AFTER: usize = 400;
 
 /// The most rehearsals a map file may ask for: each costs an LWPR update (about 1 µs) per
 /// attempt, so a file cannot make learning from one attempt take long.
@@ -116,7 +128,8 @@ const INPUT_SCALES: [f64; 3] = [1.0, 1.5, 0.7];
 fn lwpr_config(attempts: usize, norm_in: Vec<f64>) -> LwprConfig {
     let narrowing = (attempts as f64 / REFIT_FIRST as f64).max(1.0).powf(REFIT_WIDTH_EXPONENT);
     let init_d = INIT_D * narrowing;
-    LwprConfig { init_d, init_alpha: (5.0 * init_d).min(MAX_INIT_ALPHA), norm_in, ..LwprConfig::new(3) }
+    let falling = (ALPHA_FALLS_AFTER as f64 / attempts as f64).min(1.0);
+    LwprConfig { init_d, init_alpha: (5.0 * init_d).min(MAX_INIT_ALPHA) * falling, norm_in, ..LwprConfig::new(3) }
 }
 
 /// An estimate of R with its gradient ∂R/∂q_gaze (J_RS, per radian).
@@ -416,6 +429,40 @@ mod tests {
         let (refined, wide) = (error(&map), error(&unrefined));
         assert!(refined < 0.8 * wide, "squared error {refined} with refits, {wide} without");
         assert_eq!(ReachabilityMap::from_json(&map.to_json()).expect("restore"), map);
+    }
+
+    #[test]
+    fn the_map_gets_better_with_thousands_of_attempts() {
+        use rand::{Rng, SeedableRng};
+        let (lower, upper) = ([-1.0, -1.0, 0.0], [1.0, 1.0, 0.4]);
+        let mut noise = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let mut map = ReachabilityMap::new("right", lower, upper).expect("map");
+        let grid: Vec<[f64; 3]> = (0..729)
+            .map(|i| [i % 9, i / 9 % 9, i / 81].map(|k| -0.8 + 0.2 * k as f64))
+            .map(|g| [g[0], g[1], 0.2 + 0.2 * g[2]])
+            .collect();
+        let error = |m: &ReachabilityMap| grid.iter().map(|g| (m.r(g).expect("r") - cliff(g)).powi(2)).sum::<f64>();
+        let mut errors = Vec::new();
+        for (k, g) in draws(lower, upper, 3200, 13).iter().enumerate() {
+            // Labels scatter about R, as the closest approach to an unreached target does.
+            let r = (cliff(g) + noise.random_range(-0.05..0.05)).clamp(0.0, 1.0);
+            map.update(Attempt { gaze: *g, r, reached: r > 0.5 }).expect("update");
+            if k + 1 == 1600 || k + 1 == 3199 || k + 1 == 3200 {
+                errors.push(error(&map));
+            }
+        }
+        // The refit on 3 200 attempts took steps on D eight times smaller than those up to 400.
+        assert_eq!(map.lwpr.config().init_alpha, MAX_INIT_ALPHA * ALPHA_FALLS_AFTER as f64 / 3200.0);
+        // With a constant rate: 4.2 after 1 600 attempts, 6.0 after 3 199 and 5.0 after 3 200.
+        let [after_1600, before_refit, after_3200] = errors[..] else { unreachable!() };
+        assert!(
+            after_3200 < 0.8 * after_1600,
+            "squared error {after_1600} after 1 600 attempts, {after_3200} after 3 200"
+        );
+        assert!(
+            before_refit < 1.2 * after_1600,
+            "squared error {after_1600} after 1 600 attempts, {before_refit} after 3 199"
+        );
     }
 
     #[test]
