@@ -271,12 +271,20 @@ impl Field {
         }
     }
 
-    fn predict(&self, x: &[f64], scratch: &mut Scratch) -> f64 {
+    /// The field's prediction at `x` and the index of the last projection it used: as in the
+    /// update (and the reference's predictions), a projection with too little data does not
+    /// count yet. Leaves the projections in `scratch.s`, the unused one zeroed.
+    fn predict(&self, x: &[f64], scratch: &mut Scratch) -> (f64, usize) {
         let Scratch { z, s, work, .. } = scratch;
         z.clear();
         z.extend(x.iter().zip(&self.x0).map(|(a, b)| a - b));
         self.project(z, s, None, work);
-        self.beta0 + dot(&self.beta, s)
+        let mut last = self.projections() - 1;
+        if last > 0 && self.n_data[last] <= 2.0 * x.len() as f64 {
+            s[last] = 0.0;
+            last -= 1;
+        }
+        (self.beta0 + dot(&self.beta, s), last)
     }
 
     /// One sample with activation w; returns the field's prediction after the update.
@@ -583,6 +591,14 @@ impl Lwpr {
     }
 
     /// The prediction at `x` with its confidence; 0 with no field active there.
+    ///
+    /// The confidence is the fields' predictive variances, weighted as in the reference. The
+    /// reference also adds the spread of the fields' predictions about their mean; we leave
+    /// it out, since near the edge of the reachable space, where fields on either side of the
+    /// cliff in R disagree, it made the whole-body climb on R − 1.5σ worse: `reach
+    /// wholebody`, mean |R_actual − R_estimated| on seeds 1–5 0.0145 with it against 0.0123,
+    /// on seeds 6–10 0.0186 against 0.0119 (κ = 1 or 2 with it: 0.016/0.014 and
+    /// 0.014/0.012), reaching 248 to 250 targets of 250 against 249.
     pub fn predict(&self, x: &[f64]) -> Result<Prediction, LwprError> {
         let xn = self.normalised(x)?;
         let mut scratch = Scratch::default();
@@ -591,11 +607,10 @@ impl Lwpr {
             let w = field.activation(&xn);
             max_w = max_w.max(w);
             if w > self.config.w_cutoff && field.trustworthy {
-                let y = field.predict(&xn, &mut scratch);
+                let (y, k) = field.predict(&xn, &mut scratch);
                 let s = &scratch.s;
                 sum += w * y;
                 sum_w += w;
-                let k = field.projections() - 1;
                 let sigma2 = field.sum_e_cv2[k] / (field.sum_w - field.ss_p).max(1e-10);
                 let spread: f64 = s.iter().zip(&field.ss_s2).map(|(sk, ss)| sk * sk / ss).sum();
                 variance += w * sigma2 * (1.0 + w * spread);
@@ -763,6 +778,28 @@ mod tests {
         let mut no_traces = restored;
         no_traces.fields[0].meta_h.clear();
         assert!(Lwpr::from_json(&no_traces.to_json()).is_err());
+    }
+
+    #[test]
+    fn a_projection_with_too_little_data_does_not_predict() {
+        // One wide field, so that the prediction is that field's.
+        let mut model = Lwpr::new(LwprConfig { init_d: 0.01, update_d: false, ..LwprConfig::new(2) }).expect("model");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        for _ in 0..2000 {
+            let x = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            model.update(&x, x[0] + (3.0 * x[1]).sin()).expect("update");
+        }
+        assert_eq!(model.receptive_fields(), 1);
+        assert_eq!(model.fields[0].projections(), 2, "the function needs both projections");
+        let x = [0.3, 0.4];
+        let both = model.predict(&x).expect("p");
+        // As if the second projection had just been added: it must not count yet.
+        let mut fresh = model.clone();
+        fresh.fields[0].n_data[1] = 3.0;
+        let mut without = model.clone();
+        without.fields[0].beta[1] = 0.0;
+        assert_eq!(fresh.predict(&x).expect("p").value, without.predict(&x).expect("p").value);
+        assert_ne!(fresh.predict(&x).expect("p").value, both.value);
     }
 
     #[test]
