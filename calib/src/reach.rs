@@ -99,7 +99,8 @@ impl ReachModel {
 
     /// The damped pseudo-inverse of `jacobian` for the task step `pinv·e`, with the columns
     /// of joints that rest on a limit and that the step would push past it zeroed (again
-    /// until the step pushes none out); returns the reduced Jacobian and its pseudo-inverse.
+    /// until the step pushes none out); returns the reduced Jacobian, its pseudo-inverse and
+    /// the step.
     /// Clamping alone lets a joint on its limit take its share of every step and lose it,
     /// and the arm stalls short of targets at the edge of its workspace: in `reach learn`
     /// runs, stage 1 stopped centimetres short of targets it reaches with the joint taken out.
@@ -109,7 +110,7 @@ impl ReachModel {
         mut jacobian: DMatrix<f64>,
         e: &DVector<f64>,
         damping2: f64,
-    ) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+    ) -> Option<(DMatrix<f64>, DMatrix<f64>, DVector<f64>)> {
         let rows = jacobian.nrows();
         loop {
             let jjt = &jacobian * jacobian.transpose() + DMatrix::identity(rows, rows) * damping2;
@@ -124,7 +125,7 @@ impl ReachModel {
                 }
             }
             if !blocked {
-                return Some((jacobian, pinv));
+                return Some((jacobian, pinv, dq));
             }
         }
     }
@@ -141,10 +142,9 @@ impl ReachModel {
         let step = |q: &mut Vec<f64>, comfort: f64| -> Result<f64, ModelError> {
             let error = target - self.hand(q)?;
             let e = DVector::from_column_slice(error.as_slice());
-            let Some((j, pinv)) = self.free_pseudo_inverse(q, self.jacobian(q)?, &e, damping2) else {
+            let Some((j, pinv, mut dq)) = self.free_pseudo_inverse(q, self.jacobian(q)?, &e, damping2) else {
                 return Ok(error.norm());
             };
-            let mut dq = &pinv * e;
             if comfort > 0.0 {
                 let (_, gradient) = self.joint_cost(q);
                 let null = DMatrix::identity(n, n) - &pinv * &j;
@@ -248,10 +248,10 @@ pub fn attempt(
             let Some(ek) = visual(&qk)? else { return Ok(label(model, &q, target, error_px, config)) };
             jacobian.set_column(k, &((ek - &e) / 1e-5));
         }
-        let Some((jacobian, pinv)) = model.free_pseudo_inverse(&q, jacobian, &(-&e), 1e-2) else { break };
+        let Some((jacobian, pinv, task)) = model.free_pseudo_inverse(&q, jacobian, &(-&e), 1e-2) else { break };
         let (_, gradient) = model.joint_cost(&q);
         let null = DMatrix::identity(n, n) - &pinv * &jacobian;
-        let dq = -(&pinv * &e) * 0.5 - null * DVector::from_vec(gradient) * 0.02;
+        let dq = task * 0.5 - null * DVector::from_vec(gradient) * 0.02;
         // The step is halved until the visual error falls; where none of them lowers it the
         // loop has settled. Without this, steps at the edge of the workspace, where the
         // linearisation fails and joints clamp, walked the hand away from targets it had
