@@ -271,19 +271,26 @@ impl Field {
         }
     }
 
-    /// The field's prediction at `x` and the index of the last projection it used: as in the
-    /// update (and the reference's predictions), a projection with too little data does not
-    /// count yet. Leaves the projections in `scratch.s`, the unused one zeroed.
+    /// Zeroes the newest projection in `s` while it has too little data to count (the
+    /// reference's rule, in updates and predictions); returns the index of the last
+    /// projection that counts.
+    fn drop_unready_projection(&self, s: &mut [f64]) -> usize {
+        let last = self.projections() - 1;
+        if self.n_data[last] <= 2.0 * self.centre.len() as f64 {
+            s[last] = 0.0;
+            return last.saturating_sub(1);
+        }
+        last
+    }
+
+    /// The field's prediction at `x` and the index of the last projection it used. Leaves
+    /// the projections in `scratch.s`.
     fn predict(&self, x: &[f64], scratch: &mut Scratch) -> (f64, usize) {
         let Scratch { z, s, work, .. } = scratch;
         z.clear();
         z.extend(x.iter().zip(&self.x0).map(|(a, b)| a - b));
         self.project(z, s, None, work);
-        let mut last = self.projections() - 1;
-        if last > 0 && self.n_data[last] <= 2.0 * x.len() as f64 {
-            s[last] = 0.0;
-            last -= 1;
-        }
+        let last = self.drop_unready_projection(s);
         (self.beta0 + dot(&self.beta, s), last)
     }
 
@@ -346,9 +353,7 @@ impl Field {
         self.ss_p = lambda * self.ss_p + w * w * s.iter().zip(&self.ss_s2).map(|(sk, ss)| sk * sk / ss).sum::<f64>();
         // The prediction after the update; a projection with too little data does not count.
         self.project(z, s, None, work);
-        if self.n_data[projections - 1] <= 2.0 * n as f64 {
-            s[projections - 1] = 0.0;
-        }
+        self.drop_unready_projection(s);
         let fit = dot(&self.beta, s);
         let e = y_mz - fit;
         if self.n_data[0] * (1.0 - lambda) > 0.1 {
@@ -657,7 +662,7 @@ impl Lwpr {
                     .all(|&l| l == k)
                 && [f.meta_b.len(), f.meta_h.len()].iter().all(|&l| l == if model.config.meta { n } else { 0 })
         };
-        if model.config.norm_in.is_empty() || !model.fields.iter().all(consistent) {
+        if !model.fields.iter().all(consistent) {
             return Err(LwprError::Format("a receptive field's sizes do not match the model's inputs".into()));
         }
         Ok(model)
