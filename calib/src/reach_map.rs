@@ -25,9 +25,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::lwpr::{Lwpr, LwprConfig, LwprError};
+use crate::lwpr::{Lwpr, LwprConfig, LwprError, Prediction};
 
-const VERSION: u32 = 1;
+/// The map file format's version. 2 added the stretch across the reach boundary, which a
+/// reader of version 1 would ignore and so mispredict; version 1 files are read, and learn
+/// without the stretch as they did.
+const VERSION: u32 = 2;
 
 /// One reaching attempt: where the eyes fixated, its label R and whether the hand got there.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -58,6 +61,20 @@ pub struct ReachabilityMap {
     /// written before refitting existed, which learn as they did).
     #[serde(default)]
     refits: bool,
+    /// The unit normal of the reach boundary in LWPR's normalised inputs (gaze / norm_in), as
+    /// the last refit estimated it; LWPR sees its inputs stretched along it by
+    /// [`BOUNDARY_STRETCH`]. None before the first refit, when the attempts do not show both
+    /// outcomes, and in maps written before the stretch existed (which learn as they did).
+    #[serde(default)]
+    boundary_normal: Option<[f64; 3]>,
+    /// The stretch refits apply across the boundary (1, none, in maps written before it
+    /// existed).
+    #[serde(default = "no_stretch")]
+    boundary_stretch: f64,
+}
+
+fn no_stretch() -> f64 {
+    1.0
 }
 
 /// Earlier attempts rehearsed after each new one. On the bundled robot (`reach learn`, mean
@@ -124,6 +141,39 @@ const MAX_REHEARSALS: usize = 1000;
 /// 0.25/0.10/0.052/0.038, [1, 1, 1] (the box's extent alone) 0.27/0.11/0.074/0.059.
 const INPUT_SCALES: [f64; 3] = [1.0, 1.5, 0.7];
 
+/// How much narrower a new field is across the reach boundary than along it, k. R jumps
+/// there, from about 0.9 on reached targets to about 0.48 on unreached ones, and on the
+/// bundled robot the boundary is close to a plane oblique to all three gaze axes: its normal
+/// in LWPR's normalised inputs is about [−0.43, −0.58, 0.69] on seeds 1–5, and a linear
+/// discriminant tells reached from unreached attempts 96–100 % right. Fields with a diagonal
+/// D blur the jump along all three axes. So at each refit the map estimates the normal n
+/// from its attempts ([`boundary_normal`]) and LWPR sees x' = k^(−1/3)·(x + (k − 1)(n·x)n):
+/// in the gaze's normalised coordinates a new field's D is init_D·k^(4/3) across the boundary
+/// and init_D·k^(−2/3) along it, the volume it covers unchanged (the reference's full D
+/// learns such a shape, slowly; ours is diagonal). `reach learn`, mean NMSE after
+/// 25/50/200/500 attempts, seeds 1–5 | 6–20:
+/// k = 1 (none) 0.140/0.090/0.048/0.034 | 0.171/0.121/0.047/0.036,
+/// 1.25 0.118/0.080/0.041/0.030 | 0.162/0.107/0.044/0.033,
+/// 1.5 0.103/0.071/0.039/0.028 | 0.169/0.098/0.042/0.030,
+/// 1.75 0.099/0.066/0.035/0.027 | 0.171/0.094/0.040/0.030,
+/// 2 0.098/0.066/0.035/0.025 | 0.169/0.087/0.039/0.029.
+/// A sharper map is a flatter one beside the cliff, where the whole-body climb has to find
+/// its way up (`reach wholebody`, targets reached on seeds 1–5, 6–10 and 11–20): 1 125, 124,
+/// 246; 1.25 125, 125, 248; 1.5 125, 125, 247; 1.75 124, 124, 245; 2 122, 122 (seeds 1–10).
+const BOUNDARY_STRETCH: f64 = 1.5;
+
+/// The largest stretch a map file may ask for (LWPR's fields would be needles).
+const MAX_BOUNDARY_STRETCH: f64 = 10.0;
+
+/// The fewest attempts of each outcome the boundary's normal is estimated from (Fisher's
+/// discriminant needs a within-outcome scatter of full rank).
+const MIN_ATTEMPTS_PER_OUTCOME: usize = 4;
+
+/// The balanced accuracy (the mean of the two outcomes' hit rates) a linear discriminant
+/// must reach before the map treats the boundary as a plane and stretches across it. A
+/// ball-shaped reachable region scores about 0.5–0.7; the bundled robot's arms 0.95–1.
+const PLANAR_BOUNDARY_ACCURACY: f64 = 0.9;
+
 /// The map's LWPR settings for a map learnt from `attempts` attempts.
 fn lwpr_config(attempts: usize, norm_in: Vec<f64>) -> LwprConfig {
     let narrowing = (attempts as f64 / REFIT_FIRST as f64).max(1.0).powf(REFIT_WIDTH_EXPONENT);
@@ -154,6 +204,47 @@ fn check_box(lower: &[f64; 3], upper: &[f64; 3]) -> Result<(), LwprError> {
     Ok(())
 }
 
+/// The unit normal of the boundary between reached and unreached attempts, in LWPR's
+/// normalised inputs (gaze / `norm_in`): Fisher's discriminant direction S_w⁻¹(μ_reached −
+/// μ_unreached), S_w the pooled within-outcome scatter. None with fewer than
+/// [`MIN_ATTEMPTS_PER_OUTCOME`] attempts of either outcome, a singular scatter, or a boundary
+/// that no plane follows (a threshold on the direction separates the outcomes with a balanced
+/// accuracy below [`PLANAR_BOUNDARY_ACCURACY`]).
+fn boundary_normal(attempts: &[Attempt], norm_in: &[f64]) -> Option<[f64; 3]> {
+    use nalgebra::{Matrix3, Vector3};
+    let normalised = |a: &Attempt| Vector3::from_fn(|k, _| a.gaze[k] / norm_in[k]);
+    let outcome = |reached: bool| -> (Vector3<f64>, Matrix3<f64>, usize) {
+        let points: Vec<Vector3<f64>> = attempts.iter().filter(|a| a.reached == reached).map(normalised).collect();
+        let mean = points.iter().sum::<Vector3<f64>>() / points.len().max(1) as f64;
+        let scatter = points.iter().map(|p| (p - mean) * (p - mean).transpose()).sum::<Matrix3<f64>>();
+        (mean, scatter, points.len())
+    };
+    let (reached_mean, reached_scatter, reached) = outcome(true);
+    let (unreached_mean, unreached_scatter, unreached) = outcome(false);
+    if reached.min(unreached) < MIN_ATTEMPTS_PER_OUTCOME {
+        return None;
+    }
+    let direction = (reached_scatter + unreached_scatter).cholesky()?.solve(&(reached_mean - unreached_mean));
+    let length = direction.norm();
+    if !(length.is_finite() && length > 0.0) {
+        return None;
+    }
+    let normal = direction / length;
+    // The best threshold on n·x, reached above it: scanning the attempts in order of n·x,
+    // the hits are the unreached ones below and the reached ones from there on.
+    let mut along: Vec<(f64, bool)> = attempts.iter().map(|a| (normal.dot(&normalised(a)), a.reached)).collect();
+    along.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut unreached_below, mut reached_below, mut best) = (0usize, 0usize, 0.0f64);
+    for split in 0..=along.len() {
+        let hits = unreached_below as f64 / unreached as f64 + (reached - reached_below) as f64 / reached as f64;
+        best = best.max(hits / 2.0);
+        if let Some(&(_, was_reached)) = along.get(split) {
+            if was_reached { reached_below += 1 } else { unreached_below += 1 }
+        }
+    }
+    (best >= PLANAR_BOUNDARY_ACCURACY).then(|| [normal[0], normal[1], normal[2]])
+}
+
 impl ReachabilityMap {
     /// An empty map for `arm` over the gaze box [`lower`, `upper`] (radians).
     ///
@@ -174,6 +265,8 @@ impl ReachabilityMap {
             attempts: Vec::new(),
             rehearsals: REHEARSALS,
             refits: true,
+            boundary_normal: None,
+            boundary_stretch: BOUNDARY_STRETCH,
         })
     }
 
@@ -186,12 +279,12 @@ impl ReachabilityMap {
         if !(0.0..=1.0).contains(&attempt.r) {
             return Err(LwprError::Input(format!("R = {} is outside [0, 1]", attempt.r)));
         }
-        self.lwpr.update(&attempt.gaze, attempt.r)?;
+        self.lwpr.update(&self.lwpr_input(&attempt.gaze), attempt.r)?;
         let earlier = self.attempts.len();
         let mut draw = rand_chacha::ChaCha8Rng::seed_from_u64(earlier as u64);
         for _ in 0..self.rehearsals.min(earlier) {
             let old = self.attempts[draw.random_range(0..earlier)];
-            self.lwpr.update(&old.gaze, old.r)?;
+            self.lwpr.update(&self.lwpr_input(&old.gaze), old.r)?;
         }
         self.attempts.push(attempt);
         let n = self.attempts.len();
@@ -211,35 +304,71 @@ impl ReachabilityMap {
         use rand::SeedableRng;
         use rand::seq::SliceRandom;
         let n = self.attempts.len();
-        let mut fresh = Lwpr::new(lwpr_config(n, self.lwpr.config().norm_in.clone()))?;
+        let norm_in = self.lwpr.config().norm_in.clone();
+        self.boundary_normal =
+            if self.boundary_stretch > 1.0 { boundary_normal(&self.attempts, &norm_in) } else { None };
+        let mut fresh = Lwpr::new(lwpr_config(n, norm_in))?;
         let mut order: Vec<usize> = (0..n).collect();
         let mut draw = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
         for _ in 0..=REHEARSALS {
             order.shuffle(&mut draw);
             for &i in &order {
-                fresh.update(&self.attempts[i].gaze, self.attempts[i].r)?;
+                fresh.update(&self.lwpr_input(&self.attempts[i].gaze), self.attempts[i].r)?;
             }
         }
         self.lwpr = fresh;
         Ok(())
     }
 
+    /// The input LWPR sees for `gaze`: the gaze stretched across the reach boundary (see
+    /// [`BOUNDARY_STRETCH`]), in gaze units so that LWPR's norm_in still applies.
+    fn lwpr_input(&self, gaze: &[f64; 3]) -> [f64; 3] {
+        let Some(normal) = self.boundary_normal else { return *gaze };
+        let stretch = self.boundary_stretch;
+        let norm_in = &self.lwpr.config().norm_in;
+        let x: [f64; 3] = [0, 1, 2].map(|k| gaze[k] / norm_in[k]);
+        let along = (0..3).map(|k| normal[k] * x[k]).sum::<f64>();
+        let volume = stretch.powf(-1.0 / 3.0);
+        [0, 1, 2].map(|k| volume * (x[k] + (stretch - 1.0) * along * normal[k]) * norm_in[k])
+    }
+
+    /// LWPR's prediction at `gaze` (unclamped) with its confidence. Where no field is active
+    /// LWPR says 0, which is no estimate of R; the map answers there with the R of the
+    /// attempt nearest in LWPR's inputs, and an infinite confidence. Fields narrowed across
+    /// the boundary leave such gaps between sparse attempts: without this, 14, 6 and 3 of
+    /// the 1 250 held-out attempts of seeds 1–5 had no field after 25, 50 and 200 attempts
+    /// (with a stretch of 2), a quarter of the squared error there.
+    fn predict(&self, gaze: &[f64; 3]) -> Result<Prediction, LwprError> {
+        let input = self.lwpr_input(gaze);
+        let prediction = self.lwpr.predict(&input)?;
+        if prediction.confidence.is_finite() {
+            return Ok(prediction);
+        }
+        let norm_in = &self.lwpr.config().norm_in;
+        let distance = |a: &Attempt| {
+            let other = self.lwpr_input(&a.gaze);
+            (0..3).map(|k| ((input[k] - other[k]) / norm_in[k]).powi(2)).sum::<f64>()
+        };
+        let nearest = self.attempts.iter().min_by(|a, b| distance(a).total_cmp(&distance(b)));
+        Ok(Prediction { value: nearest.map_or(0.0, |a| a.r), ..prediction })
+    }
+
     /// R at `gaze`, clamped to [0, 1].
     pub fn r(&self, gaze: &[f64; 3]) -> Result<f64, LwprError> {
-        Ok(self.lwpr.predict(gaze)?.value.clamp(0.0, 1.0))
+        Ok(self.predict(gaze)?.value.clamp(0.0, 1.0))
     }
 
     /// R at `gaze` with J_RS by central differences on the unclamped LWPR output (LWPR's
     /// prediction is smooth: Gaussian weights on local linear models).
     pub fn estimate(&self, gaze: &[f64; 3]) -> Result<Estimate, LwprError> {
-        let centre = self.lwpr.predict(gaze)?;
+        let centre = self.predict(gaze)?;
         let (mut gradient, mut confidence_gradient) = ([0.0; 3], [0.0; 3]);
         for k in 0..3 {
             let h = 1e-4 * (self.upper[k] - self.lower[k]);
             let (mut plus, mut minus) = (*gaze, *gaze);
             plus[k] += h;
             minus[k] -= h;
-            let (plus, minus) = (self.lwpr.predict(&plus)?, self.lwpr.predict(&minus)?);
+            let (plus, minus) = (self.predict(&plus)?, self.predict(&minus)?);
             gradient[k] = (plus.value - minus.value) / (2.0 * h);
             // No field active on one side (an infinite confidence): no slope to follow.
             let slope = (plus.confidence - minus.confidence) / (2.0 * h);
@@ -271,8 +400,8 @@ impl ReachabilityMap {
     pub fn from_json(text: &str) -> Result<ReachabilityMap, LwprError> {
         let map: ReachabilityMap =
             serde_json::from_str(text).map_err(|e| LwprError::Format(format!("reachability map: {e}")))?;
-        if map.version != VERSION {
-            return Err(LwprError::Format(format!("reachability map version {} is not {VERSION}", map.version)));
+        if !(1..=VERSION).contains(&map.version) {
+            return Err(LwprError::Format(format!("reachability map version {} is not 1 to {VERSION}", map.version)));
         }
         check_box(&map.lower, &map.upper)?;
         if map.rehearsals > MAX_REHEARSALS {
@@ -288,6 +417,18 @@ impl ReachabilityMap {
             return Err(LwprError::Format(format!(
                 "the map's attempt {bad} has a non-finite gaze or R outside [0, 1]"
             )));
+        }
+        if !(1.0..=MAX_BOUNDARY_STRETCH).contains(&map.boundary_stretch) {
+            return Err(LwprError::Format(format!(
+                "the map's boundary stretch {} is outside [1, {MAX_BOUNDARY_STRETCH}]",
+                map.boundary_stretch
+            )));
+        }
+        if let Some(normal) = map.boundary_normal {
+            let length = normal.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if !(normal.iter().all(|v| v.is_finite()) && (length - 1.0).abs() < 1e-6) {
+                return Err(LwprError::Format(format!("the map's boundary normal {normal:?} is not a unit vector")));
+            }
         }
         if map.lwpr.inputs() != 3 {
             return Err(LwprError::Format(format!("the map's LWPR has {} inputs, not 3", map.lwpr.inputs())));
@@ -465,6 +606,102 @@ mod tests {
         );
     }
 
+    /// An oblique unit normal, in the normalised inputs of a map over [`OBLIQUE_BOX`].
+    const OBLIQUE_NORMAL: [f64; 3] = [-0.48, -0.6, 0.64];
+    const OBLIQUE_BOX: ([f64; 3], [f64; 3]) = ([-1.0, -1.0, 0.0], [1.0, 1.0, 0.4]);
+
+    /// A cliff in R across a plane oblique to all three axes, as at the edge of the bundled
+    /// robot's reachable space.
+    fn oblique_cliff(map: &ReachabilityMap, g: &[f64; 3]) -> f64 {
+        let norm_in = &map.lwpr.config().norm_in;
+        let along: f64 = (0..3).map(|k| OBLIQUE_NORMAL[k] * g[k] / norm_in[k]).sum();
+        0.7 + 0.2 * ((along - 0.05) / 0.02).tanh()
+    }
+
+    #[test]
+    fn the_boundary_normal_is_found_for_a_plane_and_not_for_a_ball() {
+        let (lower, upper) = OBLIQUE_BOX;
+        let map = ReachabilityMap::new("right", lower, upper).expect("map");
+        let norm_in = map.lwpr.config().norm_in.clone();
+        let attempts = |outcome: &dyn Fn(&[f64; 3]) -> f64| -> Vec<Attempt> {
+            draws(lower, upper, 200, 21)
+                .iter()
+                .map(|g| Attempt { gaze: *g, r: outcome(g), reached: outcome(g) > 0.7 })
+                .collect()
+        };
+        let plane = attempts(&|g| oblique_cliff(&map, g));
+        let normal = boundary_normal(&plane, &norm_in).expect("a planar boundary");
+        let cosine: f64 = (0..3).map(|k| normal[k] * OBLIQUE_NORMAL[k]).sum();
+        // Fisher's direction is biased a little where the box cuts the outcomes' spreads.
+        assert!(cosine > 0.95, "normal {normal:?}");
+        assert!(boundary_normal(&attempts(&cliff), &norm_in).is_none(), "a ball has no normal");
+        assert!(boundary_normal(&plane[..3], &norm_in).is_none(), "too few attempts of an outcome");
+    }
+
+    #[test]
+    fn stretching_across_an_oblique_cliff_learns_it_better() {
+        let (lower, upper) = OBLIQUE_BOX;
+        let learn = |stretch: f64| {
+            let mut map = ReachabilityMap::new("right", lower, upper).expect("map");
+            map.boundary_stretch = stretch;
+            for g in draws(lower, upper, 400, 23) {
+                let r = oblique_cliff(&map, &g);
+                map.update(Attempt { gaze: g, r, reached: r > 0.7 }).expect("update");
+            }
+            map
+        };
+        let (stretched, plain) = (learn(BOUNDARY_STRETCH), learn(1.0));
+        assert!(stretched.boundary_normal.is_some() && plain.boundary_normal.is_none());
+        let grid: Vec<[f64; 3]> = (0..729)
+            .map(|i| [i % 9, i / 9 % 9, i / 81].map(|k| -0.8 + 0.2 * k as f64))
+            .map(|g| [g[0], g[1], 0.2 + 0.2 * g[2]])
+            .collect();
+        let error =
+            |m: &ReachabilityMap| grid.iter().map(|g| (m.r(g).expect("r") - oblique_cliff(m, g)).powi(2)).sum::<f64>();
+        let (with, without) = (error(&stretched), error(&plain));
+        eprintln!("squared error {with} stretched, {without} not");
+        assert!(with < 0.85 * without, "squared error {with} stretched, {without} not");
+        let restored = ReachabilityMap::from_json(&stretched.to_json()).expect("restore");
+        assert_eq!(restored, stretched);
+        assert_eq!(restored.r(&grid[100]).expect("r").to_bits(), stretched.r(&grid[100]).expect("r").to_bits());
+        // A file's stretch and normal are checked; a file from before the stretch learns without.
+        let edited = |key: &str, value: serde_json::Value| {
+            let mut json: serde_json::Value = serde_json::from_str(&stretched.to_json()).expect("json");
+            json[key] = value;
+            ReachabilityMap::from_json(&json.to_string())
+        };
+        assert!(edited("boundary_stretch", serde_json::json!(0.5)).is_err());
+        assert!(edited("boundary_stretch", serde_json::json!(1e9)).is_err());
+        assert!(edited("boundary_normal", serde_json::json!([1.0, 1.0, 0.0])).is_err());
+        let mut json: serde_json::Value = serde_json::from_str(&stretched.to_json()).expect("json");
+        let fields = json.as_object_mut().expect("object");
+        assert!(fields.remove("boundary_stretch").is_some() && fields.remove("boundary_normal").is_some());
+        fields.insert("version".into(), serde_json::json!(1));
+        let mut old = ReachabilityMap::from_json(&json.to_string()).expect("old map");
+        assert_eq!(old.boundary_stretch, 1.0);
+        for g in draws(lower, upper, 400, 24) {
+            let r = oblique_cliff(&old, &g);
+            old.update(Attempt { gaze: g, r, reached: r > 0.7 }).expect("update");
+        }
+        assert!(old.boundary_normal.is_none(), "refitted on 800 attempts without a stretch");
+    }
+
+    #[test]
+    fn where_no_field_is_active_the_map_answers_with_the_nearest_attempt() {
+        let mut map = ReachabilityMap::new("right", [-1.0, -1.0, 0.0], [1.0, 1.0, 0.4]).expect("map");
+        // Enough attempts in one corner for a trustworthy field there, one more elsewhere.
+        for k in 0..8 {
+            map.update(Attempt { gaze: [-0.9 + 0.01 * k as f64, -0.9, 0.02], r: 0.3, reached: false }).expect("update");
+        }
+        map.update(Attempt { gaze: [0.9, -0.9, 0.02], r: 0.8, reached: true }).expect("update");
+        let far = map.estimate(&[0.8, 0.9, 0.38]).expect("estimate");
+        assert!(far.confidence.is_infinite(), "no field is active there");
+        assert_eq!(far.r, 0.8, "the nearer attempt's R");
+        assert_eq!(far.gradient, [0.0; 3]);
+        let near = map.estimate(&[-0.9, -0.9, 0.03]).expect("estimate");
+        assert!(near.confidence.is_finite() && (near.r - 0.3).abs() < 0.05, "{near:?}");
+    }
+
     #[test]
     fn bad_attempts_and_bad_files_are_rejected() {
         let mut map = ReachabilityMap::new("left", [-1.0; 3], [1.0; 3]).expect("map");
@@ -473,7 +710,9 @@ mod tests {
         assert!(map.attempts().is_empty(), "a rejected attempt is not kept");
         assert!(ReachabilityMap::new("left", [0.0; 3], [0.0; 3]).is_err(), "empty box");
         let mut text = map.to_json();
-        text = text.replacen("\"version\":1", "\"version\":9", 1);
+        let current = format!("{{\"version\":{VERSION},");
+        assert!(text.starts_with(&current), "the test edits the map's version");
+        text = text.replacen(&current, "{\"version\":9,", 1);
         assert!(ReachabilityMap::from_json(&text).is_err());
         assert!(ReachabilityMap::from_json("{}").is_err());
         let empty_box = map.to_json().replacen("\"upper\":[1.0,1.0,1.0]", "\"upper\":[-1.0,1.0,1.0]", 1);
