@@ -15,13 +15,17 @@
 //! initial 50), and fields narrow enough for 500 attempts leave most of the box uncovered
 //! after 25.
 //!
+//! Each refit also stretches LWPR's inputs across the edge of the reachable space, where R
+//! jumps ([`BOUNDARY_STRETCH`]).
+//!
 //! The figures in the comments below were measured on the attempts of an earlier
 //! `reach learn` (a gaze box out to 0.7 m, 45 % reachable; an IK and a visual loop that only
-//! clamped joints at their limits). On the current attempts (out to 0.45 m, 58 % reachable)
-//! the map gives 0.14/0.09/0.048/0.034 after 25/50/200/500 attempts (seeds 1–5); vergence
-//! scales of 0.6 and 0.8, pitch scales of 1.2 and 1.8, init_D 40 and 60 and width exponents
-//! of 0.4 and 0.6, one at a time (with an init_alpha cap of 1 000), gave 0.033 to 0.036
-//! after 500.
+//! clamped joints at their limits), and without the stretch unless they say otherwise. On the
+//! current attempts (out to 0.45 m, 58 % reachable) the map without the stretch gives
+//! 0.14/0.09/0.048/0.034 after 25/50/200/500 attempts (seeds 1–5); vergence scales of 0.6 and
+//! 0.8, pitch scales of 1.2 and 1.8, init_D 40 and 60 and width exponents of 0.4 and 0.6, one
+//! at a time (with an init_alpha cap of 1 000), gave 0.033 to 0.036 after 500. With it:
+//! 0.103/0.071/0.039/0.028.
 
 use serde::{Deserialize, Serialize};
 

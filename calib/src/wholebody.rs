@@ -24,6 +24,8 @@
 //! κ = 0 249 with 0.026/0.035, κ = 1 249 with 0.016/0.017, κ = 2 249 with 0.012/0.009;
 //! without the fallback below R = 0.7, 240; with gain 1, 249 and 0.016/0.014, with gain 3,
 //! 249 and 0.012/0.011.
+//! Those maps were learnt without the stretch across the reach boundary; with it (the
+//! current maps) κ = 1.5 reaches 250 with 0.0095/0.0091.
 
 use nalgebra::{Matrix3, Point3, Vector3};
 

@@ -378,8 +378,8 @@ fn reach_learn_and_bench_lwpr_write_their_json() {
     let nmse = |key: &str| value["nmse_after"][key].as_f64().filter(|v| v.is_finite() && *v >= 0.0);
     let (a, b, c) = (nmse("25").expect("25"), nmse("50").expect("50"), nmse("200").expect("200"));
     // The map improves with experience: monotone at the checkpoints within 0.05, and better
-    // after 200 trials than after 25 (seed 1, on these 60 held-out attempts: 0.089, 0.075,
-    // 0.031).
+    // after 200 trials than after 25 (seed 1, on these 60 held-out attempts: 0.061, 0.074,
+    // 0.027).
     assert!(b <= a + 0.05 && c <= b + 0.05 && c < a, "NMSE after 25, 50, 200 trials: {a:.3}, {b:.3}, {c:.3}");
     assert_eq!(value["trials"], 200);
     assert!(value["update_us"].is_number() && value["query_us"].is_number());
