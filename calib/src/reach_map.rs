@@ -67,7 +67,7 @@ pub struct ReachabilityMap {
     refits: bool,
     /// The unit normal of the reach boundary in LWPR's normalised inputs (gaze / norm_in), as
     /// the last refit estimated it; LWPR sees its inputs stretched along it by
-    /// [`BOUNDARY_STRETCH`]. None before the first refit, when the attempts do not show both
+    /// `boundary_stretch` (see [`BOUNDARY_STRETCH`]). None before the first refit, when the attempts do not show both
     /// outcomes, and in maps written before the stretch existed (which learn as they did).
     #[serde(default)]
     boundary_normal: Option<[f64; 3]>,
