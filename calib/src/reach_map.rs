@@ -362,8 +362,9 @@ impl ReachabilityMap {
         Ok(self.predict(gaze)?.value.clamp(0.0, 1.0))
     }
 
-    /// R at `gaze` with J_RS by central differences on the unclamped LWPR output (LWPR's
-    /// prediction is smooth: Gaussian weights on local linear models).
+    /// R at `gaze` with J_RS by central differences on the map's unclamped prediction (smooth
+    /// where fields are active: Gaussian weights on local linear models; flat where the
+    /// nearest attempt answers).
     pub fn estimate(&self, gaze: &[f64; 3]) -> Result<Estimate, LwprError> {
         let centre = self.predict(gaze)?;
         let (mut gradient, mut confidence_gradient) = ([0.0; 3], [0.0; 3]);
