@@ -1,17 +1,11 @@
 #![doc = include_str!("../README.md")]
 
-pub mod cmaes;
-pub mod filter;
-pub mod gaze;
-pub mod lwpr;
-pub mod model;
+pub mod control;
+pub mod estimation;
+pub mod random;
 pub mod reach;
-pub mod reach_map;
-pub mod scoring;
-pub mod servo;
 pub mod sim;
 pub mod vision;
-pub mod wholebody;
 
 /// The bundled robot's right-arm joints, for the unit tests.
 #[cfg(test)]
@@ -27,21 +21,27 @@ pub(crate) const RIGHT_ARM: [&str; 7] = [
 
 /// The bundled robot for the unit tests, kinematics only, with its profile.
 #[cfg(test)]
-pub(crate) fn bundled_for_tests() -> (model::Robot, model::RobotProfile) {
+pub(crate) fn bundled_for_tests() -> (bodyschema_model::Robot, bodyschema_model::RobotProfile) {
+    use bodyschema_model::{BUNDLED_URDF, LoadOptions, PackagePath, Robot, RobotProfile};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let options = model::LoadOptions { package_path: model::PackagePath::default(), meshes: false };
-    let robot = model::Robot::load(&root.join(model::BUNDLED_URDF), &options).expect("the bundled robot loads");
-    let profile = model::RobotProfile::load(&root.join("meshes/icub-like/profile.toml"), &robot).expect("its profile");
+    let options = LoadOptions { package_path: PackagePath::default(), meshes: false };
+    let robot = Robot::load(&root.join(BUNDLED_URDF), &options).expect("the bundled robot loads");
+    let profile = RobotProfile::load(&root.join("meshes/icub-like/profile.toml"), &robot).expect("its profile");
     (robot, profile)
 }
 
 /// The bundled robot with the gaze of its head (neck yaw and pitch, the two eyes' pans).
 #[cfg(test)]
-pub(crate) fn bundled_gaze_for_tests() -> (model::Robot, model::RobotProfile, gaze::GazeModel) {
+pub(crate) fn bundled_gaze_for_tests() -> (bodyschema_model::Robot, bodyschema_model::RobotProfile, control::gaze::GazeModel) {
     let (robot, profile) = bundled_for_tests();
     let (left, right) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));
-    let gaze =
-        gaze::GazeModel::new(&robot, "root_link", left, right, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])
-            .expect("gaze");
+    let gaze = control::gaze::GazeModel::new(
+        &robot,
+        "root_link",
+        left,
+        right,
+        ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"],
+    )
+    .expect("gaze");
     (robot, profile, gaze)
 }

@@ -7,7 +7,7 @@ use opencv::core::{self, Mat, Size};
 use opencv::imgproc;
 use opencv::prelude::*;
 
-use crate::scoring::DistanceImage;
+use bodyschema_renderer::DistanceImage;
 
 /// An 8-bit image, row-major: 1 channel (gray) or 3 (RGB).
 #[derive(Debug, Clone, PartialEq)]

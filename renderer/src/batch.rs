@@ -5,8 +5,8 @@
 
 use std::sync::Arc;
 
-use bodyschema_calib::model::{Intrinsics, TriMesh};
-use bodyschema_calib::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
+use bodyschema_model::{Intrinsics, TriMesh};
+use crate::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
 use nalgebra::Isometry3;
 
 use crate::edges::depth_jump_units;

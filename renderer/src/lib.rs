@@ -4,7 +4,9 @@
 //! nothing of URDF, joints or particles.
 //!
 //! - [`Gpu`]: the adapter (hardware first, software fallback, `BODYSCHEMA_ADAPTER`) and device.
-//! - [`BatchRenderer`]: the scene on the GPU, batched scoring ([`bodyschema_calib::scoring::Scorer`])
+//! - [`Scorer`]: what the particle filter asks of a renderer — the Chamfer sums
+//!   ([`ChamferSum`]) of every hypothesis's edges against distance images ([`DistanceImage`]).
+//! - [`BatchRenderer`]: the scene on the GPU, batched scoring ([`Scorer`])
 //!   and image readback ([`ViewImages`]).
 //! - [`ReferenceScorer`]: the same renders scored on the CPU, to check the GPU.
 
@@ -16,6 +18,7 @@ mod images;
 mod readback;
 mod reference;
 mod scene;
+mod scoring;
 
 pub use batch::{BatchRenderer, RendererOptions};
 pub use device::{AdapterChoice, AdapterReport, Gpu};
@@ -23,3 +26,4 @@ pub use error::RenderError;
 pub use images::ViewImages;
 pub use reference::ReferenceScorer;
 pub use scene::MAX_PARTS;
+pub use scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};

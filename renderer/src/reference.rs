@@ -2,7 +2,7 @@
 //! sums computed on the CPU in f64. Slow; it exists to check the GPU reduction and to stand
 //! in for it in tests.
 
-use bodyschema_calib::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
+use crate::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
 use nalgebra::Isometry3;
 
 use crate::BatchRenderer;

@@ -1,7 +1,7 @@
 //! The meshes of every part, uploaded once into shared vertex and index buffers, each
 //! vertex tagged with its part so one draw renders a whole hypothesis.
 
-use bodyschema_calib::model::TriMesh;
+use bodyschema_model::TriMesh;
 use wgpu::util::DeviceExt;
 
 use crate::{Gpu, RenderError};

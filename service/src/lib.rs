@@ -1,16 +1,20 @@
-//! bodyschema's service side: the command line (and, as it lands, the gRPC server, dataset
-//! readers and writers, plots). The maths lives in `bodyschema-calib`.
+//! bodyschema's service side: the command line, the gRPC server, recorded sets (the
+//! project's format and yarpdatadumper dumps), result files, plots and overlay pictures.
+//! The maths lives in `bodyschema-calib`, the robot model in `bodyschema-model`.
 
-pub mod calibrator;
 pub mod cli;
-pub mod hand_geometry;
 pub mod logging;
+pub mod map_slice;
 pub mod overlay;
 pub mod plots;
 pub mod png_out;
 pub mod progress;
-pub mod reach_setup;
 pub mod recording;
+pub mod results;
 pub mod robot_args;
 pub mod server;
 pub mod yarp_dump;
+
+/// The bundled robot's hand link and fingertip links.
+pub(crate) const HAND_LINK: &str = "r_hand";
+pub(crate) const FINGERTIP_LINKS: [&str; 3] = ["r_thumb_tip", "r_index_tip", "r_middle_tip"];

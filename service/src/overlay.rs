@@ -4,8 +4,16 @@
 //! distances to, are drawn under them (blue): where the arm's outline has none, the fit
 //! cannot see it, and the edge thresholds are too high for the images.
 
-use bodyschema_calib::vision::Image8;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use bodyschema_calib::vision::{self, EdgeOptions, Image8};
+use bodyschema_model::{Camera, HandView, PartSet};
+use bodyschema_renderer::{BatchRenderer, Gpu, RendererOptions};
 use nalgebra::Point2;
+
+use crate::recording::{FrameRecord, Recording};
 
 pub const BEFORE: [u8; 3] = [255, 64, 64];
 pub const AFTER: [u8; 3] = [64, 255, 96];
@@ -64,6 +72,86 @@ pub fn compose(views: &[OverlayView<'_>]) -> (u32, u32, Vec<u8>) {
     }
     (width, height, out)
 }
+
+/// Writes the overlay picture of a frame: a renderer of its own (one view per camera) and
+/// the pictures' folder.
+#[derive(Debug)]
+pub struct OverlayWriter {
+    dir: PathBuf,
+    every: usize,
+    renderer: BatchRenderer,
+    poses: Vec<nalgebra::Isometry3<f32>>,
+    edge_options: EdgeOptions,
+}
+
+impl OverlayWriter {
+    /// Pictures of every `every`-th frame into `dir`.
+    pub fn new(
+        dir: &Path,
+        every: usize,
+        gpu: Arc<Gpu>,
+        parts: &PartSet,
+        cameras: &[Camera],
+        edge_options: EdgeOptions,
+    ) -> Result<OverlayWriter> {
+        if every == 0 {
+            bail!("--overlay-every must be at least 1");
+        }
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
+        let renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+        Ok(OverlayWriter { dir: dir.to_owned(), every, renderer, poses: Vec::new(), edge_options })
+    }
+
+    /// The picture of `frame` (when its index is a multiple of `every`): the model at the
+    /// `measured` and `calibrated` joint positions, with the fingertips of `before` and `after`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn write(
+        &mut self,
+        recording: &Recording,
+        frame: &FrameRecord,
+        parts: &PartSet,
+        measured: &[f64],
+        calibrated: &[f64],
+        before: &[HandView],
+        after: &[HandView],
+    ) -> Result<()> {
+        if !frame.index.is_multiple_of(self.every) {
+            return Ok(());
+        }
+        self.poses.clear();
+        parts.push_hypothesis(measured, &mut self.poses)?;
+        parts.push_hypothesis(calibrated, &mut self.poses)?;
+        let rendered = self.renderer.render_images(&self.poses, false)?;
+        let cameras = recording.manifest.cameras.len();
+        let images: Vec<_> =
+            recording.manifest.cameras.iter().map(|c| recording.image(frame, c)).collect::<Result<_>>()?;
+        let edges: Vec<Vec<u8>> = rendered.iter().map(|v| v.edges()).collect();
+        let image_edges: Vec<Vec<u8>> = images
+            .iter()
+            .zip(&recording.manifest.cameras)
+            .map(|(image, camera)| {
+                vision::edges(image, &self.edge_options)
+                    .with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))
+            })
+            .collect::<Result<_>>()?;
+        let tips = |view: &HandView| view.tips.iter().flatten().copied().collect::<Vec<_>>();
+        let tips: Vec<(Vec<_>, Vec<_>)> = before.iter().zip(after).map(|(b, a)| (tips(b), tips(a))).collect();
+        let views: Vec<OverlayView<'_>> = (0..cameras)
+            .map(|c| OverlayView {
+                image: &images[c],
+                image_edges: &image_edges[c],
+                edges_before: &edges[c],
+                edges_after: &edges[cameras + c],
+                tips_before: &tips[c].0,
+                tips_after: &tips[c].1,
+            })
+            .collect();
+        let (w, h, rgb) = compose(&views);
+        crate::png_out::write_rgb(&self.dir.join(format!("frame-{:06}.png", frame.index)), w, h, &rgb)
+    }
+}
+
 
 #[cfg(test)]
 mod tests {

@@ -9,7 +9,7 @@ use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::model::{Intrinsics, RobotProfile};
+use bodyschema_model::{Intrinsics, RobotProfile};
 use bodyschema_calib::vision::Image8;
 use serde::{Deserialize, Serialize};
 

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::model::{
+use bodyschema_model::{
     BUNDLED_URDF, CameraSpec, Intrinsics, Joint, JointKind, LoadOptions, PackagePath, Robot, RobotProfile,
 };
 

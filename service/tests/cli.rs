@@ -385,7 +385,7 @@ fn reach_learn_and_bench_lwpr_write_their_json() {
     assert!(value["update_us"].is_number() && value["query_us"].is_number());
     let fraction = value["test_reachable_fraction"].as_f64().expect("fraction");
     assert!(fraction > 0.1 && fraction < 0.9, "both reachable and unreachable targets: {fraction}");
-    let learnt = bodyschema_calib::reach_map::ReachabilityMap::from_json(&std::fs::read_to_string(&map).expect("map"))
+    let learnt = bodyschema_calib::reach::map::ReachabilityMap::from_json(&std::fs::read_to_string(&map).expect("map"))
         .expect("a reachability map");
     assert_eq!((learnt.arm.as_str(), learnt.attempts().len()), ("right", 200));
 

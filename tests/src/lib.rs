@@ -6,7 +6,7 @@ pub mod golden;
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
-use bodyschema_calib::model::{LoadOptions, PackagePath, PartSet, Robot, RobotProfile};
+use bodyschema_model::{LoadOptions, PackagePath, PartSet, Robot, RobotProfile};
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
 use nalgebra::Isometry3;
 use rand::SeedableRng;
@@ -18,7 +18,7 @@ pub fn workspace_root() -> PathBuf {
 
 /// The bundled iCub-like robot, kinematics only or with meshes.
 pub fn bundled_robot(meshes: bool) -> Robot {
-    let urdf = workspace_root().join(bodyschema_calib::model::BUNDLED_URDF);
+    let urdf = workspace_root().join(bodyschema_model::BUNDLED_URDF);
     let options = LoadOptions { package_path: PackagePath::default(), meshes };
     Robot::load(&urdf, &options).unwrap_or_else(|e| panic!("the bundled robot must load: {e}"))
 }

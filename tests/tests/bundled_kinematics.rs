@@ -1,7 +1,7 @@
 //! The bundled iCub-like robot against iCub's published kinematics (iKin DH tables, v2),
 //! written out here independently of the generator that made the URDF.
 
-use bodyschema_calib::model::{Chain, Robot, express_in};
+use bodyschema_model::{Chain, Robot, express_in};
 use bodyschema_tests::{bundled_robot, rng};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Vector3};
 use rayon::prelude::*;
@@ -261,7 +261,7 @@ fn chains_agree_with_whole_tree_poses_and_evaluate_in_parallel() {
 
 #[test]
 fn forward_kinematics_agree_with_the_k_crate() {
-    let urdf = bodyschema_tests::workspace_root().join(bodyschema_calib::model::BUNDLED_URDF);
+    let urdf = bodyschema_tests::workspace_root().join(bodyschema_model::BUNDLED_URDF);
     let oracle: k::Chain<f64> = k::Chain::from_urdf_file(&urdf).expect("k loads the bundled URDF");
     let robot = bundled_robot(false);
     let chain = Chain::new(&robot, "root_link", "r_index_tip").expect("chain");

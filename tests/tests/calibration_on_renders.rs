@@ -3,10 +3,10 @@
 //! scored on the GPU over a window of frames, and the estimate is polished over the frames
 //! kept. A short run (CI-sized, 24 frames) must move the estimate from zero towards the truth.
 
-use bodyschema_calib::filter::{
-    FilterConfig, FrameWindow, ParticleFilter, ParticleScoring, PolishConfig, WindowFrame, polish,
+use bodyschema_calib::estimation::{
+    FilterConfig, FrameWindow, ParticleFilter, ParticleScoring, RefineConfig, WindowFrame, refine,
 };
-use bodyschema_calib::scoring::{ChamferSum, DistanceImage, Scorer};
+use bodyschema_renderer::{ChamferSum, DistanceImage, Scorer};
 use bodyschema_calib::vision::{self, EdgeOptions, Image8};
 use bodyschema_renderer::{BatchRenderer, RendererOptions};
 use bodyschema_tests::{ArmScene, gpu, rng};
@@ -82,7 +82,7 @@ fn a_short_run_on_rendered_frames_moves_the_estimate_towards_the_true_offsets() 
     all_frames.set_distance_images(&all).expect("distances");
     let frames: Vec<&WindowFrame> = kept.iter().collect();
     let mut per_frame = Vec::new();
-    let polished = polish(&estimate.offsets, &filter.principal_axes(), &PolishConfig::default(), |candidates, out| {
+    let refined = refine(&estimate.offsets, &filter.principal_axes(), &RefineConfig::default(), |candidates, out| {
         per_frame.resize(out.len() * frames.len(), ChamferSum::default());
         scoring.score(&mut all_frames, &scene.parts, &offsets, &frames, candidates, &mut per_frame)?;
         for (sum, views) in out.iter_mut().zip(per_frame.chunks_exact(frames.len())) {
@@ -90,12 +90,12 @@ fn a_short_run_on_rendered_frames_moves_the_estimate_towards_the_true_offsets() 
         }
         Ok(())
     })
-    .expect("polish");
-    let (before, filtered, after) = (error_deg(&[0.0; 7]), error_deg(&estimate.offsets), error_deg(&polished.offsets));
-    eprintln!("offset error {before:.1}° at the start, {filtered:.1}° after the filter, {after:.1}° polished");
-    assert!(polished.chamfer_px <= polished.start_chamfer_px);
+    .expect("refine");
+    let (before, filtered, after) = (error_deg(&[0.0; 7]), error_deg(&estimate.offsets), error_deg(&refined.offsets));
+    eprintln!("offset error {before:.1}° at the start, {filtered:.1}° after the filter, {after:.1}° refined");
+    assert!(refined.chamfer_px <= refined.start_chamfer_px);
     assert!(
         after < 0.5 * before,
-        "offset error {before:.1}° at the start, {filtered:.1}° after the filter, {after:.1}° polished"
+        "offset error {before:.1}° at the start, {filtered:.1}° after the filter, {after:.1}° refined"
     );
 }

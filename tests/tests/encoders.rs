@@ -1,10 +1,10 @@
 //! The bundled robot's encoder mapping: iCub's head, torso and arm ports, with the coupled
 //! eye pans (left = version + vergence/2, right = version − vergence/2) and hand tendons.
 
-use bodyschema_calib::model::RobotProfile;
+use bodyschema_model::RobotProfile;
 use bodyschema_tests::{bundled_robot, workspace_root};
 
-fn profile(robot: &bodyschema_calib::model::Robot) -> RobotProfile {
+fn profile(robot: &bodyschema_model::Robot) -> RobotProfile {
     RobotProfile::load(&workspace_root().join("meshes/icub-like/profile.toml"), robot)
         .expect("the bundled profile loads")
 }

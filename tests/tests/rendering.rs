@@ -1,8 +1,8 @@
 //! The renderer against calib's own geometry: projection to a tenth of a pixel, GPU Chamfer
 //! sums against the CPU reference, out-of-view hypotheses, and transparent batch splitting.
 
-use bodyschema_calib::model::{Intrinsics, TriMesh, mesh};
-use bodyschema_calib::scoring::{ChamferSum, DistanceImage, Scorer};
+use bodyschema_model::{Intrinsics, TriMesh, mesh};
+use bodyschema_renderer::{ChamferSum, DistanceImage, Scorer};
 use bodyschema_renderer::{BatchRenderer, ReferenceScorer, RendererOptions};
 use bodyschema_tests::{ArmScene, gpu, rng};
 use nalgebra::{Isometry3, Point3, Vector3};

@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use bodyschema_calib::model::{
+use bodyschema_model::{
     Chain, EncoderMap, JointOffsets, LoadOptions, ModelError, PackagePath, PortSpec, Robot, mesh,
 };
 use nalgebra::{Isometry3, Vector3};

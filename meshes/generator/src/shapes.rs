@@ -1,6 +1,6 @@
 //! Calib's primitive shapes, placed: between two points, at a centre, mirrored.
 
-use bodyschema_calib::model::mesh::{TriMesh, cuboid, elliptic_frustum, sphere};
+use bodyschema_model::mesh::{TriMesh, cuboid, elliptic_frustum, sphere};
 use nalgebra::{Isometry3, IsometryMatrix3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 /// An elliptic frustum from `start` to `end`; the first semi-axis of each section points along

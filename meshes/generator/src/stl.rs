@@ -1,7 +1,7 @@
 //! Binary STL: an 80-byte header, the triangle count, then per triangle its facet normal,
 //! three vertices (little-endian f32) and a zero attribute word.
 
-use bodyschema_calib::model::mesh::TriMesh;
+use bodyschema_model::mesh::TriMesh;
 use nalgebra::Vector3;
 
 /// STL files are in millimetres, as the real iCub meshes are; the URDF scales them by 0.001.
@@ -45,7 +45,7 @@ pub fn triangle_count(bytes: &[u8]) -> Option<u32> {
 
 #[cfg(test)]
 mod tests {
-    use bodyschema_calib::model::mesh::cuboid;
+    use bodyschema_model::mesh::cuboid;
 
     use super::*;
 

@@ -2,8 +2,8 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use bodyschema_calib::model::ProfileSpec;
-use bodyschema_calib::model::mesh::TriMesh;
+use bodyschema_model::ProfileSpec;
+use bodyschema_model::mesh::TriMesh;
 use nalgebra::{Rotation3, Vector3};
 
 use crate::body::{self, ARM_JOINTS};

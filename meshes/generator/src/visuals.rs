@@ -9,7 +9,7 @@
 
 use std::collections::BTreeMap;
 
-use bodyschema_calib::model::mesh::TriMesh;
+use bodyschema_model::mesh::TriMesh;
 use nalgebra::{IsometryMatrix3, Vector3};
 
 use crate::body::{LEFT, RIGHT, ROOT};

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-use bodyschema_calib::model::Chain;
+use bodyschema_model::Chain;
 use nalgebra::{Isometry3, Matrix6xX};
 use rand::SeedableRng;
 use rayon::prelude::*;
@@ -126,7 +126,7 @@ fn fk(robot: RobotArgs, from: &str, to: &str, seconds: f64, seed: u64, json: &st
         "parallel_fk_per_s": parallel_fk_per_s.round(),
         "parallel_speedup": parallel_fk_per_s / fk_per_s,
     });
-    super::write_json(json, &report)
+    crate::results::write_json(json, &report)
 }
 
 /// Calls per second of `f` over about `budget`, timed in blocks to keep clock reads rare.
@@ -158,7 +158,7 @@ pub(crate) fn machine() -> String {
 }
 
 fn lwpr(samples: usize, meta: bool, seed: u64, runs: u64, json_path: &std::path::Path) -> Result<()> {
-    use bodyschema_calib::lwpr::{LwprConfig, cross_benchmark};
+    use bodyschema_calib::reach::lwpr::{LwprConfig, cross_benchmark};
     if runs == 0 || samples == 0 {
         anyhow::bail!("--runs and --samples must be at least 1");
     }
@@ -195,5 +195,5 @@ fn lwpr(samples: usize, meta: bool, seed: u64, runs: u64, json_path: &std::path:
                      "noise": "uniform ±0.05", "test": "noiseless 41×41 grid on [−1, 1]²"},
         "machine": machine(),
     });
-    super::write_json(json_path, &report)
+    crate::results::write_json(json_path, &report)
 }

@@ -8,15 +8,15 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Result, bail};
-use bodyschema_calib::model::PartSet;
-use bodyschema_calib::scoring::{ChamferSum, DistanceImage};
+use bodyschema_model::PartSet;
+use bodyschema_renderer::{ChamferSum, DistanceImage};
 use bodyschema_calib::vision::{self, EdgeOptions, Image8};
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
 use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
-use super::simulate::{ARM, HAND, HEAD};
+use bodyschema_calib::sim::reach_pose::{ARM_DEG, HAND_PORT_DEG, HEAD_PORT_DEG};
 use crate::robot_args::RobotArgs;
 
 pub(super) fn run(particles: &[usize], seconds: f64, naive_limit: usize, seed: u64, json_path: &Path) -> Result<()> {
@@ -101,7 +101,7 @@ pub(super) fn run(particles: &[usize], seconds: f64, naive_limit: usize, seed: u
         "parts": parts.links.len(),
         "runs": runs,
     });
-    super::write_json(json_path, &report)
+    crate::results::write_json(json_path, &report)
 }
 
 /// The simulator's reach pose with the seven arm joints perturbed uniformly by up to `spread_deg`.
@@ -110,14 +110,14 @@ fn perturbed_demo_pose(
     spread_deg: f64,
     rng: &mut rand_chacha::ChaCha8Rng,
 ) -> Result<Vec<f64>> {
-    let mut arm: Vec<f64> = ARM.iter().chain(&HAND).copied().collect();
-    for v in arm.iter_mut().take(ARM.len()) {
+    let mut arm: Vec<f64> = ARM_DEG.iter().chain(&HAND_PORT_DEG).copied().collect();
+    for v in arm.iter_mut().take(ARM_DEG.len()) {
         if spread_deg > 0.0 {
             *v += rng.random_range(-spread_deg..spread_deg);
         }
     }
     let mut q = loaded.robot.home_positions();
-    loaded.profile.encoders.apply("head", &HEAD, &mut q)?;
+    loaded.profile.encoders.apply("head", &HEAD_PORT_DEG, &mut q)?;
     loaded.profile.encoders.apply("right_arm", &arm, &mut q)?;
     Ok(q)
 }

@@ -4,15 +4,15 @@
 mod bench;
 mod bench_render;
 mod calibrate;
+mod evaluate;
 mod model;
 mod reach;
+mod recorded_set;
 mod render;
 mod servo_sim;
 mod simulate;
 
-use std::path::Path;
-
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 #[derive(Debug, clap::Parser)]
 #[command(name = "bodyschema", version, about = "Keeps a humanoid robot's model of its own body true")]
@@ -31,7 +31,7 @@ pub enum Command {
     /// Find the joint offsets of a recorded set (the main job)
     Calibrate(calibrate::CalibrateArgs),
     /// Compare a calibration result with the set's ground truth
-    Evaluate(calibrate::EvaluateArgs),
+    Evaluate(evaluate::EvaluateArgs),
     /// Make a recorded set of the bundled robot with known true joint offsets
     Simulate(simulate::SimulateArgs),
     /// The reach-to-grasp experiment in simulation: open loop against servoing with online calibration
@@ -52,20 +52,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Render(args) => render::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Calibrate(args) => calibrate::calibrate(args),
-        Command::Evaluate(args) => calibrate::evaluate(args),
+        Command::Evaluate(args) => evaluate::evaluate(args),
         Command::ServoSim(args) => servo_sim::run(args),
         Command::Reach(command) => reach::run(command),
         Command::Bench(command) => bench::run(command),
         Command::Serve(args) => crate::server::run(args),
     }
-}
-
-/// Writes pretty JSON to `path` ("-" for stdout).
-fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)? + "\n";
-    if path == Path::new("-") {
-        print!("{text}");
-        return Ok(());
-    }
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Result, bail};
-use bodyschema_calib::model::Chain;
+use bodyschema_model::Chain;
 use nalgebra::{Isometry3, Point3};
 use serde_json::json;
 
@@ -45,7 +45,7 @@ pub(super) fn run(command: ModelCommand) -> Result<()> {
             let loaded = robot.load(true)?;
             print!("{}", info_text(&loaded));
             if let Some(path) = json {
-                super::write_json(&path, &info_json(&loaded))?;
+                crate::results::write_json(&path, &info_json(&loaded))?;
             }
             Ok(())
         }
@@ -233,7 +233,7 @@ fn fk(
             "pixel": pixel.map(|(p, _)| [p.x, p.y]),
             "jacobian": jacobian.map(|j| j.row_iter().map(|r| r.iter().copied().collect::<Vec<_>>()).collect::<Vec<_>>()),
         });
-        super::write_json(&path, &value)?;
+        crate::results::write_json(&path, &value)?;
     }
     Ok(())
 }

@@ -13,14 +13,17 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::reach::{ReachConfig, attempt};
-use bodyschema_calib::reach_map::{Attempt, ReachabilityMap};
-use bodyschema_calib::wholebody::PrepareConfig;
+use bodyschema_calib::reach::attempt::{ReachConfig, attempt};
+use bodyschema_calib::reach::map::{Attempt, ReachabilityMap};
+use bodyschema_calib::reach::wholebody::PrepareConfig;
 use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
-use crate::reach_setup::{Arm, ReachSetup, TORSO, slice_png};
+use bodyschema_calib::reach::setup::TORSO;
+use bodyschema_calib::reach::{Arm, ReachSetup};
+
+use crate::map_slice::slice_png;
 use crate::robot_args::RobotArgs;
 
 const CHECKPOINTS: [usize; 4] = [25, 50, 200, 500];
@@ -41,7 +44,30 @@ struct ArmArgs {
     robot: RobotArgs,
     /// The arm that reaches
     #[arg(long, value_enum, default_value = "right")]
-    arm: Arm,
+    arm: ArmChoice,
+}
+
+/// `--arm right|left`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum ArmChoice {
+    Right,
+    Left,
+}
+
+impl From<ArmChoice> for Arm {
+    fn from(choice: ArmChoice) -> Arm {
+        match choice {
+            ArmChoice::Right => Arm::Right,
+            ArmChoice::Left => Arm::Left,
+        }
+    }
+}
+
+impl ArmArgs {
+    fn setup(&self) -> Result<ReachSetup> {
+        let loaded = self.robot.load(false)?;
+        Ok(ReachSetup::new(&loaded.robot, &loaded.profile, self.arm.into())?)
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -159,7 +185,7 @@ fn learn(args: LearnArgs) -> Result<()> {
     if args.trials == 0 || args.test < 2 {
         bail!("--trials must be at least 1 and --test at least 2");
     }
-    let bench = ReachSetup::new(&args.arm.robot.load(false)?, args.arm.arm)?;
+    let bench = args.arm.setup()?;
     let mut test_rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0x7e57);
     let mut test = Vec::with_capacity(args.test);
     while test.len() < args.test {
@@ -183,7 +209,7 @@ fn learn(args: LearnArgs) -> Result<()> {
         map.receptive_fields()
     );
     if let Some(path) = &args.map_out {
-        std::fs::write(path, map.to_json()).with_context(|| format!("cannot write {}", path.display()))?;
+        std::fs::write(path, map.to_json()?).with_context(|| format!("cannot write {}", path.display()))?;
     }
     if let Some(path) = &args.attempts_csv {
         let mut csv = String::from("yaw_deg,pitch_deg,vergence_deg,r,reached\n");
@@ -209,7 +235,7 @@ fn learn(args: LearnArgs) -> Result<()> {
             "query_us": learnt.query_us,
             "machine": super::bench::machine(),
         });
-        super::write_json(path, &report)?;
+        crate::results::write_json(path, &report)?;
     }
     Ok(())
 }
@@ -265,7 +291,7 @@ fn draw_hard_target(bench: &ReachSetup, map: &ReachabilityMap, rng: &mut impl Rn
 }
 
 fn wholebody(args: WholebodyArgs) -> Result<()> {
-    let bench = ReachSetup::new(&args.arm.robot.load(false)?, args.arm.arm)?;
+    let bench = args.arm.setup()?;
     let map = match &args.map {
         Some(path) => read_map(path)?,
         None => learn_map(&bench, args.trials.max(1), args.seed, &[])?.map,
@@ -340,7 +366,7 @@ fn wholebody(args: WholebodyArgs) -> Result<()> {
             "targets": rows,
             "machine": super::bench::machine(),
         });
-        super::write_json(path, &report)?;
+        crate::results::write_json(path, &report)?;
     }
     Ok(())
 }

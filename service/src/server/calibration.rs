@@ -3,8 +3,8 @@
 use std::pin::Pin;
 use std::sync::{Arc, Mutex};
 
-use bodyschema_calib::filter::FilterConfig;
-use bodyschema_calib::model::{JointOffsets, PartSet};
+use bodyschema_calib::estimation::FilterConfig;
+use bodyschema_model::{JointOffsets, PartSet};
 use bodyschema_calib::vision::EdgeOptions;
 use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::calibration_server::Calibration;
@@ -15,7 +15,7 @@ use tonic::{Request, Response, Status, Streaming};
 use super::convert::{finite, image, invalid, positions};
 use super::state::{ServerState, Session, lock};
 use super::store::{Published, SessionProgress};
-use crate::calibrator::{Calibrator, CalibratorSettings};
+use bodyschema_calib::estimation::{Calibrator, CalibratorSettings};
 use crate::recording::{DEFAULT_RENDERED_FROM, FrameRecord, Recording, SetFormat};
 
 #[derive(Debug, Clone)]
@@ -23,8 +23,8 @@ pub(crate) struct CalibrationService {
     pub(crate) state: Arc<ServerState>,
 }
 
-fn internal(e: anyhow::Error) -> Status {
-    Status::internal(format!("{e:#}"))
+fn internal(e: impl std::fmt::Display) -> Status {
+    Status::internal(e.to_string())
 }
 
 /// The filter settings with every default filled in, checked against the server's limits.
@@ -176,7 +176,7 @@ impl CalibrationService {
                 )?);
             }
             let distances =
-                session.calibrator.distances(&images).map_err(|e| invalid("frame.images", format!("{e:#}")))?;
+                session.calibrator.distances(&images).map_err(|e| invalid("frame.images", e))?;
             let outcome = session.calibrator.observe(q, distances).map_err(internal)?;
             session.last_frame_used = outcome.used;
             session.last_timestamp_s = timestamp;
@@ -215,7 +215,7 @@ pub(crate) async fn open_session(
         return Err(invalid("cameras", "the robot profile has no cameras"));
     }
     let (filter, settings) = settings(request.filter.as_ref(), state.limits.max_particles)?;
-    let parts = PartSet::below(robot, &cameras, &[DEFAULT_RENDERED_FROM]).map_err(|e| internal(e.into()))?;
+    let parts = PartSet::below(robot, &cameras, &[DEFAULT_RENDERED_FROM]).map_err(internal)?;
     let stored = pb::CreateSessionRequest {
         robot: profile.name.clone(),
         joints: joints.clone(),
@@ -225,24 +225,20 @@ pub(crate) async fn open_session(
     let _turn = state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
     let worker = state.clone();
     let key = (profile.name.clone(), stored.cameras.clone(), settings.window);
-    let calibrator = tokio::task::spawn_blocking(move || -> anyhow::Result<Calibrator> {
-        let shared = lock(&worker.renderers).map_err(|e| anyhow::anyhow!("{}", e.message()))?.get(&key).cloned();
+    let calibrator = tokio::task::spawn_blocking(move || -> Result<Calibrator, Status> {
+        let shared = lock(&worker.renderers)?.get(&key).cloned();
         let renderer = match shared {
             Some(renderer) => renderer,
             None => {
-                let renderer = Calibrator::renderer_for(worker.gpu.clone(), &parts, &cameras, settings.window)?;
-                lock(&worker.renderers)
-                    .map_err(|e| anyhow::anyhow!("{}", e.message()))?
-                    .entry(key)
-                    .or_insert(renderer)
-                    .clone()
+                let renderer = Calibrator::renderer_for(worker.gpu.clone(), &parts, &cameras, settings.window)
+                    .map_err(internal)?;
+                lock(&worker.renderers)?.entry(key).or_insert(renderer).clone()
             }
         };
-        Calibrator::with_renderer(worker.gpu.clone(), renderer, parts, cameras, offsets, settings)
+        Calibrator::with_renderer(worker.gpu.clone(), renderer, parts, cameras, offsets, settings).map_err(internal)
     })
     .await
-    .map_err(|e| Status::internal(format!("creating the session failed: {e}")))?
-    .map_err(internal)?;
+    .map_err(|e| Status::internal(format!("creating the session failed: {e}")))??;
     let session = Session {
         id,
         robot: profile.name.clone(),
@@ -258,7 +254,7 @@ pub(crate) async fn open_session(
 /// Saves the session's filter state and counters, and `published` when it is an estimate.
 fn record(state: &ServerState, session: &Session, published: Option<&pb::CalibrationEstimate>) -> Result<(), Status> {
     let progress = SessionProgress {
-        filter_snapshot: Some(session.calibrator.filter().to_json()),
+        filter_snapshot: Some(session.calibrator.filter().to_json().map_err(internal)?),
         last_frame_used: session.last_frame_used,
         last_timestamp_s: session.last_timestamp_s,
     };

@@ -3,9 +3,11 @@
 
 mod calibration;
 mod convert;
-mod hand;
+mod hand_pose;
+mod kinematics;
 mod reachability;
 mod robot;
+mod servo;
 mod state;
 mod store;
 
@@ -15,7 +17,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::reach_map::ReachabilityMap;
+use bodyschema_calib::reach::map::ReachabilityMap;
 use bodyschema_proto::v1::calibration_server::CalibrationServer;
 use bodyschema_proto::v1::hand_pose_server::HandPoseServer;
 use bodyschema_proto::v1::reachability_server::ReachabilityServer;
@@ -28,7 +30,8 @@ use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic::{Request, Status};
 
 use self::state::{ArmEntry, Limits, RobotEntry, ServerState};
-use crate::reach_setup::{Arm, ReachSetup};
+use bodyschema_calib::reach::{Arm, ReachSetup};
+use bodyschema_model::HandGeometry;
 use crate::robot_args::RobotArgs;
 
 #[derive(Debug, clap::Args)]
@@ -88,7 +91,7 @@ fn robot_entry(args: &RobotArgs, store: &store::Store) -> Result<RobotEntry> {
     let mut arms = Vec::new();
     for arm in [Arm::Right, Arm::Left] {
         // A robot without this arm (or without a stereo head) serves no map for it.
-        let Ok(setup) = ReachSetup::new(&loaded, arm) else { continue };
+        let Ok(setup) = ReachSetup::new(&loaded.robot, &loaded.profile, arm) else { continue };
         let body = setup.whole_body()?;
         let map = match store.map(&loaded.profile.name, arm.name())? {
             Some((json, revision)) => {
@@ -101,7 +104,7 @@ fn robot_entry(args: &RobotArgs, store: &store::Store) -> Result<RobotEntry> {
         };
         arms.push(ArmEntry { arm, body, map: Mutex::new(map) });
     }
-    let hand = crate::hand_geometry::HandGeometry::new(&loaded.robot, &loaded.profile.cameras)
+    let hand = HandGeometry::new(&loaded.robot, &loaded.profile.cameras, crate::HAND_LINK, &crate::FINGERTIP_LINKS)
         .inspect_err(|e| tracing::warn!("HandPose is off for this robot: {e:#}"))
         .ok();
     Ok(RobotEntry { loaded, arms, hand })
@@ -235,8 +238,8 @@ async fn serve(
     health.set_serving::<CalibrationServer<calibration::CalibrationService>>().await;
     health.set_serving::<ReachabilityServer<reachability::ReachabilityService>>().await;
     health.set_serving::<RobotServer<robot::RobotService>>().await;
-    health.set_serving::<HandPoseServer<hand::HandService>>().await;
-    health.set_serving::<ServoServer<hand::HandService>>().await;
+    health.set_serving::<HandPoseServer<hand_pose::HandPoseService>>().await;
+    health.set_serving::<ServoServer<servo::ServoService>>().await;
     let reflection = || {
         tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(bodyschema_proto::v1::FILE_DESCRIPTOR_SET)
@@ -265,8 +268,10 @@ async fn serve(
                 .max_decoding_message_size(limit),
         )
         .add_service(RobotServer::new(robot::RobotService { state: state.clone() }).max_decoding_message_size(limit))
-        .add_service(HandPoseServer::new(hand::HandService { state: state.clone() }).max_decoding_message_size(limit))
-        .add_service(ServoServer::new(hand::HandService { state: state.clone() }).max_decoding_message_size(limit));
+        .add_service(
+            HandPoseServer::new(hand_pose::HandPoseService { state: state.clone() }).max_decoding_message_size(limit),
+        )
+        .add_service(ServoServer::new(servo::ServoService { state: state.clone() }).max_decoding_message_size(limit));
     // The one line scripts wait for: the address actually bound (port 0 picks one).
     println!("listening on {address}");
     use std::io::Write as _;

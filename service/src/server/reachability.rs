@@ -2,8 +2,8 @@
 
 use std::sync::Arc;
 
-use bodyschema_calib::reach_map::{Attempt, ReachabilityMap};
-use bodyschema_calib::wholebody::PrepareConfig;
+use bodyschema_calib::reach::map::{Attempt, ReachabilityMap};
+use bodyschema_calib::reach::wholebody::PrepareConfig;
 use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::reachability_server::Reachability;
 use tonic::{Request, Response, Status};
@@ -42,7 +42,7 @@ fn info(robot: &RobotEntry, arm: &ArmEntry, map: &ReachabilityMap) -> pb::MapInf
 /// Writes the map to the database (under its lock, so stored revisions follow updates).
 fn store_map(state: &ServerState, robot: &RobotEntry, arm: &ArmEntry, map: &ReachabilityMap) -> Result<(), Status> {
     lock(&state.store)?
-        .put_map(&robot.loaded.profile.name, arm.arm.name(), &map.to_json())
+        .put_map(&robot.loaded.profile.name, arm.arm.name(), &map.to_json().map_err(|e| Status::internal(e.to_string()))?)
         .map_err(|e| Status::internal(format!("cannot store the map: {e:#}")))
 }
 
@@ -81,7 +81,7 @@ impl Reachability for ReachabilityService {
                 Ok(pb::ReachabilityEstimate {
                     r: e.r,
                     gradient_per_deg: Some(per_degree(&e.gradient)),
-                    confidence: e.confidence,
+                    confidence: e.std,
                     inside: e.inside,
                 })
             })
@@ -118,12 +118,12 @@ impl Reachability for ReachabilityService {
         let g = gaze(request.gaze.as_ref(), "gaze")?;
         let defaults = PrepareConfig::default();
         let confidence_weight =
-            finite("confidence_weight", request.confidence_weight.unwrap_or(defaults.confidence_weight))?;
+            finite("confidence_weight", request.confidence_weight.unwrap_or(defaults.std_weight))?;
         if confidence_weight < 0.0 {
             return Err(invalid("confidence_weight", format!("{confidence_weight} is negative")));
         }
         let config =
-            PrepareConfig { r_max: finite("r_max", request.r_max.unwrap_or(1.0))?, confidence_weight, ..defaults };
+            PrepareConfig { r_max: finite("r_max", request.r_max.unwrap_or(1.0))?, std_weight: confidence_weight, ..defaults };
         let entry = &robot.arms[arm];
         let map = lock(&entry.map)?;
         let estimate = map.estimate(&g).map_err(|e| map_error("gaze", e))?;
@@ -146,7 +146,7 @@ impl Reachability for ReachabilityService {
         let pitch = finite("pitch_deg", request.pitch_deg)?;
         let tolerance = finite("tolerance_deg", request.tolerance_deg.unwrap_or(4.0))?;
         let map = lock(&robot.arms[arm].map)?.clone();
-        let (png, _) = tokio::task::spawn_blocking(move || crate::reach_setup::slice_png(&map, pitch, tolerance))
+        let (png, _) = tokio::task::spawn_blocking(move || crate::map_slice::slice_png(&map, pitch, tolerance))
             .await
             .map_err(|e| Status::internal(format!("drawing the slice failed: {e}")))?
             .map_err(|e| invalid("pitch_deg", format!("{e:#}")))?;
@@ -156,7 +156,7 @@ impl Reachability for ReachabilityService {
     async fn save_map(&self, request: Request<pb::MapRef>) -> Result<Response<pb::MapBlob>, Status> {
         let (robot, arm) = self.entry(Some(request.get_ref()))?;
         let entry = &robot.arms[arm];
-        let json = lock(&entry.map)?.to_json().into_bytes();
+        let json = lock(&entry.map)?.to_json().map_err(|e| Status::internal(e.to_string()))?.into_bytes();
         let map = Some(pb::MapRef { robot: robot.loaded.profile.name.clone(), arm: entry.arm.name().into() });
         Ok(Response::new(pb::MapBlob { map, json }))
     }

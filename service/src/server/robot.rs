@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use bodyschema_calib::model::PartSet;
+use bodyschema_model::PartSet;
 use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::robot_server::Robot;
 use bodyschema_renderer::{BatchRenderer, RendererOptions};

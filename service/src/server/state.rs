@@ -5,15 +5,16 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
-use bodyschema_calib::reach_map::ReachabilityMap;
-use bodyschema_calib::wholebody::WholeBody;
+use bodyschema_calib::estimation::{Calibrator, SharedRenderer};
+use bodyschema_calib::reach::Arm;
+use bodyschema_calib::reach::map::ReachabilityMap;
+use bodyschema_calib::reach::wholebody::WholeBody;
+use bodyschema_model::HandGeometry;
 use bodyschema_renderer::Gpu;
 use tokio::sync::Semaphore;
 use tonic::Status;
 
-use crate::calibrator::{Calibrator, SharedRenderer};
-use crate::hand_geometry::HandGeometry;
-use crate::reach_setup::Arm;
+use bodyschema_calib::estimation::{Calibrator, SharedRenderer};
 use crate::robot_args::LoadedRobot;
 
 /// Limits a client cannot exceed; each error says which one.

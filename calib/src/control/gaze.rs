@@ -1,0 +1,296 @@
+//! Gaze geometry of a stereo head (Jamone et al., RAS 2014): the point the eyes fixate, the
+//! gaze configuration q_gaze = [neck yaw, neck pitch, vergence] that fixates a point (eye
+//! version and tilt at zero), and the stereo gaze controller q̇_gaze = −G·x that turns the
+//! head and eyes onto a target seen in both images.
+//!
+//! Vergence follows the iCub convention: left pan = version + vergence/2, right pan =
+//! version − vergence/2, so positive vergence turns the optical axes towards each other.
+
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+
+use bodyschema_model::{Camera, Chain, ModelError, Robot};
+
+#[derive(Debug, thiserror::Error)]
+pub enum GazeError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The point cannot be fixated: it lies beyond the neck's or the eyes' range, behind
+    /// the head, or too close for the eyes to converge on.
+    #[error("cannot fixate ({x:.3}, {y:.3}, {z:.3}) m: {why}")]
+    Unreachable { x: f64, y: f64, z: f64, why: String },
+}
+
+/// The head's gaze joints and the eyes' chains from the root frame.
+#[derive(Debug, Clone)]
+pub struct GazeModel {
+    left: Chain,
+    right: Chain,
+    left_camera: Camera,
+    right_camera: Camera,
+    /// Variable indices: neck yaw, neck pitch, left eye pan, right eye pan.
+    neck_yaw: usize,
+    neck_pitch: usize,
+    left_pan: usize,
+    right_pan: usize,
+    /// Limits of q_gaze = [yaw, pitch, vergence] (radians).
+    lower: [f64; 3],
+    upper: [f64; 3],
+}
+
+/// Closest points of two lines p + s·d; `None` when they are (nearly) parallel.
+fn closest_points(p1: &Point3<f64>, d1: &Vector3<f64>, p2: &Point3<f64>, d2: &Vector3<f64>) -> Option<(f64, f64)> {
+    let w = p1 - p2;
+    let (a, b, c) = (d1.dot(d1), d1.dot(d2), d2.dot(d2));
+    let (d, e) = (d1.dot(&w), d2.dot(&w));
+    let denominator = a * c - b * b;
+    if denominator < 1e-12 * a * c {
+        return None;
+    }
+    Some(((b * e - c * d) / denominator, (a * e - b * d) / denominator))
+}
+
+impl GazeModel {
+    /// The gaze of `robot` seen through its `left` and `right` cameras, moved by the named
+    /// neck and eye-pan joints; `root` is the frame points are given in.
+    pub fn new(
+        robot: &Robot,
+        root: &str,
+        left: &Camera,
+        right: &Camera,
+        joints: [&str; 4],
+    ) -> Result<GazeModel, GazeError> {
+        let [yaw, pitch, lpan, rpan] = joints.map(|j| robot.variable_index(j));
+        let (neck_yaw, neck_pitch, left_pan, right_pan) = (yaw?, pitch?, lpan?, rpan?);
+        let limits = |v: usize| robot.variable_joint(v).limits;
+        let (l, r) = (limits(left_pan), limits(right_pan));
+        // Vergence v puts the left pan at +v/2 and the right at −v/2: both must stay in range.
+        let vergence_upper = (2.0 * l.upper).min(-2.0 * r.lower);
+        let vergence_lower = (2.0 * l.lower).max(-2.0 * r.upper).max(0.0);
+        Ok(GazeModel {
+            left: Chain::from_camera(robot, left, root)?,
+            right: Chain::from_camera(robot, right, root)?,
+            left_camera: left.clone(),
+            right_camera: right.clone(),
+            neck_yaw,
+            neck_pitch,
+            left_pan,
+            right_pan,
+            lower: [limits(neck_yaw).lower, limits(neck_pitch).lower, vergence_lower],
+            upper: [limits(neck_yaw).upper, limits(neck_pitch).upper, vergence_upper],
+        })
+    }
+
+    /// The limits of q_gaze = [yaw, pitch, vergence] (radians).
+    pub fn limits(&self) -> ([f64; 3], [f64; 3]) {
+        (self.lower, self.upper)
+    }
+
+    /// `q` with the gaze joints set from q_gaze (version and tilt as they are in `q` for the
+    /// other head joints; eye version zero).
+    pub fn apply(&self, q: &[f64], gaze: &[f64; 3]) -> Vec<f64> {
+        let mut q = q.to_vec();
+        q[self.neck_yaw] = gaze[0];
+        q[self.neck_pitch] = gaze[1];
+        q[self.left_pan] = gaze[2] / 2.0;
+        q[self.right_pan] = -gaze[2] / 2.0;
+        q
+    }
+
+    /// q_gaze = [yaw, pitch, vergence] as the joints stand in `q` (the inverse of [`apply`]
+    /// when the eyes' version is zero).
+    ///
+    /// [`apply`]: GazeModel::apply
+    pub fn gaze_of(&self, q: &[f64]) -> [f64; 3] {
+        [q[self.neck_yaw], q[self.neck_pitch], q[self.left_pan] - q[self.right_pan]]
+    }
+
+    /// The root-frame poses of the two cameras at `q`.
+    fn cameras(&self, q: &[f64]) -> Result<(Isometry3<f64>, Isometry3<f64>), GazeError> {
+        Ok((self.left.forward(q)?.inverse(), self.right.forward(q)?.inverse()))
+    }
+
+    /// The fixation point at joint positions `q` (root frame): the midpoint of the closest
+    /// points of the two optical axes; `None` when the axes do not meet in front of the eyes.
+    pub fn fixation(&self, q: &[f64]) -> Result<Option<Point3<f64>>, GazeError> {
+        let (l, r) = self.cameras(q)?;
+        let (pl, pr) = (Point3::from(l.translation.vector), Point3::from(r.translation.vector));
+        let (dl, dr) = (l.rotation * Vector3::z(), r.rotation * Vector3::z());
+        Ok(closest_points(&pl, &dl, &pr, &dr)
+            .filter(|(s, t)| *s > 0.0 && *t > 0.0)
+            .map(|(s, t)| Point3::from(((pl + dl * s).coords + (pr + dr * t).coords) / 2.0)))
+    }
+
+    /// The gaze configuration [yaw, pitch, vergence] that fixates `target` (root frame),
+    /// other joints as in `q`: Newton steps on the fixation point within the joint limits,
+    /// from aiming the head at the target. Fails, saying why, when the point is out of range.
+    pub fn fixate(&self, q: &[f64], target: &Point3<f64>) -> Result<[f64; 3], GazeError> {
+        let unreachable = |why: &str| GazeError::Unreachable { x: target.x, y: target.y, z: target.z, why: why.into() };
+        let clamp = |g: [f64; 3]| -> [f64; 3] { [0, 1, 2].map(|k| g[k].clamp(self.lower[k], self.upper[k])) };
+        let mut gaze = clamp([0.0, 0.0, (self.lower[2] + self.upper[2]) / 4.0]);
+        let residual = |gaze: &[f64; 3]| -> Result<Option<Vector3<f64>>, GazeError> {
+            Ok(self.fixation(&self.apply(q, gaze))?.map(|p| p - target))
+        };
+        let Some(mut r) = residual(&gaze)? else { return Err(unreachable("the eyes' axes do not meet")) };
+        let h = 1e-6;
+        for _ in 0..60 {
+            if r.norm() < 1e-6 {
+                return Ok(gaze);
+            }
+            let mut jacobian = Matrix3::zeros();
+            for k in 0..3 {
+                let mut g = gaze;
+                g[k] += h;
+                let Some(rk) = residual(&g)? else { return Err(unreachable("the eyes' axes do not meet")) };
+                jacobian.set_column(k, &((rk - r) / h));
+            }
+            let Some(step) = jacobian.lu().solve(&(-r)) else { return Err(unreachable("the gaze is singular there")) };
+            // Damped: at most 0.2 rad per joint per step, then back into the limits.
+            let scale = (step.amax() / 0.2).max(1.0);
+            let next = clamp([0, 1, 2].map(|k| gaze[k] + step[k] / scale));
+            let Some(rn) = residual(&next)? else { return Err(unreachable("the eyes' axes do not meet")) };
+            if rn.norm() >= r.norm() && next == gaze {
+                break;
+            }
+            (gaze, r) = (next, rn);
+        }
+        if r.norm() < 1e-4 {
+            return Ok(gaze);
+        }
+        Err(unreachable(&format!(
+            "the nearest fixation within the neck's and eyes' limits is {:.0} mm away",
+            r.norm() * 1000.0
+        )))
+    }
+
+    /// x = [(u_L+u_R)/2, (v_L+v_R)/2, u_L−u_R] of `target` (root frame), pixels relative to
+    /// each camera's principal point; `None` when a camera does not see it.
+    pub fn stereo_error(&self, q: &[f64], target: &Point3<f64>) -> Result<Option<Vector3<f64>>, GazeError> {
+        let (l, r) = self.cameras(q)?;
+        let project = |camera: &Camera, root_from_camera: &Isometry3<f64>| {
+            let p = root_from_camera.inverse() * target;
+            camera.intrinsics.project(&p).map(|px| (px.x - camera.intrinsics.cx, px.y - camera.intrinsics.cy))
+        };
+        Ok(match (project(&self.left_camera, &l), project(&self.right_camera, &r)) {
+            (Some((ul, vl)), Some((ur, vr))) => Some(Vector3::new((ul + ur) / 2.0, (vl + vr) / 2.0, ul - ur)),
+            _ => None,
+        })
+    }
+
+    /// ∂x/∂q_gaze at `q` for `target`, by central differences.
+    pub fn stereo_jacobian(
+        &self,
+        q: &[f64],
+        gaze: &[f64; 3],
+        target: &Point3<f64>,
+    ) -> Result<Option<Matrix3<f64>>, GazeError> {
+        let h = 1e-5;
+        let mut jacobian = Matrix3::zeros();
+        for k in 0..3 {
+            let (mut plus, mut minus) = (*gaze, *gaze);
+            plus[k] += h;
+            minus[k] -= h;
+            let (Some(a), Some(b)) =
+                (self.stereo_error(&self.apply(q, &plus), target)?, self.stereo_error(&self.apply(q, &minus), target)?)
+            else {
+                return Ok(None);
+            };
+            jacobian.set_column(k, &((a - b) / (2.0 * h)));
+        }
+        Ok(Some(jacobian))
+    }
+}
+
+/// The stereo gaze controller q̇_gaze = −G·x with a constant gain G = λ·(∂x/∂q_gaze)⁻¹,
+/// the image Jacobian taken once at a reference fixation (the controller of the paper, whose
+/// diagonal G is this matrix's dominant part).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GazeController {
+    pub gain: Matrix3<f64>,
+}
+
+impl GazeController {
+    /// G from the image Jacobian while fixating `reference` (root frame), rate λ (1/s).
+    pub fn new(
+        model: &GazeModel,
+        q: &[f64],
+        reference: &Point3<f64>,
+        lambda: f64,
+    ) -> Result<GazeController, GazeError> {
+        let gaze = model.fixate(q, reference)?;
+        let jacobian = model.stereo_jacobian(q, &gaze, reference)?.ok_or_else(|| GazeError::Unreachable {
+            x: reference.x,
+            y: reference.y,
+            z: reference.z,
+            why: "the reference is not seen by both eyes".into(),
+        })?;
+        let inverse = jacobian.try_inverse().ok_or_else(|| GazeError::Unreachable {
+            x: reference.x,
+            y: reference.y,
+            z: reference.z,
+            why: "the image Jacobian is singular there".into(),
+        })?;
+        Ok(GazeController { gain: inverse * lambda })
+    }
+
+    /// q̇_gaze for the stereo error x.
+    pub fn velocity(&self, x: &Vector3<f64>) -> Vector3<f64> {
+        -(self.gain * x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> (Robot, GazeModel) {
+        let (robot, _, gaze) = crate::bundled_gaze_for_tests();
+        (robot, gaze)
+    }
+
+    #[test]
+    fn fixating_a_point_and_the_fixation_point_are_inverse() {
+        let (robot, gaze) = model();
+        let q = robot.home_positions();
+        // Points in front of the robot (x forward in the root frame is negative for iCub).
+        for target in [Point3::new(-0.35, 0.05, 0.35), Point3::new(-0.3, 0.15, 0.2), Point3::new(-0.5, -0.1, 0.45)] {
+            let g = gaze.fixate(&q, &target).unwrap_or_else(|e| panic!("{e}"));
+            let (lo, hi) = gaze.limits();
+            assert!((0..3).all(|k| g[k] >= lo[k] && g[k] <= hi[k]), "{g:?} within the limits");
+            let p = gaze.fixation(&gaze.apply(&q, &g)).expect("fk").expect("the axes meet");
+            assert!((p - target).norm() < 1e-4, "fixation {p} vs target {target}");
+            assert!(g[2] > 0.0, "the eyes converge");
+        }
+    }
+
+    #[test]
+    fn points_out_of_range_are_reported_not_fixated() {
+        let (robot, gaze) = model();
+        let q = robot.home_positions();
+        for target in [Point3::new(2.0, 0.0, 0.3), Point3::new(-0.3, 0.0, 3.0)] {
+            let error = gaze.fixate(&q, &target).expect_err("behind or above the head");
+            assert!(matches!(error, GazeError::Unreachable { .. }), "{error}");
+            assert!(error.to_string().contains("cannot fixate"), "{error}");
+        }
+    }
+
+    #[test]
+    fn the_stereo_gaze_controller_converges_on_visible_targets() {
+        let (robot, gaze) = model();
+        let q = robot.home_positions();
+        let controller = GazeController::new(&gaze, &q, &Point3::new(-0.35, 0.0, 0.35), 2.0).expect("controller");
+        for target in [Point3::new(-0.4, 0.08, 0.3), Point3::new(-0.3, -0.06, 0.42)] {
+            // Start looking elsewhere, with the target in view of both eyes.
+            let mut g = gaze.fixate(&q, &Point3::new(-0.37, 0.03, 0.34)).expect("start");
+            let dt = 0.02;
+            let mut x = gaze.stereo_error(&gaze.apply(&q, &g), &target).expect("fk").expect("the target is in view");
+            for _ in 0..400 {
+                let v = controller.velocity(&x);
+                g = [g[0] + v[0] * dt, g[1] + v[1] * dt, g[2] + v[2] * dt];
+                x = gaze.stereo_error(&gaze.apply(&q, &g), &target).expect("fk").expect("still in view");
+            }
+            assert!(x.norm() < 0.05, "x = {x} px after 8 s");
+            let p = gaze.fixation(&gaze.apply(&q, &g)).expect("fk").expect("the axes meet");
+            assert!((p - target).norm() < 2e-3, "fixating {p} instead of {target}");
+        }
+    }
+}

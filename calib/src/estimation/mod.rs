@@ -1,0 +1,24 @@
+//! Estimation of the joint offsets from images (Vicente, Jamone, Bernardino, ICRA 2017):
+//! the particle filter, the frame window it scores over, the charged Chamfer mean it
+//! weighs by, refinement over many frames (CMA-ES and a pattern search), and the
+//! [`Calibrator`] that runs them on a renderer frame by frame.
+
+mod calibrator;
+mod charge;
+pub mod cmaes;
+mod filter;
+mod particle_scoring;
+mod refine;
+#[cfg(test)]
+mod test_scenes;
+mod window;
+
+pub use bodyschema_renderer::{ChamferSum, DistanceImage};
+pub use calibrator::{Calibrator, CalibratorError, CalibratorSettings, SharedRenderer, WideSearch};
+pub use charge::charged_mean;
+pub use filter::{
+    DEFAULT_MISSING_EDGE_FRACTION, Estimate, FilterConfig, FilterError, FilterSnapshot, FrameOutcome, ParticleFilter,
+};
+pub use particle_scoring::ParticleScoring;
+pub use refine::{RefineConfig, Refined, refine};
+pub use window::{FrameWindow, WindowFrame};

@@ -1,0 +1,14 @@
+//! The simulator: recorded sets and the reach-to-grasp experiment with known true joint
+//! offsets. The cameras render the robot as shaded colour images over a cluttered wall
+//! ([`CameraSimulator`]), not the edge maps the scorer renders; the head tracks the hand
+//! as iCub's gaze controller does ([`HandTracking`]).
+
+mod cameras;
+mod images;
+pub mod reach_pose;
+pub mod servo_experiment;
+mod tracking;
+
+pub use cameras::{CameraSimulator, SimError};
+pub use images::{Babbling, camera_image, cluttered_background};
+pub use tracking::HandTracking;

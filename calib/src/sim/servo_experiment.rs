@@ -1,0 +1,385 @@
+//! The reach-to-grasp experiment of Vicente et al. (ICRA 2017, Table I) in simulation. The
+//! simulated robot's real joints are measured + β*; a box the size of the YCB pudding box
+//! stands at six places in front of it, and the hand must reach a grasp pose with thumb and
+//! index on either side of it. Open loop moves the arm with the uncalibrated kinematics
+//! K(q); closed loop starts from the same configuration, calibrates online on rendered
+//! stereo frames while it moves and servos with the current β̂. Errors are the real
+//! fingertips against the desired ones.
+
+use std::sync::Arc;
+
+use bodyschema_model::{Camera, Chain, JointOffsets, ModelError, Robot, RobotProfile};
+use bodyschema_renderer::Gpu;
+use nalgebra::{Isometry3, Vector3};
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use super::reach_pose::{ARM_DEG, BABBLING_AMPLITUDE_DEG, HAND_PORT_DEG, HEAD_PORT_DEG};
+use super::{Babbling, CameraSimulator, HandTracking, SimError};
+use crate::control::gaze::GazeError;
+use crate::control::servo::{self, Gain, RunStatus, ServoConfig, ServoError, ServoModel};
+use crate::estimation::{Calibrator, CalibratorError, CalibratorSettings, FilterConfig, RefineConfig};
+
+/// The pudding box (m): width between the fingers, depth, height.
+pub const BOX_SIZE_M: [f64; 3] = [0.089, 0.035, 0.11];
+
+/// Where the six objects stand: arm configurations (degrees, added to the reach pose) whose
+/// real hand poses are the grasp poses, spread over the right arm's workspace in view.
+pub const PLACES_DEG: [[f64; 7]; 6] = [
+    [8.0, -6.0, -8.0, 10.0, 10.0, 8.0, 5.0],
+    [-8.0, 8.0, 10.0, -6.0, -10.0, -5.0, -5.0],
+    [6.0, 10.0, 4.0, 18.0, 15.0, 0.0, 8.0],
+    [-2.0, -4.0, -12.0, 14.0, 0.0, 10.0, -8.0],
+    [4.0, -6.0, 4.0, -2.0, -15.0, -8.0, 3.0],
+    [6.0, 4.0, -4.0, 6.0, 5.0, 6.0, -3.0],
+];
+
+/// The start of every reach (degrees, added to the reach pose).
+const START_DEG: [f64; 7] = [14.0, -10.0, 0.0, -18.0, 0.0, 6.0, 0.0];
+
+/// What stops the experiment; each names the setting, place or part at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum ServoExperimentError {
+    #[error("servo experiment settings: {0}")]
+    Settings(String),
+    #[error("object place {place}: the grasp pose ({pixel}) is not in view of camera '{camera}'")]
+    PlaceOutOfView { place: usize, pixel: String, camera: String },
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Servo(#[from] ServoError),
+    #[error(transparent)]
+    Gaze(#[from] GazeError),
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error(transparent)]
+    Calibrator(#[from] CalibratorError),
+}
+
+/// The experiment's settings (the `servo-sim` flags).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServoExperimentSettings {
+    pub seed: u64,
+    /// The true offsets β* (radians), one per calibrated joint of the profile.
+    pub truth: Vec<f64>,
+    /// How many of the six object places to reach (1 to 6).
+    pub places: usize,
+    /// Which place's closed-loop reach is traced (1-based).
+    pub trace_place: usize,
+    pub particles: usize,
+    /// Babbling frames the calibrator sees before the first reach.
+    pub warmup_frames: usize,
+    /// Control steps per reach at most.
+    pub max_steps: usize,
+    /// The estimate is refined over the kept frames every this many frames while reaching.
+    pub refine_every: usize,
+    pub clutter: f64,
+}
+
+/// One reach's fingertip errors (mm) and how it ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReachResult {
+    pub thumb_mm: f64,
+    pub index_mm: f64,
+    pub steps: usize,
+    pub converged: bool,
+}
+
+impl ReachResult {
+    /// The mean of the two fingertips' errors (mm).
+    pub fn mean_mm(&self) -> f64 {
+        0.5 * (self.thumb_mm + self.index_mm)
+    }
+}
+
+/// One sample of the traced closed-loop reach.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TraceSample {
+    pub time_s: f64,
+    /// The servo error e = [t (m), θu (rad)] on the believed kinematics.
+    pub error: [f64; 6],
+    /// The real hand's distance from the grasp pose (m).
+    pub true_translation_m: f64,
+    /// The commanded joint velocities (rad/s), in [`ServoExperiment::joints`] order.
+    pub velocities: Vec<f64>,
+}
+
+/// What the experiment found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServoExperiment {
+    pub open_loop: Vec<ReachResult>,
+    pub closed_loop: Vec<ReachResult>,
+    pub trace: Vec<TraceSample>,
+    /// The controlled joints (the calibrated ones), in command order.
+    pub joints: Vec<String>,
+    /// The offsets the closed loop ended with (radians).
+    pub final_offsets: Vec<f64>,
+    pub adapter: String,
+}
+
+/// The simulated world: the true offsets and the fingertips in the eye's view.
+struct World {
+    truth: Vec<f64>,
+    offsets: JointOffsets,
+    thumb: Chain,
+    index: Chain,
+}
+
+impl World {
+    fn real(&self, measured: &[f64]) -> Result<Vec<f64>, ModelError> {
+        let mut q = measured.to_vec();
+        self.offsets.apply(&mut q, &self.truth)?;
+        Ok(q)
+    }
+
+    /// The thumb and index tips in the eye frame at real positions `q`.
+    fn tips(&self, q: &[f64]) -> Result<[Vector3<f64>; 2], ModelError> {
+        Ok([self.thumb.forward(q)?.translation.vector, self.index.forward(q)?.translation.vector])
+    }
+
+    fn result(
+        &self,
+        measured: &[f64],
+        desired: &[Vector3<f64>; 2],
+        steps: usize,
+        converged: bool,
+    ) -> Result<ReachResult, ModelError> {
+        let [thumb, index] = self.tips(&self.real(measured)?)?;
+        Ok(ReachResult {
+            thumb_mm: (thumb - desired[0]).norm() * 1000.0,
+            index_mm: (index - desired[1]).norm() * 1000.0,
+            steps,
+            converged,
+        })
+    }
+}
+
+/// The robot's configuration with the head at the reach pose's and the arm at `arm` (degrees).
+fn configuration(robot: &Robot, profile: &RobotProfile, arm: &[f64]) -> Result<Vec<f64>, ModelError> {
+    let mut q = robot.home_positions();
+    profile.encoders.apply("head", &HEAD_PORT_DEG, &mut q)?;
+    let port: Vec<f64> = arm.iter().copied().chain(HAND_PORT_DEG).collect();
+    profile.encoders.apply("right_arm", &port, &mut q)?;
+    Ok(q)
+}
+
+/// The grasp poses: the hand pose in the left eye and the two fingertips, at each place
+/// (jittered by ±2° per joint from `seed`); each must be in view of every camera.
+fn grasp_poses(
+    robot: &Robot,
+    profile: &RobotProfile,
+    model: &ServoModel,
+    world: &World,
+    settings: &ServoExperimentSettings,
+) -> Result<Vec<(Isometry3<f64>, [Vector3<f64>; 2])>, ServoExperimentError> {
+    let mut jitter = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ 0x0b1ec7);
+    let mut goals = Vec::new();
+    for (k, place) in PLACES_DEG[..settings.places].iter().enumerate() {
+        let arm: Vec<f64> = ARM_DEG.iter().zip(place).map(|(a, p)| a + p + jitter.random_range(-2.0..2.0)).collect();
+        let real = world.real(&configuration(robot, profile, &arm)?)?;
+        let hand = model.camera_from_hand(&real)?;
+        for camera in &profile.cameras {
+            check_in_view(robot, camera, &real, k + 1)?;
+        }
+        goals.push((hand, world.tips(&real)?));
+    }
+    Ok(goals)
+}
+
+/// The hand's origin at least 15 px inside `camera`'s image, so the fingers show too.
+fn check_in_view(robot: &Robot, camera: &Camera, real: &[f64], place: usize) -> Result<(), ServoExperimentError> {
+    let p = Chain::from_camera(robot, camera, "r_hand")?.forward(real)?.translation.vector;
+    let pixel = camera.intrinsics.project(&p.into());
+    let (w, h) = (camera.intrinsics.width as f64, camera.intrinsics.height as f64);
+    if pixel.is_none_or(|px| px.x < 15.0 || px.y < 15.0 || px.x > w - 15.0 || px.y > h - 15.0) {
+        return Err(ServoExperimentError::PlaceOutOfView {
+            place,
+            pixel: format!("{pixel:?}"),
+            camera: camera.name.clone(),
+        });
+    }
+    Ok(())
+}
+
+/// Runs the experiment on `robot` (with its meshes) and its profile; `progress` is told of
+/// every simulated frame (babbling, then control steps, a reach's unused steps at its end).
+pub fn run(
+    gpu: Arc<Gpu>,
+    robot: &Robot,
+    profile: &RobotProfile,
+    settings: &ServoExperimentSettings,
+    progress: &mut dyn FnMut(u64),
+) -> Result<ServoExperiment, ServoExperimentError> {
+    let s = settings;
+    if s.places == 0 || s.places > PLACES_DEG.len() {
+        return Err(ServoExperimentError::Settings(format!("places must be between 1 and {}", PLACES_DEG.len())));
+    }
+    if s.trace_place == 0 || s.trace_place > s.places {
+        return Err(ServoExperimentError::Settings(format!("trace_place must be between 1 and places ({})", s.places)));
+    }
+    if s.max_steps == 0 || s.refine_every == 0 {
+        return Err(ServoExperimentError::Settings("max_steps and refine_every must be at least 1".into()));
+    }
+    let joints = profile.calibrated_joints.names().to_vec();
+    if s.truth.len() != joints.len() || s.truth.iter().any(|v| !v.is_finite()) {
+        return Err(ServoExperimentError::Settings(format!("truth needs {} finite offsets", joints.len())));
+    }
+    let left = profile.camera("left")?.clone();
+    let model = ServoModel::new(robot, &left, "r_hand", &joints)?;
+    let world = World {
+        truth: s.truth.clone(),
+        offsets: profile.calibrated_joints.clone(),
+        thumb: Chain::from_camera(robot, &left, "r_thumb_tip")?,
+        index: Chain::from_camera(robot, &left, "r_index_tip")?,
+    };
+    // Every reach starts from one configuration with the hand in view, away from all places.
+    let start_arm: Vec<f64> = ARM_DEG.iter().zip(START_DEG).map(|(a, d)| a + d).collect();
+    let start = configuration(robot, profile, &start_arm)?;
+    let goals = grasp_poses(robot, profile, &model, &world, s)?;
+    let config = ServoConfig { gain: Gain::Scalar(1.5), period_s: 0.1, null_space_gain: 0.1, ..Default::default() };
+
+    // Open loop: servo on the uncalibrated model (β̂ = 0) with no visual feedback.
+    let mut open_loop = Vec::new();
+    for (goal, desired) in &goals {
+        let run = servo::run_on_model(&model, &start, goal, &config, 400, 40)?;
+        open_loop.push(world.result(&run.q, desired, run.steps, run.status == RunStatus::Converged)?);
+    }
+
+    // Closed loop: calibrate online while babbling, then reach each object in turn.
+    let mut cameras =
+        CameraSimulator::new(gpu.clone(), robot, &profile.cameras, &["r_upper_arm"], s.clutter, 3.0, s.seed)?;
+    let calibrator_settings = CalibratorSettings {
+        filter: FilterConfig { particles: s.particles, cycles: 1, seed: s.seed, ..Default::default() },
+        keep_at_most: 20,
+        ..Default::default()
+    };
+    let mut calibrator = Calibrator::new(
+        gpu,
+        cameras.parts().clone(),
+        profile.cameras.clone(),
+        world.offsets.clone(),
+        calibrator_settings,
+    )?;
+    warm_up(robot, profile, &world, &mut cameras, &mut calibrator, s, progress)?;
+    let mut beta = match calibrator.refine(None, &RefineConfig::default())? {
+        Some(p) => p.offsets,
+        None => calibrator.estimate().map_or(vec![0.0; joints.len()], |e| e.offsets.clone()),
+    };
+    let mut closed_loop = Vec::new();
+    let mut trace = Vec::new();
+    // β̂ as the servo sees it follows the calibrator's at most this fast, so a new estimate
+    // bends the motion instead of kicking it.
+    let mut beta_servo = beta.clone();
+    for (k, (goal, desired)) in goals.iter().enumerate() {
+        let mut reach = ClosedLoopReach {
+            model: &model,
+            world: &world,
+            config: &config,
+            cameras: &mut cameras,
+            calibrator: &mut calibrator,
+            beta: &mut beta,
+            beta_servo: &mut beta_servo,
+            trace: (k + 1 == s.trace_place).then_some(&mut trace),
+        };
+        let (measured, steps, converged) = reach.run(&start, goal, s, progress)?;
+        progress((s.max_steps - steps) as u64);
+        closed_loop.push(world.result(&measured, desired, steps, converged)?);
+    }
+    Ok(ServoExperiment {
+        open_loop,
+        closed_loop,
+        trace,
+        joints: model.joint_names().to_vec(),
+        final_offsets: beta,
+        adapter: calibrator.adapter().to_string(),
+    })
+}
+
+/// The warm-up: the arm babbles as `simulate` does, with the head tracking the hand.
+fn warm_up(
+    robot: &Robot,
+    profile: &RobotProfile,
+    world: &World,
+    cameras: &mut CameraSimulator,
+    calibrator: &mut Calibrator,
+    s: &ServoExperimentSettings,
+    progress: &mut dyn FnMut(u64),
+) -> Result<(), ServoExperimentError> {
+    let babbling = Babbling::new(&ARM_DEG, &BABBLING_AMPLITUDE_DEG, &[0.0; 7], 0, s.seed);
+    let tracking = HandTracking::new(robot, &profile.cameras)?;
+    for t in 0..s.warmup_frames {
+        let still_head = configuration(robot, profile, &babbling.at(t))?;
+        let real_still = world.real(&still_head)?;
+        let real = tracking.look_at_hand(&real_still)?;
+        // Only the gaze joints moved: the encoders read the head's motion as it is.
+        let measured: Vec<f64> =
+            still_head.iter().zip(real.iter().zip(&real_still)).map(|(m, (r, s))| m + (r - s)).collect();
+        let distances = calibrator.distances(&cameras.images(&real)?)?;
+        calibrator.observe(measured, distances)?;
+        progress(1);
+    }
+    Ok(())
+}
+
+/// One closed-loop reach: calibrate on each frame, re-refine every few, servo with β̂.
+struct ClosedLoopReach<'a> {
+    model: &'a ServoModel,
+    world: &'a World,
+    config: &'a ServoConfig,
+    cameras: &'a mut CameraSimulator,
+    calibrator: &'a mut Calibrator,
+    beta: &'a mut Vec<f64>,
+    beta_servo: &'a mut Vec<f64>,
+    trace: Option<&'a mut Vec<TraceSample>>,
+}
+
+impl ClosedLoopReach<'_> {
+    /// Returns the measured configuration it ended at, the steps taken and whether it converged.
+    fn run(
+        &mut self,
+        start: &[f64],
+        goal: &Isometry3<f64>,
+        s: &ServoExperimentSettings,
+        progress: &mut dyn FnMut(u64),
+    ) -> Result<(Vec<f64>, usize, bool), ServoExperimentError> {
+        // The re-refinement during the reaches starts near its answer: probes alone, no population.
+        let again = RefineConfig { initial_step_deg: 0.5, iterations: 20, population: 0, ..Default::default() };
+        let max_beta_step = 0.25f64.to_radians();
+        let mut measured = start.to_vec();
+        let mut steps = 0;
+        while steps < s.max_steps {
+            let distances = self.calibrator.distances(&self.cameras.images(&self.world.real(&measured)?)?)?;
+            self.calibrator.observe(measured.clone(), distances)?;
+            progress(1);
+            steps += 1;
+            if steps % s.refine_every == 0
+                && let Some(p) = self.calibrator.refine(Some(self.beta), &again)?
+            {
+                *self.beta = p.offsets;
+            }
+            for (b_servo, b) in self.beta_servo.iter_mut().zip(self.beta.iter()) {
+                *b_servo += (b - *b_servo).clamp(-max_beta_step, max_beta_step);
+            }
+            let mut believed = measured.clone();
+            self.world.offsets.apply(&mut believed, self.beta_servo)?;
+            let command = servo::servo_step(self.model, &believed, goal, self.config)?;
+            if let Some(trace) = self.trace.as_deref_mut() {
+                let real_hand = self.model.camera_from_hand(&self.world.real(&measured)?)?;
+                trace.push(TraceSample {
+                    time_s: (steps - 1) as f64 * self.config.period_s,
+                    error: command.error,
+                    true_translation_m: servo::pose_error(goal, &real_hand).fixed_rows::<3>(0).norm(),
+                    velocities: command.velocities.clone(),
+                });
+            }
+            let settled = self.beta_servo.iter().zip(self.beta.iter()).all(|(a, b)| (a - b).abs() < 1e-9);
+            if command.converged && settled {
+                return Ok((measured, steps, true));
+            }
+            for (j, &v) in self.model.joint_variables().iter().enumerate() {
+                measured[v] += command.velocities[j] * self.config.period_s;
+            }
+        }
+        Ok((measured, steps, false))
+    }
+}

@@ -1,0 +1,208 @@
+//! `bodyschema evaluate`: a calibration result against its set's ground truth — each
+//! joint's error, the hand's position error and the fingertips' reprojection error, with
+//! and without the offsets, and the filter's error frame by frame.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use bodyschema_model::Chain;
+use nalgebra::Point3;
+
+use super::recorded_set::{SetArgs, SetRobot, measured_positions, set_robot};
+use crate::recording::Recording;
+use crate::results::{CalibrationResult, EvaluationReport};
+use crate::robot_args::RobotArgs;
+
+#[derive(Debug, clap::Args)]
+pub struct EvaluateArgs {
+    /// The recorded set, with its ground_truth.json
+    dir: PathBuf,
+    #[command(flatten)]
+    set: SetArgs,
+    /// A result of `bodyschema calibrate`
+    result: PathBuf,
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Each joint's absolute error against frames, from the result's history, as CSV
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// ... and as a PNG plot
+    #[arg(long, value_name = "FILE")]
+    plot: Option<PathBuf>,
+    #[command(flatten)]
+    robot: RobotArgs,
+}
+
+/// Each joint's absolute error (degrees) after every frame of a result's history; frames
+/// before the first estimate have none.
+fn error_history(result: &CalibrationResult, truth: &[f64], what: &Path) -> Result<Vec<(usize, Option<Vec<f64>>)>> {
+    result
+        .history
+        .iter()
+        .enumerate()
+        .map(|(i, entry)| {
+            let errors = match &entry.offsets_deg {
+                None => None,
+                Some(values) if values.len() == truth.len() => {
+                    Some(values.iter().zip(truth).map(|(v, t)| (v - t.to_degrees()).abs()).collect())
+                }
+                Some(values) => bail!(
+                    "{}: history entry {i} has {} offsets for {} joints",
+                    what.display(),
+                    values.len(),
+                    truth.len()
+                ),
+            };
+            Ok((entry.frame, errors))
+        })
+        .collect()
+}
+
+/// Each joint's error against frames, as CSV and as a plot; the plot marks `final_errors`
+/// (the result's, after the search and the polish) with a dot just after the last frame.
+fn write_error_history(
+    history: &[(usize, Option<Vec<f64>>)],
+    final_errors: &[f64],
+    names: &[String],
+    csv: Option<&Path>,
+    plot: Option<&Path>,
+) -> Result<()> {
+    if let Some(path) = csv {
+        let mut text = format!("frame,{}\n", names.join(","));
+        for (frame, errors) in history {
+            let cells: Vec<String> = match errors {
+                Some(e) => e.iter().map(|v| format!("{v:.4}")).collect(),
+                None => vec![String::new(); names.len()],
+            };
+            text += &format!("{frame},{}\n", cells.join(","));
+        }
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let Some(path) = plot {
+        let after_last = history.iter().map(|(f, _)| *f).max().unwrap_or(0) as f64 + 1.0;
+        let series: Vec<crate::plots::Series> = names
+            .iter()
+            .enumerate()
+            .map(|(j, name)| crate::plots::Series {
+                name: name.clone(),
+                points: history.iter().filter_map(|(f, e)| e.as_ref().map(|e| (*f as f64, e[j]))).collect(),
+                dot: final_errors.get(j).map(|e| (after_last, *e)),
+            })
+            .collect();
+        crate::plots::line_plot(
+            path,
+            "absolute offset error per joint: the filter's, frame by frame; the result's (dots)",
+            "frame",
+            "|error| [°]",
+            &series,
+        )?;
+    }
+    Ok(())
+}
+
+/// The offsets (radians) of `names` from a map of degrees by joint; every joint must have a
+/// finite number.
+fn offsets_from(degrees: &std::collections::BTreeMap<String, f64>, names: &[String], what: &Path) -> Result<Vec<f64>> {
+    names
+        .iter()
+        .map(|n| {
+            degrees
+                .get(n)
+                .copied()
+                .filter(|v| v.is_finite())
+                .map(f64::to_radians)
+                .with_context(|| format!("{}: offsets_deg has no number for joint '{n}'", what.display()))
+        })
+        .collect()
+}
+
+pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
+    let recording = args.set.open(&args.dir, &args.robot)?;
+    let set = set_robot(&recording, &args.robot, false)?;
+    let names = set.offsets.names().to_vec();
+    let truth = Recording::ground_truth(&args.dir)?;
+    let truth = offsets_from(&truth.offsets_deg, &names, &args.dir.join("ground_truth.json"))?;
+    let result: CalibrationResult = crate::results::read(&args.result)?;
+    let estimate = offsets_from(&result.offsets_deg, &names, &args.result)?;
+    let errors: Vec<f64> = estimate.iter().zip(&truth).map(|(e, t)| (e - t).abs().to_degrees()).collect();
+    if args.csv.is_some() || args.plot.is_some() {
+        let history = error_history(&result, &truth, &args.result)?;
+        write_error_history(&history, &errors, &names, args.csv.as_deref(), args.plot.as_deref())?;
+    }
+    let mut sorted = errors.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = if sorted.len() % 2 == 1 {
+        sorted[sorted.len() / 2]
+    } else {
+        (sorted[sorted.len() / 2 - 1] + sorted[sorted.len() / 2]) / 2.0
+    };
+    let max = sorted.last().copied().unwrap_or(0.0);
+    let hand = hand_errors(&recording, &set, &truth, &estimate)?;
+    println!("{:<20} {:>10} {:>10} {:>10}", "joint", "true [°]", "found [°]", "error [°]");
+    for (i, name) in names.iter().enumerate() {
+        println!("{name:<20} {:>10.3} {:>10.3} {:>10.3}", truth[i].to_degrees(), estimate[i].to_degrees(), errors[i]);
+    }
+    println!("median |error| {median:.3}°, max {max:.3}°");
+    println!("hand position error {:.2} mm calibrated, {:.2} mm uncalibrated", hand.calibrated_mm, hand.raw_mm);
+    println!("fingertip reprojection {:.2} px calibrated, {:.2} px uncalibrated", hand.calibrated_px, hand.raw_px);
+    if let Some(path) = args.json {
+        let (format, version) = crate::results::header::<EvaluationReport>();
+        let report = EvaluationReport {
+            format,
+            version,
+            abs_error_deg: names.iter().cloned().zip(errors.iter().copied()).collect(),
+            median_abs_error_deg: median,
+            max_abs_error_deg: max,
+            hand_position_error_mm: hand.calibrated_mm,
+            uncalibrated_hand_position_error_mm: hand.raw_mm,
+            fingertip_reprojection_px: hand.calibrated_px,
+            uncalibrated_fingertip_reprojection_px: hand.raw_px,
+            frames: recording.frames.len(),
+        };
+        crate::results::write_json(&path, &report)?;
+    }
+    Ok(())
+}
+
+/// Mean errors over the set's frames of the hand's position (mm) in the first camera and of
+/// the fingertips' projections (px), with the estimate and with no offsets, against the truth.
+struct HandErrors {
+    calibrated_mm: f64,
+    raw_mm: f64,
+    calibrated_px: f64,
+    raw_px: f64,
+}
+
+fn hand_errors(recording: &Recording, set: &SetRobot, truth: &[f64], estimate: &[f64]) -> Result<HandErrors> {
+    let robot = &set.loaded.robot;
+    let camera = set.cameras.first().context("the set has no camera")?;
+    let hand = Chain::from_camera(robot, camera, crate::HAND_LINK)?;
+    let tips: Vec<Chain> =
+        crate::FINGERTIP_LINKS.iter().map(|t| Chain::from_camera(robot, camera, t)).collect::<Result<_, _>>()?;
+    let zero = vec![0.0; truth.len()];
+    let (mut hand_mm, mut hand_raw_mm, mut tip_px, mut tip_raw_px) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for frame in &recording.frames {
+        let measured = measured_positions(&set.loaded, frame)?;
+        let with = |beta: &[f64]| super::calibrate::with_offsets(&set.offsets, &measured, beta);
+        let (real, calibrated, raw) = (with(truth)?, with(estimate)?, with(&zero)?);
+        let position = |q: &[f64]| -> Result<nalgebra::Vector3<f64>> { Ok(hand.forward(q)?.translation.vector) };
+        hand_mm.push((position(&calibrated)? - position(&real)?).norm() * 1000.0);
+        hand_raw_mm.push((position(&raw)? - position(&real)?).norm() * 1000.0);
+        for tip in &tips {
+            let project = |q: &[f64]| -> Result<Option<nalgebra::Point2<f64>>> {
+                Ok(camera.intrinsics.project(&Point3::from(tip.forward(q)?.translation.vector)))
+            };
+            if let (Some(r), Some(c), Some(u)) = (project(&real)?, project(&calibrated)?, project(&raw)?) {
+                tip_px.push((c - r).norm());
+                tip_raw_px.push((u - r).norm());
+            }
+        }
+    }
+    let mean = |v: &[f64]| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+    Ok(HandErrors {
+        calibrated_mm: mean(&hand_mm),
+        raw_mm: mean(&hand_raw_mm),
+        calibrated_px: mean(&tip_px),
+        raw_px: mean(&tip_raw_px),
+    })
+}

@@ -1,0 +1,53 @@
+//! The `HandPose` service: the hand in a camera and the fingertips in every camera, from the
+//! raw encoders and with a session's offsets.
+
+use std::sync::Arc;
+
+use bodyschema_proto::v1 as pb;
+use bodyschema_proto::v1::hand_pose_server::HandPose;
+use tonic::{Request, Response, Status};
+
+use super::convert::pose;
+use super::kinematics::{Kinematics, camera_index, offsets_message};
+use super::state::ServerState;
+
+#[derive(Debug, Clone)]
+pub(crate) struct HandPoseService {
+    pub(crate) state: Arc<ServerState>,
+}
+
+#[tonic::async_trait]
+impl HandPose for HandPoseService {
+    async fn get(&self, request: Request<pb::HandPoseRequest>) -> Result<Response<pb::HandPoseResponse>, Status> {
+        let request = request.into_inner();
+        let k = Kinematics::of(&self.state, &request.session_id, &request.robot, request.encoders.as_ref())?;
+        let camera = camera_index(&k.robot, &request.camera)?;
+        let cameras = &k.robot.loaded.profile.cameras;
+        let geometry = k.robot.hand.as_ref().ok_or_else(|| {
+            Status::failed_precondition("the robot has no hand links seen from its cameras (see the server's log)")
+        })?;
+        let internal = |e: bodyschema_model::ModelError| Status::internal(e.to_string());
+        let (raw, calibrated) =
+            (geometry.views(&k.measured).map_err(internal)?, geometry.views(&k.calibrated).map_err(internal)?);
+        let point = |p: &Option<nalgebra::Point2<f64>>| p.map(|p| pb::Point2 { x: p.x, y: p.y });
+        let mut fingertips = Vec::new();
+        for ((c, before), after) in cameras.iter().zip(&raw).zip(&calibrated) {
+            for (t, name) in geometry.fingertips().iter().enumerate() {
+                fingertips.push(pb::Fingertip {
+                    name: name.clone(),
+                    camera: c.name.clone(),
+                    raw_px: point(&before.tips[t]),
+                    calibrated_px: point(&after.tips[t]),
+                });
+            }
+        }
+        Ok(Response::new(pb::HandPoseResponse {
+            camera: cameras[camera].name.clone(),
+            raw: Some(pose(&raw[camera].camera_from_hand)),
+            calibrated: Some(pose(&calibrated[camera].camera_from_hand)),
+            fingertips,
+            offsets: offsets_message(&k),
+        }))
+    }
+}
+

@@ -1,0 +1,73 @@
+//! What the `HandPose` and `Servo` services share: a request's measured and calibrated
+//! joint positions, and the camera it names.
+
+use std::sync::Arc;
+
+use bodyschema_model::JointOffsets;
+use bodyschema_proto::v1 as pb;
+use tonic::Status;
+
+use super::convert::positions;
+use super::state::{RobotEntry, ServerState, lock};
+
+/// The robot, the measured and the calibrated joint positions, the joints the offsets are
+/// for and the offsets applied (none without a session or before its first estimate).
+pub(crate) struct Kinematics {
+    pub(crate) robot: Arc<RobotEntry>,
+    pub(crate) measured: Vec<f64>,
+    pub(crate) calibrated: Vec<f64>,
+    pub(crate) joints: JointOffsets,
+    pub(crate) offsets: Vec<f64>,
+}
+
+impl Kinematics {
+    /// From the raw encoders, with the offsets of session `session_id` (none when empty).
+    pub(crate) fn of(
+        state: &ServerState,
+        session_id: &str,
+        robot: &str,
+        encoders: Option<&pb::Encoders>,
+    ) -> Result<Kinematics, Status> {
+        let (robot, joints, offsets) = if session_id.is_empty() {
+            let robot = state.robot(robot, "robot")?;
+            let joints = robot.loaded.profile.calibrated_joints.clone();
+            (robot, joints, Vec::new())
+        } else {
+            let session = state.session(session_id, "session_id")?;
+            let session = lock(&session)?;
+            let robot = state.robot(&session.robot, "robot")?;
+            let offsets = session.calibrator.estimate().map(|e| e.offsets.clone()).unwrap_or_default();
+            (robot, session.calibrator.offsets().clone(), offsets)
+        };
+        let measured = positions(&robot.loaded, encoders, "encoders")?;
+        let mut calibrated = measured.clone();
+        if !offsets.is_empty() {
+            joints.apply(&mut calibrated, &offsets).map_err(|e| Status::internal(e.to_string()))?;
+        }
+        Ok(Kinematics { robot, measured, calibrated, joints, offsets })
+    }
+}
+
+pub(crate) fn camera_index(robot: &RobotEntry, name: &str) -> Result<usize, Status> {
+    let cameras = &robot.loaded.profile.cameras;
+    if cameras.is_empty() {
+        return Err(Status::failed_precondition("the robot has no cameras"));
+    }
+    if name.is_empty() {
+        return Ok(0);
+    }
+    cameras.iter().position(|c| c.name == name).ok_or_else(|| {
+        let known: Vec<_> = cameras.iter().map(|c| c.name.as_str()).collect();
+        Status::not_found(format!("camera: no camera '{name}' ({})", known.join(", ")))
+    })
+}
+
+pub(crate) fn offsets_message(k: &Kinematics) -> Vec<pb::JointOffset> {
+    k.joints
+        .names()
+        .iter()
+        .zip(&k.offsets)
+        .map(|(joint, o)| pb::JointOffset { joint: joint.clone(), offset_deg: o.to_degrees(), std_deg: 0.0 })
+        .collect()
+}
+

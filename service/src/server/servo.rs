@@ -1,0 +1,61 @@
+//! The `Servo` service: one step of position-based visual servoing on the calibrated
+//! kinematics (encoders + desired hand pose + a session for β̂ → joint velocities).
+
+use std::sync::Arc;
+
+use bodyschema_calib::control::servo::{Gain, ServoConfig, ServoModel, servo_step};
+use bodyschema_proto::v1 as pb;
+use bodyschema_proto::v1::servo_server::Servo;
+use tonic::{Request, Response, Status};
+
+use super::convert::{finite, invalid, isometry};
+use super::kinematics::{Kinematics, camera_index};
+use super::state::ServerState;
+
+#[derive(Debug, Clone)]
+pub(crate) struct ServoService {
+    pub(crate) state: Arc<ServerState>,
+}
+
+#[tonic::async_trait]
+impl Servo for ServoService {
+    async fn step(&self, request: Request<pb::ServoStepRequest>) -> Result<Response<pb::ServoStepResponse>, Status> {
+        use pb::servo_step_response::Status as StepStatus;
+        let request = request.into_inner();
+        let k = Kinematics::of(&self.state, &request.session_id, &request.robot, request.encoders.as_ref())?;
+        let camera = camera_index(&k.robot, &request.camera)?;
+        let camera = &k.robot.loaded.profile.cameras[camera];
+        let desired = isometry(request.desired.as_ref(), "desired")?;
+        let config = ServoConfig {
+            gain: Gain::Scalar(finite("gain", request.gain.unwrap_or(1.0))?),
+            period_s: finite("period_s", request.period_s.unwrap_or(0.05))?,
+            ..ServoConfig::default()
+        };
+        config.check().map_err(|e| invalid("gain/period_s", e))?;
+        let model = ServoModel::new(&k.robot.loaded.robot, camera, crate::HAND_LINK, k.joints.names())
+            .map_err(|e| Status::failed_precondition(format!("the arm cannot be servoed: {e}")))?;
+        let command = servo_step(&model, &k.calibrated, &desired, &config).map_err(|e| invalid("encoders", e))?;
+        let names = model.joint_names();
+        let held: Vec<String> =
+            names.iter().zip(&command.held_at_limit).filter(|(_, h)| **h).map(|(n, _)| n.clone()).collect();
+        let status = if command.converged {
+            StepStatus::Converged
+        } else if held.is_empty() {
+            StepStatus::Moving
+        } else {
+            StepStatus::AtLimits
+        };
+        let e = command.error;
+        Ok(Response::new(pb::ServoStepResponse {
+            status: status as i32,
+            joint_velocities_deg_s: names
+                .iter()
+                .cloned()
+                .zip(command.velocities.iter().map(|v| v.to_degrees()))
+                .collect(),
+            translation_error_m: (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt(),
+            rotation_error_deg: (e[3] * e[3] + e[4] * e[4] + e[5] * e[5]).sqrt().to_degrees(),
+            joints_held_at_limits: held,
+        }))
+    }
+}
