@@ -4,6 +4,7 @@ pub mod control;
 pub mod estimation;
 pub mod random;
 pub mod reach;
+mod settings;
 pub mod sim;
 pub mod vision;
 

@@ -62,8 +62,7 @@ impl Image8 {
 /// 195 misses every step under about 65 grey levels, and a mid-grey hand against a wall
 /// of a similar grey then shows almost none of its outline (the simulator's sets: the
 /// fingers vanish and only the thumb and the wrist's dark joint remain). A fit to the edges
-/// that remain is pulled off the truth: on `simulate --seed 1`, a polish started at the
-/// true offsets moved the hand 6.1 mm away at 65/195 and 1.5 mm at 30/90.
+/// that remain is pulled off the truth. Tuning: docs/RESULTS.md#canny-thresholds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdgeOptions {
     /// Blur with a 3×3 Gaussian before Canny.

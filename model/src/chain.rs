@@ -121,6 +121,21 @@ impl Chain {
     }
 
     /// `base_from_end` at joint positions `q` (one entry per robot joint variable).
+    ///
+    /// ```
+    /// use bodyschema_model::{BUNDLED_URDF, Chain, LoadOptions, PackagePath, Robot};
+    ///
+    /// let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(BUNDLED_URDF);
+    /// let options = LoadOptions { package_path: PackagePath::default(), meshes: false };
+    /// let robot = Robot::load(&urdf, &options)?;
+    /// let chain = Chain::new(&robot, "root_link", "r_hand")?;
+    /// let mut q = robot.home_positions();
+    /// let home = chain.forward(&q)?;
+    /// q[robot.variable_index("r_elbow")?] += 0.3; // radians
+    /// let bent = chain.forward(&q)?;
+    /// assert!((bent.translation.vector - home.translation.vector).norm() > 0.01);
+    /// # Ok::<(), bodyschema_model::ModelError>(())
+    /// ```
     pub fn forward(&self, q: &[f64]) -> Result<Isometry3<f64>, ModelError> {
         self.check(q)?;
         let mut pose = Isometry3::identity();

@@ -142,6 +142,17 @@ impl Motion {
 
 impl Robot {
     /// Loads a URDF file and (unless disabled) its meshes.
+    ///
+    /// ```
+    /// use bodyschema_model::{BUNDLED_URDF, LoadOptions, PackagePath, Robot};
+    ///
+    /// let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(BUNDLED_URDF);
+    /// let options = LoadOptions { package_path: PackagePath::default(), meshes: true };
+    /// let robot = Robot::load(&urdf, &options)?;
+    /// assert!(robot.variable_names().any(|joint| joint == "r_elbow"));
+    /// assert!(!robot.meshes().is_empty());
+    /// # Ok::<(), bodyschema_model::ModelError>(())
+    /// ```
     pub fn load(urdf: &Path, options: &LoadOptions) -> Result<Robot, ModelError> {
         urdf::load(urdf, options)
     }

@@ -6,13 +6,15 @@
 use std::sync::Arc;
 
 use bodyschema_model::{Intrinsics, TriMesh};
-use crate::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
 use nalgebra::Isometry3;
 
+use crate::atlas::{AtlasLayout, tile_bytes};
 use crate::edges::depth_jump_units;
 use crate::images::ViewImages;
+use crate::pipelines::{RasterResources, ScoreResources, shade_texture};
 use crate::readback::{padded_row_bytes, read_buffer};
-use crate::scene::{Scene, Vertex};
+use crate::scene::Scene;
+use crate::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
 use crate::{AdapterReport, Gpu, RenderError};
 
 /// Settings of a [`BatchRenderer`]; the defaults suit the bundled robot at 320×240.
@@ -38,102 +40,6 @@ impl Default for RendererOptions {
     }
 }
 
-#[repr(C)]
-#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GpuCamera {
-    fx: f32,
-    fy: f32,
-    cx: f32,
-    cy: f32,
-    width: f32,
-    height: f32,
-    near: f32,
-    far: f32,
-}
-
-#[repr(C)]
-#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct RasterParams {
-    parts: u32,
-    cameras: u32,
-    _pad: [u32; 2],
-}
-
-#[repr(C)]
-#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct ScoreParams {
-    tile_width: u32,
-    tile_height: u32,
-    row_pitch: u32,
-    tile_stride: u32,
-    cameras: u32,
-    depth_jump: u32,
-    margin: u32,
-    _pad: u32,
-}
-
-/// Bytes of one tile copied out of the atlas (rows padded for the copy).
-fn tile_bytes(width: u32, height: u32) -> u64 {
-    padded_row_bytes(width * 4) as u64 * height as u64
-}
-
-/// Where view v of a submission lies in the atlas: column `v % columns`, row `v / columns`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct AtlasLayout {
-    tile_width: u32,
-    tile_height: u32,
-    columns: u32,
-    rows: u32,
-    capacity: usize,
-}
-
-impl AtlasLayout {
-    /// Submissions hold whole hypotheses (a multiple of `cameras` views), so a view's camera
-    /// is its index modulo `cameras` in every submission.
-    fn new(
-        tile_width: u32,
-        tile_height: u32,
-        wanted: usize,
-        limits: &wgpu::Limits,
-        parts: usize,
-        cameras: usize,
-    ) -> Result<AtlasLayout, RenderError> {
-        let max = limits.max_texture_dimension_2d;
-        let (fit_x, fit_y) = ((max / tile_width).max(1), (max / tile_height).max(1));
-        let pose_bytes = (parts * std::mem::size_of::<[f32; 16]>()) as u64;
-        let by_poses = (limits.max_storage_buffer_binding_size / pose_bytes).max(1) as usize;
-        let by_tiles = (limits.max_storage_buffer_binding_size / tile_bytes(tile_width, tile_height)) as usize;
-        let capacity = wanted
-            .max(1)
-            .min((fit_x * fit_y) as usize)
-            .min(by_poses)
-            .min(by_tiles)
-            .min(limits.max_compute_workgroups_per_dimension as usize);
-        let capacity = (capacity / cameras) * cameras;
-        if capacity == 0 {
-            return Err(RenderError::Input(format!(
-                "the adapter's limits cannot hold one hypothesis of {cameras} views of {parts} parts"
-            )));
-        }
-        let columns = (capacity as u32).min(fit_x);
-        let rows = (capacity as u32).div_ceil(columns);
-        Ok(AtlasLayout { tile_width, tile_height, columns, rows, capacity })
-    }
-
-    fn origin(&self, view: usize) -> wgpu::Origin3d {
-        let v = view as u32;
-        wgpu::Origin3d { x: (v % self.columns) * self.tile_width, y: (v / self.columns) * self.tile_height, z: 0 }
-    }
-
-    fn size(&self) -> wgpu::Extent3d {
-        wgpu::Extent3d {
-            width: self.columns * self.tile_width,
-            height: self.rows * self.tile_height,
-            depth_or_array_layers: 1,
-        }
-    }
-}
-
 /// Renders and scores pose hypotheses of a fixed set of parts from a fixed set of cameras.
 #[derive(Debug)]
 pub struct BatchRenderer {
@@ -146,21 +52,10 @@ pub struct BatchRenderer {
     options: RendererOptions,
     layout: AtlasLayout,
     depth_jump: u32,
-    poses: wgpu::Buffer,
-    raster_bind_group: wgpu::BindGroup,
-    packed_pipeline: wgpu::RenderPipeline,
-    display_pipeline: wgpu::RenderPipeline,
-    packed: wgpu::TextureView,
-    depth: wgpu::TextureView,
-    packed_texture: wgpu::Texture,
-    distances: wgpu::Buffer,
+    raster: RasterResources,
+    scoring: ScoreResources,
+    /// Distance images were uploaded: scoring may run.
     distances_ready: bool,
-    score_pipeline: wgpu::ComputePipeline,
-    score_bind_group: wgpu::BindGroup,
-    tiles: wgpu::Buffer,
-    rects: wgpu::Buffer,
-    sums: wgpu::Buffer,
-    sums_readback: wgpu::Buffer,
     /// Made on the first image request and kept: the shade atlas and a grow-only readback buffer.
     shade: Option<(wgpu::Texture, wgpu::TextureView)>,
     image_readback: Option<wgpu::Buffer>,
@@ -170,9 +65,6 @@ pub struct BatchRenderer {
     part_bounds: Vec<([f32; 3], [f32; 3])>,
 }
 
-const PACKED_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
-const SHADE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 impl BatchRenderer {
     /// Uploads the parts and makes every GPU resource. All cameras must share one image size.
@@ -182,315 +74,33 @@ impl BatchRenderer {
         cameras: &[Intrinsics],
         options: RendererOptions,
     ) -> Result<BatchRenderer, RenderError> {
-        let first = cameras.first().ok_or_else(|| RenderError::Input("at least one camera is needed".into()))?;
-        for (i, c) in cameras.iter().enumerate() {
-            if (c.width, c.height) != (first.width, first.height) {
-                return Err(RenderError::Input(format!(
-                    "camera {i} is {}×{} but camera 0 is {}×{}; one renderer needs one image size",
-                    c.width, c.height, first.width, first.height
-                )));
-            }
-            let finite = [c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite());
-            if !finite || c.fx <= 0.0 || c.fy <= 0.0 {
-                return Err(RenderError::Input(format!("camera {i} has invalid intrinsics {c:?}")));
-            }
-        }
-        let max = gpu.limits.max_texture_dimension_2d;
-        if first.width == 0 || first.height == 0 || first.width > max || first.height > max {
-            return Err(RenderError::Input(format!(
-                "image size {}×{} is outside 1..{max} pixels",
-                first.width, first.height
-            )));
-        }
-        if first.width.saturating_add(2 * options.margin_px) > max
-            || first.height.saturating_add(2 * options.margin_px) > max
-        {
-            return Err(RenderError::Input(format!(
-                "a margin of {} pixels makes the tiles too large",
-                options.margin_px
-            )));
-        }
-        let requested = cameras.to_vec();
-        // The tiles hold the image and its margin: the same cameras with the principal
-        // point moved in by the margin.
-        let m = options.margin_px;
-        let padded: Vec<Intrinsics> = cameras
-            .iter()
-            .map(|c| Intrinsics {
-                width: c.width + 2 * m,
-                height: c.height + 2 * m,
-                cx: c.cx + m as f64,
-                cy: c.cy + m as f64,
-                ..*c
-            })
-            .collect();
-        let cameras = &padded[..];
-        let first = &cameras[0];
-        let valid_planes = options.near_m > 0.0 && options.far_m > options.near_m && options.far_m.is_finite();
-        if !valid_planes || !(options.depth_edge_m >= 0.0) {
-            return Err(RenderError::Input(format!("invalid renderer options {options:?}")));
-        }
+        let tile_cameras = tile_cameras(&gpu, cameras, &options)?;
         let scene = Scene::upload(&gpu, parts)?;
+        let first = &tile_cameras[0];
         let layout = AtlasLayout::new(
             first.width,
             first.height,
             options.max_views_per_submission,
             &gpu.limits,
             scene.parts,
-            cameras.len(),
+            tile_cameras.len(),
         )?;
         tracing::debug!(?layout, "atlas");
-        let device = &gpu.device;
-        let shader = device.create_shader_module(wgpu::include_wgsl!("shaders.wgsl"));
-
-        let gpu_cameras: Vec<GpuCamera> = cameras
-            .iter()
-            .map(|c| GpuCamera {
-                fx: c.fx as f32,
-                fy: c.fy as f32,
-                cx: c.cx as f32,
-                cy: c.cy as f32,
-                width: c.width as f32,
-                height: c.height as f32,
-                near: options.near_m,
-                far: options.far_m,
-            })
-            .collect();
-        let camera_buffer = wgpu::util::DeviceExt::create_buffer_init(
-            device,
-            &wgpu::util::BufferInitDescriptor {
-                label: Some("cameras"),
-                contents: bytemuck::cast_slice(&gpu_cameras),
-                usage: wgpu::BufferUsages::STORAGE,
-            },
-        );
-        let poses = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("camera_from_part"),
-            size: (layout.capacity * scene.parts * std::mem::size_of::<[f32; 16]>()) as u64,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let raster_params = wgpu::util::DeviceExt::create_buffer_init(
-            device,
-            &wgpu::util::BufferInitDescriptor {
-                label: Some("raster params"),
-                contents: bytemuck::bytes_of(&RasterParams {
-                    parts: scene.parts as u32,
-                    cameras: cameras.len() as u32,
-                    _pad: [0; 2],
-                }),
-                usage: wgpu::BufferUsages::UNIFORM,
-            },
-        );
-
-        let storage_rw = |binding, visibility, read_only| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Storage { read_only },
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let storage = |binding, visibility| storage_rw(binding, visibility, true);
-        let uniform = |binding, visibility| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let raster_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("raster"),
-            entries: &[
-                storage(0, wgpu::ShaderStages::VERTEX),
-                storage(1, wgpu::ShaderStages::VERTEX),
-                uniform(2, wgpu::ShaderStages::VERTEX),
-            ],
-        });
-        let raster_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("raster"),
-            layout: &raster_layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: camera_buffer.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: poses.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: raster_params.as_entire_binding() },
-            ],
-        });
-        let raster_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("raster"),
-            bind_group_layouts: &[Some(&raster_layout)],
-            immediate_size: 0,
-        });
-        let target = |format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL });
-        let make_raster_pipeline = |entry: &str, targets: &[Option<wgpu::ColorTargetState>]| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(entry),
-                layout: Some(&raster_pipeline_layout),
-                vertex: wgpu::VertexState {
-                    module: &shader,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(Vertex::LAYOUT)],
-                },
-                // No culling: a camera inside a part (an eyeball) must not see through it.
-                primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &shader,
-                    entry_point: Some(entry),
-                    compilation_options: Default::default(),
-                    targets,
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let packed_pipeline = make_raster_pipeline("fs_packed", &[target(PACKED_FORMAT)]);
-        let display_pipeline = make_raster_pipeline("fs_display", &[target(PACKED_FORMAT), target(SHADE_FORMAT)]);
-
-        let packed_texture = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("packed atlas"),
-            size: layout.size(),
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: PACKED_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT
-                | wgpu::TextureUsages::TEXTURE_BINDING
-                | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let depth_texture = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("depth atlas"),
-            size: layout.size(),
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: DEPTH_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            view_formats: &[],
-        });
-        let distances = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("distance transforms"),
-            size: (cameras.len() * first.width as usize * first.height as usize * 4) as u64,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let packed = packed_texture.create_view(&Default::default());
-        let depth = depth_texture.create_view(&Default::default());
-
+        let shader = gpu.device.create_shader_module(wgpu::include_wgsl!("shaders.wgsl"));
+        let raster = RasterResources::new(&gpu.device, &shader, &tile_cameras, &options, scene.parts, &layout);
         let depth_jump = depth_jump_units(options.depth_edge_m);
-        let score_params = wgpu::util::DeviceExt::create_buffer_init(
-            device,
-            &wgpu::util::BufferInitDescriptor {
-                label: Some("score params"),
-                contents: bytemuck::bytes_of(&ScoreParams {
-                    tile_width: first.width,
-                    tile_height: first.height,
-                    row_pitch: padded_row_bytes(first.width * 4) / 16,
-                    tile_stride: (tile_bytes(first.width, first.height) / 16) as u32,
-                    cameras: cameras.len() as u32,
-                    depth_jump,
-                    margin: options.margin_px,
-                    _pad: 0,
-                }),
-                usage: wgpu::BufferUsages::UNIFORM,
-            },
-        );
-        let tiles = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("tiles for scoring"),
-            size: layout.capacity as u64 * tile_bytes(first.width, first.height),
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let rects = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("view rectangles"),
-            size: (layout.capacity * std::mem::size_of::<[u32; 4]>()) as u64,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let sums_size = (layout.capacity * std::mem::size_of::<[f32; 4]>()) as u64;
-        let sums = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("chamfer sums"),
-            size: sums_size,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        let sums_readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("chamfer sums readback"),
-            size: sums_size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let score_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("score"),
-            entries: &[
-                storage(0, wgpu::ShaderStages::COMPUTE),
-                storage(1, wgpu::ShaderStages::COMPUTE),
-                uniform(2, wgpu::ShaderStages::COMPUTE),
-                storage_rw(3, wgpu::ShaderStages::COMPUTE, false),
-                storage(4, wgpu::ShaderStages::COMPUTE),
-            ],
-        });
-        let score_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("score"),
-            layout: &score_layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: tiles.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: distances.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: score_params.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: sums.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 4, resource: rects.as_entire_binding() },
-            ],
-        });
-        let score_pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("cs_score"),
-            layout: Some(&device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("score"),
-                bind_group_layouts: &[Some(&score_layout)],
-                immediate_size: 0,
-            })),
-            module: &shader,
-            entry_point: Some("cs_score"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-
+        let scoring = ScoreResources::new(&gpu.device, &shader, &tile_cameras, &options, &layout, depth_jump);
         Ok(BatchRenderer {
             gpu,
             scene,
-            cameras: cameras.to_vec(),
-            requested,
+            cameras: tile_cameras,
+            requested: cameras.to_vec(),
             options,
             layout,
             depth_jump,
-            poses,
-            raster_bind_group,
-            packed_pipeline,
-            display_pipeline,
-            packed,
-            depth,
-            packed_texture,
-            distances,
+            raster,
+            scoring,
             distances_ready: false,
-            score_pipeline,
-            score_bind_group,
-            tiles,
-            rects,
-            sums,
-            sums_readback,
             shade: None,
             image_readback: None,
             pose_staging: Vec::with_capacity(layout.capacity * parts.len()),
@@ -587,8 +197,8 @@ impl BatchRenderer {
             let rect = [clamp(lo[0] - 1.0, w), clamp(lo[1] - 1.0, h), clamp(hi[0] + 2.0, w), clamp(hi[1] + 2.0, h)];
             self.rect_staging.push(rect);
         }
-        self.gpu.queue.write_buffer(&self.poses, 0, bytemuck::cast_slice(&self.pose_staging));
-        self.gpu.queue.write_buffer(&self.rects, 0, bytemuck::cast_slice(&self.rect_staging));
+        self.gpu.queue.write_buffer(&self.raster.poses, 0, bytemuck::cast_slice(&self.pose_staging));
+        self.gpu.queue.write_buffer(&self.scoring.rects, 0, bytemuck::cast_slice(&self.rect_staging));
     }
 
     /// Records the render pass of `count` views into their tiles.
@@ -604,7 +214,7 @@ impl BatchRenderer {
                 },
             })
         };
-        let mut targets = vec![clear(&self.packed)];
+        let mut targets = vec![clear(&self.raster.packed)];
         if display && let Some((_, shade)) = &self.shade {
             targets.push(clear(shade));
         }
@@ -612,7 +222,7 @@ impl BatchRenderer {
             label: Some("hypotheses"),
             color_attachments: &targets,
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &self.depth,
+                view: &self.raster.depth,
                 depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
                 stencil_ops: None,
             }),
@@ -620,8 +230,8 @@ impl BatchRenderer {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(if display { &self.display_pipeline } else { &self.packed_pipeline });
-        pass.set_bind_group(0, &self.raster_bind_group, &[]);
+        pass.set_pipeline(if display { &self.raster.display_pipeline } else { &self.raster.packed_pipeline });
+        pass.set_bind_group(0, &self.raster.bind_group, &[]);
         pass.set_vertex_buffer(0, self.scene.vertices.slice(..));
         pass.set_index_buffer(self.scene.indices.slice(..), wgpu::IndexFormat::Uint32);
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
@@ -642,13 +252,13 @@ impl BatchRenderer {
         for view in 0..count {
             encoder.copy_texture_to_buffer(
                 wgpu::TexelCopyTextureInfo {
-                    texture: &self.packed_texture,
+                    texture: &self.raster.packed_texture,
                     mip_level: 0,
                     origin: self.layout.origin(view),
                     aspect: wgpu::TextureAspect::All,
                 },
                 wgpu::TexelCopyBufferInfo {
-                    buffer: &self.tiles,
+                    buffer: &self.scoring.tiles,
                     layout: wgpu::TexelCopyBufferLayout {
                         offset: view as u64 * tile_bytes(w, h),
                         bytes_per_row: Some(padded_row_bytes(w * 4)),
@@ -678,22 +288,18 @@ impl BatchRenderer {
             let count = (views - first).min(self.layout.capacity);
             self.upload_poses(camera_from_part, first, count);
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            if std::env::var_os("SKIP_RASTER").is_none() {
-                self.encode_raster(&mut encoder, count, false);
-            }
-            if std::env::var_os("SKIP_COPY").is_none() {
-                self.encode_tile_copies(&mut encoder, count);
-            }
-            if std::env::var_os("SKIP_COMPUTE").is_none() {
+            self.encode_raster(&mut encoder, count, false);
+            self.encode_tile_copies(&mut encoder, count);
+            {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.score_pipeline);
-                pass.set_bind_group(0, &self.score_bind_group, &[]);
+                pass.set_pipeline(&self.scoring.pipeline);
+                pass.set_bind_group(0, &self.scoring.bind_group, &[]);
                 pass.dispatch_workgroups(count as u32, 1, 1);
             }
             let bytes = (count * std::mem::size_of::<[f32; 4]>()) as u64;
-            encoder.copy_buffer_to_buffer(&self.sums, 0, &self.sums_readback, 0, bytes);
+            encoder.copy_buffer_to_buffer(&self.scoring.sums, 0, &self.scoring.sums_readback, 0, bytes);
             self.gpu.queue.submit([encoder.finish()]);
-            let sums: Vec<[f32; 4]> = read_buffer(&self.gpu.device, &self.sums_readback, bytes)?;
+            let sums: Vec<[f32; 4]> = read_buffer(&self.gpu.device, &self.scoring.sums_readback, bytes)?;
             for (slot, [weighted, edges, visible, _]) in out[first..first + count].iter_mut().zip(sums) {
                 *slot =
                     ChamferSum { weighted: weighted as f64, edge_pixels: edges as f64, visible_pixels: visible as f64 };
@@ -725,7 +331,7 @@ impl BatchRenderer {
             }
             let padded = image.padded(m);
             let offset = (layer * padded.data.len() * 4) as u64;
-            self.gpu.queue.write_buffer(&self.distances, offset, bytemuck::cast_slice(&padded.data));
+            self.gpu.queue.write_buffer(&self.scoring.distances, offset, bytemuck::cast_slice(&padded.data));
         }
         self.distances_ready = true;
         Ok(())
@@ -741,16 +347,7 @@ impl BatchRenderer {
         let views = self.view_count(camera_from_part)?;
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         if shaded && self.shade.is_none() {
-            let texture = self.gpu.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some("shade atlas"),
-                size: self.layout.size(),
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: SHADE_FORMAT,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-                view_formats: &[],
-            });
+            let texture = shade_texture(&self.gpu.device, &self.layout);
             let view = texture.create_view(&Default::default());
             self.shade = Some((texture, view));
         }
@@ -799,7 +396,7 @@ impl BatchRenderer {
                         },
                     )
                 };
-                let (src, dst) = copy(&self.packed_texture, offset, packed_pitch);
+                let (src, dst) = copy(&self.raster.packed_texture, offset, packed_pitch);
                 encoder.copy_texture_to_buffer(src, dst, extent);
                 if let (true, Some((shade, _))) = (shaded, &self.shade) {
                     let (src, dst) = copy(shade, offset + packed_pitch * h as u64, shade_pitch);
@@ -830,6 +427,43 @@ impl BatchRenderer {
         }
         Ok(images)
     }
+}
+
+/// The cameras as their tiles render them, after checking them: one image size for all,
+/// valid intrinsics, and the image with its margin within the adapter's texture limit. The
+/// tiles hold the image and its margin: the same cameras with the principal point moved in
+/// by the margin.
+fn tile_cameras(gpu: &Gpu, cameras: &[Intrinsics], options: &RendererOptions) -> Result<Vec<Intrinsics>, RenderError> {
+    let first = cameras.first().ok_or_else(|| RenderError::Input("at least one camera is needed".into()))?;
+    for (i, c) in cameras.iter().enumerate() {
+        if (c.width, c.height) != (first.width, first.height) {
+            return Err(RenderError::Input(format!(
+                "camera {i} is {}×{} but camera 0 is {}×{}; one renderer needs one image size",
+                c.width, c.height, first.width, first.height
+            )));
+        }
+        let finite = [c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite());
+        if !finite || c.fx <= 0.0 || c.fy <= 0.0 {
+            return Err(RenderError::Input(format!("camera {i} has invalid intrinsics {c:?}")));
+        }
+    }
+    let max = gpu.limits.max_texture_dimension_2d;
+    if first.width == 0 || first.height == 0 || first.width > max || first.height > max {
+        return Err(RenderError::Input(format!("image size {}×{} is outside 1..{max} pixels", first.width, first.height)));
+    }
+    if first.width.saturating_add(2 * options.margin_px) > max || first.height.saturating_add(2 * options.margin_px) > max
+    {
+        return Err(RenderError::Input(format!("a margin of {} pixels makes the tiles too large", options.margin_px)));
+    }
+    let valid_planes = options.near_m > 0.0 && options.far_m > options.near_m && options.far_m.is_finite();
+    if !valid_planes || !(options.depth_edge_m >= 0.0) {
+        return Err(RenderError::Input(format!("invalid renderer options {options:?}")));
+    }
+    let m = options.margin_px;
+    Ok(cameras
+        .iter()
+        .map(|c| Intrinsics { width: c.width + 2 * m, height: c.height + 2 * m, cx: c.cx + m as f64, cy: c.cy + m as f64, ..*c })
+        .collect())
 }
 
 impl Scorer for BatchRenderer {

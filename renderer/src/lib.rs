@@ -10,11 +10,14 @@
 //!   and image readback ([`ViewImages`]).
 //! - [`ReferenceScorer`]: the same renders scored on the CPU, to check the GPU.
 
+mod atlas;
 mod batch;
 mod device;
 mod edges;
 mod error;
+mod gpu_types;
 mod images;
+mod pipelines;
 mod readback;
 mod reference;
 mod scene;

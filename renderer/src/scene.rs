@@ -12,8 +12,8 @@ pub const MAX_PARTS: usize = 4095;
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct Vertex {
-    position: [f32; 3],
-    part: u32,
+    pub(crate) position: [f32; 3],
+    pub(crate) part: u32,
 }
 
 impl Vertex {

@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use bodyschema_model::{Camera, Chain, ModelError, Robot};
 
 use super::limits::{JointSubset, hold_at_limits};
+use crate::settings::{first_negative, first_not_positive};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServoError {
@@ -90,19 +91,22 @@ impl ServoConfig {
     /// Fails with the name of the first setting that cannot work.
     pub fn check(&self) -> Result<(), ServoError> {
         let gains = self.gain.diagonal();
-        let checks = [
-            ("gain", gains.iter().all(|g| g.is_finite() && *g > 0.0)),
-            ("period_s", self.period_s.is_finite() && self.period_s > 0.0),
-            ("velocity_fraction", self.velocity_fraction.is_finite() && self.velocity_fraction > 0.0),
-            ("limit_margin_rad", self.limit_margin_rad.is_finite() && self.limit_margin_rad >= 0.0),
-            ("damping", self.damping.is_finite() && self.damping >= 0.0),
-            ("singular_threshold", self.singular_threshold.is_finite() && self.singular_threshold >= 0.0),
-            ("null_space_gain", self.null_space_gain.is_finite() && self.null_space_gain >= 0.0),
-            ("stop_translation_m", self.stop_translation_m.is_finite() && self.stop_translation_m > 0.0),
-            ("stop_rotation_rad", self.stop_rotation_rad.is_finite() && self.stop_rotation_rad > 0.0),
+        let gain = gains.iter().copied().find(|g| !(g.is_finite() && *g > 0.0)).unwrap_or(gains[0]);
+        let positive = [
+            ("gain", gain),
+            ("period_s", self.period_s),
+            ("velocity_fraction", self.velocity_fraction),
+            ("stop_translation_m", self.stop_translation_m),
+            ("stop_rotation_rad", self.stop_rotation_rad),
         ];
-        match checks.iter().find(|(_, ok)| !ok) {
-            Some((name, _)) => Err(ServoError::Config(format!("{name} must be a positive finite number"))),
+        let non_negative = [
+            ("limit_margin_rad", self.limit_margin_rad),
+            ("damping", self.damping),
+            ("singular_threshold", self.singular_threshold),
+            ("null_space_gain", self.null_space_gain),
+        ];
+        match first_not_positive(&positive).or_else(|| first_negative(&non_negative)) {
+            Some(problem) => Err(ServoError::Config(problem)),
             None => Ok(()),
         }
     }

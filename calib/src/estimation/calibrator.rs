@@ -12,6 +12,7 @@ use super::{
     Estimate, FilterConfig, FilterError, FrameOutcome, FrameWindow, ParticleFilter, ParticleScoring, RefineConfig,
     Refined, WindowFrame, charged_mean, refine,
 };
+use crate::settings::first_not_positive;
 use crate::vision::{self, EdgeOptions, Image8, VisionError};
 
 /// What can stop a calibrator; each names the setting, camera or state at fault.
@@ -154,10 +155,9 @@ impl Calibrator {
         offsets: JointOffsets,
         settings: CalibratorSettings,
     ) -> Result<Calibrator> {
-        for (name, value) in [("truncate_px", settings.truncate_px), ("truncate_start_px", settings.truncate_start_px)] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(CalibratorError::Settings(format!("{name} must be a positive number of pixels, got {value}")));
-            }
+        let caps = [("truncate_px", settings.truncate_px), ("truncate_start_px", settings.truncate_start_px)];
+        if let Some(problem) = first_not_positive(&caps) {
+            return Err(CalibratorError::Settings(problem));
         }
         settings.edges.checked().map_err(|e| {
             CalibratorError::Settings(format!(

@@ -11,10 +11,11 @@ use rand::{Rng as _, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use bodyschema_renderer::{ChamferSum, DistanceImage};
+use bodyschema_renderer::ChamferSum;
 
 use super::charge::{charged_mean, typical_counts};
 use crate::random::standard_normal;
+use crate::settings::first_not_positive;
 
 /// The default [`FilterConfig::missing_edge_fraction`].
 pub const DEFAULT_MISSING_EDGE_FRACTION: f64 = 0.5;
@@ -49,7 +50,7 @@ pub struct FilterConfig {
     /// the hand out of the image or behind the arm hides its misfit and lowers d̄. The
     /// fraction leaves alone the differences a pose makes anyway (a hand turned edge-on
     /// shows fewer edges than one seen flat); charging those too favours hypotheses that
-    /// look bigger, which is how a wrist pitched 20° toward the camera used to win.
+    /// look bigger, such as a wrist pitched 20° toward the camera.
     pub missing_edge_px: f64,
     pub missing_edge_fraction: f64,
     /// Offsets are kept within ± this (degrees): encoder offsets beyond it are not offsets.
@@ -108,8 +109,8 @@ impl FilterConfig {
             ("kde_sigma_deg", self.kde_sigma_deg),
             ("max_offset_deg", self.max_offset_deg),
         ];
-        if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-            return Err(FilterError::Config(format!("{name} must be a positive number, got {v}")));
+        if let Some(problem) = first_not_positive(&positive) {
+            return Err(FilterError::Config(problem));
         }
         if self.particles < 2 {
             return Err(FilterError::Config(format!("particles must be at least 2, got {}", self.particles)));
@@ -329,6 +330,30 @@ impl ParticleFilter {
     /// newest frame, the others earlier frames of a [`FrameWindow`]. A particle is weighed by
     /// its d̄ over all slots; whether the frame is used is judged on slot 0 alone. Then
     /// estimate, resample, jitter.
+    ///
+    /// A scorer whose d̄ grows by 2 px per degree of distance from offsets of 3° on both
+    /// joints (a stand-in for the renderer):
+    ///
+    /// ```
+    /// use bodyschema_calib::estimation::{ChamferSum, FilterConfig, ParticleFilter};
+    ///
+    /// let truth = [3f64.to_radians(), 3f64.to_radians()];
+    /// let mut filter = ParticleFilter::new(FilterConfig { particles: 100, seed: 7, ..Default::default() }, 2)?;
+    /// for _ in 0..30 {
+    ///     filter.step(1, |particles, out| {
+    ///         for (beta, sum) in particles.chunks_exact(2).zip(out.iter_mut()) {
+    ///             let error_deg = beta.iter().zip(truth).map(|(b, t)| (b - t).powi(2)).sum::<f64>().sqrt().to_degrees();
+    ///             *sum = ChamferSum { weighted: 400.0 * (0.5 + 2.0 * error_deg), edge_pixels: 400.0, visible_pixels: 400.0 };
+    ///         }
+    ///         Ok(())
+    ///     })?;
+    /// }
+    /// let estimate = filter.estimate().expect("every frame showed the hand");
+    /// for (b, t) in estimate.offsets.iter().zip(truth) {
+    ///     assert!((b - t).abs().to_degrees() < 1.0);
+    /// }
+    /// # Ok::<(), bodyschema_calib::estimation::FilterError>(())
+    /// ```
     pub fn step(
         &mut self,
         slots: usize,
@@ -662,7 +687,6 @@ impl ParticleFilter {
 mod tests {
     use super::*;
     use crate::estimation::test_scenes::{TRUTH_DEG, run, synthetic};
-    use crate::estimation::{DistanceImage, FrameWindow, WindowFrame};
 
     #[test]
     fn a_restored_snapshot_goes_on_exactly_as_the_original() {
@@ -789,5 +813,4 @@ mod tests {
             assert!(error.contains(name), "{error}");
         }
     }
-}
 }

@@ -6,7 +6,7 @@ use bodyschema_renderer::{ChamferSum, Scorer};
 
 use super::{FilterError, WindowFrame};
 
-/// Scores particles through a renderer-backed [`Scorer`](bodyschema_renderer::Scorer) whose
+/// Scores particles through a renderer-backed [`Scorer`] whose
 /// cameras are the window's frames × the robot's cameras (frame-major): each particle's
 /// offsets are added to each frame's measured joints, every rendered link is posed in every
 /// camera, and the per-camera sums of each frame are added up. Buffers are reused.
@@ -21,9 +21,9 @@ impl ParticleScoring {
     /// `out` gets `frames.len()` sums per particle, particle-major.
     pub fn score(
         &mut self,
-        scorer: &mut dyn bodyschema_renderer::Scorer,
-        parts: &bodyschema_model::PartSet,
-        offsets: &bodyschema_model::JointOffsets,
+        scorer: &mut dyn Scorer,
+        parts: &PartSet,
+        offsets: &JointOffsets,
         frames: &[&WindowFrame],
         particles: &[f64],
         out: &mut [ChamferSum],

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::FilterError;
 use super::charge::{charged_mean, typical_counts};
+use crate::settings::first_not_positive;
 
 /// Settings of [`refine`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -88,9 +89,16 @@ pub fn refine(
     mut score: impl FnMut(&[f64], &mut [ChamferSum]) -> Result<(), FilterError>,
 ) -> Result<Refined, FilterError> {
     let j = start.len();
-    let positive = [config.initial_step_deg, config.min_step_deg, config.max_offset_deg];
-    if j == 0 || positive.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-        return Err(FilterError::Config("refinement needs joints and positive steps and bound".into()));
+    if j == 0 {
+        return Err(FilterError::Config("refinement needs at least one joint".into()));
+    }
+    let positive = [
+        ("initial_step_deg", config.initial_step_deg),
+        ("min_step_deg", config.min_step_deg),
+        ("max_offset_deg", config.max_offset_deg),
+    ];
+    if let Some(problem) = first_not_positive(&positive) {
+        return Err(FilterError::Config(problem));
     }
     if extra_directions.iter().any(|d| d.len() != j || d.iter().any(|v| !v.is_finite())) {
         return Err(FilterError::Input(format!("refinement directions need {j} finite values each")));

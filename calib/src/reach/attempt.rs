@@ -230,9 +230,9 @@ pub fn attempt(
         let null = DMatrix::identity(n, n) - &pinv * &jacobian;
         let dq = task * 0.5 - null * DVector::from_vec(gradient) * 0.02;
         // The step is halved until the visual error falls; where none of them lowers it the
-        // loop has settled. Without this, steps at the edge of the workspace, where the
-        // linearisation fails and joints clamp, walked the hand away from targets it had
-        // come near, and the label recorded the worse error.
+        // loop has settled. At the edge of the workspace, where the linearisation fails and
+        // joints clamp, a full step can walk the hand away from a target it has come near,
+        // and the label would record the worse error.
         let mut fraction = 1.0 / (dq.amax() / 0.05).max(1.0);
         let mut improved = None;
         for _ in 0..VISUAL_STEP_HALVINGS {

@@ -14,6 +14,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::settings::first_not_positive;
+
 /// Settings; the defaults are the reference library's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LwprConfig {
@@ -49,7 +51,7 @@ pub struct LwprConfig {
     pub norm_out: f64,
 }
 
-/// The reference's meta_rate (also for model files written before meta-learning existed).
+/// The reference's meta_rate (also for model files without the field).
 fn default_meta_rate() -> f64 {
     250.0
 }
@@ -57,15 +59,15 @@ fn default_meta_rate() -> f64 {
 impl LwprConfig {
     /// The settings of the reference library's "cross" example (init_D = 50·I,
     /// init_alpha = 250, w_gen = 0.2; the rest the reference defaults, meta-learning off).
-    /// On the same samples our model's nMSE equals a transcription of the reference's C code
-    /// to 9 digits.
+    /// On the same samples our model's nMSE matches a transcription of the reference's C
+    /// code (docs/RESULTS.md#meta-learning).
     pub fn cross_example() -> LwprConfig {
         LwprConfig { init_d: 50.0, init_alpha: 250.0, w_gen: 0.2, ..LwprConfig::new(2) }
     }
 
-    /// [`LwprConfig::cross_example`] with the reference's meta-learning at its default rate:
-    /// median nMSE over seeds 1–30 of [`cross_benchmark`] 0.0185 against 0.0224 without, the
-    /// same number of fields (transcription of the reference's C code, on our samples).
+    /// [`LwprConfig::cross_example`] with the reference's meta-learning at its default rate,
+    /// which learns the cross function better with the same number of fields.
+    /// Tuning: docs/RESULTS.md#meta-learning.
     pub fn cross_benchmark() -> LwprConfig {
         LwprConfig { meta: true, ..LwprConfig::cross_example() }
     }
@@ -101,8 +103,8 @@ impl LwprConfig {
             ("add_threshold", self.add_threshold),
             ("norm_out", self.norm_out),
         ];
-        if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-            return Err(LwprError::Config(format!("{name} must be a positive number, got {v}")));
+        if let Some(problem) = first_not_positive(&positive) {
+            return Err(LwprError::Config(problem));
         }
         for (name, v) in
             [("init_lambda", self.init_lambda), ("final_lambda", self.final_lambda), ("tau_lambda", self.tau_lambda)]
@@ -114,8 +116,10 @@ impl LwprConfig {
         if self.norm_in.is_empty() || self.norm_in.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
             return Err(LwprError::Config("norm_in needs one positive scale per input".into()));
         }
-        if self.meta && !(self.meta_rate.is_finite() && self.meta_rate > 0.0) {
-            return Err(LwprError::Config(format!("meta_rate must be a positive number, got {}", self.meta_rate)));
+        if self.meta
+            && let Some(problem) = first_not_positive(&[("meta_rate", self.meta_rate)])
+        {
+            return Err(LwprError::Config(problem));
         }
         if !(self.penalty >= 0.0 && self.w_cutoff >= 0.0) {
             return Err(LwprError::Config("penalty and w_cutoff must not be negative".into()));
@@ -601,10 +605,8 @@ impl Lwpr {
     /// The confidence is the fields' predictive variances, weighted as in the reference. The
     /// reference also adds the spread of the fields' predictions about their mean; we leave
     /// it out, since near the edge of the reachable space, where fields on either side of the
-    /// cliff in R disagree, it made the whole-body climb on R − 1.5σ worse: `reach
-    /// wholebody`, mean |R_actual − R_estimated| on seeds 1–5 0.0145 with it against 0.0123,
-    /// on seeds 6–10 0.0186 against 0.0119 (κ = 1 or 2 with it: 0.016/0.014 and
-    /// 0.014/0.012), reaching 248 to 250 targets of 250 against 249.
+    /// cliff in R disagree, it makes the whole-body climb on R − κ·σ estimate R worse.
+    /// Tuning: docs/RESULTS.md#lwpr-confidence.
     pub fn predict(&self, x: &[f64]) -> Result<Prediction, LwprError> {
         let xn = self.normalised(x)?;
         let mut scratch = Scratch::default();

@@ -11,21 +11,13 @@
 //! The fields start wide, so that a few attempts cover the box, and narrow as attempts
 //! accumulate: whenever the count doubles (25, 50, 100, …) the map refits a fresh LWPR with
 //! a narrower init_D on all its attempts. A field's D barely adapts in a few thousand
-//! updates (after 500 attempts the median D of a map that never refits is still its
-//! initial 50), and fields narrow enough for 500 attempts leave most of the box uncovered
+//! updates, and fields narrow enough for 500 attempts leave most of the box uncovered
 //! after 25.
 //!
 //! Each refit also stretches LWPR's inputs across the edge of the reachable space, where R
 //! jumps ([`BOUNDARY_STRETCH`]).
 //!
-//! The figures in the comments below were measured on the attempts of an earlier
-//! `reach learn` (a gaze box out to 0.7 m, 45 % reachable; an IK and a visual loop that only
-//! clamped joints at their limits), and without the stretch unless they say otherwise. On the
-//! current attempts (out to 0.45 m, 58 % reachable) the map without the stretch gives
-//! 0.14/0.09/0.048/0.034 after 25/50/200/500 attempts (seeds 1–5); vergence scales of 0.6 and
-//! 0.8, pitch scales of 1.2 and 1.8, init_D 40 and 60 and width exponents of 0.4 and 0.6, one
-//! at a time (with an init_alpha cap of 1 000), gave 0.033 to 0.036 after 500. With it:
-//! 0.103/0.071/0.039/0.028.
+//! Tuning: docs/RESULTS.md#reachability-map.
 
 use serde::{Deserialize, Serialize};
 
@@ -68,89 +60,57 @@ pub struct ReachabilityMap {
     boundary_stretch: f64,
 }
 
-/// Earlier attempts rehearsed after each new one. On the bundled robot (`reach learn`, mean
-/// NMSE over seeds 1–5 after 25/50/200/500 attempts, the box's extent as input scales): 20
-/// gives 0.27/0.11/0.074/0.059, 10 0.28/0.11/0.075/0.060 and 40 0.27/0.10/0.071/0.058;
-/// with [`INPUT_SCALES`], 20 gives 0.15/0.09/0.055/0.040 and 40 0.15/0.09/0.053/0.041.
-/// Without rehearsal init_D 50 leaves most of the box without a trustworthy field after 25
-/// attempts (1.6/0.27/0.094/0.076), and the wider init_D 25 gives 0.31/0.18/0.110/0.098.
-/// LWPR's statistics count a rehearsed attempt several times, so its confidence is
-/// narrower than a single pass would give.
+/// Earlier attempts rehearsed after each new one: without rehearsal a few dozen attempts
+/// leave most of the box without a trustworthy field, and 10 to 40 rehearsals learn about
+/// equally well. LWPR's statistics count a rehearsed attempt several times, so its
+/// confidence is narrower than a single pass would give. Tuning: docs/RESULTS.md#rehearsal.
 const REHEARSALS: usize = 20;
 
 /// The map refits when its attempt count is `REFIT_FIRST`·2^k, up to `REFIT_LAST` (a refit
-/// costs (1 + [`REHEARSALS`]) LWPR updates per attempt: tens of milliseconds at 400 attempts,
-/// seconds at the last, where the map has about a thousand fields).
+/// costs (1 + [`REHEARSALS`]) LWPR updates per stored attempt, so its cost grows with the
+/// map). Tuning: docs/RESULTS.md#refits-and-init-d.
 const REFIT_FIRST: usize = 25;
 const REFIT_LAST: usize = 6400;
 
 /// init_D of a map learnt from n attempts: `INIT_D`·(n/`REFIT_FIRST`)^`REFIT_WIDTH_EXPONENT`
-/// (at least `INIT_D`), init_alpha 5·init_D up to [`MAX_INIT_ALPHA`]. Mean NMSE after
-/// 25/50/200/500 attempts (`reach learn`, seeds 1–5 | seeds 6–20): without refits 0.147/0.092/0.055/0.040 |
-/// 0.226/0.158/0.062/0.049, with exponent 0.5 0.122/0.101/0.046/0.027 |
-/// 0.227/0.159/0.053/0.031. Other orders of the refits' passes move the figures after 25
-/// and 50 attempts by ±0.02 (after 50, seeds 1–5: 0.081 to 0.101) and those after 200 and 500
-/// by 0.002. In trials with other orders, 2/7 (the bandwidth rate of local linear
-/// regression in three dimensions) ended at 0.034 after 500 attempts and 0.6 at 0.026 with
-/// 0.091 after 50.
+/// (at least `INIT_D`), init_alpha 5·init_D up to [`MAX_INIT_ALPHA`]. Fields that narrow as
+/// attempts accumulate follow R more closely once there are hundreds of attempts, and still
+/// cover the box after the first 25. Tuning: docs/RESULTS.md#refits-and-init-d.
 const INIT_D: f64 = 50.0;
 const REFIT_WIDTH_EXPONENT: f64 = 0.5;
 
 /// init_alpha grows with init_D up to this (reached at the refit on 100 attempts). Larger
 /// steps let D's adaptation widen the refitted fields again, and the map gets worse with
-/// more attempts. On the current attempts (`reach learn`, seeds 1–3, NMSE after
-/// 500/1 000/3 200/6 400 attempts, before [`ALPHA_FALLS_AFTER`]): a cap of 1 000 gives
-/// 0.034/0.032/0.039/0.044, 750 0.034/0.029/0.033/0.040, 500 0.034/0.027/0.025/0.032, 250
-/// 0.036/0.025/0.019/–. The whole-body experiment (`reach wholebody`, targets reached of 250
-/// on seeds 1–10 and on 11–20, mean |ΔR|) is about as good with 500 (249 and 246,
-/// 0.012/0.018) as with 1 000 (250 and 246, 0.011/0.017); with 250 it drops to 245 on seeds
-/// 1–10. (On the earlier attempts, 1 000 had been kept because 500 reached 246 there
-/// against 249.)
+/// more attempts; a smaller cap costs targets in the whole-body experiment.
+/// Tuning: docs/RESULTS.md#init-alpha.
 const MAX_INIT_ALPHA: f64 = 500.0;
 
 /// Past this many attempts a refit's init_alpha falls as 1/n (the Robbins–Monro rate): the
 /// rehearsals pass over each stored attempt again and again, and a constant rate keeps
-/// moving D as far on the hundredth pass as on the first. With a constant rate the map got
-/// worse between refits once they were hundreds of attempts apart (`reach learn`, seeds
-/// 1–3, NMSE after 1 600/3 199/3 200/6 399/6 400/12 800 attempts:
-/// 0.023/0.028/0.025/0.034/0.032/0.038); falling as 1/n from here it gives
-/// 0.020/0.019/0.018/0.017/0.014/0.013, and from 200 or 800 the same to ±0.002 after 3 200 and
-/// 6 400. Maps learnt from up to this many attempts, as in the experiments, are unchanged;
-/// falling as 1/√n instead gives 0.019 after 6 399 and 0.015 after 6 400.
+/// moving D as far on the hundredth pass as on the first, so the map gets worse between
+/// refits that are hundreds of attempts apart. Maps learnt from up to this many attempts,
+/// as in the experiments, are unaffected. Tuning: docs/RESULTS.md#init-alpha.
 const ALPHA_FALLS_AFTER: usize = 400;
 
-/// The most rehearsals a map file may ask for: each costs an LWPR update (about 1 µs) per
-/// attempt, so a file cannot make learning from one attempt take long.
+/// The most rehearsals a map file may ask for: each costs an LWPR update per attempt, so a
+/// file cannot make learning from one attempt take long.
 const MAX_REHEARSALS: usize = 1000;
 
 /// LWPR's input scales per gaze axis [yaw, pitch, vergence], as fractions of the box's
 /// extent: R changes fastest with vergence (the target's distance decides whether the arm
-/// reaches it) and slowest with pitch. A Gaussian process fitted to 6000 attempts chose
-/// length scales of 0.2, 0.4 and 0.1 of the box; LWPR's fields shaped so learnt best of
-/// the scales tried (`reach learn`, seeds 1–5, mean NMSE after 25/50/200/500 attempts):
-/// [1, 1.5, 0.7] 0.15/0.09/0.055/0.040, [1, 2, 0.5] 0.21/0.11/0.055/0.043, [1, 1.5, 0.5]
-/// 0.25/0.10/0.052/0.038, [1, 1, 1] (the box's extent alone) 0.27/0.11/0.074/0.059.
+/// reaches it) and slowest with pitch, so fields shaped so learn R better than fields
+/// scaled by the box's extent alone. Tuning: docs/RESULTS.md#input-scales.
 const INPUT_SCALES: [f64; 3] = [1.0, 1.5, 0.7];
 
 /// How much narrower a new field is across the reach boundary than along it, k. R jumps
-/// there, from about 0.9 on reached targets to about 0.48 on unreached ones, and on the
-/// bundled robot the boundary is close to a plane oblique to all three gaze axes: its normal
-/// in LWPR's normalised inputs is about [−0.43, −0.58, 0.69] on seeds 1–5, and a linear
-/// discriminant tells reached from unreached attempts 96–100 % right. Fields with a diagonal
-/// D blur the jump along all three axes. So at each refit the map estimates the normal n
-/// from its attempts ([`boundary_normal`]) and LWPR sees x' = k^(−1/3)·(x + (k − 1)(n·x)n):
-/// in the gaze's normalised coordinates a new field's D is init_D·k^(4/3) across the boundary
+/// there, on the bundled robot the boundary is close to a plane oblique to all three gaze
+/// axes, and fields with a diagonal D blur the jump along all three axes. So at each refit
+/// the map estimates the normal n from its attempts ([`boundary_normal`]) and LWPR sees
+/// x' = k^(−1/3)·(x + (k − 1)(n·x)n): in the gaze's normalised coordinates a new field's D is init_D·k^(4/3) across the boundary
 /// and init_D·k^(−2/3) along it, the volume it covers unchanged (the reference's full D
-/// learns such a shape, slowly; ours is diagonal). `reach learn`, mean NMSE after
-/// 25/50/200/500 attempts, seeds 1–5 | 6–20:
-/// k = 1 (none) 0.140/0.090/0.048/0.034 | 0.171/0.121/0.047/0.036,
-/// 1.25 0.118/0.080/0.041/0.030 | 0.162/0.107/0.044/0.033,
-/// 1.5 0.103/0.071/0.039/0.028 | 0.169/0.098/0.042/0.030,
-/// 1.75 0.099/0.066/0.035/0.027 | 0.171/0.094/0.040/0.030,
-/// 2 0.098/0.066/0.035/0.025 | 0.169/0.087/0.039/0.029.
-/// A sharper map is a flatter one beside the cliff, where the whole-body climb has to find
-/// its way up (`reach wholebody`, targets reached on seeds 1–5, 6–10 and 11–20): 1 125, 124,
-/// 246; 1.25 125, 125, 248; 1.5 125, 125, 247; 1.75 124, 124, 245; 2 122, 122 (seeds 1–10).
+/// learns such a shape, slowly; ours is diagonal). A larger k learns R better, but a sharper
+/// map is a flatter one beside the cliff, where the whole-body climb has to find its way up.
+/// Tuning: docs/RESULTS.md#boundary-stretch.
 const BOUNDARY_STRETCH: f64 = 1.5;
 
 /// The largest stretch a map file may ask for (LWPR's fields would be needles).
@@ -161,8 +121,9 @@ const MAX_BOUNDARY_STRETCH: f64 = 10.0;
 const MIN_ATTEMPTS_PER_OUTCOME: usize = 4;
 
 /// The balanced accuracy (the mean of the two outcomes' hit rates) a linear discriminant
-/// must reach before the map treats the boundary as a plane and stretches across it. A
-/// ball-shaped reachable region scores about 0.5–0.7; the bundled robot's arms 0.95–1.
+/// must reach before the map treats the boundary as a plane and stretches across it: a
+/// ball-shaped reachable region scores well below it, the bundled robot's arms above it.
+/// Tuning: docs/RESULTS.md#boundary-stretch.
 const PLANAR_BOUNDARY_ACCURACY: f64 = 0.9;
 
 /// The map's LWPR settings for a map learnt from `attempts` attempts.
@@ -240,9 +201,9 @@ impl ReachabilityMap {
     /// An empty map for `arm` over the gaze box [`lower`, `upper`] (radians).
     ///
     /// LWPR runs on inputs scaled by the box's extent times [`INPUT_SCALES`], so that its
-    /// settings see about a unit cube. With rehearsal, init_D 50 (alpha 250) learnt best of
-    /// 40/50/60 (isotropic scales, no refits): 40 ends at NMSE 0.063 after 500 attempts, 60
-    /// at 0.053 but 0.30 after 25 (0.27 with 50).
+    /// settings see about a unit cube; [`INIT_D`] on that cube is narrow enough to learn
+    /// from hundreds of attempts and wide enough to cover it after 25.
+    /// Tuning: docs/RESULTS.md#refits-and-init-d.
     pub fn new(arm: &str, lower: [f64; 3], upper: [f64; 3]) -> Result<ReachabilityMap, LwprError> {
         check_box(&lower, &upper)?;
         let norm_in = (0..3).map(|k| (upper[k] - lower[k]) * INPUT_SCALES[k]).collect();
@@ -326,9 +287,8 @@ impl ReachabilityMap {
     /// LWPR's prediction at `gaze` (unclamped) with its confidence. Where no field is active
     /// LWPR says 0, which is no estimate of R; the map answers there with the R of the
     /// attempt nearest in LWPR's inputs, and an infinite confidence. Fields narrowed across
-    /// the boundary leave such gaps between sparse attempts: without this, 14, 6 and 3 of
-    /// the 1 250 held-out attempts of seeds 1–5 had no field after 25, 50 and 200 attempts
-    /// (with a stretch of 2), a quarter of the squared error there.
+    /// the boundary leave such gaps between sparse attempts.
+    /// Tuning: docs/RESULTS.md#boundary-stretch.
     fn predict(&self, gaze: &[f64; 3]) -> Result<Prediction, LwprError> {
         let input = self.lwpr_input(gaze);
         let prediction = self.lwpr.predict(&input)?;

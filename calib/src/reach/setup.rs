@@ -99,7 +99,7 @@ impl ReachSetup {
         }
         // Yaw over the arm's half of the view and a little past the middle, pitch from level
         // to looking down, vergence for 0.2 to 0.45 m: about 60 % of it reachable, as in the
-        // paper's experiment (vergence down to 0.1 rad, 0.7 m, left 45 % reachable).
+        // paper's experiment (docs/RESULTS.md#reachability-map).
         let (lo, hi) = gaze.limits();
         let (yaw_lo, yaw_hi) = match arm_side {
             Arm::Right => (-0.6, 0.2),

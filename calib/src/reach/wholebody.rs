@@ -17,15 +17,7 @@
 //! least: the climb is on the map's lower confidence bound R − κ·σ (σ LWPR's confidence)
 //! rather than on R, and it stays a margin inside the gaze box the map was learnt on.
 //!
-//! The figures in the comments below were measured on maps of an earlier `reach learn` (a
-//! gaze box out to 0.7 m; an IK and a visual loop that only clamped joints at their
-//! limits). On the current maps (`reach wholebody --map M --seed S`, seeds 1–10, 250 targets,
-//! mean |R_actual − R_estimated| on seeds 1–5/6–10): κ = 1.5 reaches 249 with 0.012/0.012,
-//! κ = 0 249 with 0.026/0.035, κ = 1 249 with 0.016/0.017, κ = 2 249 with 0.012/0.009;
-//! without the fallback below R = 0.7, 240; with gain 1, 249 and 0.016/0.014, with gain 3,
-//! 249 and 0.012/0.011.
-//! Those maps were learnt without the stretch across the reach boundary; with it (the
-//! current maps) κ = 1.5 reaches 250 with 0.0095/0.0091.
+//! Tuning: docs/RESULTS.md#whole-body-preparation.
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
@@ -55,8 +47,8 @@ pub struct WholeBody {
     torso_lower: [f64; 3],
     torso_upper: [f64; 3],
     /// q̇_body = K_bh·q̇_gaze^d (rows: torso yaw, pitch, roll; columns: gaze yaw, pitch,
-    /// vergence): [`CLIMB_GAIN`]·(∂q_gaze/∂q_body)ᵀ. The torso cannot change vergence by itself (the
-    /// singular values of ∂q_gaze/∂q_body on the bundled robot are 1.23, 0.90 and 0.004), and R
+    /// vergence): [`CLIMB_GAIN`]·(∂q_gaze/∂q_body)ᵀ. The torso can barely change vergence by
+    /// itself (∂q_gaze/∂q_body is nearly singular along it), and R
     /// changes fastest with vergence, so an inverse asks for large torso motion (mostly roll,
     /// to its limit) for a small vergence change and the climb stalls. With the transpose
     /// the gaze changes by ∂q_gaze/∂q_body·K_bh·q̇_gaze^d, positive semi-definite in
@@ -67,18 +59,13 @@ pub struct WholeBody {
 }
 
 /// K_bh's gain over (∂q_gaze/∂q_body)ᵀ. Along vergence, the direction R rises fastest, the
-/// torso moves the gaze slowly: with gain 1, 34 of 250 climbs ran out of their 1 500 steps
-/// (13 with gain 2). `reach wholebody`, seeds 1–10 on maps that refit: gain 1 reached 242 of
-/// 250 targets with mean |R_actual − R_estimated| 0.026/0.024 (seeds 1–5/6–10), 1.5 245 and
-/// 0.017/0.022, 2 246 and 0.015/0.021, 3 246 and 0.017/0.020, 4 246 and 0.017/0.018.
+/// torso moves the gaze slowly, and with gain 1 many climbs run out of their steps.
+/// Tuning: docs/RESULTS.md#k-bh-gain.
 const CLIMB_GAIN: f64 = 2.0;
 
 /// When the climb on the bound stalls with R below this, it goes on climbing R itself (κ = 0).
 /// Near the edge of the reachable space σ is smallest where the map has seen many attempts
-/// fail, and the bound can hold the climb there: `reach wholebody`, seeds 1–10, 246 of 250
-/// targets reached without this, 248 with 0.5 and 249 with 0.7 (the one left stops at the
-/// yaw margin; mean |R_actual − R_estimated| 0.015/0.021 without, 0.015/0.022 with 0.7,
-/// seeds 1–5/6–10).
+/// fail, and the bound can hold the climb there. Tuning: docs/RESULTS.md#climb-fallback.
 const CLIMB_R_BELOW: f64 = 0.7;
 
 /// Gains and stopping rules of [`WholeBody::prepare`].
@@ -99,13 +86,9 @@ pub struct PrepareConfig {
     /// The preparation ends when R has not gained `min_gain` in this many steps.
     pub stall_steps: usize,
     pub min_gain: f64,
-    /// κ of the lower confidence bound R − κ·σ the preparation climbs. Measured with
-    /// `bodyschema reach wholebody --map M --seed S` on the maps of `reach learn --seed S`,
-    /// seeds 1–10, 25 targets each, reached and mean |R_actual − R_estimated| (seeds 1–5 /
-    /// 6–10): κ = 0 (R itself) 247 and 0.032/0.038, κ = 1 248 and 0.023/0.028, κ = 1.5 246 and
-    /// 0.015/0.021, κ = 2 243 and 0.012/0.019, κ = 2.5 240 and 0.013/0.017. A larger κ holds
-    /// the gaze back from targets near the edge of the reachable space; the earlier design
-    /// (an inverse K_bh climbing R, maps that did not refit) reached 243 with 0.046/0.038.
+    /// κ of the lower confidence bound R − κ·σ the preparation climbs: a larger κ estimates R
+    /// better where the climb ends but holds the gaze back from targets near the edge of the
+    /// reachable space. Tuning: docs/RESULTS.md#kappa.
     pub std_weight: f64,
     /// How far inside the map's gaze box the climb stays, as a fraction of its extent.
     pub box_margin: f64,

@@ -12,6 +12,7 @@ use bodyschema_renderer::{AdapterChoice, Gpu};
 
 use super::simulate::true_offsets_deg;
 use crate::results::{ServoSimReport, ServoSummary};
+use crate::robot_args::RobotArgs;
 
 #[derive(Debug, clap::Args)]
 pub struct ServoSimArgs {

@@ -14,7 +14,6 @@ use bodyschema_renderer::Gpu;
 use tokio::sync::Semaphore;
 use tonic::Status;
 
-use bodyschema_calib::estimation::{Calibrator, SharedRenderer};
 use crate::robot_args::LoadedRobot;
 
 /// Limits a client cannot exceed; each error says which one.
