@@ -41,10 +41,10 @@ for d in sys.argv[1:]:
                  "hand_position_error_mm": e["hand_position_error_mm"],
                  "uncalibrated_hand_position_error_mm": e["uncalibrated_hand_position_error_mm"],
                  "fingertip_reprojection_px": e["fingertip_reprojection_px"], "abs_error_deg": e["abs_error_deg"],
-                 "seconds_per_frame": r["seconds_per_frame"], "particles": r["particles"], "adapter": r["adapter"],
+                 "seconds_per_frame": r["seconds_per_frame"], "particles": r["settings"]["particles"], "adapter": r["adapter"],
                  "search_adopted": (r.get("search") or {}).get("adopted"),
                  "search_seconds": (r.get("search") or {}).get("seconds"),
-                 "polish_seconds": (r.get("polish") or {}).get("seconds")})
+                 "refine_seconds": (r.get("refine") or {}).get("seconds")})
 def summary(key):
     v = [r[key] for r in runs]
     return {"median": statistics.median(v), "max": max(v), "mean": statistics.fmean(v)}

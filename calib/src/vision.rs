@@ -12,13 +12,18 @@ use bodyschema_renderer::DistanceImage;
 /// An 8-bit image, row-major: 1 channel (gray) or 3 (RGB).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Image8 {
+    /// Image width (pixels).
     pub width: u32,
+    /// Image height (pixels).
     pub height: u32,
+    /// Channels per pixel: 1 (gray) or 3 (RGB).
     pub channels: u32,
+    /// The pixels, row-major, channels interleaved.
     pub data: Vec<u8>,
 }
 
 impl Image8 {
+    /// A gray image, checked like [`Image8::checked`].
     pub fn gray(width: u32, height: u32, data: Vec<u8>) -> Result<Image8, VisionError> {
         Image8 { width, height, channels: 1, data }.checked()
     }
@@ -67,7 +72,9 @@ impl Image8 {
 pub struct EdgeOptions {
     /// Blur with a 3×3 Gaussian before Canny.
     pub blur: bool,
+    /// Canny's low hysteresis threshold: an edge continues where the gradient passes it.
     pub canny_low: f64,
+    /// Canny's high threshold: an edge starts only where the gradient passes it.
     pub canny_high: f64,
     /// Exact Euclidean distance instead of the 5×5-mask approximation.
     pub precise_distance: bool,
@@ -79,10 +86,13 @@ impl Default for EdgeOptions {
     }
 }
 
+/// An error of the edge detection: bad input, or an OpenCV failure.
 #[derive(Debug, thiserror::Error)]
 pub enum VisionError {
+    /// The image or the settings cannot work; the message says why.
     #[error("{0}")]
     Input(String),
+    /// OpenCV failed.
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
 }

@@ -6,11 +6,17 @@ use nalgebra::{Isometry3, Point2, Point3};
 /// OpenCV pinhole intrinsics of an image of `width` × `height` pixels.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Intrinsics {
+    /// Image width (pixels).
     pub width: u32,
+    /// Image height (pixels).
     pub height: u32,
+    /// Focal length along x (pixels).
     pub fx: f64,
+    /// Focal length along y (pixels).
     pub fy: f64,
+    /// Principal point's x coordinate (pixels).
     pub cx: f64,
+    /// Principal point's y coordinate (pixels).
     pub cy: f64,
 }
 
@@ -35,10 +41,12 @@ impl Intrinsics {
 /// A camera rigidly attached to a link of the robot.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Camera {
+    /// The camera's name in the robot profile.
     pub name: String,
     /// Index of the link the camera is attached to.
     pub link: usize,
     /// The optical frame (OpenCV axes) in that link.
     pub link_from_camera: Isometry3<f64>,
+    /// The camera's pinhole intrinsics.
     pub intrinsics: Intrinsics,
 }

@@ -90,10 +90,12 @@ impl Chain {
         Chain { base: base.to_owned(), end: end.to_owned(), steps, tail, dof }
     }
 
+    /// The name of the base frame: its link, or `camera 'NAME'` for a camera's optical frame.
     pub fn base(&self) -> &str {
         &self.base
     }
 
+    /// The name of the end link.
     pub fn end(&self) -> &str {
         &self.end
     }
@@ -103,6 +105,7 @@ impl Chain {
         self.steps.len()
     }
 
+    /// Whether no joint lies on the chain, so its pose does not depend on `q`.
     pub fn is_empty(&self) -> bool {
         self.steps.is_empty()
     }

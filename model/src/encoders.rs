@@ -12,6 +12,7 @@ use crate::{CouplingSpec, JointKind, ModelError, PortSpec, Robot};
 /// The value name that ignores a slot of a port.
 const IGNORED: &str = "_";
 
+/// The robot profile's encoder ports, resolved against the robot: port values to `q` and back.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EncoderMap {
     ports: Vec<Port>,
@@ -108,6 +109,7 @@ impl EncoderMap {
         Ok(EncoderMap { ports })
     }
 
+    /// The names of the ports, in the profile's order.
     pub fn port_names(&self) -> impl Iterator<Item = &str> {
         self.ports.iter().map(|p| p.name.as_str())
     }

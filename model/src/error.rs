@@ -3,42 +3,134 @@
 
 use std::path::PathBuf;
 
+/// An error of the robot model: loading a URDF, its meshes or a profile, or a bad argument.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
+    /// A file cannot be read; the path names it.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file.
         path: PathBuf,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
+    /// The file is not valid URDF XML; the message says why.
     #[error("{}: not a valid URDF: {message}", path.display())]
-    MalformedUrdf { path: PathBuf, message: String },
+    MalformedUrdf {
+        /// The URDF file.
+        path: PathBuf,
+        /// What the parser found wrong.
+        message: String,
+    },
+    /// The robot description or encoder mapping is inconsistent; the message says what.
     #[error("{}: {message}", path.display())]
-    Structure { path: PathBuf, message: String },
+    Structure {
+        /// The URDF file, or the encoder port whose coupling is at fault.
+        path: PathBuf,
+        /// What is inconsistent.
+        message: String,
+    },
+    /// A joint of the URDF is unusable (unknown link, bad origin, axis, type or limits).
     #[error("{}: joint '{joint}': {message}", path.display())]
-    InvalidJoint { path: PathBuf, joint: String, message: String },
+    InvalidJoint {
+        /// The URDF file.
+        path: PathBuf,
+        /// The joint's name.
+        joint: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A link's visual mesh cannot be found, read or scaled; the reason says why.
     #[error("{}: link '{link}': mesh '{filename}': {reason}", urdf.display())]
-    Mesh { urdf: PathBuf, link: String, filename: String, reason: String },
+    Mesh {
+        /// The URDF file.
+        urdf: PathBuf,
+        /// The link whose visual it is.
+        link: String,
+        /// The mesh file name as the URDF gives it (`<visual>` for a bad origin).
+        filename: String,
+        /// Why it cannot be used.
+        reason: String,
+    },
+    /// No link of the robot has this name.
     #[error("unknown link '{name}' (the robot has {count} links; `bodyschema model info` lists them)")]
-    UnknownLink { name: String, count: usize },
+    UnknownLink {
+        /// The name asked for.
+        name: String,
+        /// Number of links the robot has.
+        count: usize,
+    },
+    /// No moving joint has this name; the suggestion is a close name, if any.
     #[error("unknown joint '{name}'{}", suggestion_text(.suggestion))]
-    UnknownJoint { name: String, suggestion: Option<String> },
+    UnknownJoint {
+        /// The name asked for.
+        name: String,
+        /// A moving joint with a close name, if any.
+        suggestion: Option<String>,
+    },
+    /// The joint is fixed, so it has no position in `q`.
     #[error("joint '{name}' is fixed and has no position")]
-    FixedJoint { name: String },
+    FixedJoint {
+        /// The joint's name.
+        name: String,
+    },
+    /// A list names the same joint twice.
     #[error("joint '{name}' is listed twice")]
-    DuplicateJoint { name: String },
+    DuplicateJoint {
+        /// The joint's name.
+        name: String,
+    },
+    /// The joint is not on the chain, so it does not move what `moved` names.
     #[error("joint '{name}' does not move {moved}")]
-    JointOffChain { name: String, moved: String },
+    JointOffChain {
+        /// The joint's name.
+        name: String,
+        /// What the chain moves.
+        moved: String,
+    },
+    /// A list has the wrong number of values.
     #[error("{what}: expected {expected} values, got {got}")]
-    Length { what: String, expected: usize, got: usize },
+    Length {
+        /// What the values are for.
+        what: String,
+        /// Number of values needed.
+        expected: usize,
+        /// Number of values given.
+        got: usize,
+    },
+    /// A value is not a finite number (or, for a camera's size or focal length, not above 0).
     #[error("{field} is not a finite number ({value})")]
-    NotFinite { field: String, value: f64 },
+    NotFinite {
+        /// What the value is.
+        field: String,
+        /// The value given.
+        value: f64,
+    },
+    /// The robot profile cannot be read or does not fit the robot; the message says why.
     #[error("{}: {message}", path.display())]
-    Profile { path: PathBuf, message: String },
+    Profile {
+        /// The profile file (`<profile>` for one not read from a file).
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// No encoder port of the profile has this name.
     #[error("unknown encoder port '{name}' (known: {known})")]
-    UnknownPort { name: String, known: String },
+    UnknownPort {
+        /// The name asked for.
+        name: String,
+        /// The profile's ports, comma-separated.
+        known: String,
+    },
+    /// No camera of the profile has this name.
     #[error("unknown camera '{name}' (known: {known})")]
-    UnknownCamera { name: String, known: String },
+    UnknownCamera {
+        /// The name asked for.
+        name: String,
+        /// The profile's cameras, comma-separated.
+        known: String,
+    },
 }
 
 fn suggestion_text(suggestion: &Option<String>) -> String {

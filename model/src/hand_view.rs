@@ -17,6 +17,7 @@ pub struct HandGeometry {
 /// The hand pose and the projected fingertips of one camera at one configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HandView {
+    /// The pose of the hand link in the camera's optical frame.
     pub camera_from_hand: Isometry3<f64>,
     /// In the order of [`HandGeometry::fingertips`]; `None` behind the camera.
     pub tips: Vec<Option<Point2<f64>>>,

@@ -5,6 +5,8 @@
 //! Joint positions `q` are one `f64` per moving joint, in radians (metres for prismatic
 //! joints), in the order of [`Robot::joints`]' moving joints ([`Robot::variable_names`]).
 
+#![warn(missing_docs)]
+
 mod camera;
 mod chain;
 mod encoders;
@@ -50,24 +52,33 @@ pub struct Robot {
     meshes: Vec<LinkMesh>,
 }
 
+/// A URDF link: its name, the joint it hangs from, and the moving body it is attached to.
 #[derive(Debug, Clone)]
 pub struct Link {
+    /// The link's name in the URDF.
     pub name: String,
+    /// Index of the joint whose child this link is; `None` for the root link.
     pub parent_joint: Option<usize>,
     /// The moving body this link is rigidly attached to, and its pose in that body.
     body: usize,
     body_from_link: Isometry3<f64>,
 }
 
+/// The URDF joint types the model supports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JointKind {
+    /// Rotates about its axis between limits.
     Revolute,
+    /// Rotates about its axis without limits.
     Continuous,
+    /// Slides along its axis between limits (metres).
     Prismatic,
+    /// Does not move; folded into the body above it.
     Fixed,
 }
 
 impl JointKind {
+    /// The type's name as URDF spells it.
     pub fn as_str(self) -> &'static str {
         match self {
             JointKind::Revolute => "revolute",
@@ -81,20 +92,30 @@ impl JointKind {
 /// Position limits (radians or metres; infinite for continuous joints) and the speed limit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointLimits {
+    /// Lowest position (radians or metres).
     pub lower: f64,
+    /// Highest position (radians or metres).
     pub upper: f64,
+    /// Speed limit from the URDF (radians or metres per second).
     pub velocity: f64,
 }
 
+/// A URDF joint between a parent and a child link.
 #[derive(Debug, Clone)]
 pub struct Joint {
+    /// The joint's name in the URDF.
     pub name: String,
+    /// The joint's type.
     pub kind: JointKind,
+    /// Index of the parent link.
     pub parent_link: usize,
+    /// Index of the child link.
     pub child_link: usize,
     /// The joint frame in the parent link (URDF `<origin>`).
     pub parent_from_joint: Isometry3<f64>,
+    /// The unit axis of rotation or translation, in the joint frame.
     pub axis: Unit<Vector3<f64>>,
+    /// Position and speed limits.
     pub limits: JointLimits,
     /// Index in `q`, for moving joints.
     pub variable: Option<usize>,
@@ -103,8 +124,11 @@ pub struct Joint {
 /// All visuals of one link merged into one mesh in the link frame.
 #[derive(Debug, Clone)]
 pub struct LinkMesh {
+    /// Index of the link the mesh belongs to.
     pub link: usize,
+    /// The link's visuals merged, in the link frame (metres).
     pub mesh: TriMesh,
+    /// The RGBA colour of the link's first visual that names one, if any.
     pub color: Option<[f32; 4]>,
 }
 
@@ -162,6 +186,7 @@ impl Robot {
         urdf::parse(xml, source, options)
     }
 
+    /// The robot's name in the URDF.
     pub fn name(&self) -> &str {
         &self.name
     }
@@ -171,6 +196,7 @@ impl Robot {
         &self.source
     }
 
+    /// All links, in URDF order.
     pub fn links(&self) -> &[Link] {
         &self.links
     }
@@ -180,6 +206,7 @@ impl Robot {
         &self.joints
     }
 
+    /// The meshes of the links with visual geometry (none when meshes were not loaded).
     pub fn meshes(&self) -> &[LinkMesh] {
         &self.meshes
     }
@@ -199,10 +226,12 @@ impl Robot {
         &self.joints[self.variables[variable]]
     }
 
+    /// The names of the moving joints, in the order of `q`.
     pub fn variable_names(&self) -> impl Iterator<Item = &str> {
         self.variables.iter().map(|&j| self.joints[j].name.as_str())
     }
 
+    /// The index of the link named `name`.
     pub fn link_index(&self, name: &str) -> Result<usize, ModelError> {
         self.links
             .iter()

@@ -13,6 +13,7 @@ pub struct LinkPoses {
 }
 
 impl LinkPoses {
+    /// The chains from `camera`'s optical frame to each of `links` (link indices).
     pub fn new(robot: &Robot, camera: &Camera, links: &[usize]) -> Result<LinkPoses, ModelError> {
         let chains = links
             .iter()
@@ -28,6 +29,7 @@ impl LinkPoses {
         Ok(LinkPoses { links: links.to_vec(), chains })
     }
 
+    /// The link indices, in the order poses are written.
     pub fn links(&self) -> &[usize] {
         &self.links
     }
@@ -48,7 +50,9 @@ impl LinkPoses {
 /// arm down), their meshes, and their poses in every camera.
 #[derive(Debug, Clone)]
 pub struct PartSet {
+    /// Indices of the drawn links, each with a mesh, in the order of `meshes`.
     pub links: Vec<usize>,
+    /// Each drawn link's mesh, in its link frame.
     pub meshes: Vec<crate::TriMesh>,
     per_camera: Vec<LinkPoses>,
 }
@@ -71,6 +75,7 @@ impl PartSet {
         Ok(PartSet { links, meshes, per_camera })
     }
 
+    /// Number of cameras the poses are computed for.
     pub fn cameras(&self) -> usize {
         self.per_camera.len()
     }

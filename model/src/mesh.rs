@@ -5,7 +5,9 @@ use nalgebra::{Isometry3, Point3, Vector3};
 /// A triangle mesh in one frame, in metres. Triangles wind counter-clockwise seen from outside.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TriMesh {
+    /// Vertex positions (metres).
     pub vertices: Vec<[f32; 3]>,
+    /// Vertex indices of each triangle, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
 }
 

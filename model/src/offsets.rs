@@ -29,6 +29,7 @@ impl JointOffsets {
         JointOffsets { names: Vec::new(), variables: Vec::new(), dof: robot.dof() }
     }
 
+    /// The joints' names, in the order of the offsets.
     pub fn names(&self) -> &[String] {
         &self.names
     }
@@ -38,10 +39,12 @@ impl JointOffsets {
         &self.variables
     }
 
+    /// Number of joints in the set.
     pub fn len(&self) -> usize {
         self.variables.len()
     }
 
+    /// Whether the set has no joints.
     pub fn is_empty(&self) -> bool {
         self.variables.is_empty()
     }

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 /// folders (`DIR/NAME/meshes/...`) or is itself the package folder named `NAME`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PackagePath {
+    /// The folders, searched in order.
     pub dirs: Vec<PathBuf>,
 }
 

@@ -15,13 +15,18 @@ use crate::{Camera, EncoderMap, Intrinsics, JointOffsets, ModelError, Robot};
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProfileSpec {
+    /// The profile's name; the URDF's robot name when omitted.
     pub name: Option<String>,
+    /// The joints calibrated when none are named.
     #[serde(default)]
     pub calibrated_joints: Vec<String>,
+    /// The robot's cameras.
     #[serde(default)]
     pub cameras: Vec<CameraSpec>,
+    /// The encoder ports.
     #[serde(default)]
     pub ports: Vec<PortSpec>,
+    /// The joints driven by combinations of port values.
     #[serde(default)]
     pub couplings: Vec<CouplingSpec>,
 }
@@ -31,15 +36,25 @@ pub struct ProfileSpec {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
+    /// The camera's name.
     pub name: String,
+    /// The link the camera is attached to.
     pub link: String,
+    /// The optical frame's position in the link (metres).
     pub xyz: Option<[f64; 3]>,
+    /// The optical frame's roll, pitch and yaw in the link (degrees, fixed axes x, y, z).
     pub rpy_deg: Option<[f64; 3]>,
+    /// Image width (pixels).
     pub width: u32,
+    /// Image height (pixels).
     pub height: u32,
+    /// Focal length along x (pixels).
     pub fx: f64,
+    /// Focal length along y (pixels).
     pub fy: f64,
+    /// Principal point's x coordinate (pixels).
     pub cx: f64,
+    /// Principal point's y coordinate (pixels).
     pub cy: f64,
 }
 
@@ -48,7 +63,9 @@ pub struct CameraSpec {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PortSpec {
+    /// The port's name.
     pub name: String,
+    /// The names of the port's values, in wire order.
     pub values: Vec<String>,
 }
 
@@ -56,11 +73,14 @@ pub struct PortSpec {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CouplingSpec {
+    /// The URDF joint the coupling drives.
     pub joint: String,
+    /// The gain of each port value in the sum, by value name.
     pub terms: BTreeMap<String, f64>,
 }
 
 impl ProfileSpec {
+    /// Reads a profile file without checking it against a robot.
     pub fn load(path: &Path) -> Result<ProfileSpec, ModelError> {
         let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: path.to_owned(), source })?;
         toml::from_str(&text).map_err(|e| ModelError::Profile { path: path.to_owned(), message: e.to_string() })
@@ -70,9 +90,13 @@ impl ProfileSpec {
 /// A profile checked against its robot: every link, joint and value name resolved.
 #[derive(Debug, Clone)]
 pub struct RobotProfile {
+    /// The profile's name (the URDF's robot name when the file gives none).
     pub name: String,
+    /// The profile file it was read from; `None` for a profile built in code.
     pub source: Option<PathBuf>,
+    /// The robot's cameras, resolved to links.
     pub cameras: Vec<Camera>,
+    /// The encoder ports and couplings, resolved to joints.
     pub encoders: EncoderMap,
     /// The joints calibrated when none are named (may be empty).
     pub calibrated_joints: JointOffsets,
@@ -102,6 +126,7 @@ impl RobotProfile {
         }
     }
 
+    /// Checks a profile as written against `robot`; `source` names it in errors.
     pub fn from_spec(spec: &ProfileSpec, robot: &Robot, source: Option<&Path>) -> Result<RobotProfile, ModelError> {
         let path = source.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("<profile>"));
         let in_profile = |e: ModelError| ModelError::Profile { path: path.clone(), message: e.to_string() };
@@ -128,6 +153,7 @@ impl RobotProfile {
         Ok(())
     }
 
+    /// The camera named `name`.
     pub fn camera(&self, name: &str) -> Result<&Camera, ModelError> {
         self.cameras.iter().find(|c| c.name == name).ok_or_else(|| ModelError::UnknownCamera {
             name: name.to_owned(),

@@ -12,6 +12,7 @@ use crate::{Body, Joint, JointKind, JointLimits, Link, LinkMesh, ModelError, Mot
 /// How to load a robot description.
 #[derive(Debug, Clone)]
 pub struct LoadOptions {
+    /// Where `package://` mesh references are looked up.
     pub package_path: PackagePath,
     /// Load visual meshes; kinematics-only users can skip the I/O.
     pub meshes: bool,

@@ -26,6 +26,7 @@ pub struct RendererOptions {
     pub depth_edge_m: f32,
     /// Near and far planes (metres): nothing of an arm in front of the eyes is clipped.
     pub near_m: f32,
+    /// The far clipping plane (metres).
     pub far_m: f32,
     /// Pixels rendered beyond each side of the image. An edge there counts in
     /// [`ChamferSum::edge_pixels`] but not in [`ChamferSum::visible_pixels`] nor in
@@ -109,6 +110,7 @@ impl BatchRenderer {
         })
     }
 
+    /// The adapter the renderer runs on.
     pub fn adapter(&self) -> &AdapterReport {
         &self.gpu.report
     }
@@ -123,6 +125,7 @@ impl BatchRenderer {
         self.layout.capacity
     }
 
+    /// The settings the renderer was made with.
     pub fn options(&self) -> &RendererOptions {
         &self.options
     }

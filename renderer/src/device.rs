@@ -8,7 +8,9 @@ use crate::RenderError;
 pub enum AdapterChoice {
     /// A hardware GPU when there is one, else a software rasteriser.
     Auto,
+    /// A hardware GPU only.
     Hardware,
+    /// A software rasteriser only (lavapipe or llvmpipe).
     Software,
 }
 
@@ -38,8 +40,11 @@ impl std::str::FromStr for AdapterChoice {
 /// What the adapter is, for logs, benchmark JSON and the service's info call.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct AdapterReport {
+    /// The adapter's name as the driver reports it.
     pub name: String,
+    /// The graphics API in lower case (`vulkan`, `gl`).
     pub backend: String,
+    /// The kind of device in lower case (`discretegpu`, `integratedgpu`, `cpu`, ...).
     pub device_type: String,
 }
 
@@ -52,9 +57,13 @@ impl std::fmt::Display for AdapterReport {
 /// An open device and its queue.
 #[derive(Debug)]
 pub struct Gpu {
+    /// The open device.
     pub device: wgpu::Device,
+    /// The device's queue.
     pub queue: wgpu::Queue,
+    /// The adapter's limits, all requested for the device.
     pub limits: wgpu::Limits,
+    /// What the adapter is.
     pub report: AdapterReport,
 }
 

@@ -6,7 +6,9 @@ use crate::edges::{DEPTH_MASK, DEPTH_UNIT, PART_SHIFT, is_edge};
 /// One view read back from the GPU.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ViewImages {
+    /// The view's width (pixels).
     pub width: u32,
+    /// The view's height (pixels).
     pub height: u32,
     packed: Vec<u32>,
     shade: Vec<u8>,

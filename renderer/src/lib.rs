@@ -10,6 +10,8 @@
 //!   and image readback ([`ViewImages`]).
 //! - [`ReferenceScorer`]: the same renders scored on the CPU, to check the GPU.
 
+#![warn(missing_docs)]
+
 mod atlas;
 mod batch;
 mod device;

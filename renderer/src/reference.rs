@@ -9,6 +9,7 @@ use crate::BatchRenderer;
 use crate::batch::to_score_error;
 use crate::edges::edge_weight;
 
+/// A [`Scorer`] that renders on the GPU and computes edges and Chamfer sums on the CPU.
 #[derive(Debug)]
 pub struct ReferenceScorer {
     renderer: BatchRenderer,
@@ -16,6 +17,7 @@ pub struct ReferenceScorer {
 }
 
 impl ReferenceScorer {
+    /// A scorer on `renderer`'s parts and cameras.
     pub fn new(renderer: BatchRenderer) -> ReferenceScorer {
         ReferenceScorer { renderer, distances: Vec::new() }
     }

@@ -8,8 +8,11 @@ use nalgebra::Isometry3;
 /// row-major, `width × height` values.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DistanceImage {
+    /// Image width (pixels).
     pub width: u32,
+    /// Image height (pixels).
     pub height: u32,
+    /// The distances, row-major (pixels).
     pub data: Vec<f32>,
 }
 
@@ -32,6 +35,7 @@ impl DistanceImage {
         Ok(DistanceImage { width, height, data })
     }
 
+    /// The distance at column `x`, row `y` (pixels).
     pub fn at(&self, x: u32, y: u32) -> f32 {
         self.data[(y * self.width + x) as usize]
     }
@@ -71,7 +75,9 @@ impl DistanceImage {
 /// pixel's edge weight: ½ for each side of an outline it lies on.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ChamferSum {
+    /// Σ E·D over the model's edge pixels inside the image (pixels).
     pub weighted: f64,
+    /// Σ E over all the model's edge pixels, the renderer's margin included.
     pub edge_pixels: f64,
     /// Σ E over the pixels inside the image (a renderer's margin excluded); `weighted` sums
     /// over these alone.
@@ -95,10 +101,13 @@ impl ChamferSum {
     }
 }
 
+/// An error of a [`Scorer`]: bad input, or a failure of the renderer behind it.
 #[derive(Debug, thiserror::Error)]
 pub enum ScoreError {
+    /// The distance images, poses or output buffers cannot work; the message says why.
     #[error("{0}")]
     Input(String),
+    /// The renderer failed (no device, a failed readback); the message says how.
     #[error("renderer: {0}")]
     Backend(String),
 }

@@ -178,7 +178,7 @@ fn simulate_calibrate_and_evaluate_run_end_to_end_on_a_small_set() {
     assert_eq!(last["hand_in_camera"]["translation_m"].as_array().map(Vec::len), Some(3));
     for camera in ["left", "right"] {
         for when in ["uncalibrated", "calibrated"] {
-            assert!(last["fingertips_px"][camera][when]["index_tip"].is_array(), "{camera} {when} index tip");
+            assert!(last["fingertips_px"][camera][when]["r_index_tip"].is_array(), "{camera} {when} index tip");
         }
     }
 

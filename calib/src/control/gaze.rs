@@ -10,14 +10,25 @@ use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 
 use bodyschema_model::{Camera, Chain, ModelError, Robot};
 
+/// An error of the gaze geometry: a model error, or a point the eyes cannot fixate.
 #[derive(Debug, thiserror::Error)]
 pub enum GazeError {
+    /// The robot model failed (an unknown joint or link, wrong joint positions).
     #[error(transparent)]
     Model(#[from] ModelError),
     /// The point cannot be fixated: it lies beyond the neck's or the eyes' range, behind
     /// the head, or too close for the eyes to converge on.
     #[error("cannot fixate ({x:.3}, {y:.3}, {z:.3}) m: {why}")]
-    Unreachable { x: f64, y: f64, z: f64, why: String },
+    Unreachable {
+        /// The point's x in the root frame (metres).
+        x: f64,
+        /// The point's y in the root frame (metres).
+        y: f64,
+        /// The point's z in the root frame (metres).
+        z: f64,
+        /// Why the eyes cannot fixate it.
+        why: String,
+    },
 }
 
 /// The head's gaze joints and the eyes' chains from the root frame.
@@ -205,6 +216,7 @@ impl GazeModel {
 /// diagonal G is this matrix's dominant part).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GazeController {
+    /// G = λ·(∂x/∂q_gaze)⁻¹, mapping the stereo error (pixels) to q̇_gaze (radians per second).
     pub gain: Matrix3<f64>,
 }
 

@@ -46,10 +46,12 @@ impl JointSubset {
         })
     }
 
+    /// Number of joints in the subset.
     pub fn len(&self) -> usize {
         self.variables.len()
     }
 
+    /// Whether the subset has no joints.
     pub fn is_empty(&self) -> bool {
         self.variables.is_empty()
     }
@@ -59,14 +61,17 @@ impl JointSubset {
         &self.variables
     }
 
+    /// The joints' names, in the subset's order.
     pub fn names(&self) -> &[String] {
         &self.names
     }
 
+    /// The joints' lower position limits (radians or metres), in the subset's order.
     pub fn lower(&self) -> &[f64] {
         &self.lower
     }
 
+    /// The joints' upper position limits (radians or metres), in the subset's order.
     pub fn upper(&self) -> &[f64] {
         &self.upper
     }

@@ -21,10 +21,13 @@ use bodyschema_model::{Camera, Chain, ModelError, Robot};
 use super::limits::{JointSubset, hold_at_limits};
 use crate::settings::{first_negative, first_not_positive};
 
+/// An error of the servo controller: settings that cannot work, or a model error.
 #[derive(Debug, thiserror::Error)]
 pub enum ServoError {
+    /// The settings cannot work (or no joints were given to move); the message names the setting.
     #[error("servo settings: {0}")]
     Config(String),
+    /// The robot model failed (an unknown joint or link, wrong joint positions).
     #[error(transparent)]
     Model(#[from] ModelError),
 }
@@ -34,7 +37,9 @@ pub enum ServoError {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum Gain {
+    /// One gain for all six components (1/s).
     Scalar(f64),
+    /// One gain per component, translation x, y, z then θu x, y, z (1/s).
     PerComponent([f64; 6]),
 }
 
@@ -62,12 +67,14 @@ pub struct ServoConfig {
     /// Damped least squares near singularities: damping grows from 0 to `damping` as the
     /// smallest singular value of J_s falls below `singular_threshold`.
     pub damping: f64,
+    /// The smallest singular value of J_s below which damping starts.
     pub singular_threshold: f64,
     /// Null-space motion away from the joint limits, −k·∇M(q) projected on the task's null
     /// space (0: none).
     pub null_space_gain: f64,
     /// The goal is reached when ‖t‖ and θ fall below these (metres, radians).
     pub stop_translation_m: f64,
+    /// The rotation θ below which the goal counts as reached (radians).
     pub stop_rotation_rad: f64,
 }
 
@@ -154,10 +161,12 @@ impl ServoModel {
         self.joints.variables()
     }
 
+    /// The position limits (lower, upper) of controlled joint `joint` (radians or metres).
     pub fn limits(&self, joint: usize) -> (f64, f64) {
         (self.joints.lower()[joint], self.joints.upper()[joint])
     }
 
+    /// The URDF speed limit of controlled joint `joint` (rad/s or m/s; 1 where the URDF gives none).
     pub fn max_velocity(&self, joint: usize) -> f64 {
         self.max_velocity[joint]
     }
@@ -341,15 +350,19 @@ pub fn servo_step(
 /// How a run of the controller ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum RunStatus {
+    /// The goal was reached.
     Converged,
     /// The error stopped shrinking before the goal: the goal is out of reach (or blocked by
     /// joint limits); `closest` is the nearest hand pose reached and `error` its e.
     Unreachable {
+        /// The nearest hand pose reached, in the eye frame.
         closest: Isometry3<f64>,
+        /// e = [t (m), θu (rad)] at that pose.
         error: [f64; 6],
     },
     /// Still improving when the step budget ran out.
     StepLimit {
+        /// e = [t (m), θu (rad)] when the budget ran out.
         error: [f64; 6],
     },
 }
@@ -365,6 +378,7 @@ pub struct Progress {
 }
 
 impl Progress {
+    /// A watch that stalls after `patience` steps (at least 1) without `min_improvement` (relative).
     pub fn new(patience: usize, min_improvement: f64) -> Progress {
         Progress { patience: patience.max(1), min_improvement, best: f64::INFINITY, since_best: 0 }
     }
@@ -388,8 +402,11 @@ impl Progress {
 /// One sample of a run, for plots.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSample {
+    /// Time since the start of the run (seconds).
     pub time_s: f64,
+    /// e = [t (m), θu (rad)] before the step.
     pub error: [f64; 6],
+    /// The commanded joint velocities (rad/s), in [`ServoModel::joint_names`] order.
     pub velocities: Vec<f64>,
 }
 
@@ -398,9 +415,13 @@ pub struct RunSample {
 /// test bench of the law.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Run {
+    /// The joint positions at the end (the closest ones when unreachable), every robot variable.
     pub q: Vec<f64>,
+    /// How the run ended.
     pub status: RunStatus,
+    /// Number of control steps run.
     pub steps: usize,
+    /// One sample per step.
     pub samples: Vec<RunSample>,
 }
 

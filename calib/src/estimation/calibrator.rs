@@ -18,18 +18,30 @@ use crate::vision::{self, EdgeOptions, Image8, VisionError};
 /// What can stop a calibrator; each names the setting, camera or state at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum CalibratorError {
+    /// The settings cannot work; the message names the setting.
     #[error("calibrator settings: {0}")]
     Settings(String),
+    /// The images, a snapshot or a renderer do not fit this calibrator; the message says how.
     #[error("{0}")]
     Input(String),
+    /// Finding the edges of a camera's image failed; `camera` names it.
     #[error("camera '{camera}': {source}")]
-    Vision { camera: String, source: VisionError },
+    Vision {
+        /// The camera's name.
+        camera: String,
+        /// The edge detection's error.
+        source: VisionError,
+    },
+    /// The shared renderer's lock is poisoned: a panic happened while it was in use.
     #[error("the shared renderer failed earlier (a panic while it was in use)")]
     RendererPoisoned,
+    /// The particle filter or the refinement failed.
     #[error(transparent)]
     Filter(#[from] FilterError),
+    /// The renderer could not be made or failed.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// The robot model failed (an unknown joint or link, wrong joint positions).
     #[error(transparent)]
     Model(#[from] ModelError),
 }
@@ -39,15 +51,18 @@ type Result<T, E = CalibratorError> = std::result::Result<T, E>;
 /// The calibrator's settings (the CLI's flags).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CalibratorSettings {
+    /// The particle filter's settings.
     pub filter: FilterConfig,
     /// Frames scored together (the newest included) and the used frames between them.
     pub window: usize,
+    /// Used frames between two frames of the window.
     pub window_spacing: usize,
     /// Distances beyond this count as this (pixels).
     pub truncate_px: f64,
     /// Coarse to fine: the cap starts at this (pixels) and falls linearly to `truncate_px`
     /// over the first `coarse_frames` used frames (0 frames: `truncate_px` throughout).
     pub truncate_start_px: f64,
+    /// Used frames over which the distance cap falls from `truncate_start_px` to `truncate_px`.
     pub coarse_frames: usize,
     /// How each camera image's edges are found.
     pub edges: EdgeOptions,
@@ -75,6 +90,7 @@ impl Default for CalibratorSettings {
     }
 }
 
+/// A running calibration: the particle filter, its frame window, the renderer and the kept frames.
 #[derive(Debug)]
 pub struct Calibrator {
     gpu: Arc<Gpu>,
@@ -94,11 +110,14 @@ pub struct Calibrator {
 /// What [`Calibrator::wide_search`] found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WideSearch {
+    /// The offsets the search found (radians), one per calibrated joint.
     pub offsets: Vec<f64>,
+    /// CMA-ES generations run.
     pub generations: usize,
     /// d̄ over the kept frames at the fine cap, of the search's offsets and of the filter's
     /// estimate, both charged against the better of the two.
     pub chamfer_px: f64,
+    /// The same for the filter's estimate (pixels).
     pub filter_chamfer_px: f64,
     /// The search's offsets fit better and replace the filter's estimate as the refinement's start.
     pub adopted: bool,
@@ -134,6 +153,7 @@ impl Calibrator {
         Ok(Arc::new(Mutex::new(BatchRenderer::new(gpu, &parts.meshes, &intrinsics, scoring_options())?)))
     }
 
+    /// A calibrator with a renderer of its own (see [`Calibrator::renderer_for`]).
     pub fn new(
         gpu: Arc<Gpu>,
         parts: PartSet,
@@ -213,22 +233,27 @@ impl Calibrator {
         Ok(())
     }
 
+    /// The cameras whose images each frame holds, in order.
     pub fn cameras(&self) -> &[Camera] {
         &self.cameras
     }
 
+    /// The graphics adapter the calibrator renders on.
     pub fn adapter(&self) -> &AdapterReport {
         &self.gpu.report
     }
 
+    /// The particle filter.
     pub fn filter(&self) -> &ParticleFilter {
         &self.filter
     }
 
+    /// The filter's current estimate; `None` before a frame was used.
     pub fn estimate(&self) -> Option<&Estimate> {
         self.filter.estimate()
     }
 
+    /// The joints being calibrated.
     pub fn offsets(&self) -> &JointOffsets {
         &self.offsets
     }

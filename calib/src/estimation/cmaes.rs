@@ -22,18 +22,24 @@ pub struct CmaConfig {
     pub initial_sigma: f64,
     /// Stop when the step size falls below this, or after this many generations.
     pub min_sigma: f64,
+    /// The most generations run.
     pub generations: usize,
     /// Every variable is kept within ± this.
     pub bound: f64,
+    /// Seed of the random draws.
     pub seed: u64,
 }
 
 /// What [`minimise`] found: the best candidate scored (the start included).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CmaResult {
+    /// The best candidate.
     pub best: Vec<f64>,
+    /// The objective's value at `best`.
     pub value: f64,
+    /// Generations run.
     pub generations: usize,
+    /// Candidates scored, the start included.
     pub evaluations: usize,
 }
 

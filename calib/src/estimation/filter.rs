@@ -24,15 +24,20 @@ pub const DEFAULT_MISSING_EDGE_FRACTION: f64 = 0.5;
 /// need a wider initial spread.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FilterConfig {
+    /// Number of particles M (at least 2).
     pub particles: usize,
     /// Standard deviation of the initial offsets (degrees).
     pub initial_spread_deg: f64,
     /// Artificial noise: starting spread, bounds, and the factors applied after a cycle with
     /// and without resampling (degrees).
     pub noise_start_deg: f64,
+    /// The artificial noise's smallest spread (degrees).
     pub noise_min_deg: f64,
+    /// The artificial noise's largest spread (degrees).
     pub noise_max_deg: f64,
+    /// Factor on the noise's spread after a cycle that resampled.
     pub noise_shrink: f64,
+    /// Factor on the noise's spread after a cycle that did not resample.
     pub noise_grow: f64,
     /// Likelihood exp(−λ·d̄), d̄ in pixels (1/px: a pixel of fit is worth a factor e).
     pub lambda: f64,
@@ -42,6 +47,7 @@ pub struct FilterConfig {
     pub resample_below: f64,
     /// Kernel density smoothing of the estimate: kernel width (degrees) and weight α.
     pub kde_sigma_deg: f64,
+    /// The weight α of the kernel density in the smoothed weights.
     pub kde_alpha: f64,
     /// A frame whose best particles show fewer model edge pixels (all cameras) is skipped.
     pub min_edge_pixels: f64,
@@ -52,6 +58,7 @@ pub struct FilterConfig {
     /// shows fewer edges than one seen flat); charging those too favours hypotheses that
     /// look bigger, such as a wrist pitched 20° toward the camera.
     pub missing_edge_px: f64,
+    /// The fraction of the median particle's edge pixels below which missing ones are charged.
     pub missing_edge_fraction: f64,
     /// Offsets are kept within ± this (degrees): encoder offsets beyond it are not offsets.
     pub max_offset_deg: f64,
@@ -65,6 +72,7 @@ pub struct FilterConfig {
     /// On the first frame that shows the hand, this many times M draws from the prior are
     /// scored and the M best start the filter (1 or 0: the M draws alone).
     pub screening: usize,
+    /// Seed of the filter's random stream.
     pub seed: u64,
 }
 
@@ -139,14 +147,19 @@ impl FilterConfig {
     }
 }
 
+/// An error of the particle filter, the frame window or the refinement.
 #[derive(Debug, thiserror::Error)]
 pub enum FilterError {
+    /// The settings cannot work; the message names the setting.
     #[error("filter settings: {0}")]
     Config(String),
+    /// The scores, sizes or snapshot given do not fit the filter; the message says how.
     #[error("{0}")]
     Input(String),
+    /// The scorer (the renderer behind it) failed.
     #[error(transparent)]
     Score(#[from] bodyschema_renderer::ScoreError),
+    /// The robot model failed while posing the particles (wrong joint positions).
     #[error(transparent)]
     Model(#[from] bodyschema_model::ModelError),
 }
@@ -158,6 +171,7 @@ pub struct Estimate {
     pub offsets: Vec<f64>,
     /// Weighted mean and per-joint standard deviation of the particles (radians).
     pub mean: Vec<f64>,
+    /// The particles' weighted standard deviation per joint (radians).
     pub std: Vec<f64>,
     /// The Chamfer mean d̄ of the estimate's particle (pixels).
     pub chamfer_px: f64,
@@ -172,7 +186,9 @@ pub struct FrameOutcome {
     pub used: bool,
     /// Model edge pixels of the best particle in the frame's first cycle (all cameras).
     pub best_edge_pixels: f64,
+    /// The artificial noise's spread after the frame (degrees).
     pub noise_deg: f64,
+    /// Cycles of the frame that resampled.
     pub resamples: usize,
     /// The smallest likelihood sharpness a cycle used (λ unless tempered), per pixel.
     pub lambda: f64,
@@ -181,18 +197,31 @@ pub struct FrameOutcome {
 /// The filter's whole state, for saving and restoring a session bit for bit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FilterSnapshot {
+    /// The filter's settings, the missing-edge charge as last set.
     pub config: FilterConfig,
+    /// Number of joints whose offsets are estimated.
     pub joints: usize,
+    /// M × joints offsets, particle-major (radians).
     pub particles: Vec<f64>,
+    /// The particles' unnormalised log-weights.
     pub log_weights: Vec<f64>,
+    /// The artificial noise's current spread (radians).
     pub noise_rad: f64,
+    /// The seed of the filter's ChaCha8 random stream.
     pub rng_seed: [u8; 32],
+    /// The ChaCha8 stream number.
     pub rng_stream: u64,
+    /// The position in the random stream (in 32-bit words).
     pub rng_word_pos: u128,
+    /// The last estimate; `None` before a frame was used.
     pub estimate: Option<Estimate>,
+    /// The median particle's edge pixels in the last cycle (the missing-edge charge's base).
     pub typical_edges: f64,
+    /// The median particle's edge pixels beyond the image in the last cycle.
     pub typical_outside: f64,
+    /// Frames that changed the filter.
     pub frames_used: usize,
+    /// Frames skipped because the hand was not visible enough.
     pub frames_skipped: usize,
     /// The normalised weights of the last cycle (empty before the first); the cloud's
     /// principal axes are weighted by them.
@@ -242,6 +271,7 @@ impl ParticleFilter {
         ParticleFilter::restore(snapshot)
     }
 
+    /// A filter at its prior: M particles of `joints` offsets drawn around 0 with the initial spread.
     pub fn new(config: FilterConfig, joints: usize) -> Result<ParticleFilter, FilterError> {
         config.check()?;
         if joints == 0 {
@@ -267,6 +297,7 @@ impl ParticleFilter {
         })
     }
 
+    /// The filter's settings.
     pub fn config(&self) -> &FilterConfig {
         &self.config
     }
@@ -279,6 +310,7 @@ impl ParticleFilter {
         }
     }
 
+    /// Number of joints whose offsets are estimated.
     pub fn joints(&self) -> usize {
         self.joints
     }
@@ -293,6 +325,7 @@ impl ParticleFilter {
         &self.particles
     }
 
+    /// The last estimate; `None` before a frame was used.
     pub fn estimate(&self) -> Option<&Estimate> {
         self.estimate.as_ref()
     }
@@ -317,10 +350,12 @@ impl ParticleFilter {
         order.iter().map(|&k| eigen.eigenvectors.column(k).iter().copied().collect()).collect()
     }
 
+    /// Frames that changed the filter.
     pub fn frames_used(&self) -> usize {
         self.frames_used
     }
 
+    /// Frames skipped because the hand was not visible enough.
     pub fn frames_skipped(&self) -> usize {
         self.frames_skipped
     }
@@ -625,6 +660,7 @@ impl ParticleFilter {
         Estimate { offsets: self.particle(best).to_vec(), mean, std, chamfer_px, confidence }
     }
 
+    /// The filter's whole state, for saving.
     pub fn snapshot(&self) -> FilterSnapshot {
         FilterSnapshot {
             config: self.config,

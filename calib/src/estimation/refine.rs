@@ -16,6 +16,7 @@ pub struct RefineConfig {
     /// The CMA-ES spread and the probe spacing start here; the spacing halves after each
     /// step that finds nothing better, down to the smallest (degrees).
     pub initial_step_deg: f64,
+    /// The smallest probe spacing and CMA-ES spread (degrees): both stop below it.
     pub min_step_deg: f64,
     /// The missing-edge charge, as in [`FilterConfig::missing_edge_px`](super::FilterConfig::missing_edge_px)
     /// and [`FilterConfig::missing_edge_fraction`](super::FilterConfig::missing_edge_fraction)
@@ -23,17 +24,20 @@ pub struct RefineConfig {
     /// shows and a candidate hides (fraction 1): its start is one hypothesis near the answer,
     /// and any edge it may hide for free is an edge whose misfit it may hide.
     pub missing_edge_px: f64,
+    /// The fraction of the reference's edge pixels below which missing ones are charged.
     pub missing_edge_fraction: f64,
     /// Offsets are kept within ± this (degrees).
     pub max_offset_deg: f64,
     /// Before the pattern search: CMA-ES generations of this many candidates, from a
     /// spread of `initial_step_deg` until it falls below `min_step_deg` (0: none).
     pub population: usize,
+    /// CMA-ES generations at most.
     pub generations: usize,
     /// The CMA-ES stage charges missing and moved-out edges against each generation's
     /// median candidate (as the filter does against its cloud's) instead of the start:
     /// for a search whose start is far off, whose hand may be out of view.
     pub charge_against_population: bool,
+    /// Seed of the CMA-ES stage's random draws.
     pub seed: u64,
 }
 
@@ -57,12 +61,15 @@ impl Default for RefineConfig {
 /// What [`refine`] reached.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Refined {
+    /// The refined offsets (radians), one per joint.
     pub offsets: Vec<f64>,
     /// d̄ over all the frames scored, at the start and at the end (pixels).
     pub start_chamfer_px: f64,
+    /// The charged d̄ at the end (pixels).
     pub chamfer_px: f64,
     /// CMA-ES generations, then pattern-search steps.
     pub generations: usize,
+    /// Pattern-search steps run.
     pub iterations: usize,
 }
 

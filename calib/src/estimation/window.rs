@@ -7,7 +7,9 @@ use super::FilterError;
 /// One frame as the filter scores it: the measured joints and a distance image per camera.
 #[derive(Debug, Clone)]
 pub struct WindowFrame {
+    /// The measured joint positions, every robot variable, before offsets (radians or metres).
     pub measured: Vec<f64>,
+    /// One distance image per camera, in the cameras' order.
     pub distances: Vec<DistanceImage>,
 }
 
@@ -36,6 +38,7 @@ impl FrameWindow {
         Ok(FrameWindow { slots, spacing, recent: std::collections::VecDeque::new() })
     }
 
+    /// Number of frames scored together, the newest included.
     pub fn slots(&self) -> usize {
         self.slots
     }

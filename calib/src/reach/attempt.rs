@@ -27,6 +27,7 @@ pub struct ReachConfig {
     pub reached_px: f64,
     /// e_cl = min(1, final visual error / this) (pixels).
     pub visual_error_scale_px: f64,
+    /// Steps at most in each IK stage and in the visual loop.
     pub iterations: usize,
 }
 
@@ -39,6 +40,7 @@ impl Default for ReachConfig {
 /// How an attempt ended.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReachOutcome {
+    /// The visual loop brought the hand within `reached_px` of the target.
     pub reached: bool,
     /// The label R in [0, 1].
     pub r: f64,
@@ -46,7 +48,9 @@ pub struct ReachOutcome {
     pub joint_cost: f64,
     /// Final distance of the hand to the target (m) and the final visual error (pixels).
     pub distance_m: f64,
+    /// The final visual error (pixels, mean of both eyes; infinite when an eye lost sight).
     pub visual_error_px: f64,
+    /// The final positions of the arm's joints, in the model's joint order (radians).
     pub q_arm: Vec<f64>,
 }
 
@@ -58,6 +62,7 @@ impl ReachModel {
         Ok(ReachModel { chain, joints })
     }
 
+    /// The hand's position in the root frame at `q` (metres).
     pub fn hand(&self, q: &[f64]) -> Result<Point3<f64>, ModelError> {
         Ok(Point3::from(self.chain.forward(q)?.translation.vector))
     }
@@ -178,6 +183,7 @@ pub struct StereoEyes {
 }
 
 impl StereoEyes {
+    /// The eyes `cameras`, each with its chain to the frame `root` points are given in.
     pub fn new(robot: &Robot, cameras: &[Camera], root: &str) -> Result<StereoEyes, ModelError> {
         Ok(StereoEyes {
             cameras: cameras

@@ -31,7 +31,9 @@ pub struct LwprConfig {
     pub penalty: f64,
     /// Forgetting factor: start, end, and the annealing rate λ ← τ·λ + (1 − τ)·λ_final.
     pub init_lambda: f64,
+    /// The forgetting factor's final value λ_final.
     pub final_lambda: f64,
+    /// The annealing rate τ of the forgetting factor.
     pub tau_lambda: f64,
     /// A projection is added when the last one's leave-one-out error is below this fraction
     /// of the one before.
@@ -44,10 +46,12 @@ pub struct LwprConfig {
     /// incremental delta-bar-delta on log α), and its rate.
     #[serde(default)]
     pub meta: bool,
+    /// The meta-learning rate (used when `meta` is on).
     #[serde(default = "default_meta_rate")]
     pub meta_rate: f64,
     /// Input and output scales: the model learns on x / norm_in and y / norm_out.
     pub norm_in: Vec<f64>,
+    /// The output's scale.
     pub norm_out: f64,
 }
 
@@ -128,12 +132,16 @@ impl LwprConfig {
     }
 }
 
+/// An error of LWPR or of a model built on it: settings, input or a model file.
 #[derive(Debug, thiserror::Error)]
 pub enum LwprError {
+    /// The settings cannot work; the message names the setting.
     #[error("LWPR settings: {0}")]
     Config(String),
+    /// A sample or query cannot be learnt or predicted (wrong length, not finite, out of range).
     #[error("LWPR input: {0}")]
     Input(String),
+    /// A model file cannot be written or read, or holds an invalid model; the message says why.
     #[error("LWPR model file: {0}")]
     Format(String),
 }
@@ -513,6 +521,7 @@ impl PartialEq for Scratch {
 /// A prediction and its predictive standard deviation (in output units).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prediction {
+    /// The predicted output (output units).
     pub value: f64,
     /// Infinite where no field is active.
     pub std: f64,
@@ -521,23 +530,28 @@ pub struct Prediction {
 }
 
 impl Lwpr {
+    /// An empty model (no receptive fields) with checked settings.
     pub fn new(config: LwprConfig) -> Result<Lwpr, LwprError> {
         config.validate()?;
         Ok(Lwpr { version: VERSION, config, fields: Vec::new(), updates: 0, pruned: 0, scratch: Scratch::default() })
     }
 
+    /// The model's settings.
     pub fn config(&self) -> &LwprConfig {
         &self.config
     }
 
+    /// Number of inputs.
     pub fn inputs(&self) -> usize {
         self.config.norm_in.len()
     }
 
+    /// Number of receptive fields.
     pub fn receptive_fields(&self) -> usize {
         self.fields.len()
     }
 
+    /// Number of samples learnt.
     pub fn updates(&self) -> u64 {
         self.updates
     }
@@ -675,10 +689,15 @@ impl Lwpr {
 /// The result of [`cross_benchmark`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CrossBenchmark {
+    /// The normalised mean squared error on the noiseless grid.
     pub nmse: f64,
+    /// Receptive fields of the trained model.
     pub receptive_fields: usize,
+    /// Mean time of one update (microseconds).
     pub update_us: f64,
+    /// Mean time of one prediction (microseconds).
     pub predict_us: f64,
+    /// Training samples learnt.
     pub samples: usize,
 }
 

@@ -31,7 +31,9 @@ const VERSION: u32 = 2;
 pub struct Attempt {
     /// q_gaze = [neck yaw, neck pitch, vergence] (radians).
     pub gaze: [f64; 3],
+    /// The attempt's label R in [0, 1].
     pub r: f64,
+    /// Whether the hand reached the target.
     pub reached: bool,
 }
 
@@ -44,6 +46,7 @@ pub struct ReachabilityMap {
     /// The q_gaze box attempts were drawn from (radians): LWPR's input scales, and where the
     /// map is trusted.
     pub lower: [f64; 3],
+    /// The box's upper corner (radians).
     pub upper: [f64; 3],
     lwpr: Lwpr,
     attempts: Vec<Attempt>,
@@ -139,6 +142,7 @@ fn lwpr_config(attempts: usize, norm_in: Vec<f64>) -> LwprConfig {
 pub struct Estimate {
     /// R, clamped to [0, 1] (the range of the labels).
     pub r: f64,
+    /// ∂R/∂q_gaze, J_RS (per radian).
     pub gradient: [f64; 3],
     /// LWPR's predictive standard deviation σ of R (infinite where no field is active).
     pub std: f64,
@@ -335,10 +339,12 @@ impl ReachabilityMap {
         })
     }
 
+    /// The attempts learnt from, in the order they came.
     pub fn attempts(&self) -> &[Attempt] {
         &self.attempts
     }
 
+    /// Number of LWPR receptive fields.
     pub fn receptive_fields(&self) -> usize {
         self.lwpr.receptive_fields()
     }

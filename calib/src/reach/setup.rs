@@ -13,16 +13,27 @@ use crate::control::gaze::{GazeError, GazeModel};
 /// What stops a reach setup; each names the arm or the part of the robot at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum ReachSetupError {
+    /// An arm name other than `right` or `left`.
     #[error("arm '{0}' is neither 'right' nor 'left'")]
     UnknownArm(String),
+    /// The arm's reaching model cannot be made (a missing joint or link); `source` says why.
     #[error("the {arm} arm: {source}")]
-    Arm { arm: &'static str, source: ModelError },
+    Arm {
+        /// The arm, `right` or `left`.
+        arm: &'static str,
+        /// The model's error.
+        source: ModelError,
+    },
+    /// The robot's head cannot serve the setup (its eyes' axes do not meet); the message says why.
     #[error("{0}")]
     Robot(String),
+    /// The robot model failed (an unknown joint, link or camera).
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// The gaze model could not be made.
     #[error(transparent)]
     Gaze(#[from] GazeError),
+    /// The whole-body model could not be made.
     #[error(transparent)]
     WholeBody(#[from] WholeBodyError),
 }
@@ -31,16 +42,20 @@ const ARM_JOINTS: [&str; 7] =
     ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_prosup", "wrist_pitch", "wrist_yaw"];
 /// The arms' rest posture between attempts (degrees, in `ARM_JOINTS` order).
 const ARM_REST_DEG: [f64; 7] = [-30.0, 30.0, 0.0, 45.0, 0.0, 0.0, 0.0];
+/// The torso joints that carry the head, yaw, pitch and roll.
 pub const TORSO: [&str; 3] = ["torso_yaw", "torso_pitch", "torso_roll"];
 
 /// One of the robot's two arms.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Arm {
+    /// The right arm (`r_` joints and links).
     Right,
+    /// The left arm (`l_` joints and links).
     Left,
 }
 
 impl Arm {
+    /// "right" or "left".
     pub fn name(self) -> &'static str {
         match self {
             Arm::Right => "right",
@@ -68,18 +83,26 @@ impl Arm {
 /// The attempt machinery for the head and one arm.
 #[derive(Debug, Clone)]
 pub struct ReachSetup {
+    /// The robot.
     pub robot: Robot,
+    /// The arm's name, "right" or "left".
     pub arm_name: &'static str,
+    /// The gaze of the head's two eyes, in the root frame.
     pub gaze: GazeModel,
+    /// The arm's reaching kinematics from the root frame to the hand.
     pub arm: ReachModel,
+    /// The eyes the visual loop sees through.
     pub eyes: StereoEyes,
+    /// The rest posture between attempts, every robot variable (radians).
     pub rest: Vec<f64>,
     /// The box q_gaze is drawn from (radians).
     pub lower: [f64; 3],
+    /// The box's upper corner (radians).
     pub upper: [f64; 3],
 }
 
 impl ReachSetup {
+    /// The setup of `robot`'s head (cameras `left` and `right` of `profile`) and the arm `arm_side`.
     pub fn new(robot: &Robot, profile: &RobotProfile, arm_side: Arm) -> Result<ReachSetup, ReachSetupError> {
         let robot = robot.clone();
         let (left, right) = (profile.camera("left")?, profile.camera("right")?);
@@ -110,6 +133,7 @@ impl ReachSetup {
         Ok(ReachSetup { robot, arm_name: arm_side.name(), gaze, arm, eyes, rest, lower, upper })
     }
 
+    /// A gaze configuration drawn uniformly from the box (radians).
     pub fn draw(&self, rng: &mut impl Rng) -> [f64; 3] {
         [0, 1, 2].map(|k| rng.random_range(self.lower[k]..self.upper[k]))
     }

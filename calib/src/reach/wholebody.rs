@@ -26,14 +26,19 @@ use crate::reach::lwpr::LwprError;
 use bodyschema_model::{ModelError, Robot};
 use crate::reach::map::{Estimate, ReachabilityMap};
 
+/// An error of the whole-body preparation: the gaze, the model, the map, or a singular torso.
 #[derive(Debug, thiserror::Error)]
 pub enum WholeBodyError {
+    /// The gaze geometry failed (a point the eyes cannot fixate).
     #[error(transparent)]
     Gaze(#[from] GazeError),
+    /// The robot model failed (an unknown joint or link, wrong joint positions).
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// The reachability map could not be read.
     #[error(transparent)]
     Map(#[from] LwprError),
+    /// The torso cannot move the gaze at the home posture; the message says so.
     #[error("{0}")]
     Singular(String),
 }
@@ -41,6 +46,7 @@ pub enum WholeBodyError {
 /// The gaze and the torso that carries it.
 #[derive(Debug, Clone)]
 pub struct WholeBody {
+    /// The gaze the torso carries.
     pub gaze: GazeModel,
     /// Variable indices of the torso joints [yaw, pitch, roll] and their limits.
     torso: [usize; 3],
@@ -79,12 +85,15 @@ pub struct PrepareConfig {
     pub r_max: f64,
     /// Speed limits of the desired gaze motion and of each torso joint (rad/s).
     pub max_gaze_speed: f64,
+    /// Speed limit of each torso joint (rad/s).
     pub max_body_speed: f64,
     /// The target counts as fixated within this stereo error |x| (pixels).
     pub fixated_px: f64,
+    /// The preparation ends after this many steps.
     pub max_steps: usize,
     /// The preparation ends when R has not gained `min_gain` in this many steps.
     pub stall_steps: usize,
+    /// The rise of the climbed bound that counts as a gain.
     pub min_gain: f64,
     /// κ of the lower confidence bound R − κ·σ the preparation climbs: a larger κ estimates R
     /// better where the climb ends but holds the gaze back from targets near the edge of the
@@ -117,12 +126,15 @@ impl Default for PrepareConfig {
 pub struct Prepared {
     /// Joint positions at the end (gaze and torso moved).
     pub q: Vec<f64>,
+    /// q_gaze = [yaw, pitch, vergence] at the end (radians).
     pub gaze: [f64; 3],
     /// The map's R when the target was first fixated (`None` when the head alone could not).
     pub r_first_fixated: Option<f64>,
     /// The map's R at the end.
     pub r: f64,
+    /// Whether the target was fixated at the last step.
     pub fixated: bool,
+    /// Control steps run.
     pub steps: usize,
     /// Steps in which the body turned the head (a gaze joint at its limit).
     pub body_turning_steps: usize,

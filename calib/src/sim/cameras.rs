@@ -14,10 +14,13 @@ use crate::vision::Image8;
 /// What stops the simulator; each names the setting or part at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// The settings cannot work; the message names the setting.
     #[error("simulator settings: {0}")]
     Settings(String),
+    /// The robot model failed (an unknown link, wrong joint positions).
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// The renderer could not be made or failed.
     #[error(transparent)]
     Render(#[from] RenderError),
 }

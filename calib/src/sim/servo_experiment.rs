@@ -40,18 +40,32 @@ const START_DEG: [f64; 7] = [14.0, -10.0, 0.0, -18.0, 0.0, 6.0, 0.0];
 /// What stops the experiment; each names the setting, place or part at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum ServoExperimentError {
+    /// The settings cannot work; the message names the setting.
     #[error("servo experiment settings: {0}")]
     Settings(String),
+    /// An object place's grasp pose is not well inside a camera's image.
     #[error("object place {place}: the grasp pose ({pixel}) is not in view of camera '{camera}'")]
-    PlaceOutOfView { place: usize, pixel: String, camera: String },
+    PlaceOutOfView {
+        /// The place's number (from 1).
+        place: usize,
+        /// Where the hand's origin projects in the camera, as text (`None` behind it).
+        pixel: String,
+        /// The camera's name.
+        camera: String,
+    },
+    /// The robot model or profile failed (an unknown joint, link, camera or port).
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// The servo controller failed.
     #[error(transparent)]
     Servo(#[from] ServoError),
+    /// The gaze geometry failed.
     #[error(transparent)]
     Gaze(#[from] GazeError),
+    /// The camera simulator failed.
     #[error(transparent)]
     Sim(#[from] SimError),
+    /// The calibrator failed.
     #[error(transparent)]
     Calibrator(#[from] CalibratorError),
 }
@@ -59,6 +73,7 @@ pub enum ServoExperimentError {
 /// The experiment's settings (the `servo-sim` flags).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServoExperimentSettings {
+    /// Seed of the grasp poses' jitter, the simulated cameras, the babbling and the filter.
     pub seed: u64,
     /// The true offsets β* (radians), one per calibrated joint of the profile.
     pub truth: Vec<f64>,
@@ -66,6 +81,7 @@ pub struct ServoExperimentSettings {
     pub places: usize,
     /// Which place's closed-loop reach is traced (1-based).
     pub trace_place: usize,
+    /// Particles of the calibrator's filter.
     pub particles: usize,
     /// Babbling frames the calibrator sees before the first reach.
     pub warmup_frames: usize,
@@ -73,15 +89,20 @@ pub struct ServoExperimentSettings {
     pub max_steps: usize,
     /// The estimate is refined over the kept frames every this many frames while reaching.
     pub refine_every: usize,
+    /// How cluttered the simulated wall behind the arm is (0: plain grey, 1: dense; at most 10).
     pub clutter: f64,
 }
 
 /// One reach's fingertip errors (mm) and how it ended.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReachResult {
+    /// The real thumb tip's distance from the desired one (mm).
     pub thumb_mm: f64,
+    /// The real index tip's distance from the desired one (mm).
     pub index_mm: f64,
+    /// Control steps taken.
     pub steps: usize,
+    /// Whether the servo reached its goal on the kinematics it believed.
     pub converged: bool,
 }
 
@@ -95,6 +116,7 @@ impl ReachResult {
 /// One sample of the traced closed-loop reach.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TraceSample {
+    /// Time since the start of the reach (seconds).
     pub time_s: f64,
     /// The servo error e = [t (m), θu (rad)] on the believed kinematics.
     pub error: [f64; 6],
@@ -107,13 +129,17 @@ pub struct TraceSample {
 /// What the experiment found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServoExperiment {
+    /// The open-loop reaches, one per place.
     pub open_loop: Vec<ReachResult>,
+    /// The closed-loop reaches, one per place.
     pub closed_loop: Vec<ReachResult>,
+    /// The traced closed-loop reach, one sample per control step.
     pub trace: Vec<TraceSample>,
     /// The controlled joints (the calibrated ones), in command order.
     pub joints: Vec<String>,
     /// The offsets the closed loop ended with (radians).
     pub final_offsets: Vec<f64>,
+    /// The graphics adapter the calibrator rendered on.
     pub adapter: String,
 }
 

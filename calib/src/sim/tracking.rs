@@ -15,6 +15,7 @@ pub struct HandTracking {
 }
 
 impl HandTracking {
+    /// The gaze of the cameras named `left` and `right`, tracking the right hand.
     pub fn new(robot: &Robot, cameras: &[Camera]) -> Result<HandTracking, GazeError> {
         let camera = |name: &str| {
             cameras.iter().find(|c| c.name == name).ok_or_else(|| bodyschema_model::ModelError::UnknownCamera {
