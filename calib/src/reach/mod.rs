@@ -4,6 +4,7 @@
 
 pub mod attempt;
 pub mod lwpr;
+pub mod lwpr_cross;
 pub mod map;
 pub mod setup;
 pub mod wholebody;

@@ -158,7 +158,8 @@ pub(crate) fn machine() -> String {
 }
 
 fn lwpr(samples: usize, meta: bool, seed: u64, runs: u64, json_path: &std::path::Path) -> Result<()> {
-    use bodyschema_calib::reach::lwpr::{LwprConfig, cross_benchmark};
+    use bodyschema_calib::reach::lwpr::LwprConfig;
+    use bodyschema_calib::reach::lwpr_cross::cross_benchmark;
     if runs == 0 || samples == 0 {
         anyhow::bail!("--runs and --samples must be at least 1");
     }

@@ -15,154 +15,12 @@ use bodyschema_renderer::ChamferSum;
 
 use super::charge::{charged_mean, typical_counts};
 use crate::random::standard_normal;
-use crate::settings::first_not_positive;
 
-/// The default [`FilterConfig::missing_edge_fraction`].
-pub const DEFAULT_MISSING_EDGE_FRACTION: f64 = 0.5;
+mod config;
+mod snapshot;
 
-/// Settings; the defaults are the source authors' except where their offsets of up to 20°
-/// need a wider initial spread.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct FilterConfig {
-    /// Number of particles M (at least 2).
-    pub particles: usize,
-    /// Standard deviation of the initial offsets (degrees).
-    pub initial_spread_deg: f64,
-    /// Artificial noise: starting spread, bounds, and the factors applied after a cycle with
-    /// and without resampling (degrees).
-    pub noise_start_deg: f64,
-    /// The artificial noise's smallest spread (degrees).
-    pub noise_min_deg: f64,
-    /// The artificial noise's largest spread (degrees).
-    pub noise_max_deg: f64,
-    /// Factor on the noise's spread after a cycle that resampled.
-    pub noise_shrink: f64,
-    /// Factor on the noise's spread after a cycle that did not resample.
-    pub noise_grow: f64,
-    /// Likelihood exp(−λ·d̄), d̄ in pixels (1/px: a pixel of fit is worth a factor e).
-    pub lambda: f64,
-    /// Cycles (weigh, resample, jitter) per frame.
-    pub cycles: usize,
-    /// Resample when the effective sample size falls below this fraction of M.
-    pub resample_below: f64,
-    /// Kernel density smoothing of the estimate: kernel width (degrees) and weight α.
-    pub kde_sigma_deg: f64,
-    /// The weight α of the kernel density in the smoothed weights.
-    pub kde_alpha: f64,
-    /// A frame whose best particles show fewer model edge pixels (all cameras) is skipped.
-    pub min_edge_pixels: f64,
-    /// A particle showing fewer edge pixels than `missing_edge_fraction` of the median
-    /// particle's is charged this distance (pixels) for each missing one: otherwise pushing
-    /// the hand out of the image or behind the arm hides its misfit and lowers d̄. The
-    /// fraction leaves alone the differences a pose makes anyway (a hand turned edge-on
-    /// shows fewer edges than one seen flat); charging those too favours hypotheses that
-    /// look bigger, such as a wrist pitched 20° toward the camera.
-    pub missing_edge_px: f64,
-    /// The fraction of the median particle's edge pixels below which missing ones are charged.
-    pub missing_edge_fraction: f64,
-    /// Offsets are kept within ± this (degrees): encoder offsets beyond it are not offsets.
-    pub max_offset_deg: f64,
-    /// A cycle never leaves fewer than this fraction of M effective particles: λ is lowered
-    /// for that cycle when it would (0: λ stays fixed).
-    pub min_ess: f64,
-    /// Each joint's jitter is this times the cloud's spread in it (h of Liu and West's
-    /// kernel shrinkage, which keeps the cloud's variance), within [noise_min, the schedule's
-    /// noise]; 0: every joint gets the schedule's noise and no shrinkage.
-    pub jitter_of_spread: f64,
-    /// On the first frame that shows the hand, this many times M draws from the prior are
-    /// scored and the M best start the filter (1 or 0: the M draws alone).
-    pub screening: usize,
-    /// Seed of the filter's random stream.
-    pub seed: u64,
-}
-
-impl Default for FilterConfig {
-    fn default() -> Self {
-        FilterConfig {
-            particles: 200,
-            initial_spread_deg: 10.0,
-            noise_start_deg: 3.0,
-            noise_min_deg: 0.04,
-            noise_max_deg: 3.5,
-            noise_shrink: 0.85,
-            noise_grow: 1.2,
-            lambda: 1.0,
-            cycles: 3,
-            resample_below: 0.5,
-            kde_sigma_deg: 1.0,
-            kde_alpha: 1.0,
-            min_edge_pixels: 60.0,
-            missing_edge_px: 10.0,
-            missing_edge_fraction: DEFAULT_MISSING_EDGE_FRACTION,
-            max_offset_deg: 30.0,
-            min_ess: 0.3,
-            jitter_of_spread: 0.3,
-            screening: 8,
-            seed: 1,
-        }
-    }
-}
-
-impl FilterConfig {
-    /// Fails with the name of the first setting that cannot work.
-    pub fn check(&self) -> Result<(), FilterError> {
-        let positive = [
-            ("initial_spread_deg", self.initial_spread_deg),
-            ("noise_start_deg", self.noise_start_deg),
-            ("noise_min_deg", self.noise_min_deg),
-            ("noise_max_deg", self.noise_max_deg),
-            ("noise_shrink", self.noise_shrink),
-            ("noise_grow", self.noise_grow),
-            ("lambda", self.lambda),
-            ("kde_sigma_deg", self.kde_sigma_deg),
-            ("max_offset_deg", self.max_offset_deg),
-        ];
-        if let Some(problem) = first_not_positive(&positive) {
-            return Err(FilterError::Config(problem));
-        }
-        if self.particles < 2 {
-            return Err(FilterError::Config(format!("particles must be at least 2, got {}", self.particles)));
-        }
-        if self.cycles == 0 {
-            return Err(FilterError::Config("cycles must be at least 1".into()));
-        }
-        if self.noise_min_deg > self.noise_max_deg {
-            return Err(FilterError::Config("noise_min_deg must not exceed noise_max_deg".into()));
-        }
-        if !(0.0..1.0).contains(&self.min_ess) {
-            return Err(FilterError::Config(format!("min_ess must be in [0, 1), got {}", self.min_ess)));
-        }
-        if !(0.0..1.0).contains(&self.jitter_of_spread) {
-            return Err(FilterError::Config(format!(
-                "jitter_of_spread must be in [0, 1), got {}",
-                self.jitter_of_spread
-            )));
-        }
-        if !(0.0..=1.0).contains(&self.resample_below) || !(self.kde_alpha >= 0.0) || !(self.min_edge_pixels >= 0.0) {
-            return Err(FilterError::Config(
-                "resample_below must be in [0, 1]; kde_alpha and min_edge_pixels ≥ 0".into(),
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// An error of the particle filter, the frame window or the refinement.
-#[derive(Debug, thiserror::Error)]
-pub enum FilterError {
-    /// The settings cannot work; the message names the setting.
-    #[error("filter settings: {0}")]
-    Config(String),
-    /// The scores, sizes or snapshot given do not fit the filter; the message says how.
-    #[error("{0}")]
-    Input(String),
-    /// The scorer (the renderer behind it) failed.
-    #[error(transparent)]
-    Score(#[from] bodyschema_renderer::ScoreError),
-    /// The robot model failed while posing the particles (wrong joint positions).
-    #[error(transparent)]
-    Model(#[from] bodyschema_model::ModelError),
-}
+pub use config::{DEFAULT_MISSING_EDGE_FRACTION, FilterConfig, FilterError};
+pub use snapshot::FilterSnapshot;
 
 /// What the filter believes after a frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -193,41 +51,6 @@ pub struct FrameOutcome {
     /// The smallest likelihood sharpness a cycle used (λ unless tempered), per pixel.
     pub lambda: f64,
 }
-
-/// The filter's whole state, for saving and restoring a session bit for bit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FilterSnapshot {
-    /// The filter's settings, the missing-edge charge as last set.
-    pub config: FilterConfig,
-    /// Number of joints whose offsets are estimated.
-    pub joints: usize,
-    /// M × joints offsets, particle-major (radians).
-    pub particles: Vec<f64>,
-    /// The particles' unnormalised log-weights.
-    pub log_weights: Vec<f64>,
-    /// The artificial noise's current spread (radians).
-    pub noise_rad: f64,
-    /// The seed of the filter's ChaCha8 random stream.
-    pub rng_seed: [u8; 32],
-    /// The ChaCha8 stream number.
-    pub rng_stream: u64,
-    /// The position in the random stream (in 32-bit words).
-    pub rng_word_pos: u128,
-    /// The last estimate; `None` before a frame was used.
-    pub estimate: Option<Estimate>,
-    /// The median particle's edge pixels in the last cycle (the missing-edge charge's base).
-    pub typical_edges: f64,
-    /// The median particle's edge pixels beyond the image in the last cycle.
-    pub typical_outside: f64,
-    /// Frames that changed the filter.
-    pub frames_used: usize,
-    /// Frames skipped because the hand was not visible enough.
-    pub frames_skipped: usize,
-    /// The normalised weights of the last cycle (empty before the first); the cloud's
-    /// principal axes are weighted by them.
-    pub weights: Vec<f64>,
-}
-
 /// The particle filter. Its whole state saves as a [`FilterSnapshot`] (or its JSON,
 /// [`ParticleFilter::to_json`]), so a service can resume a session after a restart exactly
 /// where it was, random stream included.
@@ -259,18 +82,6 @@ fn window_sums(per_slot: &[ChamferSum], slots: usize) -> Vec<ChamferSum> {
 }
 
 impl ParticleFilter {
-    /// The state as JSON: the [`FilterSnapshot`], the one save format.
-    pub fn to_json(&self) -> Result<String, FilterError> {
-        serde_json::to_string(&self.snapshot()).map_err(|e| FilterError::Input(format!("filter snapshot: {e}")))
-    }
-
-    /// Restores a state written by [`ParticleFilter::to_json`], checked as [`ParticleFilter::restore`] checks.
-    pub fn from_json(text: &str) -> Result<ParticleFilter, FilterError> {
-        let snapshot: FilterSnapshot =
-            serde_json::from_str(text).map_err(|e| FilterError::Input(format!("filter snapshot: {e}")))?;
-        ParticleFilter::restore(snapshot)
-    }
-
     /// A filter at its prior: M particles of `joints` offsets drawn around 0 with the initial spread.
     pub fn new(config: FilterConfig, joints: usize) -> Result<ParticleFilter, FilterError> {
         config.check()?;
@@ -660,92 +471,12 @@ impl ParticleFilter {
         Estimate { offsets: self.particle(best).to_vec(), mean, std, chamfer_px, confidence }
     }
 
-    /// The filter's whole state, for saving.
-    pub fn snapshot(&self) -> FilterSnapshot {
-        FilterSnapshot {
-            config: self.config,
-            joints: self.joints,
-            particles: self.particles.clone(),
-            log_weights: self.log_weights.clone(),
-            noise_rad: self.noise_rad,
-            rng_seed: self.rng.get_seed(),
-            rng_stream: self.rng.get_stream(),
-            rng_word_pos: self.rng.get_word_pos(),
-            estimate: self.estimate.clone(),
-            typical_edges: self.typical_edges,
-            typical_outside: self.typical_outside,
-            frames_used: self.frames_used,
-            frames_skipped: self.frames_skipped,
-            weights: self.weights.clone(),
-        }
-    }
-
-    /// Rebuilds a filter from a snapshot; checks that its sizes agree.
-    pub fn restore(snapshot: FilterSnapshot) -> Result<ParticleFilter, FilterError> {
-        snapshot.config.check()?;
-        let m = snapshot.config.particles;
-        if snapshot.joints == 0 || snapshot.particles.len() != m * snapshot.joints || snapshot.log_weights.len() != m {
-            return Err(FilterError::Input("snapshot sizes do not match its particle and joint counts".into()));
-        }
-        if !(snapshot.weights.is_empty() || snapshot.weights.len() == m) {
-            return Err(FilterError::Input("snapshot weights do not match its particle count".into()));
-        }
-        let finite = |v: &f64| v.is_finite();
-        if !(snapshot.particles.iter().chain(&snapshot.log_weights).chain(&snapshot.weights).all(finite)
-            && finite(&snapshot.noise_rad)
-            && finite(&snapshot.typical_edges)
-            && finite(&snapshot.typical_outside))
-        {
-            return Err(FilterError::Input("snapshot holds non-finite values".into()));
-        }
-        let mut rng = ChaCha8Rng::from_seed(snapshot.rng_seed);
-        rng.set_stream(snapshot.rng_stream);
-        rng.set_word_pos(snapshot.rng_word_pos);
-        Ok(ParticleFilter {
-            config: snapshot.config,
-            joints: snapshot.joints,
-            particles: snapshot.particles,
-            log_weights: snapshot.log_weights,
-            noise_rad: snapshot.noise_rad,
-            rng,
-            estimate: snapshot.estimate,
-            typical_edges: snapshot.typical_edges,
-            typical_outside: snapshot.typical_outside,
-            frames_used: snapshot.frames_used,
-            frames_skipped: snapshot.frames_skipped,
-            weights: snapshot.weights,
-            chamfer: Vec::with_capacity(m),
-        })
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::estimation::test_scenes::{TRUTH_DEG, run, synthetic};
-
-    #[test]
-    fn a_restored_snapshot_goes_on_exactly_as_the_original() {
-        let mut original = run(FilterConfig::default(), 5);
-        let mut restored = ParticleFilter::from_json(&original.to_json().expect("json")).expect("restore");
-        assert_eq!(restored.estimate(), original.estimate());
-        for _ in 0..3 {
-            original.step(1, synthetic(true)).expect("step");
-            restored.step(1, synthetic(true)).expect("step");
-        }
-        assert_eq!(restored.snapshot(), original.snapshot());
-        assert_eq!(restored.principal_axes(), original.principal_axes());
-        let mut short = original.snapshot();
-        short.particles.pop();
-        assert!(ParticleFilter::restore(short).is_err(), "sizes are checked");
-        let mut infinite = original.snapshot();
-        infinite.noise_rad = f64::INFINITY;
-        assert!(ParticleFilter::restore(infinite).is_err(), "values are checked");
-        let mut broken: serde_json::Value = serde_json::from_str(&original.to_json().expect("json")).expect("json");
-        broken["log_weights"] = serde_json::json!([0.0]);
-        assert!(ParticleFilter::from_json(&broken.to_string()).is_err(), "sizes are checked");
-        assert!(ParticleFilter::from_json("{").is_err());
-    }
 
     #[test]
     fn the_same_seed_gives_bit_identical_results_and_another_seed_does_not() {
