@@ -6,7 +6,8 @@
 #   scripts/bench-calibration.sh [SEEDS (default "1 2 3 4 5")] [FRAMES (default 60)]
 #
 # Work files go to ${BENCH_DIR:-target/bench-calibration}. Extra calibrate flags can be
-# passed in CALIBRATE_FLAGS (for example "--particles 400").
+# passed in CALIBRATE_FLAGS (for example "--particles 400"). With RESULTS_MD=FILE the run
+# also rewrites that file's generated table (docs/RESULTS.md, section "bench-calibration").
 set -euo pipefail
 seeds=${1:-"1 2 3 4 5"}
 frames=${2:-60}
@@ -32,8 +33,9 @@ for seed in $seeds; do
     runs+=("$set_dir")
   done
 done
-python3 - "${runs[@]}" <<'PY'
-import json, statistics, sys
+out="$dir/bench-calibration.json"
+python3 - "${runs[@]}" > "$out" <<'PY'
+import json, os, statistics, sys
 runs = []
 for d in sys.argv[1:]:
     e = json.load(open(f"{d}/evaluation.json")); r = json.load(open(f"{d}/result.json"))
@@ -49,7 +51,12 @@ def summary(key):
     v = [r[key] for r in runs]
     return {"median": statistics.median(v), "max": max(v), "mean": statistics.fmean(v)}
 met = [r["median_abs_error_deg"] <= 0.5 and r["max_abs_error_deg"] <= 2.0 and r["hand_position_error_mm"] <= 3.0 for r in runs]
-print(json.dumps({"benchmark": "calibration", "runs": runs,
+cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "unknown CPU")
+print(json.dumps({"benchmark": "calibration", "machine": f"{cpu}, {os.cpu_count()} cores", "runs": runs,
                   "summary": {k: summary(k) for k in ["median_abs_error_deg", "max_abs_error_deg", "hand_position_error_mm", "seconds_per_frame"]},
                   "targets_met": sum(met), "of": len(met)}, indent=1))
 PY
+cat "$out"
+if [ -n "${RESULTS_MD:-}" ]; then
+  python3 "$(dirname "$0")/results_table.py" bench-calibration "$out" "$RESULTS_MD"
+fi
