@@ -26,24 +26,16 @@ pub(crate) const RIGHT_ARM: [&str; 7] = [
 pub(crate) fn bundled_for_tests() -> (bodyschema_model::Robot, bodyschema_model::RobotProfile) {
     use bodyschema_model::{BUNDLED_URDF, LoadOptions, PackagePath, Robot, RobotProfile};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let options = LoadOptions { package_path: PackagePath::default(), meshes: false };
+    let options = LoadOptions { package_path: PackagePath::default(), meshes: false, attachments: Vec::new() };
     let robot = Robot::load(&root.join(BUNDLED_URDF), &options).expect("the bundled robot loads");
     let profile = RobotProfile::load(&root.join("meshes/icub-like/profile.toml"), &robot).expect("its profile");
     (robot, profile)
 }
 
-/// The bundled robot with the gaze of its head (neck yaw and pitch, the two eyes' pans).
+/// The bundled robot with the gaze of its head (the profile's `[gaze]`).
 #[cfg(test)]
 pub(crate) fn bundled_gaze_for_tests() -> (bodyschema_model::Robot, bodyschema_model::RobotProfile, control::gaze::GazeModel) {
     let (robot, profile) = bundled_for_tests();
-    let (left, right) = (profile.camera("left").expect("left"), profile.camera("right").expect("right"));
-    let gaze = control::gaze::GazeModel::new(
-        &robot,
-        "root_link",
-        left,
-        right,
-        ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"],
-    )
-    .expect("gaze");
+    let gaze = control::gaze::GazeModel::from_profile(&robot, &profile).expect("gaze");
     (robot, profile, gaze)
 }

@@ -129,7 +129,7 @@ impl Chain {
     /// use bodyschema_model::{BUNDLED_URDF, Chain, LoadOptions, PackagePath, Robot};
     ///
     /// let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(BUNDLED_URDF);
-    /// let options = LoadOptions { package_path: PackagePath::default(), meshes: false };
+    /// let options = LoadOptions { package_path: PackagePath::default(), meshes: false, attachments: Vec::new() };
     /// let robot = Robot::load(&urdf, &options)?;
     /// let chain = Chain::new(&robot, "root_link", "r_hand")?;
     /// let mut q = robot.home_positions();

@@ -53,13 +53,34 @@ pub enum ModelError {
         /// Why it cannot be used.
         reason: String,
     },
+    /// A value of a settings file (a robot profile) that cannot work; `key` names it.
+    #[error("{key}: {message}")]
+    Invalid {
+        /// Where the value is, e.g. `arms[0].hand`.
+        key: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The profile has no arm of this name.
+    #[error("unknown arm '{name}' (the profile's arms: {known})")]
+    UnknownArm {
+        /// The name asked for.
+        name: String,
+        /// The profile's arms.
+        known: String,
+    },
     /// No link of the robot has this name.
-    #[error("unknown link '{name}' (the robot has {count} links; `bodyschema model info` lists them)")]
+    #[error(
+        "unknown link '{name}'{} (the robot has {count} links; `bodyschema model info` lists them)",
+        suggestion_text(.suggestion)
+    )]
     UnknownLink {
         /// The name asked for.
         name: String,
         /// Number of links the robot has.
         count: usize,
+        /// A link with a close name, if any.
+        suggestion: Option<String>,
     },
     /// No moving joint has this name; the suggestion is a close name, if any.
     #[error("unknown joint '{name}'{}", suggestion_text(.suggestion))]

@@ -32,7 +32,10 @@ pub use link_poses::{LinkPoses, PartSet};
 pub use mesh::TriMesh;
 pub use offsets::JointOffsets;
 pub use package_path::PackagePath;
-pub use profile::{CameraSpec, CouplingSpec, PortSpec, ProfileSpec, RobotProfile};
+pub use profile::{
+    ArmProfile, ArmSimulation, ArmSpec, AttachSpec, CameraSpec, CouplingSpec, GazeBoxSpec, GazeProfile, GazeSpec, PortSpec,
+    ProfileSpec, REFERENCE_OFFSETS_DEG, RobotProfile, SimulationSpec,
+};
 pub use urdf::LoadOptions;
 
 /// The bundled iCub-like robot, relative to the workspace root.
@@ -171,7 +174,7 @@ impl Robot {
     /// use bodyschema_model::{BUNDLED_URDF, LoadOptions, PackagePath, Robot};
     ///
     /// let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(BUNDLED_URDF);
-    /// let options = LoadOptions { package_path: PackagePath::default(), meshes: true };
+    /// let options = LoadOptions { package_path: PackagePath::default(), meshes: true, attachments: Vec::new() };
     /// let robot = Robot::load(&urdf, &options)?;
     /// assert!(robot.variable_names().any(|joint| joint == "r_elbow"));
     /// assert!(!robot.meshes().is_empty());
@@ -236,7 +239,16 @@ impl Robot {
         self.links
             .iter()
             .position(|l| l.name == name)
-            .ok_or_else(|| ModelError::UnknownLink { name: name.to_owned(), count: self.links.len() })
+            .ok_or_else(|| ModelError::UnknownLink {
+                name: name.to_owned(),
+                count: self.links.len(),
+                suggestion: error::closest(name, self.links.iter().map(|l| l.name.as_str())),
+            })
+    }
+
+    /// The root link: the one link without a parent joint.
+    pub fn root_link(&self) -> usize {
+        self.links.iter().position(|l| l.parent_joint.is_none()).unwrap_or(0)
     }
 
     /// A link and every link below it, in URDF order.

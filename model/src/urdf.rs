@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use crate::mesh::{self, TriMesh};
+use crate::profile::AttachSpec;
 use crate::{Body, Joint, JointKind, JointLimits, Link, LinkMesh, ModelError, Motion, PackagePath, Robot};
 
 /// How to load a robot description.
@@ -16,11 +17,13 @@ pub struct LoadOptions {
     pub package_path: PackagePath,
     /// Load visual meshes; kinematics-only users can skip the I/O.
     pub meshes: bool,
+    /// Links and joints added to the description (a profile's `[[attach]]`), in order.
+    pub attachments: Vec<AttachSpec>,
 }
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        LoadOptions { package_path: PackagePath::from_cli_and_env(&[]), meshes: true }
+        LoadOptions { package_path: PackagePath::from_cli_and_env(&[]), meshes: true, attachments: Vec::new() }
     }
 }
 
@@ -33,8 +36,13 @@ pub(super) fn load(path: &Path, options: &LoadOptions) -> Result<Robot, ModelErr
 }
 
 pub(super) fn parse(xml: &str, source: &Path, options: &LoadOptions) -> Result<Robot, ModelError> {
-    let description = urdf_rs::read_from_string(xml)
+    let mut description = urdf_rs::read_from_string(xml)
         .map_err(|e| ModelError::MalformedUrdf { path: source.to_owned(), message: e.to_string() })?;
+    for (index, attachment) in options.attachments.iter().enumerate() {
+        let (link, joint) = attachment.to_urdf(index)?;
+        description.links.push(link);
+        description.joints.push(joint);
+    }
     let structure = |message: String| ModelError::Structure { path: source.to_owned(), message };
 
     let mut link_index = HashMap::new();

@@ -14,7 +14,3 @@ pub mod results;
 pub mod robot_args;
 pub mod server;
 pub mod yarp_dump;
-
-/// The bundled robot's hand link and fingertip links.
-pub(crate) const HAND_LINK: &str = "r_hand";
-pub(crate) const FINGERTIP_LINKS: [&str; 3] = ["r_thumb_tip", "r_index_tip", "r_middle_tip"];

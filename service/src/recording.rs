@@ -22,6 +22,13 @@ pub struct Manifest {
     pub version: u32,
     /// The URDF the set was recorded with (absolute, or relative to the set); absent = bundled robot.
     pub urdf: Option<String>,
+    /// The robot profile it was recorded with (absolute, or relative to the set); absent =
+    /// the one beside the URDF.
+    #[serde(default)]
+    pub profile: Option<String>,
+    /// The profile arm the set records; absent = the profile's first arm.
+    #[serde(default)]
+    pub arm: Option<String>,
     pub cameras: Vec<CameraEntry>,
     /// The joints whose offsets are estimated.
     pub joints: Vec<String>,
@@ -80,9 +87,16 @@ pub enum SetFormat {
 }
 
 impl Recording {
-    /// Opens a set in `format`; a dump takes its cameras, calibrated joints and ports from
-    /// `profile`, its folders from `layout` (a TOML file) or the iCub defaults.
-    pub fn open_as(dir: &Path, format: SetFormat, layout: Option<&Path>, profile: &RobotProfile) -> Result<Recording> {
+    /// Opens a set in `format`; a dump takes its cameras (the gaze's), the joints and links of
+    /// `profile`'s arm `arm` (the first when empty) and its ports from `profile`, its folders
+    /// from `layout` (a TOML file) or the iCub defaults.
+    pub fn open_as(
+        dir: &Path,
+        format: SetFormat,
+        layout: Option<&Path>,
+        profile: &RobotProfile,
+        arm: &str,
+    ) -> Result<Recording> {
         if !dir.is_dir() {
             bail!("{} is not a recorded set: no such folder", dir.display());
         }
@@ -107,7 +121,11 @@ impl Recording {
             .port_names()
             .map(|p| Ok((p.to_owned(), profile.encoders.port_values(p)?.len())))
             .collect::<Result<_>>()?;
-        let dump = crate::yarp_dump::read_dump(dir, &layout, &ports)?;
+        let arm = profile.arm(arm).context("--arm")?;
+        let gaze = profile.gaze().context("a dump's cameras are the profile's [gaze] cameras")?;
+        let required: Vec<String> = [gaze.port.clone(), arm.port.clone()].into_iter().flatten().collect();
+        let cameras = [gaze.left_camera.as_str(), gaze.right_camera.as_str()];
+        let dump = crate::yarp_dump::read_dump(dir, &layout, &ports, &required, cameras)?;
         for line in &dump.malformed {
             tracing::warn!("skipped a malformed line: {line}");
         }
@@ -125,7 +143,7 @@ impl Recording {
                 layout.tolerance_s
             );
         }
-        let cameras = ["left", "right"]
+        let cameras = cameras
             .iter()
             .map(|name| {
                 let camera = profile
@@ -138,9 +156,11 @@ impl Recording {
             format: FORMAT.into(),
             version: VERSION,
             urdf: None,
+            profile: None,
+            arm: Some(arm.name.clone()),
             cameras,
-            joints: profile.calibrated_joints.names().to_vec(),
-            rendered_links_from: vec![DEFAULT_RENDERED_FROM.into()],
+            joints: arm.joints.clone(),
+            rendered_links_from: arm.render_from.clone(),
             encoder_ports: dump
                 .folders
                 .keys()
@@ -249,9 +269,6 @@ pub fn decode_png(source: impl std::io::BufRead + std::io::Seek, what: &str) -> 
     };
     Image8::gray(width, height, data).map_err(Into::into)
 }
-
-/// The link from which down the hand is rendered when a set (or a gRPC session) does not say.
-pub const DEFAULT_RENDERED_FROM: &str = "r_upper_arm";
 
 /// Writes a set as it is recorded: the manifest, then one line per frame.
 #[derive(Debug)]

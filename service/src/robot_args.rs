@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use bodyschema_model::{
-    BUNDLED_URDF, CameraSpec, Intrinsics, Joint, JointKind, LoadOptions, PackagePath, Robot, RobotProfile,
+    BUNDLED_URDF, CameraSpec, Intrinsics, Joint, JointKind, LoadOptions, PackagePath, ProfileSpec, Robot, RobotProfile,
 };
 
 #[derive(Debug, Clone, clap::Args)]
@@ -111,11 +111,15 @@ impl RobotArgs {
     pub fn load(&self, meshes: bool) -> Result<LoadedRobot> {
         let urdf = self.urdf_path()?;
         let dirs: Vec<PathBuf> = self.package_path.iter().flat_map(|list| PackagePath::parse_list(list)).collect();
-        let options = LoadOptions { package_path: PackagePath::from_cli_and_env(&dirs), meshes };
+        // The profile first: its [[attach]] links and joints are part of the robot.
+        let profile_path = self.profile.clone().or_else(|| RobotProfile::beside(&urdf));
+        let spec = profile_path.as_deref().map(ProfileSpec::load).transpose()?;
+        let attachments = spec.as_ref().map(|s| s.attach.clone()).unwrap_or_default();
+        let options = LoadOptions { package_path: PackagePath::from_cli_and_env(&dirs), meshes, attachments };
         let robot = Robot::load(&urdf, &options)?;
-        let mut profile = match self.profile.clone().or_else(|| RobotProfile::beside(&urdf)) {
-            Some(path) => RobotProfile::load(&path, &robot)?,
-            None => RobotProfile::empty(&robot),
+        let mut profile = match (&spec, &profile_path) {
+            (Some(spec), Some(path)) => RobotProfile::from_spec(spec, &robot, Some(path))?,
+            _ => RobotProfile::empty(&robot),
         };
         let intrinsics = parse_intrinsics(&self.intrinsics)?;
         for spec in &self.camera {

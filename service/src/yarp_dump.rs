@@ -43,8 +43,26 @@ impl Default for YarpLayout {
 /// Where iCub users' dumps usually put the ports, tried in order.
 const LEFT_FOLDERS: [&str; 4] = ["images/left", "left", "camLeft", "cam/left"];
 const RIGHT_FOLDERS: [&str; 4] = ["images/right", "right", "camRight", "cam/right"];
-const ENCODER_FOLDERS: [(&str, &[&str]); 3] =
-    [("head", &["head", "headState"]), ("right_arm", &["rightArm", "right_arm"]), ("torso", &["torso", "torsoState"])];
+
+/// The folders a port is looked for in: its name, its name in camelCase (iCub's `rightArm`
+/// for `right_arm`), and both with iCub's `State` suffix.
+fn encoder_folders(port: &str) -> Vec<String> {
+    let mut camel = String::new();
+    let mut upper = false;
+    for c in port.chars() {
+        if c == '_' {
+            upper = true;
+        } else if upper {
+            camel.extend(c.to_uppercase());
+            upper = false;
+        } else {
+            camel.push(c);
+        }
+    }
+    let mut folders = vec![port.to_owned(), camel.clone(), format!("{port}State"), format!("{camel}State")];
+    folders.dedup();
+    folders
+}
 
 impl YarpLayout {
     pub fn load(path: &Path) -> Result<YarpLayout> {
@@ -141,8 +159,15 @@ fn find_folder(dir: &Path, given: Option<&String>, candidates: &[&str], what: &s
 }
 
 /// Reads a dump. `ports` are the encoder ports of the robot profile (name → value count):
-/// the head and the right arm must be there, the others are used when found.
-pub fn read_dump(dir: &Path, layout: &YarpLayout, ports: &BTreeMap<String, usize>) -> Result<YarpDump> {
+/// the `required` ones (the head's and the arm's) must be there, the others are used when
+/// found. The left and right images become the frames' images of the cameras `cameras`.
+pub fn read_dump(
+    dir: &Path,
+    layout: &YarpLayout,
+    ports: &BTreeMap<String, usize>,
+    required: &[String],
+    cameras: [&str; 2],
+) -> Result<YarpDump> {
     let mut folders = BTreeMap::new();
     let left = find_folder(dir, layout.left.as_ref(), &LEFT_FOLDERS, "left")?.with_context(|| {
         format!("{}: no left image port (tried {}); name it in a layout file", dir.display(), LEFT_FOLDERS.join(", "))
@@ -150,15 +175,16 @@ pub fn read_dump(dir: &Path, layout: &YarpLayout, ports: &BTreeMap<String, usize
     let right = find_folder(dir, layout.right.as_ref(), &RIGHT_FOLDERS, "right")?.with_context(|| {
         format!("{}: no right image port (tried {}); name it in a layout file", dir.display(), RIGHT_FOLDERS.join(", "))
     })?;
-    folders.insert("left".to_owned(), left.clone());
-    folders.insert("right".to_owned(), right.clone());
+    folders.insert(cameras[0].to_owned(), left.clone());
+    folders.insert(cameras[1].to_owned(), right.clone());
     for port in ports.keys() {
-        let defaults: &[&str] = ENCODER_FOLDERS.iter().find(|(p, _)| p == port).map_or(&[], |(_, f)| f);
-        match find_folder(dir, layout.encoders.get(port), defaults, port)? {
+        let defaults = encoder_folders(port);
+        let defaults: Vec<&str> = defaults.iter().map(String::as_str).collect();
+        match find_folder(dir, layout.encoders.get(port), &defaults, port)? {
             Some(folder) => {
                 folders.insert(port.clone(), folder);
             }
-            None if port == "head" || port == "right_arm" => {
+            None if required.contains(port) => {
                 bail!(
                     "{}: no '{port}' encoder port (tried {}); name it in a layout file",
                     dir.display(),
@@ -219,8 +245,8 @@ pub fn read_dump(dir: &Path, layout: &YarpLayout, ports: &BTreeMap<String, usize
             timestamp: l.timestamp,
             encoders: values,
             images: BTreeMap::from([
-                ("left".to_owned(), image_file(&left, l)),
-                ("right".to_owned(), image_file(&right, r)),
+                (cameras[0].to_owned(), image_file(&left, l)),
+                (cameras[1].to_owned(), image_file(&right, r)),
             ]),
         });
     }
@@ -286,6 +312,12 @@ mod tests {
     }
 
     #[test]
+    fn a_port_is_looked_for_under_its_name_camel_case_and_state_suffix() {
+        assert_eq!(encoder_folders("right_arm"), ["right_arm", "rightArm", "right_armState", "rightArmState"]);
+        assert_eq!(encoder_folders("head"), ["head", "headState"]);
+    }
+
+    #[test]
     fn a_dump_pairs_frames_by_time_and_reports_what_it_skips() {
         let dir = tempfile::tempdir().expect("tempdir");
         let d = dir.path();
@@ -319,7 +351,8 @@ mod tests {
         write(&d.join("rightArm/data.log"), &arm);
         assert!(is_dump(d));
         let ports = BTreeMap::from([("head".to_owned(), 6), ("right_arm".to_owned(), 16), ("torso".to_owned(), 3)]);
-        let dump = read_dump(d, &YarpLayout::default(), &ports).expect("dump");
+        let required = ["head".to_owned(), "right_arm".to_owned()];
+        let dump = read_dump(d, &YarpLayout::default(), &ports, &required, ["left", "right"]).expect("dump");
         assert_eq!(dump.frames.len(), 3);
         assert_eq!(dump.unmatched, 1, "the left image without a right one");
         assert_eq!(dump.malformed.len(), 2, "{:?}", dump.malformed);
@@ -334,7 +367,7 @@ mod tests {
 
         // A layout naming a folder that does not exist is an error naming it.
         let layout = YarpLayout { left: Some("nowhere".into()), ..Default::default() };
-        let error = read_dump(d, &layout, &ports).expect_err("missing folder").to_string();
+        let error = read_dump(d, &layout, &ports, &required, ["left", "right"]).expect_err("missing folder").to_string();
         assert!(error.contains("nowhere"), "{error}");
         std::fs::write(d.join("bad.ppm"), b"P3\n1 1\n255\n0 0 0").expect("write");
         assert!(read_pnm(&d.join("bad.ppm")).expect_err("ASCII PPM").to_string().contains("P3"));

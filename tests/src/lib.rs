@@ -19,7 +19,7 @@ pub fn workspace_root() -> PathBuf {
 /// The bundled iCub-like robot, kinematics only or with meshes.
 pub fn bundled_robot(meshes: bool) -> Robot {
     let urdf = workspace_root().join(bodyschema_model::BUNDLED_URDF);
-    let options = LoadOptions { package_path: PackagePath::default(), meshes };
+    let options = LoadOptions { package_path: PackagePath::default(), meshes, attachments: Vec::new() };
     Robot::load(&urdf, &options).unwrap_or_else(|e| panic!("the bundled robot must load: {e}"))
 }
 

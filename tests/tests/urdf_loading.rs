@@ -122,7 +122,7 @@ fn robot_xml(upper_mesh: &str) -> String {
 }
 
 fn options(packages: &Path) -> LoadOptions {
-    LoadOptions { package_path: PackagePath { dirs: vec![packages.to_owned()] }, meshes: true }
+    LoadOptions { package_path: PackagePath { dirs: vec![packages.to_owned()] }, meshes: true, attachments: Vec::new() }
 }
 
 fn bounds(robot: &Robot, link: &str) -> ([f32; 3], [f32; 3]) {

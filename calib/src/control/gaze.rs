@@ -8,7 +8,7 @@
 
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 
-use bodyschema_model::{Camera, Chain, ModelError, Robot};
+use bodyschema_model::{Camera, Chain, ModelError, Robot, RobotProfile};
 
 /// An error of the gaze geometry: a model error, or a point the eyes cannot fixate.
 #[derive(Debug, thiserror::Error)]
@@ -61,6 +61,14 @@ fn closest_points(p1: &Point3<f64>, d1: &Vector3<f64>, p2: &Point3<f64>, d2: &Ve
 }
 
 impl GazeModel {
+    /// The gaze the robot profile's `[gaze]` names, in the profile's base frame.
+    pub fn from_profile(robot: &Robot, profile: &RobotProfile) -> Result<GazeModel, GazeError> {
+        let gaze = profile.gaze()?;
+        let (left, right) = (profile.camera(&gaze.left_camera)?, profile.camera(&gaze.right_camera)?);
+        let [yaw, pitch, left_pan, right_pan] = &gaze.joints;
+        GazeModel::new(robot, &profile.base, left, right, [yaw, pitch, left_pan, right_pan])
+    }
+
     /// The gaze of `robot` seen through its `left` and `right` cameras, moved by the named
     /// neck and eye-pan joints; `root` is the frame points are given in.
     pub fn new(

@@ -9,4 +9,4 @@ pub mod map;
 pub mod setup;
 pub mod wholebody;
 
-pub use setup::{Arm, ReachSetup, ReachSetupError};
+pub use setup::{ReachSetup, ReachSetupError};

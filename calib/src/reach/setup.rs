@@ -13,18 +13,16 @@ use crate::control::gaze::{GazeError, GazeModel};
 /// What stops a reach setup; each names the arm or the part of the robot at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum ReachSetupError {
-    /// An arm name other than `right` or `left`.
-    #[error("arm '{0}' is neither 'right' nor 'left'")]
-    UnknownArm(String),
     /// The arm's reaching model cannot be made (a missing joint or link); `source` says why.
     #[error("the {arm} arm: {source}")]
     Arm {
-        /// The arm, `right` or `left`.
-        arm: &'static str,
+        /// The arm's name.
+        arm: String,
         /// The model's error.
         source: ModelError,
     },
-    /// The robot's head cannot serve the setup (its eyes' axes do not meet); the message says why.
+    /// The robot cannot serve the setup (no gaze box or torso for it, or its eyes' axes do
+    /// not meet); the message says why.
     #[error("{0}")]
     Robot(String),
     /// The robot model failed (an unknown joint, link or camera).
@@ -38,55 +36,13 @@ pub enum ReachSetupError {
     WholeBody(#[from] WholeBodyError),
 }
 
-const ARM_JOINTS: [&str; 7] =
-    ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_prosup", "wrist_pitch", "wrist_yaw"];
-/// The arms' rest posture between attempts (degrees, in `ARM_JOINTS` order).
-const ARM_REST_DEG: [f64; 7] = [-30.0, 30.0, 0.0, 45.0, 0.0, 0.0, 0.0];
-/// The torso joints that carry the head, yaw, pitch and roll.
-pub const TORSO: [&str; 3] = ["torso_yaw", "torso_pitch", "torso_roll"];
-
-/// One of the robot's two arms.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Arm {
-    /// The right arm (`r_` joints and links).
-    Right,
-    /// The left arm (`l_` joints and links).
-    Left,
-}
-
-impl Arm {
-    /// "right" or "left".
-    pub fn name(self) -> &'static str {
-        match self {
-            Arm::Right => "right",
-            Arm::Left => "left",
-        }
-    }
-
-    /// "right" or "left" (as in map files and the gRPC `MapRef.arm`).
-    pub fn parse(name: &str) -> Result<Arm, ReachSetupError> {
-        match name {
-            "right" => Ok(Arm::Right),
-            "left" => Ok(Arm::Left),
-            other => Err(ReachSetupError::UnknownArm(other.to_owned())),
-        }
-    }
-
-    fn prefix(self) -> &'static str {
-        match self {
-            Arm::Right => "r_",
-            Arm::Left => "l_",
-        }
-    }
-}
-
 /// The attempt machinery for the head and one arm.
 #[derive(Debug, Clone)]
 pub struct ReachSetup {
     /// The robot.
     pub robot: Robot,
-    /// The arm's name, "right" or "left".
-    pub arm_name: &'static str,
+    /// The arm's name, as the profile gives it.
+    pub arm_name: String,
     /// The gaze of the head's two eyes, in the root frame.
     pub gaze: GazeModel,
     /// The arm's reaching kinematics from the root frame to the hand.
@@ -99,38 +55,42 @@ pub struct ReachSetup {
     pub lower: [f64; 3],
     /// The box's upper corner (radians).
     pub upper: [f64; 3],
+    /// The torso joints that carry the head (yaw, pitch, roll).
+    pub torso: Vec<String>,
 }
 
 impl ReachSetup {
-    /// The setup of `robot`'s head (cameras `left` and `right` of `profile`) and the arm `arm_side`.
-    pub fn new(robot: &Robot, profile: &RobotProfile, arm_side: Arm) -> Result<ReachSetup, ReachSetupError> {
+    /// The setup of `robot`'s head (the profile's `[gaze]`) and the arm named `arm` (the
+    /// first when empty); the gaze box is the profile's for that arm, within the gaze's limits.
+    pub fn new(robot: &Robot, profile: &RobotProfile, arm: &str) -> Result<ReachSetup, ReachSetupError> {
         let robot = robot.clone();
-        let (left, right) = (profile.camera("left")?, profile.camera("right")?);
-        let gaze =
-            GazeModel::new(&robot, "root_link", left, right, ["neck_yaw", "neck_pitch", "l_eye_pan", "r_eye_pan"])?;
-        let prefix = arm_side.prefix();
-        let joints: Vec<String> = ARM_JOINTS.iter().map(|j| format!("{prefix}{j}")).collect();
-        let arm = ReachModel::new(&robot, "root_link", &format!("{prefix}hand"), &joints)
-            .map_err(|source| ReachSetupError::Arm { arm: arm_side.name(), source })?;
-        let eyes = StereoEyes::new(&robot, &profile.cameras, "root_link")?;
+        let gaze = GazeModel::from_profile(&robot, profile)?;
+        let spec = profile.arm(arm)?;
+        let base = &profile.base;
+        let arm_model = ReachModel::new(&robot, base, &spec.hand, &spec.joints)
+            .map_err(|source| ReachSetupError::Arm { arm: spec.name.clone(), source })?;
+        let eyes = StereoEyes::new(&robot, &profile.cameras, base)?;
         let mut rest = robot.home_positions();
-        // Both arms rest in the same posture, the idle one out of the way.
-        for side in ["r_", "l_"] {
-            for (joint, deg) in ARM_JOINTS.iter().zip(ARM_REST_DEG) {
-                rest[robot.variable_index(&format!("{side}{joint}"))?] = deg.to_radians();
+        // Every arm rests in its rest posture, the idle ones out of the way.
+        for other in &profile.arms {
+            for (joint, value) in other.joints.iter().zip(&other.rest) {
+                rest[robot.variable_index(joint)?] = *value;
             }
         }
-        // Yaw over the arm's half of the view and a little past the middle, pitch from level
-        // to looking down, vergence for 0.2 to 0.45 m: about 60 % of it reachable, as in the
-        // paper's experiment (docs/RESULTS.md#reachability-map).
+        let (box_lower, box_upper) = profile.gaze()?.boxes.get(&spec.name).copied().ok_or_else(|| {
+            ReachSetupError::Robot(format!("the profile's [gaze] has no box for the {} arm ([gaze.box.{}])", spec.name, spec.name))
+        })?;
         let (lo, hi) = gaze.limits();
-        let (yaw_lo, yaw_hi) = match arm_side {
-            Arm::Right => (-0.6, 0.2),
-            Arm::Left => (-0.2, 0.6),
-        };
-        let lower = [f64::max(yaw_lo, lo[0]), (-0.7f64).max(lo[1]), 0.15f64.max(lo[2])];
-        let upper = [f64::min(yaw_hi, hi[0]), 0.1f64.min(hi[1]), 0.34f64.min(hi[2])];
-        Ok(ReachSetup { robot, arm_name: arm_side.name(), gaze, arm, eyes, rest, lower, upper })
+        let lower = [0, 1, 2].map(|k| box_lower[k].max(lo[k]));
+        let upper = [0, 1, 2].map(|k| box_upper[k].min(hi[k]));
+        if (0..3).any(|k| !(lower[k] < upper[k])) {
+            return Err(ReachSetupError::Robot(format!(
+                "the {} arm's gaze box lies outside the gaze's limits ({lo:?} to {hi:?} rad)",
+                spec.name
+            )));
+        }
+        let torso = profile.torso.clone();
+        Ok(ReachSetup { robot, arm_name: spec.name.clone(), gaze, arm: arm_model, eyes, rest, lower, upper, torso })
     }
 
     /// A gaze configuration drawn uniformly from the box (radians).
@@ -158,6 +118,15 @@ impl ReachSetup {
         let reference = self.gaze.fixation(&start)?.ok_or_else(|| {
             ReachSetupError::Robot("the eyes' axes do not meet at the gaze box's centre".into())
         })?;
-        Ok(WholeBody::new(&self.robot, self.gaze.clone(), TORSO, &self.rest, &reference)?)
+        let torso: [&str; 3] = match self.torso.as_slice() {
+            [yaw, pitch, roll] => [yaw, pitch, roll],
+            other => {
+                return Err(ReachSetupError::Robot(format!(
+                    "whole-body preparation needs three torso joints (yaw, pitch, roll) in the profile's `torso`, got {}",
+                    other.len()
+                )));
+            }
+        };
+        Ok(WholeBody::new(&self.robot, self.gaze.clone(), torso, &self.rest, &reference)?)
     }
 }

@@ -23,6 +23,9 @@ pub enum SimError {
     /// The renderer could not be made or failed.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// The head's gaze could not be made from the profile.
+    #[error(transparent)]
+    Gaze(#[from] crate::control::gaze::GazeError),
 }
 
 /// Sub-pixels per pixel in each direction of the simulated cameras' renders.

@@ -5,10 +5,13 @@
 
 mod cameras;
 mod images;
-pub mod reach_pose;
+mod reach_pose;
+mod recorded_set;
 pub mod servo_experiment;
 mod tracking;
 
 pub use cameras::{CameraSimulator, SimError};
 pub use images::{Babbling, camera_image, cluttered_background};
+pub use reach_pose::ReachPose;
+pub use recorded_set::{SetSettings, SetSimulator, SimulatedFrame};
 pub use tracking::HandTracking;

@@ -1,27 +1,59 @@
-//! Where the bundled robot's simulated sets babble: the head's and the right arm's encoder
-//! values of the reach pose, the babbling's amplitudes, and the true offsets a set has when
-//! none are given.
+//! An arm's reach pose as the simulator poses the robot around it: the encoder values of
+//! the profile's `[arms.simulation]`, with the arm's joints (which are values of its port)
+//! set to where the babbling puts them.
 
-/// The default true offsets of the bundled robot's right arm (degrees), in the order of
-/// the profile's calibrated joints.
-pub const DEFAULT_OFFSETS_DEG: [(&str, f64); 7] = [
-    ("r_shoulder_pitch", -10.0),
-    ("r_shoulder_roll", -10.0),
-    ("r_shoulder_yaw", 6.0),
-    ("r_elbow", -7.0),
-    ("r_wrist_prosup", -1.0),
-    ("r_wrist_pitch", -20.0),
-    ("r_wrist_yaw", 7.0),
-];
+use bodyschema_model::{ArmProfile, ArmSimulation, ModelError, Robot, RobotProfile};
 
-/// Where the head looks and the arm babbles: the right hand in front of both eyes. The
-/// head's values are iCub's port order: neck pitch, roll, yaw, eyes' tilt, version, vergence.
-pub const HEAD_PORT_DEG: [f64; 6] = [-25.0, 0.0, -20.0, -10.0, 0.0, 5.0];
-/// The right arm's seven joints (shoulder pitch to wrist yaw) in the reach pose (degrees).
-pub const ARM_DEG: [f64; 7] = [-50.0, 25.0, 30.0, 70.0, -20.0, -10.0, 0.0];
-/// The rest of the right_arm port: the hand's nine values (degrees).
-pub const HAND_PORT_DEG: [f64; 9] = [10.0, 30.0, 10.0, 20.0, 30.0, 20.0, 30.0, 20.0, 40.0];
+use super::SimError;
 
-/// The babbling's amplitude per arm joint (degrees, shoulder pitch to wrist yaw): the wrist
-/// turns furthest, because a wrist offset shows only in how the hand turns.
-pub const BABBLING_AMPLITUDE_DEG: [f64; 7] = [20.0, 15.0, 20.0, 20.0, 30.0, 20.0, 15.0];
+/// The reach pose of one arm.
+#[derive(Debug, Clone)]
+pub struct ReachPose {
+    /// The arm, as the profile gives it.
+    pub arm: ArmProfile,
+    /// Its simulation settings.
+    pub simulation: ArmSimulation,
+    /// The arm's encoder port.
+    pub port: String,
+}
+
+impl ReachPose {
+    /// The reach pose of the profile's arm `arm` (the first when empty).
+    pub fn new(profile: &RobotProfile, arm: &str) -> Result<ReachPose, SimError> {
+        let arm = profile.arm(arm)?.clone();
+        let simulation = arm.simulation.clone().ok_or_else(|| {
+            SimError::Settings(format!(
+                "the profile gives no [arms.simulation] for the {} arm (its reach pose, babbling and offsets)",
+                arm.name
+            ))
+        })?;
+        let port = arm.port.clone().ok_or_else(|| SimError::Settings(format!("the {} arm has no port", arm.name)))?;
+        Ok(ReachPose { arm, simulation, port })
+    }
+
+    /// The arm joints' values in the reach pose (degrees, as their port reports them).
+    pub fn arm_deg(&self) -> Vec<f64> {
+        self.simulation.arm_deg(&self.port)
+    }
+
+    /// The encoder values of every port of the pose, the arm's with its joints at `arm_deg`.
+    pub fn ports(&self, arm_deg: &[f64]) -> Vec<(String, Vec<f64>)> {
+        self.simulation
+            .pose_deg
+            .iter()
+            .map(|(port, values)| {
+                let values = if *port == self.port { self.simulation.port_values(port, arm_deg) } else { values.clone() };
+                (port.clone(), values)
+            })
+            .collect()
+    }
+
+    /// The robot's joint positions in the pose with the arm's joints at `arm_deg` (degrees).
+    pub fn configuration(&self, robot: &Robot, profile: &RobotProfile, arm_deg: &[f64]) -> Result<Vec<f64>, ModelError> {
+        let mut q = robot.home_positions();
+        for (port, values) in self.ports(arm_deg) {
+            profile.encoders.apply(&port, &values, &mut q)?;
+        }
+        Ok(q)
+    }
+}

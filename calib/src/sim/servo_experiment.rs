@@ -14,8 +14,7 @@ use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use super::reach_pose::{ARM_DEG, BABBLING_AMPLITUDE_DEG, HAND_PORT_DEG, HEAD_PORT_DEG};
-use super::{Babbling, CameraSimulator, HandTracking, SimError};
+use super::{Babbling, CameraSimulator, HandTracking, ReachPose, SimError};
 use crate::control::gaze::GazeError;
 use crate::control::servo::{self, Gain, RunStatus, ServoConfig, ServoError, ServoModel};
 use crate::estimation::{Calibrator, CalibratorError, CalibratorSettings, FilterConfig, RefineConfig};
@@ -23,8 +22,9 @@ use crate::estimation::{Calibrator, CalibratorError, CalibratorSettings, FilterC
 /// The pudding box (m): width between the fingers, depth, height.
 pub const BOX_SIZE_M: [f64; 3] = [0.089, 0.035, 0.11];
 
-/// Where the six objects stand: arm configurations (degrees, added to the reach pose) whose
-/// real hand poses are the grasp poses, spread over the right arm's workspace in view.
+/// Where the six objects stand: arm configurations (degrees, added to the reach pose's arm
+/// joints, shoulder to wrist) whose real hand poses are the grasp poses, spread over the
+/// workspace in view of a 7-joint arm.
 pub const PLACES_DEG: [[f64; 7]; 6] = [
     [8.0, -6.0, -8.0, 10.0, 10.0, 8.0, 5.0],
     [-8.0, 8.0, 10.0, -6.0, -10.0, -5.0, -5.0],
@@ -75,7 +75,9 @@ pub enum ServoExperimentError {
 pub struct ServoExperimentSettings {
     /// Seed of the grasp poses' jitter, the simulated cameras, the babbling and the filter.
     pub seed: u64,
-    /// The true offsets β* (radians), one per calibrated joint of the profile.
+    /// The arm that reaches and is calibrated (a profile arm name; the first when empty).
+    pub arm: String,
+    /// The true offsets β* (radians), one per joint of the arm.
     pub truth: Vec<f64>,
     /// How many of the six object places to reach (1 to 6).
     pub places: usize,
@@ -180,32 +182,25 @@ impl World {
     }
 }
 
-/// The robot's configuration with the head at the reach pose's and the arm at `arm` (degrees).
-fn configuration(robot: &Robot, profile: &RobotProfile, arm: &[f64]) -> Result<Vec<f64>, ModelError> {
-    let mut q = robot.home_positions();
-    profile.encoders.apply("head", &HEAD_PORT_DEG, &mut q)?;
-    let port: Vec<f64> = arm.iter().copied().chain(HAND_PORT_DEG).collect();
-    profile.encoders.apply("right_arm", &port, &mut q)?;
-    Ok(q)
-}
-
 /// The grasp poses: the hand pose in the left eye and the two fingertips, at each place
 /// (jittered by ±2° per joint from `seed`); each must be in view of every camera.
 fn grasp_poses(
     robot: &Robot,
     profile: &RobotProfile,
+    pose: &ReachPose,
     model: &ServoModel,
     world: &World,
     settings: &ServoExperimentSettings,
 ) -> Result<Vec<(Isometry3<f64>, [Vector3<f64>; 2])>, ServoExperimentError> {
     let mut jitter = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ 0x0b1ec7);
     let mut goals = Vec::new();
+    let centre = pose.arm_deg();
     for (k, place) in PLACES_DEG[..settings.places].iter().enumerate() {
-        let arm: Vec<f64> = ARM_DEG.iter().zip(place).map(|(a, p)| a + p + jitter.random_range(-2.0..2.0)).collect();
-        let real = world.real(&configuration(robot, profile, &arm)?)?;
+        let arm: Vec<f64> = centre.iter().zip(place).map(|(a, p)| a + p + jitter.random_range(-2.0..2.0)).collect();
+        let real = world.real(&pose.configuration(robot, profile, &arm)?)?;
         let hand = model.camera_from_hand(&real)?;
         for camera in &profile.cameras {
-            check_in_view(robot, camera, &real, k + 1)?;
+            check_in_view(robot, camera, &pose.arm.hand, &real, k + 1)?;
         }
         goals.push((hand, world.tips(&real)?));
     }
@@ -213,8 +208,14 @@ fn grasp_poses(
 }
 
 /// The hand's origin at least 15 px inside `camera`'s image, so the fingers show too.
-fn check_in_view(robot: &Robot, camera: &Camera, real: &[f64], place: usize) -> Result<(), ServoExperimentError> {
-    let p = Chain::from_camera(robot, camera, "r_hand")?.forward(real)?.translation.vector;
+fn check_in_view(
+    robot: &Robot,
+    camera: &Camera,
+    hand: &str,
+    real: &[f64],
+    place: usize,
+) -> Result<(), ServoExperimentError> {
+    let p = Chain::from_camera(robot, camera, hand)?.forward(real)?.translation.vector;
     let pixel = camera.intrinsics.project(&p.into());
     let (w, h) = (camera.intrinsics.width as f64, camera.intrinsics.height as f64);
     if pixel.is_none_or(|px| px.x < 15.0 || px.y < 15.0 || px.x > w - 15.0 || px.y > h - 15.0) {
@@ -246,22 +247,41 @@ pub fn run(
     if s.max_steps == 0 || s.refine_every == 0 {
         return Err(ServoExperimentError::Settings("max_steps and refine_every must be at least 1".into()));
     }
-    let joints = profile.calibrated_joints.names().to_vec();
+    let pose = ReachPose::new(profile, &s.arm)?;
+    let joints = pose.arm.joints.clone();
     if s.truth.len() != joints.len() || s.truth.iter().any(|v| !v.is_finite()) {
         return Err(ServoExperimentError::Settings(format!("truth needs {} finite offsets", joints.len())));
     }
-    let left = profile.camera("left")?.clone();
-    let model = ServoModel::new(robot, &left, "r_hand", &joints)?;
+    if joints.len() != START_DEG.len() {
+        return Err(ServoExperimentError::Settings(format!(
+            "the object places are for a {}-joint arm; the {} arm has {}",
+            START_DEG.len(),
+            pose.arm.name,
+            joints.len()
+        )));
+    }
+    let [thumb, index] = match pose.arm.fingertips.as_slice() {
+        [thumb, index, ..] => [thumb, index],
+        _ => {
+            return Err(ServoExperimentError::Settings(format!(
+                "the {} arm needs two fingertips (the grasp's) in the profile",
+                pose.arm.name
+            )));
+        }
+    };
+    // The servo's eye: the first camera that fixates (the left).
+    let eye = profile.camera(&profile.gaze()?.left_camera)?.clone();
+    let model = ServoModel::new(robot, &eye, &pose.arm.hand, &joints)?;
     let world = World {
         truth: s.truth.clone(),
-        offsets: profile.calibrated_joints.clone(),
-        thumb: Chain::from_camera(robot, &left, "r_thumb_tip")?,
-        index: Chain::from_camera(robot, &left, "r_index_tip")?,
+        offsets: bodyschema_model::JointOffsets::new(robot, &joints)?,
+        thumb: Chain::from_camera(robot, &eye, thumb)?,
+        index: Chain::from_camera(robot, &eye, index)?,
     };
     // Every reach starts from one configuration with the hand in view, away from all places.
-    let start_arm: Vec<f64> = ARM_DEG.iter().zip(START_DEG).map(|(a, d)| a + d).collect();
-    let start = configuration(robot, profile, &start_arm)?;
-    let goals = grasp_poses(robot, profile, &model, &world, s)?;
+    let start_arm: Vec<f64> = pose.arm_deg().iter().zip(START_DEG).map(|(a, d)| a + d).collect();
+    let start = pose.configuration(robot, profile, &start_arm)?;
+    let goals = grasp_poses(robot, profile, &pose, &model, &world, s)?;
     let config = ServoConfig { gain: Gain::Scalar(1.5), period_s: 0.1, null_space_gain: 0.1, ..Default::default() };
 
     // Open loop: servo on the uncalibrated model (β̂ = 0) with no visual feedback.
@@ -273,7 +293,7 @@ pub fn run(
 
     // Closed loop: calibrate online while babbling, then reach each object in turn.
     let mut cameras =
-        CameraSimulator::new(gpu.clone(), robot, &profile.cameras, &["r_upper_arm"], s.clutter, 3.0, s.seed)?;
+        CameraSimulator::new(gpu.clone(), robot, &profile.cameras, &pose.arm.render_from, s.clutter, 3.0, s.seed)?;
     let calibrator_settings = CalibratorSettings {
         filter: FilterConfig { particles: s.particles, cycles: 1, seed: s.seed, ..Default::default() },
         keep_at_most: 20,
@@ -286,7 +306,7 @@ pub fn run(
         world.offsets.clone(),
         calibrator_settings,
     )?;
-    warm_up(robot, profile, &world, &mut cameras, &mut calibrator, s, progress)?;
+    warm_up(robot, profile, &pose, &world, &mut cameras, &mut calibrator, s, progress)?;
     let mut beta = match calibrator.refine(None, &RefineConfig::default())? {
         Some(p) => p.offsets,
         None => calibrator.estimate().map_or(vec![0.0; joints.len()], |e| e.offsets.clone()),
@@ -322,19 +342,21 @@ pub fn run(
 }
 
 /// The warm-up: the arm babbles as `simulate` does, with the head tracking the hand.
+#[allow(clippy::too_many_arguments)]
 fn warm_up(
     robot: &Robot,
     profile: &RobotProfile,
+    pose: &ReachPose,
     world: &World,
     cameras: &mut CameraSimulator,
     calibrator: &mut Calibrator,
     s: &ServoExperimentSettings,
     progress: &mut dyn FnMut(u64),
 ) -> Result<(), ServoExperimentError> {
-    let babbling = Babbling::new(&ARM_DEG, &BABBLING_AMPLITUDE_DEG, &[0.0; 7], 0, s.seed);
-    let tracking = HandTracking::new(robot, &profile.cameras)?;
+    let babbling = Babbling::new(&pose.arm_deg(), &pose.simulation.babble_deg, &vec![0.0; pose.arm.joints.len()], 0, s.seed);
+    let tracking = HandTracking::new(robot, profile, &pose.arm.name)?;
     for t in 0..s.warmup_frames {
-        let still_head = configuration(robot, profile, &babbling.at(t))?;
+        let still_head = pose.configuration(robot, profile, &babbling.at(t))?;
         let real_still = world.real(&still_head)?;
         let real = tracking.look_at_hand(&real_still)?;
         // Only the gaze joints moved: the encoders read the head's motion as it is.

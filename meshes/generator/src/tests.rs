@@ -94,7 +94,22 @@ fn the_profile_parses_and_refers_to_the_urdf() {
     let robot = body::robot();
     let joint = |name: &str| robot.joints.iter().find(|j| j.name == name && j.motion != Motion::Fixed);
     assert_eq!(profile.name.as_deref(), Some("icub-like"));
-    assert_eq!(profile.calibrated_joints, ARM_JOINTS.map(|j| format!("r_{j}")));
+    assert!(profile.calibrated_joints.is_empty(), "the first arm's joints are calibrated by default");
+    assert_eq!(profile.arms.len(), 2);
+    assert_eq!(profile.arms[0].joints, ARM_JOINTS.map(|j| format!("r_{j}")));
+    assert_eq!(profile.arms[1].joints, ARM_JOINTS.map(|j| format!("l_{j}")));
+    for arm in &profile.arms {
+        for link in std::iter::once(&arm.hand).chain(&arm.fingertips).chain(&arm.render_from) {
+            assert!(robot.links.contains(link), "arm {}: unknown link {link}", arm.name);
+        }
+    }
+    let gaze = profile.gaze.as_ref().expect("[gaze]");
+    for name in [&gaze.neck_yaw, &gaze.neck_pitch, &gaze.left_eye_pan, &gaze.right_eye_pan] {
+        assert!(joint(name).is_some(), "gaze joint {name}");
+    }
+    // The gaze boxes in degrees are exactly the boxes in radians.
+    assert_eq!(gaze.boxes["right"].yaw_deg.map(f64::to_radians), [-0.6, 0.2]);
+    assert_eq!(gaze.boxes["left"].vergence_deg.map(f64::to_radians), [0.15, 0.34]);
     assert_eq!(profile.cameras.len(), 2);
     for camera in &profile.cameras {
         assert!(robot.links.contains(&camera.link));

@@ -6,7 +6,7 @@ use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use bodyschema_model::Chain;
 use nalgebra::{Isometry3, Matrix6xX};
 use rand::SeedableRng;
@@ -21,10 +21,12 @@ pub enum BenchCommand {
     Fk {
         #[command(flatten)]
         robot: RobotArgs,
-        #[arg(long, default_value = "root_link")]
-        from: String,
-        #[arg(long, default_value = "r_hand")]
-        to: String,
+        /// The chain's base link [default: the profile's base]
+        #[arg(long)]
+        from: Option<String>,
+        /// The chain's end link [default: the hand of the profile's first arm]
+        #[arg(long)]
+        to: Option<String>,
         /// Seconds spent on each measurement
         #[arg(long, default_value_t = 1.0)]
         seconds: f64,
@@ -34,8 +36,14 @@ pub enum BenchCommand {
         json: PathBuf,
     },
     /// Hypothesis-views scored per second: batched on the GPU vs one render per hypothesis
-    /// with full readback and OpenCV edges on the CPU, for the bundled right arm, stereo
+    /// with full readback and OpenCV edges on the CPU, for one arm (the bundled robot's
+    /// first by default) seen by the profile's cameras
     Render {
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// The arm rendered (a profile arm) [default: the profile's first]
+        #[arg(long, default_value = "")]
+        arm: String,
         /// Particle counts to measure
         #[arg(long, value_delimiter = ',', default_values_t = [50usize, 200, 1000])]
         particles: Vec<usize>,
@@ -70,16 +78,24 @@ pub enum BenchCommand {
 
 pub(super) fn run(command: BenchCommand) -> Result<()> {
     match command {
-        BenchCommand::Fk { robot, from, to, seconds, seed, json } => fk(robot, &from, &to, seconds, seed, &json),
-        BenchCommand::Render { particles, seconds, naive_limit, seed, json } => {
-            super::bench_render::run(&particles, seconds, naive_limit, seed, &json)
+        BenchCommand::Fk { robot, from, to, seconds, seed, json } => {
+            fk(robot, from.as_deref(), to.as_deref(), seconds, seed, &json)
+        }
+        BenchCommand::Render { robot, arm, particles, seconds, naive_limit, seed, json } => {
+            super::bench_render::run(&robot, &arm, &particles, seconds, naive_limit, seed, &json)
         }
         BenchCommand::Lwpr { samples, no_meta, seed, runs, json } => lwpr(samples, !no_meta, seed, runs, &json),
     }
 }
 
-fn fk(robot: RobotArgs, from: &str, to: &str, seconds: f64, seed: u64, json: &std::path::Path) -> Result<()> {
+fn fk(robot: RobotArgs, from: Option<&str>, to: Option<&str>, seconds: f64, seed: u64, json: &std::path::Path) -> Result<()> {
     let loaded = robot.load(false)?;
+    let from = from.unwrap_or(&loaded.profile.base).to_owned();
+    let to = match to {
+        Some(to) => to.to_owned(),
+        None => loaded.profile.arm("").context("--to (the profile has no arm whose hand is the default)")?.hand.clone(),
+    };
+    let (from, to) = (from.as_str(), to.as_str());
     let robot = &loaded.robot;
     let chain = Chain::new(robot, from, to)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);

@@ -7,7 +7,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use bodyschema_model::PartSet;
 use bodyschema_renderer::{ChamferSum, DistanceImage};
 use bodyschema_calib::vision::{self, EdgeOptions, Image8};
@@ -16,23 +16,33 @@ use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
-use bodyschema_calib::sim::reach_pose::{ARM_DEG, HAND_PORT_DEG, HEAD_PORT_DEG};
+use bodyschema_calib::sim::ReachPose;
+
 use crate::robot_args::RobotArgs;
 
-pub(super) fn run(particles: &[usize], seconds: f64, naive_limit: usize, seed: u64, json_path: &Path) -> Result<()> {
+pub(super) fn run(
+    robot: &RobotArgs,
+    arm: &str,
+    particles: &[usize],
+    seconds: f64,
+    naive_limit: usize,
+    seed: u64,
+    json_path: &Path,
+) -> Result<()> {
     if particles.is_empty() || particles.contains(&0) {
         bail!("--particles needs positive counts");
     }
-    let loaded = RobotArgs::bundled().load(true)?;
+    let loaded = robot.load(true)?;
+    let pose = ReachPose::new(&loaded.profile, arm).context("--arm")?;
     let cameras = &loaded.profile.cameras;
-    let parts = PartSet::below(&loaded.robot, cameras, &["r_upper_arm"])?;
+    let parts = PartSet::below(&loaded.robot, cameras, &pose.arm.render_from)?;
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
     let mut renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
     let (width, height) = (intrinsics[0].width, intrinsics[0].height);
 
     // The "camera images": shaded renders of the true pose, through the real edge pipeline.
-    let truth = perturbed_demo_pose(&loaded, 0.0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed))?;
+    let truth = perturbed_reach_pose(&loaded, &pose, 0.0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed))?;
     let mut poses = Vec::new();
     parts.push_hypothesis(&truth, &mut poses)?;
     let observed = renderer.render_images(&poses, true)?;
@@ -47,7 +57,7 @@ pub(super) fn run(particles: &[usize], seconds: f64, naive_limit: usize, seed: u
     for &m in particles {
         let mut hypotheses: Vec<Isometry3<f32>> = Vec::with_capacity(m * cameras.len() * parts.links.len());
         for _ in 0..m {
-            let q = perturbed_demo_pose(&loaded, 5.0, &mut rng)?;
+            let q = perturbed_reach_pose(&loaded, &pose, 5.0, &mut rng)?;
             parts.push_hypothesis(&q, &mut hypotheses)?;
         }
         let views = m * cameras.len();
@@ -104,20 +114,18 @@ pub(super) fn run(particles: &[usize], seconds: f64, naive_limit: usize, seed: u
     crate::results::write_json(json_path, &report)
 }
 
-/// The simulator's reach pose with the seven arm joints perturbed uniformly by up to `spread_deg`.
-fn perturbed_demo_pose(
+/// The simulator's reach pose with the arm's joints perturbed uniformly by up to `spread_deg`.
+fn perturbed_reach_pose(
     loaded: &crate::robot_args::LoadedRobot,
+    pose: &ReachPose,
     spread_deg: f64,
     rng: &mut rand_chacha::ChaCha8Rng,
 ) -> Result<Vec<f64>> {
-    let mut arm: Vec<f64> = ARM_DEG.iter().chain(&HAND_PORT_DEG).copied().collect();
-    for v in arm.iter_mut().take(ARM_DEG.len()) {
+    let mut arm = pose.arm_deg();
+    for v in arm.iter_mut() {
         if spread_deg > 0.0 {
             *v += rng.random_range(-spread_deg..spread_deg);
         }
     }
-    let mut q = loaded.robot.home_positions();
-    loaded.profile.encoders.apply("head", &HEAD_PORT_DEG, &mut q)?;
-    loaded.profile.encoders.apply("right_arm", &arm, &mut q)?;
-    Ok(q)
+    Ok(pose.configuration(&loaded.robot, &loaded.profile, &arm)?)
 }

@@ -133,7 +133,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     if recording.frames.is_empty() {
         anyhow::bail!("{}: the set has no frames", args.dir.display());
     }
-    let set = set_robot(&recording, &args.robot, true)?;
+    let set = set_robot(&recording, &args.robot, &args.set.arm, true)?;
     let parts = PartSet::below(&set.loaded.robot, &set.cameras, &recording.manifest.rendered_links_from)?;
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     let settings = args.settings();
@@ -220,8 +220,7 @@ fn filter_frames(
     mut overlay: Option<&mut OverlayWriter>,
     parts: &PartSet,
 ) -> Result<Vec<FrameReport>> {
-    let geometry =
-        HandGeometry::new(&set.loaded.robot, &set.cameras, crate::HAND_LINK, &crate::FINGERTIP_LINKS)?;
+    let geometry = HandGeometry::new(&set.loaded.robot, &set.cameras, &set.arm.hand, &set.arm.fingertips)?;
     let zero = vec![0.0; set.offsets.len()];
     let mut history = Vec::new();
     let progress = crate::progress::bar(recording.frames.len() as u64, "calibrating");

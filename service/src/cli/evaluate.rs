@@ -118,7 +118,7 @@ fn offsets_from(degrees: &std::collections::BTreeMap<String, f64>, names: &[Stri
 
 pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
     let recording = args.set.open(&args.dir, &args.robot)?;
-    let set = set_robot(&recording, &args.robot, false)?;
+    let set = set_robot(&recording, &args.robot, &args.set.arm, false)?;
     let names = set.offsets.names().to_vec();
     let truth = Recording::ground_truth(&args.dir)?;
     let truth = offsets_from(&truth.offsets_deg, &names, &args.dir.join("ground_truth.json"))?;
@@ -176,9 +176,9 @@ struct HandErrors {
 fn hand_errors(recording: &Recording, set: &SetRobot, truth: &[f64], estimate: &[f64]) -> Result<HandErrors> {
     let robot = &set.loaded.robot;
     let camera = set.cameras.first().context("the set has no camera")?;
-    let hand = Chain::from_camera(robot, camera, crate::HAND_LINK)?;
+    let hand = Chain::from_camera(robot, camera, &set.arm.hand)?;
     let tips: Vec<Chain> =
-        crate::FINGERTIP_LINKS.iter().map(|t| Chain::from_camera(robot, camera, t)).collect::<Result<_, _>>()?;
+        set.arm.fingertips.iter().map(|t| Chain::from_camera(robot, camera, t)).collect::<Result<_, _>>()?;
     let zero = vec![0.0; truth.len()];
     let (mut hand_mm, mut hand_raw_mm, mut tip_px, mut tip_raw_px) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for frame in &recording.frames {

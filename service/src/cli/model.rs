@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use bodyschema_model::Chain;
 use nalgebra::{Isometry3, Point3};
 use serde_json::json;
@@ -26,9 +26,9 @@ pub enum ModelCommand {
         /// Base frame: a link name or camera:NAME
         #[arg(long, default_value = "camera:left")]
         from: String,
-        /// End frame: a link name
-        #[arg(long, default_value = "r_hand")]
-        to: String,
+        /// End frame: a link name [default: the hand of the profile's first arm]
+        #[arg(long)]
+        to: Option<String>,
         #[command(flatten)]
         configuration: ConfigurationArgs,
         /// Print the geometric Jacobian too
@@ -52,6 +52,10 @@ pub(super) fn run(command: ModelCommand) -> Result<()> {
         ModelCommand::Fk { robot, from, to, configuration, jacobian, json } => {
             let loaded = robot.load(false)?;
             let q = configuration.positions(&loaded)?;
+            let to = match to {
+                Some(to) => to,
+                None => loaded.profile.arm("").context("--to (the profile has no arm whose hand is the default)")?.hand.clone(),
+            };
             fk(&loaded, &from, &to, &q, jacobian, json)
         }
     }

@@ -20,8 +20,7 @@ use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
-use bodyschema_calib::reach::setup::TORSO;
-use bodyschema_calib::reach::{Arm, ReachSetup};
+use bodyschema_calib::reach::ReachSetup;
 
 use crate::map_slice::slice_png;
 use crate::robot_args::RobotArgs;
@@ -42,31 +41,15 @@ pub enum ReachCommand {
 struct ArmArgs {
     #[command(flatten)]
     robot: RobotArgs,
-    /// The arm that reaches
-    #[arg(long, value_enum, default_value = "right")]
-    arm: ArmChoice,
-}
-
-/// `--arm right|left`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub(crate) enum ArmChoice {
-    Right,
-    Left,
-}
-
-impl From<ArmChoice> for Arm {
-    fn from(choice: ArmChoice) -> Arm {
-        match choice {
-            ArmChoice::Right => Arm::Right,
-            ArmChoice::Left => Arm::Left,
-        }
-    }
+    /// The arm that reaches (a profile arm) [default: the profile's first]
+    #[arg(long, default_value = "")]
+    arm: String,
 }
 
 impl ArmArgs {
     fn setup(&self) -> Result<ReachSetup> {
         let loaded = self.robot.load(false)?;
-        Ok(ReachSetup::new(&loaded.robot, &loaded.profile, self.arm.into())?)
+        Ok(ReachSetup::new(&loaded.robot, &loaded.profile, &self.arm).context("--arm")?)
     }
 }
 
@@ -154,7 +137,7 @@ struct Learnt {
 /// checkpoints (none when `test` is empty).
 fn learn_map(bench: &ReachSetup, trials: usize, seed: u64, test: &[Attempt]) -> Result<Learnt> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut map = ReachabilityMap::new(bench.arm_name, bench.lower, bench.upper)?;
+    let mut map = ReachabilityMap::new(&bench.arm_name, bench.lower, bench.upper)?;
     let mut nmse_after = BTreeMap::new();
     let (mut update_s, mut query_s, mut queries) = (0.0, 0.0, 0usize);
     let progress = crate::progress::bar(trials as u64, "reaching");
@@ -272,7 +255,7 @@ fn draw_hard_target(bench: &ReachSetup, map: &ReachabilityMap, rng: &mut impl Rn
         }
         let mut q = bench.gaze.apply(&bench.rest, &g);
         let torso = [rng.random_range(-0.6..0.6), rng.random_range(-0.1..0.5), rng.random_range(-0.2..0.2)];
-        for (name, value) in TORSO.iter().zip(torso) {
+        for (name, value) in bench.torso.iter().zip(torso) {
             q[bench.robot.variable_index(name)?] = value;
         }
         let Some(target) = bench.gaze.fixation(&q)? else { continue };

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use bodyschema_model::{Camera, JointOffsets};
+use bodyschema_model::{ArmProfile, Camera, JointOffsets};
 
 use crate::recording::{FrameRecord, Recording, SetFormat};
 use crate::robot_args::{LoadedRobot, RobotArgs};
@@ -20,6 +20,10 @@ pub(super) struct SetArgs {
     /// the pairing tolerance_s [default: iCub folder names, 0.05 s]
     #[arg(long, value_name = "FILE")]
     layout: Option<std::path::PathBuf>,
+    /// The arm the set records (a profile arm): for a dump; a set of the project's format
+    /// names its own [default: the set's, else the profile's first]
+    #[arg(long, default_value = "")]
+    pub(super) arm: String,
 }
 
 impl SetArgs {
@@ -31,24 +35,34 @@ impl SetArgs {
             return Recording::open(dir);
         }
         let profile = robot.load(false)?.profile;
-        Recording::open_as(dir, self.format, self.layout.as_deref(), &profile)
+        Recording::open_as(dir, self.format, self.layout.as_deref(), &profile, &self.arm)
     }
 }
 
-/// The robot of a recorded set (the URDF given, else the manifest's, else the bundled
-/// one) with the set's cameras, and the set's calibrated joints and rendered links.
+/// The robot of a recorded set (the URDF and profile given, else the manifest's, else the
+/// bundled one) with the set's cameras, its arm, and the set's calibrated joints.
 pub(super) struct SetRobot {
     pub(super) loaded: LoadedRobot,
     pub(super) cameras: Vec<Camera>,
     pub(super) offsets: JointOffsets,
+    pub(super) arm: ArmProfile,
 }
 
-pub(super) fn set_robot(recording: &Recording, robot: &RobotArgs, meshes: bool) -> Result<SetRobot> {
+/// The set's robot; `arm` (a flag) must agree with the set's arm when both are given.
+pub(super) fn set_robot(recording: &Recording, robot: &RobotArgs, arm: &str, meshes: bool) -> Result<SetRobot> {
     let mut robot = robot.clone();
     if robot.urdf.is_none() {
         robot.urdf = recording.manifest.urdf.as_ref().map(|u| recording.dir.join(u));
+        if robot.profile.is_none() {
+            robot.profile = recording.manifest.profile.as_ref().map(|p| recording.dir.join(p));
+        }
     }
     let loaded = robot.load(meshes)?;
+    let set_arm = recording.manifest.arm.as_deref().unwrap_or("");
+    if !arm.is_empty() && !set_arm.is_empty() && arm != set_arm {
+        anyhow::bail!("--arm {arm}: the set records the {set_arm} arm");
+    }
+    let arm = loaded.profile.arm(if arm.is_empty() { set_arm } else { arm }).context("--arm")?.clone();
     let cameras = recording
         .manifest
         .cameras
@@ -60,7 +74,7 @@ pub(super) fn set_robot(recording: &Recording, robot: &RobotArgs, meshes: bool) 
         })
         .collect::<Result<Vec<_>>>()?;
     let offsets = JointOffsets::new(&loaded.robot, &recording.manifest.joints).context("manifest.json: joints")?;
-    Ok(SetRobot { loaded, cameras, offsets })
+    Ok(SetRobot { loaded, cameras, offsets, arm })
 }
 
 /// The measured joint positions of a frame, from its encoder ports.

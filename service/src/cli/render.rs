@@ -16,8 +16,9 @@ pub struct RenderArgs {
     robot: RobotArgs,
     #[command(flatten)]
     configuration: ConfigurationArgs,
-    /// Render these links and everything below them (repeatable)
-    #[arg(long = "links-from", value_name = "LINK", default_values_t = ["r_upper_arm".to_owned()])]
+    /// Render these links and everything below them (repeatable) [default: the first
+    /// arm's render_from]
+    #[arg(long = "links-from", value_name = "LINK")]
     links_from: Vec<String>,
     /// Images to write, comma-separated: shaded, silhouette, edges, depth, ids
     #[arg(long, value_delimiter = ',', default_values_t = ["shaded".to_owned(), "silhouette".to_owned(), "edges".to_owned(), "depth".to_owned(), "ids".to_owned()])]
@@ -39,9 +40,14 @@ pub(super) fn run(args: RenderArgs) -> Result<()> {
     if cameras.is_empty() {
         bail!("the robot has no cameras: give a profile with [[cameras]] or --camera NAME=LINK@x,y,z,r,p,y");
     }
-    let parts = PartSet::below(&loaded.robot, cameras, &args.links_from)?;
+    let links_from = if args.links_from.is_empty() {
+        loaded.profile.arm("").context("--links-from (the profile has no arm to render)")?.render_from.clone()
+    } else {
+        args.links_from.clone()
+    };
+    let parts = PartSet::below(&loaded.robot, cameras, &links_from)?;
     if parts.meshes.is_empty() {
-        bail!("no link at or below {} has a mesh", args.links_from.join(", "));
+        bail!("no link at or below {} has a mesh", links_from.join(", "));
     }
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();

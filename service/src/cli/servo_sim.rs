@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
+use bodyschema_calib::sim::ReachPose;
 use bodyschema_calib::sim::servo_experiment::{self, ReachResult, ServoExperimentSettings, TraceSample};
 use bodyschema_renderer::{AdapterChoice, Gpu};
 
@@ -29,7 +30,10 @@ pub struct ServoSimArgs {
     /// Which pose's run is written to --out (1-based)
     #[arg(long, default_value_t = 1)]
     trace_pose: usize,
-    /// True offsets, degrees: JOINT=DEG,... [default: the bundled robot's reference offsets]
+    /// The arm that reaches (a profile arm) [default: the profile's first]
+    #[arg(long, default_value = "")]
+    arm: String,
+    /// True offsets, degrees: JOINT=DEG,... [default: the profile's for the arm]
     #[arg(long)]
     offsets: Option<String>,
     /// How many of the six object places to run
@@ -64,10 +68,12 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let loaded = args.robot.load(true)?;
     let (robot, profile) = (&loaded.robot, &loaded.profile);
-    let joints = profile.calibrated_joints.names().to_vec();
-    let truth_deg = true_offsets_deg(args.offsets.as_deref(), &joints)?;
+    let pose = ReachPose::new(profile, &args.arm).context("--arm")?;
+    let joints = pose.arm.joints.clone();
+    let truth_deg = true_offsets_deg(args.offsets.as_deref(), &pose)?;
     let settings = ServoExperimentSettings {
         seed: args.seed,
+        arm: pose.arm.name.clone(),
         truth: truth_deg.iter().map(|d| d.to_radians()).collect(),
         places: args.poses,
         trace_place: args.trace_pose,

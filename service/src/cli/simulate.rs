@@ -1,15 +1,13 @@
-//! `bodyschema simulate`: a recorded set of the bundled robot with known true offsets, in
-//! the project's format, so anyone can try calibration at once and tests have ground truth.
+//! `bodyschema simulate`: a recorded set with known true offsets, in the project's format,
+//! as the robot's cameras would see one of its arms babble ([`bodyschema_calib::sim::SetSimulator`]),
+//! so anyone can try calibration at once and tests have ground truth.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::sim::reach_pose::{
-    ARM_DEG, BABBLING_AMPLITUDE_DEG, DEFAULT_OFFSETS_DEG, HAND_PORT_DEG, HEAD_PORT_DEG,
-};
-use bodyschema_calib::sim::{Babbling, CameraSimulator, HandTracking};
+use bodyschema_calib::sim::{ReachPose, SetSettings, SetSimulator};
 use bodyschema_renderer::{AdapterChoice, Gpu};
 
 use crate::recording::{CameraEntry, FORMAT, FrameRecord, GroundTruth, Manifest, PortEntry, RecordingWriter, VERSION};
@@ -26,7 +24,10 @@ pub struct SimulateArgs {
     frames: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// True offsets, degrees: JOINT=DEG,... [default: the bundled robot's reference offsets]
+    /// The arm that babbles (a profile arm) [default: the profile's first]
+    #[arg(long, default_value = "")]
+    arm: String,
+    /// True offsets, degrees: JOINT=DEG,... [default: the profile's for the arm]
     #[arg(long)]
     offsets: Option<String>,
     /// Background clutter: 1.0 is a dense wall of shapes and lines, 0 a plain grey wall
@@ -35,19 +36,17 @@ pub struct SimulateArgs {
     /// Sensor noise, grey levels (standard deviation)
     #[arg(long, default_value_t = 3.0)]
     noise: f64,
-    /// Links rendered (these and everything below)
-    #[arg(long = "links-from", default_values_t = ["r_upper_arm".to_owned()])]
+    /// Links rendered (these and everything below) [default: the arm's render_from]
+    #[arg(long = "links-from")]
     links_from: Vec<String>,
 }
 
-/// The true offsets (degrees) of `joints`: `--offsets` when given, else the reference
-/// offsets of the bundled robot (0 for the joints it has none for).
-pub(super) fn true_offsets_deg(offsets: Option<&str>, joints: &[String]) -> Result<Vec<f64>> {
+/// The true offsets (degrees) of the arm's joints: `--offsets` when given, else the
+/// profile's for the arm.
+pub(super) fn true_offsets_deg(offsets: Option<&str>, pose: &ReachPose) -> Result<Vec<f64>> {
     Ok(match offsets {
-        Some(text) => parse_offsets(text, joints)?,
-        None => {
-            joints.iter().map(|j| DEFAULT_OFFSETS_DEG.iter().find(|(n, _)| n == j).map_or(0.0, |(_, v)| *v)).collect()
-        }
+        Some(text) => parse_offsets(text, &pose.arm.joints)?,
+        None => pose.simulation.offsets_deg.clone(),
     })
 }
 
@@ -74,16 +73,19 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
     }
     let loaded = args.robot.load(true)?;
     let (robot, profile) = (&loaded.robot, &loaded.profile);
-    let joints = profile.calibrated_joints.names().to_vec();
-    if joints.is_empty() {
-        bail!("the robot profile names no calibrated_joints");
-    }
-    let truth_deg = true_offsets_deg(args.offsets.as_deref(), &joints)?;
-    let truth: Vec<f64> = truth_deg.iter().map(|d| d.to_radians()).collect();
+    let pose = ReachPose::new(profile, &args.arm).context("--arm")?;
+    let truth_deg = true_offsets_deg(args.offsets.as_deref(), &pose)?;
+    let settings = SetSettings {
+        arm: pose.arm.name.clone(),
+        truth_deg: truth_deg.clone(),
+        links_from: args.links_from.clone(),
+        clutter: args.clutter,
+        noise: args.noise,
+        seed: args.seed,
+    };
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
-    let mut cameras =
-        CameraSimulator::new(gpu, robot, &profile.cameras, &args.links_from, args.clutter, args.noise, args.seed)?;
-
+    let mut simulator = SetSimulator::new(gpu, robot, profile, &settings).context("--noise, --clutter, --links-from")?;
+    let joints = simulator.joints().to_vec();
     let manifest = Manifest {
         format: FORMAT.into(),
         version: VERSION,
@@ -92,58 +94,38 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
             .urdf
             .as_ref()
             .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()).display().to_string()),
+        profile: args
+            .robot
+            .profile
+            .as_ref()
+            .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()).display().to_string()),
+        arm: Some(simulator.arm().to_owned()),
         cameras: profile
             .cameras
             .iter()
             .map(|c| CameraEntry { name: c.name.clone(), intrinsics: c.intrinsics })
             .collect(),
         joints: joints.clone(),
-        rendered_links_from: args.links_from.clone(),
-        encoder_ports: ["head", "torso", "right_arm"]
+        rendered_links_from: simulator.links_from().to_vec(),
+        encoder_ports: simulator
+            .ports()
             .iter()
-            .map(|p| Ok(PortEntry { name: (*p).into(), values: profile.encoders.port_values(p)?.to_vec() }))
+            .map(|p| Ok(PortEntry { name: p.clone(), values: profile.encoders.port_values(p)?.to_vec() }))
             .collect::<Result<_>>()?,
         frames: args.frames,
     };
     let mut writer = RecordingWriter::create(&args.out, &manifest)?;
-    // Babble around the reach pose; every 15th stretch the arm swings down out of view.
-    let away = [45.0, -20.0, 0.0, -50.0, 0.0, 0.0, 0.0];
-    let babbling = Babbling::new(&ARM_DEG, &BABBLING_AMPLITUDE_DEG, &away, 15, args.seed);
-    let in_view = Babbling::new(&ARM_DEG, &BABBLING_AMPLITUDE_DEG, &[0.0; 7], 0, args.seed);
-    let tracking = HandTracking::new(robot, &profile.cameras)?;
     let progress = crate::progress::bar(args.frames as u64, "simulating");
     for t in 0..args.frames {
-        // Where the head looks: at the real hand of the babbling pose without the swing away.
-        let mut looking = robot.home_positions();
-        profile.encoders.apply("head", &HEAD_PORT_DEG, &mut looking)?;
-        let in_view_arm: Vec<f64> = in_view.at(t).into_iter().chain(HAND_PORT_DEG).collect();
-        profile.encoders.apply("right_arm", &in_view_arm, &mut looking)?;
-        profile.calibrated_joints.apply(&mut looking, &truth)?;
-        // Rounded to a micro-degree, as an encoder would report (no 1e-15 residues in the file).
-        let head: Vec<f64> = profile
-            .encoders
-            .encode("head", &tracking.look_at_hand(&looking)?)?
-            .iter()
-            .map(|v| (v * 1e6).round() / 1e6)
-            .collect();
-        let arm: Vec<f64> = babbling.at(t).into_iter().chain(HAND_PORT_DEG).collect();
-        let mut measured = robot.home_positions();
-        profile.encoders.apply("head", &head, &mut measured)?;
-        profile.encoders.apply("right_arm", &arm, &mut measured)?;
-        let mut real = measured.clone();
-        profile.calibrated_joints.apply(&mut real, &truth)?;
+        let frame = simulator.frame(robot, profile, t)?;
         let mut images = BTreeMap::new();
-        for (camera, image) in profile.cameras.iter().zip(cameras.images(&real)?) {
+        for (camera, image) in profile.cameras.iter().zip(&frame.images) {
             let file = format!("frames/{t:06}-{}.png", camera.name);
             crate::png_out::write_rgb(&writer.dir().join(&file), image.width, image.height, &image.data)?;
             images.insert(camera.name.clone(), file);
         }
-        let encoders = BTreeMap::from([
-            ("head".to_owned(), head),
-            ("torso".to_owned(), vec![0.0; 3]),
-            ("right_arm".to_owned(), arm),
-        ]);
-        writer.add_frame(&FrameRecord { index: t, timestamp: t as f64 * 0.1, encoders, images })?;
+        let record = FrameRecord { index: t, timestamp: t as f64 * 0.1, encoders: frame.encoders, images };
+        writer.add_frame(&record)?;
         progress.inc(1);
     }
     progress.finish_and_clear();

@@ -16,7 +16,7 @@ use super::convert::{finite, image, invalid, positions};
 use super::state::{ServerState, Session, lock};
 use super::store::{Published, SessionProgress};
 use bodyschema_calib::estimation::{Calibrator, CalibratorSettings};
-use crate::recording::{DEFAULT_RENDERED_FROM, FrameRecord, Recording, SetFormat};
+use crate::recording::{FrameRecord, Recording, SetFormat};
 
 #[derive(Debug, Clone)]
 pub(crate) struct CalibrationService {
@@ -104,6 +104,7 @@ fn session_message(session: &Session) -> pb::Session {
         joints: session.calibrator.offsets().names().to_vec(),
         cameras: session.cameras.clone(),
         filter: Some(session.filter),
+        arm: session.arm.clone(),
     }
 }
 
@@ -198,8 +199,8 @@ pub(crate) async fn open_session(
 ) -> Result<(Session, pb::CreateSessionRequest), Status> {
     let entry = state.robot(&request.robot, "robot")?;
     let (robot, profile) = (&entry.loaded.robot, &entry.loaded.profile);
-    let joints: Vec<String> =
-        if request.joints.is_empty() { profile.calibrated_joints.names().to_vec() } else { request.joints.clone() };
+    let arm = profile.arm(&request.arm).map_err(|e| Status::not_found(format!("arm: {e}")))?;
+    let joints: Vec<String> = if request.joints.is_empty() { arm.joints.clone() } else { request.joints.clone() };
     let offsets = JointOffsets::new(robot, &joints).map_err(|e| invalid("joints", e))?;
     let cameras = if request.cameras.is_empty() {
         profile.cameras.clone()
@@ -215,16 +216,17 @@ pub(crate) async fn open_session(
         return Err(invalid("cameras", "the robot profile has no cameras"));
     }
     let (filter, settings) = settings(request.filter.as_ref(), state.limits.max_particles)?;
-    let parts = PartSet::below(robot, &cameras, &[DEFAULT_RENDERED_FROM]).map_err(internal)?;
+    let parts = PartSet::below(robot, &cameras, &arm.render_from).map_err(internal)?;
     let stored = pb::CreateSessionRequest {
         robot: profile.name.clone(),
         joints: joints.clone(),
         cameras: cameras.iter().map(|c| c.name.clone()).collect(),
         filter: Some(filter),
+        arm: arm.name.clone(),
     };
     let _turn = state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
     let worker = state.clone();
-    let key = (profile.name.clone(), stored.cameras.clone(), settings.window);
+    let key = (profile.name.clone(), arm.name.clone(), stored.cameras.clone(), settings.window);
     let calibrator = tokio::task::spawn_blocking(move || -> Result<Calibrator, Status> {
         let shared = lock(&worker.renderers)?.get(&key).cloned();
         let renderer = match shared {
@@ -242,6 +244,7 @@ pub(crate) async fn open_session(
     let session = Session {
         id,
         robot: profile.name.clone(),
+        arm: stored.arm.clone(),
         cameras: stored.cameras.clone(),
         filter,
         calibrator,
@@ -360,7 +363,10 @@ impl Calibration for CalibrationService {
     async fn replay(&self, request: Request<pb::ReplayRequest>) -> Result<Response<Self::ReplayStream>, Status> {
         let request = request.into_inner();
         let session = self.state.session(&request.session_id, "session_id")?;
-        let robot_name = lock(&session)?.robot.clone();
+        let (robot_name, arm) = {
+            let session = lock(&session)?;
+            (session.robot.clone(), session.arm.clone())
+        };
         let robot = self.state.robot(&robot_name, "robot")?;
         let format = match request.format.as_str() {
             "" | "auto" => SetFormat::Auto,
@@ -372,7 +378,7 @@ impl Calibration for CalibrationService {
         let layout = (!request.layout.is_empty()).then(|| std::path::PathBuf::from(&request.layout));
         let profile = robot.loaded.profile.clone();
         let recording =
-            tokio::task::spawn_blocking(move || Recording::open_as(&dir, format, layout.as_deref(), &profile))
+            tokio::task::spawn_blocking(move || Recording::open_as(&dir, format, layout.as_deref(), &profile, &arm))
                 .await
                 .map_err(|e| Status::internal(format!("reading the set failed: {e}")))?
                 .map_err(|e| Status::not_found(format!("path: {e:#}")))?;

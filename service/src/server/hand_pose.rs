@@ -20,11 +20,14 @@ pub(crate) struct HandPoseService {
 impl HandPose for HandPoseService {
     async fn get(&self, request: Request<pb::HandPoseRequest>) -> Result<Response<pb::HandPoseResponse>, Status> {
         let request = request.into_inner();
-        let k = Kinematics::of(&self.state, &request.session_id, &request.robot, request.encoders.as_ref())?;
+        let k = Kinematics::of(&self.state, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
         let camera = camera_index(&k.robot, &request.camera)?;
         let cameras = &k.robot.loaded.profile.cameras;
-        let geometry = k.robot.hand.as_ref().ok_or_else(|| {
-            Status::failed_precondition("the robot has no hand links seen from its cameras (see the server's log)")
+        let geometry = k.robot.arm(&k.arm, "arm")?.hand.as_ref().ok_or_else(|| {
+            Status::failed_precondition(format!(
+                "the {} arm's hand links are not seen from the robot's cameras (see the server's log)",
+                k.arm
+            ))
         })?;
         let internal = |e: bodyschema_model::ModelError| Status::internal(e.to_string());
         let (raw, calibrated) =

@@ -7,13 +7,15 @@ use bodyschema_model::JointOffsets;
 use bodyschema_proto::v1 as pb;
 use tonic::Status;
 
-use super::convert::positions;
+use super::convert::{invalid, positions};
 use super::state::{RobotEntry, ServerState, lock};
 
 /// The robot, the measured and the calibrated joint positions, the joints the offsets are
 /// for and the offsets applied (none without a session or before its first estimate).
 pub(crate) struct Kinematics {
     pub(crate) robot: Arc<RobotEntry>,
+    /// The arm asked about (the session's, else the request's, else the first).
+    pub(crate) arm: String,
     pub(crate) measured: Vec<f64>,
     pub(crate) calibrated: Vec<f64>,
     pub(crate) joints: JointOffsets,
@@ -21,30 +23,37 @@ pub(crate) struct Kinematics {
 }
 
 impl Kinematics {
-    /// From the raw encoders, with the offsets of session `session_id` (none when empty).
+    /// From the raw encoders, with the offsets of session `session_id` (none when empty), for
+    /// the arm `arm` (empty: the session's, or the profile's first).
     pub(crate) fn of(
         state: &ServerState,
         session_id: &str,
         robot: &str,
+        arm: &str,
         encoders: Option<&pb::Encoders>,
     ) -> Result<Kinematics, Status> {
-        let (robot, joints, offsets) = if session_id.is_empty() {
+        let (robot, arm, joints, offsets) = if session_id.is_empty() {
             let robot = state.robot(robot, "robot")?;
-            let joints = robot.loaded.profile.calibrated_joints.clone();
-            (robot, joints, Vec::new())
+            let arm = robot.loaded.profile.arm(arm).map_err(|e| Status::not_found(format!("arm: {e}")))?;
+            let joints = JointOffsets::new(&robot.loaded.robot, &arm.joints).map_err(|e| Status::internal(e.to_string()))?;
+            let name = arm.name.clone();
+            (robot, name, joints, Vec::new())
         } else {
             let session = state.session(session_id, "session_id")?;
             let session = lock(&session)?;
+            if !arm.is_empty() && arm != session.arm {
+                return Err(invalid("arm", format!("the session calibrates the {} arm, not '{arm}'", session.arm)));
+            }
             let robot = state.robot(&session.robot, "robot")?;
             let offsets = session.calibrator.estimate().map(|e| e.offsets.clone()).unwrap_or_default();
-            (robot, session.calibrator.offsets().clone(), offsets)
+            (robot, session.arm.clone(), session.calibrator.offsets().clone(), offsets)
         };
         let measured = positions(&robot.loaded, encoders, "encoders")?;
         let mut calibrated = measured.clone();
         if !offsets.is_empty() {
             joints.apply(&mut calibrated, &offsets).map_err(|e| Status::internal(e.to_string()))?;
         }
-        Ok(Kinematics { robot, measured, calibrated, joints, offsets })
+        Ok(Kinematics { robot, arm, measured, calibrated, joints, offsets })
     }
 }
 

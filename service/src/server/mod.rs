@@ -29,8 +29,8 @@ use tokio::sync::Semaphore;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic::{Request, Status};
 
-use self::state::{ArmEntry, Limits, RobotEntry, ServerState};
-use bodyschema_calib::reach::{Arm, ReachSetup};
+use self::state::{ArmEntry, ArmReach, Limits, RobotEntry, ServerState};
+use bodyschema_calib::reach::ReachSetup;
 use bodyschema_model::HandGeometry;
 use crate::robot_args::RobotArgs;
 
@@ -89,25 +89,33 @@ fn authenticate(token: Option<Arc<str>>) -> impl Fn(Request<()>) -> Result<Reque
 fn robot_entry(args: &RobotArgs, store: &store::Store) -> Result<RobotEntry> {
     let loaded = args.load(true)?;
     let mut arms = Vec::new();
-    for arm in [Arm::Right, Arm::Left] {
-        // A robot without this arm (or without a stereo head) serves no map for it.
-        let Ok(setup) = ReachSetup::new(&loaded.robot, &loaded.profile, arm) else { continue };
-        let body = setup.whole_body()?;
-        let map = match store.map(&loaded.profile.name, arm.name())? {
-            Some((json, revision)) => {
-                let map = ReachabilityMap::from_json(&json)
-                    .with_context(|| format!("the stored {} arm map (revision {revision})", arm.name()))?;
-                tracing::info!(arm = arm.name(), revision, attempts = map.attempts().len(), "map restored");
-                map
+    for arm in &loaded.profile.arms {
+        let hand = HandGeometry::new(&loaded.robot, &loaded.profile.cameras, &arm.hand, &arm.fingertips)
+            .inspect_err(|e| tracing::warn!(arm = %arm.name, "HandPose is off for this arm: {e:#}"))
+            .ok();
+        // An arm without a gaze box (or a robot without a stereo head) serves no map.
+        let reach = match ReachSetup::new(&loaded.robot, &loaded.profile, &arm.name) {
+            Ok(setup) => {
+                let body = setup.whole_body()?;
+                let map = match store.map(&loaded.profile.name, &arm.name)? {
+                    Some((json, revision)) => {
+                        let map = ReachabilityMap::from_json(&json)
+                            .with_context(|| format!("the stored {} arm map (revision {revision})", arm.name))?;
+                        tracing::info!(arm = %arm.name, revision, attempts = map.attempts().len(), "map restored");
+                        map
+                    }
+                    None => ReachabilityMap::new(&arm.name, setup.lower, setup.upper)?,
+                };
+                Some(ArmReach { body, map: Mutex::new(map) })
             }
-            None => ReachabilityMap::new(arm.name(), setup.lower, setup.upper)?,
+            Err(e) => {
+                tracing::warn!(arm = %arm.name, "Reachability is off for this arm: {e}");
+                None
+            }
         };
-        arms.push(ArmEntry { arm, body, map: Mutex::new(map) });
+        arms.push(ArmEntry { name: arm.name.clone(), hand, reach });
     }
-    let hand = HandGeometry::new(&loaded.robot, &loaded.profile.cameras, crate::HAND_LINK, &crate::FINGERTIP_LINKS)
-        .inspect_err(|e| tracing::warn!("HandPose is off for this robot: {e:#}"))
-        .ok();
-    Ok(RobotEntry { loaded, arms, hand })
+    Ok(RobotEntry { loaded, arms })
 }
 
 async fn resume_session(state: &Arc<ServerState>, row: &store::StoredSession) -> Result<state::Session> {

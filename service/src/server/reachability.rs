@@ -20,17 +20,18 @@ pub(crate) struct ReachabilityService {
 }
 
 impl ReachabilityService {
-    fn entry(&self, map: Option<&pb::MapRef>) -> Result<(Arc<RobotEntry>, usize), Status> {
+    /// The robot and the name of the arm a request's map names, checked to have a map.
+    fn entry(&self, map: Option<&pb::MapRef>) -> Result<(Arc<RobotEntry>, String), Status> {
         let map = map.cloned().unwrap_or_default();
         let robot = self.state.robot(&map.robot, "map.robot")?;
-        let index = robot.arm_index(&map.arm, "map.arm")?;
-        Ok((robot, index))
+        let name = robot.arm_reach(&map.arm, "map.arm")?.0.name.clone();
+        Ok((robot, name))
     }
 }
 
 fn info(robot: &RobotEntry, arm: &ArmEntry, map: &ReachabilityMap) -> pb::MapInfo {
     pb::MapInfo {
-        map: Some(pb::MapRef { robot: robot.loaded.profile.name.clone(), arm: arm.arm.name().into() }),
+        map: Some(pb::MapRef { robot: robot.loaded.profile.name.clone(), arm: arm.name.clone() }),
         attempts: map.attempts().len() as u64,
         reached: map.attempts().iter().filter(|a| a.reached).count() as u64,
         receptive_fields: map.receptive_fields() as u32,
@@ -42,7 +43,7 @@ fn info(robot: &RobotEntry, arm: &ArmEntry, map: &ReachabilityMap) -> pb::MapInf
 /// Writes the map to the database (under its lock, so stored revisions follow updates).
 fn store_map(state: &ServerState, robot: &RobotEntry, arm: &ArmEntry, map: &ReachabilityMap) -> Result<(), Status> {
     lock(&state.store)?
-        .put_map(&robot.loaded.profile.name, arm.arm.name(), &map.to_json().map_err(|e| Status::internal(e.to_string()))?)
+        .put_map(&robot.loaded.profile.name, &arm.name, &map.to_json().map_err(|e| Status::internal(e.to_string()))?)
         .map_err(|e| Status::internal(format!("cannot store the map: {e:#}")))
 }
 
@@ -72,7 +73,7 @@ impl Reachability for ReachabilityService {
             .enumerate()
             .map(|(k, g)| gaze(Some(g), &format!("gaze[{k}]")))
             .collect::<Result<_, _>>()?;
-        let map = lock(&robot.arms[arm].map)?;
+        let map = lock(&robot.arm_reach(&arm, "map.arm")?.1.map)?;
         let results = gazes
             .iter()
             .enumerate()
@@ -101,8 +102,8 @@ impl Reachability for ReachabilityService {
         // Off the async workers: an update that lands on a refit (the attempts doubled)
         // relearns the whole map, and the map is written to the store.
         tokio::task::spawn_blocking(move || {
-            let entry = &robot.arms[arm];
-            let mut map = lock(&entry.map)?;
+            let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
+            let mut map = lock(&reach.map)?;
             map.update(Attempt { gaze: g, r, reached: request.reached }).map_err(|e| map_error("r", e))?;
             store_map(&state, &robot, entry, &map)?;
             let r_after = map.r(&g).map_err(|e| map_error("gaze", e))?;
@@ -124,10 +125,10 @@ impl Reachability for ReachabilityService {
         }
         let config =
             PrepareConfig { r_max: finite("r_max", request.r_max.unwrap_or(1.0))?, std_weight: confidence_weight, ..defaults };
-        let entry = &robot.arms[arm];
-        let map = lock(&entry.map)?;
+        let (_, reach) = robot.arm_reach(&arm, "map.arm")?;
+        let map = lock(&reach.map)?;
         let estimate = map.estimate(&g).map_err(|e| map_error("gaze", e))?;
-        let (gaze_velocity, torso) = entry.body.preparatory_motion(&map, &g, &estimate, &config);
+        let (gaze_velocity, torso) = reach.body.preparatory_motion(&map, &g, &estimate, &config);
         Ok(Response::new(pb::SuggestResponse {
             r: estimate.r,
             gaze_velocity_deg_s: Some(gaze_deg(&[gaze_velocity[0], gaze_velocity[1], gaze_velocity[2]])),
@@ -145,7 +146,7 @@ impl Reachability for ReachabilityService {
         let (robot, arm) = self.entry(request.map.as_ref())?;
         let pitch = finite("pitch_deg", request.pitch_deg)?;
         let tolerance = finite("tolerance_deg", request.tolerance_deg.unwrap_or(4.0))?;
-        let map = lock(&robot.arms[arm].map)?.clone();
+        let map = lock(&robot.arm_reach(&arm, "map.arm")?.1.map)?.clone();
         let (png, _) = tokio::task::spawn_blocking(move || crate::map_slice::slice_png(&map, pitch, tolerance))
             .await
             .map_err(|e| Status::internal(format!("drawing the slice failed: {e}")))?
@@ -155,26 +156,23 @@ impl Reachability for ReachabilityService {
 
     async fn save_map(&self, request: Request<pb::MapRef>) -> Result<Response<pb::MapBlob>, Status> {
         let (robot, arm) = self.entry(Some(request.get_ref()))?;
-        let entry = &robot.arms[arm];
-        let json = lock(&entry.map)?.to_json().map_err(|e| Status::internal(e.to_string()))?.into_bytes();
-        let map = Some(pb::MapRef { robot: robot.loaded.profile.name.clone(), arm: entry.arm.name().into() });
+        let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
+        let json = lock(&reach.map)?.to_json().map_err(|e| Status::internal(e.to_string()))?.into_bytes();
+        let map = Some(pb::MapRef { robot: robot.loaded.profile.name.clone(), arm: entry.name.clone() });
         Ok(Response::new(pb::MapBlob { map, json }))
     }
 
     async fn load_map(&self, request: Request<pb::MapBlob>) -> Result<Response<pb::MapInfo>, Status> {
         let request = request.into_inner();
         let (robot, arm) = self.entry(request.map.as_ref())?;
-        let entry = &robot.arms[arm];
+        let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
         let text = std::str::from_utf8(&request.json).map_err(|e| invalid("json", e))?;
         let map = ReachabilityMap::from_json(text).map_err(|e| invalid("json", e))?;
-        if map.arm != entry.arm.name() {
-            return Err(invalid(
-                "json",
-                format!("the map is for the {} arm, not the {} arm", map.arm, entry.arm.name()),
-            ));
+        if map.arm != entry.name {
+            return Err(invalid("json", format!("the map is for the {} arm, not the {} arm", map.arm, entry.name)));
         }
         let answer = info(&robot, entry, &map);
-        let mut held = lock(&entry.map)?;
+        let mut held = lock(&reach.map)?;
         store_map(&self.state, &robot, entry, &map)?;
         *held = map;
         Ok(Response::new(answer))
@@ -182,8 +180,8 @@ impl Reachability for ReachabilityService {
 
     async fn describe_map(&self, request: Request<pb::MapRef>) -> Result<Response<pb::MapInfo>, Status> {
         let (robot, arm) = self.entry(Some(request.get_ref()))?;
-        let entry = &robot.arms[arm];
-        let map = lock(&entry.map)?;
+        let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
+        let map = lock(&reach.map)?;
         Ok(Response::new(info(&robot, entry, &map)))
     }
 }

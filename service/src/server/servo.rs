@@ -22,7 +22,7 @@ impl Servo for ServoService {
     async fn step(&self, request: Request<pb::ServoStepRequest>) -> Result<Response<pb::ServoStepResponse>, Status> {
         use pb::servo_step_response::Status as StepStatus;
         let request = request.into_inner();
-        let k = Kinematics::of(&self.state, &request.session_id, &request.robot, request.encoders.as_ref())?;
+        let k = Kinematics::of(&self.state, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
         let camera = camera_index(&k.robot, &request.camera)?;
         let camera = &k.robot.loaded.profile.cameras[camera];
         let desired = isometry(request.desired.as_ref(), "desired")?;
@@ -32,7 +32,8 @@ impl Servo for ServoService {
             ..ServoConfig::default()
         };
         config.check().map_err(|e| invalid("gain/period_s", e))?;
-        let model = ServoModel::new(&k.robot.loaded.robot, camera, crate::HAND_LINK, k.joints.names())
+        let hand = &k.robot.loaded.profile.arm(&k.arm).map_err(|e| Status::not_found(format!("arm: {e}")))?.hand;
+        let model = ServoModel::new(&k.robot.loaded.robot, camera, hand, k.joints.names())
             .map_err(|e| Status::failed_precondition(format!("the arm cannot be servoed: {e}")))?;
         let command = servo_step(&model, &k.calibrated, &desired, &config).map_err(|e| invalid("encoders", e))?;
         let names = model.joint_names();

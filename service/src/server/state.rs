@@ -6,7 +6,6 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use bodyschema_calib::estimation::{Calibrator, SharedRenderer};
-use bodyschema_calib::reach::Arm;
 use bodyschema_calib::reach::map::ReachabilityMap;
 use bodyschema_calib::reach::wholebody::WholeBody;
 use bodyschema_model::HandGeometry;
@@ -29,14 +28,23 @@ pub(crate) struct Limits {
 #[derive(Debug)]
 pub(crate) struct RobotEntry {
     pub(crate) loaded: LoadedRobot,
+    /// The profile's arms, in its order.
     pub(crate) arms: Vec<ArmEntry>,
-    /// The hand's chains from every camera; `None` for a robot without the hand's links.
-    pub(crate) hand: Option<HandGeometry>,
 }
 
+/// One arm of a robot, as the services use it.
 #[derive(Debug)]
 pub(crate) struct ArmEntry {
-    pub(crate) arm: Arm,
+    pub(crate) name: String,
+    /// The hand's chains from every camera; `None` when the cameras do not see the hand's links.
+    pub(crate) hand: Option<HandGeometry>,
+    /// The arm's reachability map and whole-body model; `None` without a gaze box for it.
+    pub(crate) reach: Option<ArmReach>,
+}
+
+/// What the reachability services need of an arm.
+#[derive(Debug)]
+pub(crate) struct ArmReach {
     pub(crate) body: WholeBody,
     pub(crate) map: Mutex<ReachabilityMap>,
 }
@@ -46,6 +54,8 @@ pub(crate) struct ArmEntry {
 pub(crate) struct Session {
     pub(crate) id: String,
     pub(crate) robot: String,
+    /// The arm whose links are rendered and scored.
+    pub(crate) arm: String,
     pub(crate) cameras: Vec<String>,
     pub(crate) filter: bodyschema_proto::v1::FilterParameters,
     pub(crate) calibrator: Calibrator,
@@ -54,8 +64,8 @@ pub(crate) struct Session {
     pub(crate) last_timestamp_s: f64,
 }
 
-/// What a renderer is made for: the robot, the cameras (in order) and the window length.
-pub(crate) type RendererKey = (String, Vec<String>, usize);
+/// What a renderer is made for: the robot, the arm, the cameras (in order) and the window length.
+pub(crate) type RendererKey = (String, String, Vec<String>, usize);
 
 #[derive(Debug)]
 pub(crate) struct ServerState {
@@ -96,13 +106,22 @@ impl ServerState {
 }
 
 impl RobotEntry {
-    /// Where in `arms` the named arm ("right" when empty) is.
-    pub(crate) fn arm_index(&self, name: &str, field: &str) -> Result<usize, Status> {
-        let arm =
-            Arm::parse(if name.is_empty() { "right" } else { name }).map_err(|e| super::convert::invalid(field, e))?;
-        self.arms
-            .iter()
-            .position(|a| a.arm == arm)
-            .ok_or_else(|| Status::not_found(format!("{field}: the robot has no {} arm map", arm.name())))
+    /// The named arm (the profile's first when empty).
+    pub(crate) fn arm(&self, name: &str, field: &str) -> Result<&ArmEntry, Status> {
+        let found = if name.is_empty() { self.arms.first() } else { self.arms.iter().find(|a| a.name == name) };
+        found.ok_or_else(|| {
+            let known: Vec<&str> = self.arms.iter().map(|a| a.name.as_str()).collect();
+            Status::not_found(format!("{field}: the robot has no arm '{name}' (its arms: {})", known.join(", ")))
+        })
+    }
+
+    /// The named arm's reachability map and whole-body model (the first arm's when empty).
+    pub(crate) fn arm_reach(&self, name: &str, field: &str) -> Result<(&ArmEntry, &ArmReach), Status> {
+        let arm = self.arm(name, field)?;
+        let reach = arm
+            .reach
+            .as_ref()
+            .ok_or_else(|| Status::not_found(format!("{field}: the {} arm has no reachability map", arm.name)))?;
+        Ok((arm, reach))
     }
 }

@@ -1,6 +1,18 @@
-//! The robot profile: what a URDF does not say — the cameras and their intrinsics, the
-//! encoder ports and how their values drive (possibly coupled) URDF joints, and the default
-//! set of joints to calibrate. A TOML file, by default `profile.toml` beside the URDF.
+//! The robot profile: what a URDF does not say — the frame everything is expressed in, the
+//! arms (joints, hand, fingertips, rendered links, how the simulator poses them), the head's
+//! gaze joints and the reachability maps' gaze boxes, the torso, the cameras and their
+//! intrinsics, the encoder ports and how their values drive (possibly coupled) URDF joints,
+//! links and joints the URDF lacks, and the default set of joints to calibrate. A TOML
+//! file, by default `profile.toml` beside the URDF. Every robot-specific name the product
+//! uses comes from here.
+
+mod arms;
+mod attach;
+mod gaze;
+
+pub use arms::{ArmProfile, ArmSimulation, ArmSpec, REFERENCE_OFFSETS_DEG, SimulationSpec};
+pub use attach::AttachSpec;
+pub use gaze::{GazeBoxSpec, GazeProfile, GazeSpec};
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -17,9 +29,25 @@ use crate::{Camera, EncoderMap, Intrinsics, JointOffsets, ModelError, Robot};
 pub struct ProfileSpec {
     /// The profile's name; the URDF's robot name when omitted.
     pub name: Option<String>,
-    /// The joints calibrated when none are named.
+    /// The frame of forward kinematics, the gaze code and the reach map; the URDF's root
+    /// link when omitted.
+    pub base: Option<String>,
+    /// The joints calibrated when none are named; the first arm's joints when omitted.
     #[serde(default)]
     pub calibrated_joints: Vec<String>,
+    /// The arms.
+    #[serde(default)]
+    pub arms: Vec<ArmSpec>,
+    /// The head's gaze.
+    pub gaze: Option<GazeSpec>,
+    /// The torso joints that carry the head (yaw, pitch, roll), for whole-body preparation.
+    #[serde(default)]
+    pub torso: Vec<String>,
+    /// Links and joints added to the URDF, in order.
+    #[serde(default)]
+    pub attach: Vec<AttachSpec>,
+    /// Triangles at most of the scoring meshes of one arm (all rendered links together).
+    pub scoring_triangles: Option<usize>,
     /// The robot's cameras.
     #[serde(default)]
     pub cameras: Vec<CameraSpec>,
@@ -100,6 +128,16 @@ pub struct RobotProfile {
     pub encoders: EncoderMap,
     /// The joints calibrated when none are named (may be empty).
     pub calibrated_joints: JointOffsets,
+    /// The link everything is expressed in.
+    pub base: String,
+    /// The arms, in the file's order.
+    pub arms: Vec<ArmProfile>,
+    /// The head's gaze, if the profile has one.
+    pub gaze: Option<GazeProfile>,
+    /// The torso joints that carry the head.
+    pub torso: Vec<String>,
+    /// Triangles at most of one arm's scoring meshes, if the profile sets a budget.
+    pub scoring_triangles: Option<usize>,
 }
 
 impl RobotProfile {
@@ -115,7 +153,7 @@ impl RobotProfile {
         Self::from_spec(&spec, robot, Some(path))
     }
 
-    /// A profile with no cameras, ports or calibrated joints, for a bare URDF.
+    /// A profile with no cameras, ports, arms or calibrated joints, for a bare URDF.
     pub fn empty(robot: &Robot) -> RobotProfile {
         RobotProfile {
             name: robot.name().to_owned(),
@@ -123,22 +161,86 @@ impl RobotProfile {
             cameras: Vec::new(),
             encoders: EncoderMap::default(),
             calibrated_joints: JointOffsets::none(robot),
+            base: robot.links()[robot.root_link()].name.clone(),
+            arms: Vec::new(),
+            gaze: None,
+            torso: Vec::new(),
+            scoring_triangles: None,
         }
+    }
+
+    /// The arm named `name`, or the first arm when `name` is empty.
+    pub fn arm(&self, name: &str) -> Result<&ArmProfile, ModelError> {
+        let found = if name.is_empty() { self.arms.first() } else { self.arms.iter().find(|a| a.name == name) };
+        found.ok_or_else(|| {
+            let known: Vec<&str> = self.arms.iter().map(|a| a.name.as_str()).collect();
+            ModelError::UnknownArm {
+                name: if name.is_empty() { "(the first)".into() } else { name.to_owned() },
+                known: if known.is_empty() { "none: the profile has no [[arms]]".into() } else { known.join(", ") },
+            }
+        })
+    }
+
+    /// The gaze, or an error saying the profile has no `[gaze]`.
+    pub fn gaze(&self) -> Result<&GazeProfile, ModelError> {
+        self.gaze.as_ref().ok_or_else(|| ModelError::Invalid {
+            key: "gaze".into(),
+            message: "the robot profile has no [gaze] (neck_yaw, neck_pitch, left_eye_pan, right_eye_pan)".into(),
+        })
     }
 
     /// Checks a profile as written against `robot`; `source` names it in errors.
     pub fn from_spec(spec: &ProfileSpec, robot: &Robot, source: Option<&Path>) -> Result<RobotProfile, ModelError> {
         let path = source.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("<profile>"));
         let in_profile = |e: ModelError| ModelError::Profile { path: path.clone(), message: e.to_string() };
+        let encoders = EncoderMap::new(robot, &spec.ports, &spec.couplings).map_err(in_profile)?;
+        let base = match &spec.base {
+            Some(base) => {
+                robot.link_index(base).map_err(arms::at("base")).map_err(in_profile)?;
+                base.clone()
+            }
+            None => robot.links()[robot.root_link()].name.clone(),
+        };
+        let mut arms = Vec::new();
+        for (index, arm) in spec.arms.iter().enumerate() {
+            if spec.arms[..index].iter().any(|a| a.name == arm.name) {
+                let key = format!("arms[{index}].name");
+                return Err(in_profile(ModelError::Invalid { key, message: format!("arm '{}' is named twice", arm.name) }));
+            }
+            arms.push(ArmProfile::from_spec(arm, index, robot, &encoders).map_err(in_profile)?);
+        }
+        let gaze = match &spec.gaze {
+            Some(g) => Some(GazeProfile::from_spec(g, robot, &encoders).map_err(in_profile)?),
+            None => None,
+        };
+        for (k, joint) in spec.torso.iter().enumerate() {
+            robot.variable_index(joint).map_err(arms::at(&format!("torso[{k}]"))).map_err(in_profile)?;
+        }
+        let calibrated: Vec<String> = match (spec.calibrated_joints.is_empty(), arms.first()) {
+            (true, Some(arm)) => arm.joints.clone(),
+            _ => spec.calibrated_joints.clone(),
+        };
         let mut profile = RobotProfile {
             name: spec.name.clone().unwrap_or_else(|| robot.name().to_owned()),
             source: source.map(Path::to_path_buf),
             cameras: Vec::new(),
-            encoders: EncoderMap::new(robot, &spec.ports, &spec.couplings).map_err(in_profile)?,
-            calibrated_joints: JointOffsets::new(robot, &spec.calibrated_joints).map_err(in_profile)?,
+            encoders,
+            calibrated_joints: JointOffsets::new(robot, &calibrated)
+                .map_err(arms::at("calibrated_joints"))
+                .map_err(in_profile)?,
+            base,
+            arms,
+            gaze,
+            torso: spec.torso.clone(),
+            scoring_triangles: spec.scoring_triangles,
         };
-        for camera in &spec.cameras {
-            profile.add_camera(camera, robot).map_err(in_profile)?;
+        for (k, camera) in spec.cameras.iter().enumerate() {
+            profile.add_camera(camera, robot).map_err(arms::at(&format!("cameras[{k}]"))).map_err(in_profile)?;
+        }
+        if let Some(gaze) = &profile.gaze {
+            for (key, name) in [("gaze.left_camera", &gaze.left_camera), ("gaze.right_camera", &gaze.right_camera)] {
+                profile.camera(name).map_err(arms::at(key)).map_err(in_profile)?;
+            }
         }
         Ok(profile)
     }
