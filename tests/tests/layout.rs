@@ -64,3 +64,83 @@ fn the_renderer_takes_only_geometry_from_the_model_and_no_opencv_is_below_calib(
         assert!(!text.contains("opencv"), "{folder} must build without OpenCV");
     }
 }
+
+/// The source of `text` without comments and without `#[cfg(test)]` items (test modules and
+/// test helpers), line by line.
+fn code_outside_tests(text: &str) -> Vec<(usize, String)> {
+    let depth_change = |code: &str| {
+        code.chars().map(|c| match c {
+            '{' | '[' | '(' => 1,
+            '}' | ']' | ')' => -1,
+            _ => 0,
+        }).sum::<i32>()
+    };
+    let mut out = Vec::new();
+    // Inside a test item: its bracket depth so far.
+    let mut skipping: Option<i32> = None;
+    let mut test_item_next = false;
+    for (n, line) in text.lines().enumerate() {
+        let code = line.split("//").next().unwrap_or("");
+        let trimmed = code.trim();
+        if test_item_next && !trimmed.is_empty() && !trimmed.starts_with("#[") {
+            test_item_next = false;
+            skipping = Some(0);
+        }
+        if let Some(depth) = skipping.as_mut() {
+            *depth += depth_change(code);
+            if *depth <= 0 && (trimmed.ends_with(';') || trimmed.ends_with('}')) {
+                skipping = None;
+            }
+            continue;
+        }
+        if trimmed.starts_with("#[cfg(test)]") {
+            test_item_next = true;
+            continue;
+        }
+        out.push((n + 1, code.to_owned()));
+    }
+    out
+}
+
+#[test]
+fn no_link_or_joint_name_of_the_bundled_robot_is_written_into_the_maths_or_the_service() {
+    let root = workspace_root();
+    let urdf = std::fs::read_to_string(root.join("meshes/icub-like/robot.urdf")).expect("urdf");
+    let names: std::collections::BTreeSet<String> = ["<link name=\"", "<joint name=\""]
+        .iter()
+        .flat_map(|tag| urdf.split(tag).skip(1).filter_map(|rest| rest.split('"').next()))
+        .map(str::to_owned)
+        .collect();
+    assert!(names.contains("r_hand") && names.contains("neck_yaw"), "the URDF's names are read");
+    let mut found = Vec::new();
+    let mut stack = vec![root.join("calib/src"), root.join("service/src")];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).expect("source folder") {
+            let path = entry.expect("entry").path();
+            if path.is_dir() {
+                stack.push(path);
+                continue;
+            }
+            if path.extension().is_none_or(|e| e != "rs") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path).expect("source");
+            for (line, code) in code_outside_tests(&text) {
+                for quoted in code.split('"').skip(1).step_by(2) {
+                    if names.contains(quoted) {
+                        found.push(format!("{}:{line}: \"{quoted}\"", path.display()));
+                    }
+                }
+            }
+        }
+    }
+    assert!(found.is_empty(), "robot-specific names belong in the robot profile:\n{}", found.join("\n"));
+}
+
+#[test]
+fn the_scan_skips_comments_and_test_items_but_not_code_after_them() {
+    let text = "#[cfg(test)]\nconst A: &str = \"r_hand\";\n// \"r_hand\"\nfn f() {}\n#[cfg(test)]\nmod tests {\n    fn g() { \"r_hand\" }\n}\nconst B: &str = \"r_hand\";\n";
+    let lines = code_outside_tests(text);
+    let kept: Vec<usize> = lines.iter().filter(|(_, c)| c.contains("r_hand")).map(|(n, _)| *n).collect();
+    assert_eq!(kept, vec![9]);
+}
