@@ -17,6 +17,7 @@ pub mod mesh;
 mod offsets;
 mod package_path;
 mod profile;
+pub mod scoring_mesh;
 mod urdf;
 
 use std::path::{Path, PathBuf};
@@ -33,8 +34,8 @@ pub use mesh::TriMesh;
 pub use offsets::JointOffsets;
 pub use package_path::PackagePath;
 pub use profile::{
-    ArmProfile, ArmSimulation, ArmSpec, AttachSpec, CameraSpec, CouplingSpec, GazeBoxSpec, GazeProfile, GazeSpec, PortSpec,
-    ProfileSpec, REFERENCE_OFFSETS_DEG, RobotProfile, SimulationSpec,
+    ArmProfile, ArmSimulation, ArmSpec, AttachSpec, CameraSpec, CouplingSpec, DEFAULT_SCORING_TRIANGLES, GazeBoxSpec,
+    GazeProfile, GazeSpec, PortSpec, ProfileSpec, REFERENCE_OFFSETS_DEG, RobotProfile, SimulationSpec,
 };
 pub use urdf::LoadOptions;
 

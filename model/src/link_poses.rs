@@ -76,6 +76,20 @@ impl PartSet {
     }
 
     /// Number of cameras the poses are computed for.
+    /// The same parts with their meshes welded and simplified to about `budget` triangles
+    /// together ([`crate::scoring_mesh::within_budget`]): for scoring, where only the outline
+    /// counts; renders for people keep the full meshes.
+    pub fn within_triangle_budget(mut self, budget: usize) -> PartSet {
+        self.meshes = crate::scoring_mesh::within_budget(&self.meshes, budget);
+        self
+    }
+
+    /// Triangles of all parts together.
+    pub fn triangles(&self) -> usize {
+        self.meshes.iter().map(|m| m.triangles.len()).sum()
+    }
+
+    /// The number of cameras the parts are posed in.
     pub fn cameras(&self) -> usize {
         self.per_camera.len()
     }

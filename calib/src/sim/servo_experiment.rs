@@ -301,7 +301,7 @@ pub fn run(
     };
     let mut calibrator = Calibrator::new(
         gpu,
-        cameras.parts().clone(),
+        cameras.parts().clone().within_triangle_budget(profile.scoring_triangles()),
         profile.cameras.clone(),
         world.offsets.clone(),
         calibrator_settings,

@@ -6,6 +6,11 @@
 //! file, by default `profile.toml` beside the URDF. Every robot-specific name the product
 //! uses comes from here.
 
+/// The triangle budget of one arm's scoring meshes (all its rendered links together) when
+/// the profile sets none: a software rasteriser scores a few hundred views a second at this
+/// size, and a 320×240 outline shows no more detail.
+pub const DEFAULT_SCORING_TRIANGLES: usize = 3000;
+
 mod arms;
 mod attach;
 mod gaze;
@@ -167,6 +172,12 @@ impl RobotProfile {
             torso: Vec::new(),
             scoring_triangles: None,
         }
+    }
+
+    /// The triangle budget of one arm's scoring meshes: the profile's, else
+    /// [`DEFAULT_SCORING_TRIANGLES`].
+    pub fn scoring_triangles(&self) -> usize {
+        self.scoring_triangles.unwrap_or(DEFAULT_SCORING_TRIANGLES)
     }
 
     /// The arm named `name`, or the first arm when `name` is empty.

@@ -35,7 +35,11 @@ pub(super) fn run(
     let loaded = robot.load(true)?;
     let pose = ReachPose::new(&loaded.profile, arm).context("--arm")?;
     let cameras = &loaded.profile.cameras;
-    let parts = PartSet::below(&loaded.robot, cameras, &pose.arm.render_from)?;
+    let full = PartSet::below(&loaded.robot, cameras, &pose.arm.render_from)?;
+    let full_triangles = full.triangles();
+    let started = Instant::now();
+    let parts = full.within_triangle_budget(loaded.profile.scoring_triangles());
+    let simplify_seconds = started.elapsed().as_secs_f64();
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
     let mut renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
@@ -108,6 +112,8 @@ pub(super) fn run(
         "width": width,
         "height": height,
         "triangles": renderer.triangles(),
+        "full_mesh_triangles": full_triangles,
+        "simplify_seconds": simplify_seconds,
         "parts": parts.links.len(),
         "runs": runs,
     });

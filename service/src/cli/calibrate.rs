@@ -80,6 +80,11 @@ pub struct CalibrateArgs {
     overlay: Option<PathBuf>,
     #[arg(long, default_value_t = 1, value_name = "K")]
     overlay_every: usize,
+    /// Triangles at most of the scoring meshes of the arm (all rendered links together); a
+    /// mesh over its share is welded and simplified [default: the profile's scoring_triangles,
+    /// else 3000]
+    #[arg(long, value_name = "N")]
+    scoring_triangles: Option<usize>,
     /// Frames scored together: the newest and the last ones the hand was seen in
     #[arg(long, default_value_t = 4)]
     window: usize,
@@ -134,7 +139,17 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         anyhow::bail!("{}: the set has no frames", args.dir.display());
     }
     let set = set_robot(&recording, &args.robot, &args.set.arm, true)?;
-    let parts = PartSet::below(&set.loaded.robot, &set.cameras, &recording.manifest.rendered_links_from)?;
+    let budget = args.scoring_triangles.unwrap_or_else(|| set.loaded.profile.scoring_triangles());
+    let full = PartSet::below(&set.loaded.robot, &set.cameras, &recording.manifest.rendered_links_from)?;
+    let full_triangles = full.triangles();
+    let started = std::time::Instant::now();
+    let parts = full.within_triangle_budget(budget);
+    tracing::info!(
+        triangles = full_triangles,
+        scored = parts.triangles(),
+        seconds = started.elapsed().as_secs_f64(),
+        "scoring meshes"
+    );
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     let settings = args.settings();
     // The calibrator checks these too; here the error names the flags.

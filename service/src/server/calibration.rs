@@ -216,7 +216,9 @@ pub(crate) async fn open_session(
         return Err(invalid("cameras", "the robot profile has no cameras"));
     }
     let (filter, settings) = settings(request.filter.as_ref(), state.limits.max_particles)?;
-    let parts = PartSet::below(robot, &cameras, &arm.render_from).map_err(internal)?;
+    let parts = PartSet::below(robot, &cameras, &arm.render_from)
+        .map_err(internal)?
+        .within_triangle_budget(profile.scoring_triangles());
     let stored = pb::CreateSessionRequest {
         robot: profile.name.clone(),
         joints: joints.clone(),
