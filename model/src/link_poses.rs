@@ -75,7 +75,6 @@ impl PartSet {
         Ok(PartSet { links, meshes, per_camera })
     }
 
-    /// Number of cameras the poses are computed for.
     /// The same parts with their meshes welded and simplified to about `budget` triangles
     /// together ([`crate::scoring_mesh::within_budget`]): for scoring, where only the outline
     /// counts; renders for people keep the full meshes.
