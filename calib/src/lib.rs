@@ -34,7 +34,8 @@ pub(crate) fn bundled_for_tests() -> (bodyschema_model::Robot, bodyschema_model:
 
 /// The bundled robot with the gaze of its head (the profile's `[gaze]`).
 #[cfg(test)]
-pub(crate) fn bundled_gaze_for_tests() -> (bodyschema_model::Robot, bodyschema_model::RobotProfile, control::gaze::GazeModel) {
+pub(crate) fn bundled_gaze_for_tests()
+-> (bodyschema_model::Robot, bodyschema_model::RobotProfile, control::gaze::GazeModel) {
     let (robot, profile) = bundled_for_tests();
     let gaze = control::gaze::GazeModel::from_profile(&robot, &profile).expect("gaze");
     (robot, profile, gaze)

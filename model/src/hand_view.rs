@@ -35,8 +35,10 @@ impl HandGeometry {
             .iter()
             .map(|camera| {
                 let hand = Chain::from_camera(robot, camera, hand)?;
-                let tips =
-                    fingertips.iter().map(|t| Chain::from_camera(robot, camera, t.as_ref())).collect::<Result<_, _>>()?;
+                let tips = fingertips
+                    .iter()
+                    .map(|t| Chain::from_camera(robot, camera, t.as_ref()))
+                    .collect::<Result<_, _>>()?;
                 Ok((camera.clone(), hand, tips))
             })
             .collect::<Result<_, ModelError>>()?;

@@ -237,14 +237,11 @@ impl Robot {
 
     /// The index of the link named `name`.
     pub fn link_index(&self, name: &str) -> Result<usize, ModelError> {
-        self.links
-            .iter()
-            .position(|l| l.name == name)
-            .ok_or_else(|| ModelError::UnknownLink {
-                name: name.to_owned(),
-                count: self.links.len(),
-                suggestion: error::closest(name, self.links.iter().map(|l| l.name.as_str())),
-            })
+        self.links.iter().position(|l| l.name == name).ok_or_else(|| ModelError::UnknownLink {
+            name: name.to_owned(),
+            count: self.links.len(),
+            suggestion: error::closest(name, self.links.iter().map(|l| l.name.as_str())),
+        })
     }
 
     /// The root link: the one link without a parent joint.

@@ -21,7 +21,11 @@ impl LinkPoses {
                 let name = &robot
                     .links()
                     .get(link)
-                    .ok_or(ModelError::UnknownLink { name: format!("#{link}"), count: robot.links().len(), suggestion: None })?
+                    .ok_or(ModelError::UnknownLink {
+                        name: format!("#{link}"),
+                        count: robot.links().len(),
+                        suggestion: None,
+                    })?
                     .name;
                 Chain::from_camera(robot, camera, name)
             })

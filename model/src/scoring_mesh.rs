@@ -2,8 +2,13 @@
 //! looks (tens of thousands of triangles per arm), and a software rasteriser draws every
 //! triangle of every hypothesis; the score only needs the outline. So each rendered link's
 //! mesh is welded (exported meshes often repeat every vertex for each triangle, which
-//! leaves a simplifier nothing to collapse) and simplified with meshoptimizer until the
-//! links together fit the budget, keeping each part's borders where they are.
+//! leaves a simplifier nothing to collapse) and simplified with meshoptimizer (the Rust
+//! port `meshoptimizer-rs`, safe code) until the links together fit the budget, keeping
+//! each part's borders where they are.
+//!
+//! The simplifier also moves the kept vertices to fit the surface it removes
+//! (`simplify_with_update`): one that only keeps vertices cuts chords through every convex
+//! curve and shrinks the outline all round, which the Chamfer score would read as an offset.
 
 use crate::TriMesh;
 
@@ -11,10 +16,13 @@ use crate::TriMesh;
 /// any distance a camera sees an arm from, and above the rounding of exported float text.
 const WELD_TOLERANCE_M: f32 = 1e-6;
 
-/// The simplifier stops before moving the surface by more than this fraction of the mesh's
-/// extent: the budget decides how far a mesh is simplified, this keeps a small link from
-/// collapsing to a few triangles when the budget would allow it.
-const MAX_RELATIVE_ERROR: f32 = 0.02;
+/// The largest geometric error (metres) the simplifier may spend: beyond it a part has lost
+/// its shape whatever the budget.
+const MAX_ERROR_M: f32 = 0.01;
+
+/// Steps of the bisection on the error that brings the parts together to the budget
+/// (the error is then known to [`MAX_ERROR_M`] / 2^12, a few micrometres).
+const ERROR_BISECTIONS: usize = 12;
 
 /// No link is simplified below this many triangles.
 const MIN_TRIANGLES: usize = 12;
@@ -22,13 +30,19 @@ const MIN_TRIANGLES: usize = 12;
 /// `mesh` with every set of vertices within [`WELD_TOLERANCE_M`] of each other merged into
 /// one, degenerate triangles dropped and unused vertices removed.
 pub fn welded(mesh: &TriMesh) -> TriMesh {
-    let quantised: Vec<[i64; 3]> =
-        mesh.vertices.iter().map(|v| v.map(|c| (c / WELD_TOLERANCE_M).round() as i64)).collect();
-    let (count, remap) = meshopt::generate_vertex_remap(&quantised, None);
-    let mut vertices = vec![[0.0f32; 3]; count];
-    for (old, &new) in remap.iter().enumerate() {
-        vertices[new as usize] = mesh.vertices[old];
-    }
+    let mut first = std::collections::HashMap::with_capacity(mesh.vertices.len());
+    let mut vertices = Vec::new();
+    let remap: Vec<u32> = mesh
+        .vertices
+        .iter()
+        .map(|v| {
+            let key = v.map(|c| (c / WELD_TOLERANCE_M).round() as i64);
+            *first.entry(key).or_insert_with(|| {
+                vertices.push(*v);
+                vertices.len() as u32 - 1
+            })
+        })
+        .collect();
     let triangles = mesh
         .triangles
         .iter()
@@ -38,54 +52,59 @@ pub fn welded(mesh: &TriMesh) -> TriMesh {
     compacted(TriMesh { vertices, triangles })
 }
 
-/// `mesh` simplified towards `target` triangles (at least [`MIN_TRIANGLES`]); borders stay
-/// in place, so a part keeps where it meets the next one.
-pub fn simplified(mesh: &TriMesh, target: usize) -> TriMesh {
-    let target = target.max(MIN_TRIANGLES);
-    if mesh.triangles.len() <= target {
+/// `mesh` simplified as far as it goes (down to [`MIN_TRIANGLES`]) without moving its
+/// surface by more than `error_m` metres; borders stay in place, so a part keeps where it
+/// meets the next one.
+pub fn simplified(mesh: &TriMesh, error_m: f32) -> TriMesh {
+    if mesh.triangles.len() <= MIN_TRIANGLES {
         return mesh.clone();
     }
-    let indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
-    let bytes: &[u8] = bytemuck::cast_slice(&mesh.vertices);
-    let Ok(adapter) = meshopt::VertexDataAdapter::new(bytes, std::mem::size_of::<[f32; 3]>(), 0) else {
+    let mut vertices = mesh.vertices.clone();
+    let mut indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
+    let settings = meshoptimizer_rs::SimplifySettings {
+        target_index_count: MIN_TRIANGLES * 3,
+        target_error: error_m,
+        options: meshoptimizer_rs::SimplifyOptions::LOCK_BORDER | meshoptimizer_rs::SimplifyOptions::ERROR_ABSOLUTE,
+    };
+    let mut positions = meshoptimizer_rs::PositionsMut::from_packed(&mut vertices);
+    let mut workspace = meshoptimizer_rs::Workspace::default();
+    let Ok(result) =
+        meshoptimizer_rs::simplify_with_update(&mut indices, &mut positions, None, &[], None, settings, &mut workspace)
+    else {
         return mesh.clone();
     };
-    let kept = meshopt::simplify(
-        &indices,
-        &adapter,
-        target * 3,
-        MAX_RELATIVE_ERROR,
-        meshopt::SimplifyOptions::LockBorder,
-        None,
-    );
-    let triangles = kept.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
-    compacted(TriMesh { vertices: mesh.vertices.clone(), triangles })
+    indices.truncate(result.index_count);
+    let triangles = indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
+    compacted(TriMesh { vertices, triangles })
 }
 
-/// Each mesh welded, then the meshes together simplified to at most about `budget`
-/// triangles: a mesh smaller than an even share of what is left stays whole, the others
-/// share the rest in proportion to their size.
+/// Each mesh welded, then all of them simplified to one geometric error, the smallest that
+/// brings them together within `budget` triangles (by bisection): the same error on every
+/// part keeps the whole outline equally close to the original in the image, where a share
+/// per part would leave a small part (a finger) coarse and a large smooth one fine.
 pub fn within_budget(meshes: &[TriMesh], budget: usize) -> Vec<TriMesh> {
     let welded: Vec<TriMesh> = meshes.iter().map(welded).collect();
-    let mut order: Vec<usize> = (0..welded.len()).collect();
-    order.sort_by_key(|&k| welded[k].triangles.len());
-    let mut shares = vec![usize::MAX; welded.len()];
-    let mut left = budget;
-    for (position, &k) in order.iter().enumerate() {
-        let size = welded[k].triangles.len();
-        let rest = &order[position..];
-        if size * rest.len() <= left {
-            left -= size;
-            continue;
-        }
-        // This and every larger mesh share what is left in proportion to their sizes.
-        let sizes: usize = rest.iter().map(|&r| welded[r].triangles.len()).sum();
-        for &r in rest {
-            shares[r] = (left as f64 * welded[r].triangles.len() as f64 / sizes as f64).floor() as usize;
-        }
-        break;
+    let triangles = |parts: &[TriMesh]| parts.iter().map(|m| m.triangles.len()).sum::<usize>();
+    if triangles(&welded) <= budget {
+        return welded;
     }
-    welded.iter().zip(shares).map(|(m, share)| if share == usize::MAX { m.clone() } else { simplified(m, share) }).collect()
+    let at = |error: f32| welded.iter().map(|m| simplified(m, error)).collect::<Vec<_>>();
+    let coarsest = at(MAX_ERROR_M);
+    if triangles(&coarsest) > budget {
+        return coarsest;
+    }
+    let (mut fine, mut coarse) = (0.0f32, MAX_ERROR_M);
+    let mut best = coarsest;
+    for _ in 0..ERROR_BISECTIONS {
+        let middle = 0.5 * (fine + coarse);
+        let parts = at(middle);
+        if triangles(&parts) <= budget {
+            (coarse, best) = (middle, parts);
+        } else {
+            fine = middle;
+        }
+    }
+    best
 }
 
 /// `mesh` with the vertices no triangle uses removed (triangles renumbered).
@@ -134,8 +153,8 @@ mod tests {
     #[test]
     fn simplification_reaches_the_budget_and_keeps_the_shape() {
         let ball = welded(&unwelded(&sphere(0.05, 48, 96)));
-        let small = simplified(&ball, 800);
-        assert!(small.triangles.len() <= 800 && small.triangles.len() > 400, "{}", small.triangles.len());
+        let small = within_budget(std::slice::from_ref(&ball), 800).remove(0);
+        assert!(small.triangles.len() <= 800 && small.triangles.len() > 700, "{}", small.triangles.len());
         // Every kept vertex is still on the sphere (within 1 % of its radius).
         for v in &small.vertices {
             let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
@@ -143,7 +162,7 @@ mod tests {
         }
         let parts = within_budget(&[ball.clone(), sphere(0.01, 4, 8)], 1000);
         let total: usize = parts.iter().map(|m| m.triangles.len()).sum();
-        assert!(total <= 1000, "{total}");
-        assert_eq!(parts[1].triangles.len(), sphere(0.01, 4, 8).triangles.len(), "a small part stays whole");
+        assert!(total <= 1000 && total > 900, "{total}");
+        assert!(parts[1].triangles.len() >= MIN_TRIANGLES, "a small part keeps a shape");
     }
 }

@@ -66,7 +66,6 @@ pub struct BatchRenderer {
     part_bounds: Vec<([f32; 3], [f32; 3])>,
 }
 
-
 impl BatchRenderer {
     /// Uploads the parts and makes every GPU resource. All cameras must share one image size.
     pub fn new(
@@ -452,9 +451,13 @@ fn tile_cameras(gpu: &Gpu, cameras: &[Intrinsics], options: &RendererOptions) ->
     }
     let max = gpu.limits.max_texture_dimension_2d;
     if first.width == 0 || first.height == 0 || first.width > max || first.height > max {
-        return Err(RenderError::Input(format!("image size {}×{} is outside 1..{max} pixels", first.width, first.height)));
+        return Err(RenderError::Input(format!(
+            "image size {}×{} is outside 1..{max} pixels",
+            first.width, first.height
+        )));
     }
-    if first.width.saturating_add(2 * options.margin_px) > max || first.height.saturating_add(2 * options.margin_px) > max
+    if first.width.saturating_add(2 * options.margin_px) > max
+        || first.height.saturating_add(2 * options.margin_px) > max
     {
         return Err(RenderError::Input(format!("a margin of {} pixels makes the tiles too large", options.margin_px)));
     }
@@ -465,7 +468,13 @@ fn tile_cameras(gpu: &Gpu, cameras: &[Intrinsics], options: &RendererOptions) ->
     let m = options.margin_px;
     Ok(cameras
         .iter()
-        .map(|c| Intrinsics { width: c.width + 2 * m, height: c.height + 2 * m, cx: c.cx + m as f64, cy: c.cy + m as f64, ..*c })
+        .map(|c| Intrinsics {
+            width: c.width + 2 * m,
+            height: c.height + 2 * m,
+            cx: c.cx + m as f64,
+            cy: c.cy + m as f64,
+            ..*c
+        })
         .collect())
 }
 

@@ -4,11 +4,11 @@
 
 use wgpu::util::DeviceExt;
 
+use crate::RendererOptions;
 use crate::atlas::{AtlasLayout, tile_bytes};
 use crate::gpu_types::{GpuCamera, RasterParams, ScoreParams};
 use crate::readback::padded_row_bytes;
 use crate::scene::Vertex;
-use crate::RendererOptions;
 use bodyschema_model::Intrinsics;
 
 pub(crate) const PACKED_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
@@ -253,9 +253,11 @@ impl ScoreResources {
             usage: wgpu::BufferUsages::UNIFORM,
         });
         let tiles = buffer(device, "tiles for scoring", layout.capacity as u64 * tile_bytes(width, height), copy_in);
-        let rects = buffer(device, "view rectangles", (layout.capacity * std::mem::size_of::<[u32; 4]>()) as u64, copy_in);
+        let rects =
+            buffer(device, "view rectangles", (layout.capacity * std::mem::size_of::<[u32; 4]>()) as u64, copy_in);
         let sums_size = (layout.capacity * std::mem::size_of::<[f32; 4]>()) as u64;
-        let sums = buffer(device, "chamfer sums", sums_size, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
+        let sums =
+            buffer(device, "chamfer sums", sums_size, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
         let readback = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
         let sums_readback = buffer(device, "chamfer sums readback", sums_size, readback);
         let compute = wgpu::ShaderStages::COMPUTE;
@@ -269,7 +271,8 @@ impl ScoreResources {
                 storage(4, compute, true),
             ],
         });
-        let bind_group = bind_buffers(device, "score", &bind_layout, &[&tiles, &distances, &score_params, &sums, &rects]);
+        let bind_group =
+            bind_buffers(device, "score", &bind_layout, &[&tiles, &distances, &score_params, &sums, &rects]);
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("cs_score"),
             layout: Some(&device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {

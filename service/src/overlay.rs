@@ -152,7 +152,6 @@ impl OverlayWriter {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -9,8 +9,8 @@ use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use bodyschema_model::{Intrinsics, RobotProfile};
 use bodyschema_calib::vision::Image8;
+use bodyschema_model::{Intrinsics, RobotProfile};
 use serde::{Deserialize, Serialize};
 
 pub const FORMAT: &str = "bodyschema-recording";

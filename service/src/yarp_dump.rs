@@ -367,7 +367,8 @@ mod tests {
 
         // A layout naming a folder that does not exist is an error naming it.
         let layout = YarpLayout { left: Some("nowhere".into()), ..Default::default() };
-        let error = read_dump(d, &layout, &ports, &required, ["left", "right"]).expect_err("missing folder").to_string();
+        let error =
+            read_dump(d, &layout, &ports, &required, ["left", "right"]).expect_err("missing folder").to_string();
         assert!(error.contains("nowhere"), "{error}");
         std::fs::write(d.join("bad.ppm"), b"P3\n1 1\n255\n0 0 0").expect("write");
         assert!(read_pnm(&d.join("bad.ppm")).expect_err("ASCII PPM").to_string().contains("P3"));

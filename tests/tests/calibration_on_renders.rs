@@ -6,9 +6,9 @@
 use bodyschema_calib::estimation::{
     FilterConfig, FrameWindow, ParticleFilter, ParticleScoring, RefineConfig, WindowFrame, refine,
 };
-use bodyschema_renderer::{ChamferSum, DistanceImage, Scorer};
 use bodyschema_calib::vision::{self, EdgeOptions, Image8};
 use bodyschema_renderer::{BatchRenderer, RendererOptions};
+use bodyschema_renderer::{ChamferSum, DistanceImage, Scorer};
 use bodyschema_tests::{ArmScene, gpu, rng};
 use rand::Rng;
 

@@ -51,7 +51,9 @@ fn the_renderer_takes_only_geometry_from_the_model_and_no_opencv_is_below_calib(
             let Some(start) = line.find("bodyschema_model::") else { continue };
             let used = &line[start + "bodyschema_model::".len()..];
             assert!(
-                used.starts_with("TriMesh") || used.starts_with("Intrinsics") || used.starts_with("{Intrinsics, TriMesh}"),
+                used.starts_with("TriMesh")
+                    || used.starts_with("Intrinsics")
+                    || used.starts_with("{Intrinsics, TriMesh}"),
                 "{}:{}: the renderer uses `{}` of the robot model; it may use TriMesh and Intrinsics only",
                 path.display(),
                 n + 1,
@@ -69,11 +71,13 @@ fn the_renderer_takes_only_geometry_from_the_model_and_no_opencv_is_below_calib(
 /// test helpers), line by line.
 fn code_outside_tests(text: &str) -> Vec<(usize, String)> {
     let depth_change = |code: &str| {
-        code.chars().map(|c| match c {
-            '{' | '[' | '(' => 1,
-            '}' | ']' | ')' => -1,
-            _ => 0,
-        }).sum::<i32>()
+        code.chars()
+            .map(|c| match c {
+                '{' | '[' | '(' => 1,
+                '}' | ']' | ')' => -1,
+                _ => 0,
+            })
+            .sum::<i32>()
     };
     let mut out = Vec::new();
     // Inside a test item: its bracket depth so far.

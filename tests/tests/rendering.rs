@@ -2,8 +2,8 @@
 //! sums against the CPU reference, out-of-view hypotheses, and transparent batch splitting.
 
 use bodyschema_model::{Intrinsics, TriMesh, mesh};
-use bodyschema_renderer::{ChamferSum, DistanceImage, Scorer};
 use bodyschema_renderer::{BatchRenderer, ReferenceScorer, RendererOptions};
+use bodyschema_renderer::{ChamferSum, DistanceImage, Scorer};
 use bodyschema_tests::{ArmScene, gpu, rng};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::Rng;

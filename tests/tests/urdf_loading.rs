@@ -4,9 +4,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use bodyschema_model::{
-    Chain, EncoderMap, JointOffsets, LoadOptions, ModelError, PackagePath, PortSpec, Robot, mesh,
-};
+use bodyschema_model::{Chain, EncoderMap, JointOffsets, LoadOptions, ModelError, PackagePath, PortSpec, Robot, mesh};
 use nalgebra::{Isometry3, Vector3};
 
 fn write_binary_stl(path: &Path, m: &mesh::TriMesh, scale: f32) {

@@ -20,7 +20,12 @@ pub struct JointSubset {
 impl JointSubset {
     /// The named joints of `robot` along `chain`; a joint named twice is an error, one off
     /// the chain is an error that names it and `what` the chain moves.
-    pub fn new<S: AsRef<str>>(robot: &Robot, chain: &Chain, joints: &[S], what: &str) -> Result<JointSubset, ModelError> {
+    pub fn new<S: AsRef<str>>(
+        robot: &Robot,
+        chain: &Chain,
+        joints: &[S],
+        what: &str,
+    ) -> Result<JointSubset, ModelError> {
         let on_chain: Vec<usize> = chain.variables().collect();
         let (mut variables, mut names) = (Vec::new(), Vec::new());
         for name in joints {

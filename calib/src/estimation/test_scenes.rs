@@ -12,8 +12,7 @@ pub(crate) const TRUTH_DEG: [f64; 7] = [-10.0, -10.0, 6.0, -7.0, -1.0, -20.0, 7.
 pub(crate) fn synthetic(visible: bool) -> impl FnMut(&[f64], &mut [ChamferSum]) -> Result<(), FilterError> {
     move |particles, out| {
         for (beta, slot) in particles.chunks_exact(7).zip(out.iter_mut()) {
-            let error: f64 =
-                beta.iter().zip(TRUTH_DEG).map(|(b, t)| (b.to_degrees() - t).powi(2)).sum::<f64>().sqrt();
+            let error: f64 = beta.iter().zip(TRUTH_DEG).map(|(b, t)| (b.to_degrees() - t).powi(2)).sum::<f64>().sqrt();
             let edges = if visible { 400.0 } else { 0.0 };
             *slot = ChamferSum { weighted: edges * (0.8 + 2.0 * error), edge_pixels: edges, visible_pixels: edges };
         }

@@ -343,7 +343,10 @@ mod tests {
             model.joint_cost(&q).0
         );
         for (k, v) in outcome.q_arm.iter().enumerate() {
-            assert!(*v >= model.joints.lower()[k] - 1e-12 && *v <= model.joints.upper()[k] + 1e-12, "joint {k} inside its limits");
+            assert!(
+                *v >= model.joints.lower()[k] - 1e-12 && *v <= model.joints.upper()[k] + 1e-12,
+                "joint {k} inside its limits"
+            );
         }
         // Far out in front: not reached, R below one half.
         let far = Point3::new(target.x - 0.35, target.y + 0.1, target.z + 0.05);
@@ -379,7 +382,10 @@ mod tests {
             let (solution, distance) = model.solve(&start, &target, &config).expect("ik");
             worst = worst.max(distance);
             for (k, &v) in model.joints.variables().iter().enumerate() {
-                assert!(solution[v] >= model.joints.lower()[k] && solution[v] <= model.joints.upper()[k], "joint {k} inside its limits");
+                assert!(
+                    solution[v] >= model.joints.lower()[k] && solution[v] <= model.joints.upper()[k],
+                    "joint {k} inside its limits"
+                );
             }
         }
         assert!(worst <= config.epsilon_m, "worst distance {worst} m");

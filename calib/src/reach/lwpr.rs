@@ -53,7 +53,6 @@ pub struct LwprConfig {
     pub norm_out: f64,
 }
 
-
 /// The reference's meta_rate.
 const DEFAULT_META_RATE: f64 = 250.0;
 

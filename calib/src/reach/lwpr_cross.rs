@@ -57,4 +57,3 @@ pub fn cross(x: &[f64; 2]) -> f64 {
     let c = 1.25 * (-5.0 * (x[0] * x[0] + x[1] * x[1])).exp();
     a.max(b).max(c)
 }
-

@@ -658,7 +658,11 @@ mod tests {
         let empty_box = map.to_json().expect("json").replacen("\"upper\":[1.0,1.0,1.0]", "\"upper\":[-1.0,1.0,1.0]", 1);
         assert_ne!(empty_box, map.to_json().expect("json"), "the test edits the box");
         assert!(ReachabilityMap::from_json(&empty_box).is_err(), "a file's empty gaze box is refused");
-        let greedy = map.to_json().expect("json").replacen(&format!("\"rehearsals\":{REHEARSALS}"), "\"rehearsals\":1000000000", 1);
+        let greedy = map.to_json().expect("json").replacen(
+            &format!("\"rehearsals\":{REHEARSALS}"),
+            "\"rehearsals\":1000000000",
+            1,
+        );
         assert_ne!(greedy, map.to_json().expect("json"), "the test edits the rehearsal count");
         assert!(ReachabilityMap::from_json(&greedy).is_err(), "a file cannot make each update take long");
         map.update(Attempt { gaze: [0.1, 0.2, 0.3], r: 0.4, reached: false }).expect("update");

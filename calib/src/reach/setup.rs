@@ -78,7 +78,10 @@ impl ReachSetup {
             }
         }
         let (box_lower, box_upper) = profile.gaze()?.boxes.get(&spec.name).copied().ok_or_else(|| {
-            ReachSetupError::Robot(format!("the profile's [gaze] has no box for the {} arm ([gaze.box.{}])", spec.name, spec.name))
+            ReachSetupError::Robot(format!(
+                "the profile's [gaze] has no box for the {} arm ([gaze.box.{}])",
+                spec.name, spec.name
+            ))
         })?;
         let (lo, hi) = gaze.limits();
         let lower = [0, 1, 2].map(|k| box_lower[k].max(lo[k]));
@@ -115,9 +118,10 @@ impl ReachSetup {
     /// The torso carrying the gaze, K_bh taken at the rest posture fixating the box's centre.
     pub fn whole_body(&self) -> Result<WholeBody, ReachSetupError> {
         let start = self.start();
-        let reference = self.gaze.fixation(&start)?.ok_or_else(|| {
-            ReachSetupError::Robot("the eyes' axes do not meet at the gaze box's centre".into())
-        })?;
+        let reference = self
+            .gaze
+            .fixation(&start)?
+            .ok_or_else(|| ReachSetupError::Robot("the eyes' axes do not meet at the gaze box's centre".into()))?;
         let torso: [&str; 3] = match self.torso.as_slice() {
             [yaw, pitch, roll] => [yaw, pitch, roll],
             other => {

@@ -23,8 +23,8 @@ use nalgebra::{Matrix3, Point3, Vector3};
 
 use crate::control::gaze::{GazeError, GazeModel};
 use crate::reach::lwpr::LwprError;
-use bodyschema_model::{ModelError, Robot};
 use crate::reach::map::{Estimate, ReachabilityMap};
+use bodyschema_model::{ModelError, Robot};
 
 /// An error of the whole-body preparation: the gaze, the model, the map, or a singular torso.
 #[derive(Debug, thiserror::Error)]
@@ -452,13 +452,8 @@ mod tests {
         let config = PrepareConfig::default();
         let edge = upper[0] - config.box_margin * (upper[0] - lower[0]);
         // R rising towards +yaw; no confidence, so the climb is on R.
-        let estimate = Estimate {
-            r: 0.5,
-            gradient: [1.0, 0.0, 0.0],
-            std: f64::INFINITY,
-            std_gradient: [0.0; 3],
-            inside: true,
-        };
+        let estimate =
+            Estimate { r: 0.5, gradient: [1.0, 0.0, 0.0], std: f64::INFINITY, std_gradient: [0.0; 3], inside: true };
         let yaw_velocity = |yaw: f64| body.preparatory_motion(&map, &[yaw, -0.2, 0.22], &estimate, &config).0[0];
         assert!(yaw_velocity(edge - 0.01) > 0.0, "inside the margin it climbs");
         assert_eq!(yaw_velocity(edge), 0.0, "on the margin, no further out");

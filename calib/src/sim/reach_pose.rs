@@ -42,14 +42,20 @@ impl ReachPose {
             .pose_deg
             .iter()
             .map(|(port, values)| {
-                let values = if *port == self.port { self.simulation.port_values(port, arm_deg) } else { values.clone() };
+                let values =
+                    if *port == self.port { self.simulation.port_values(port, arm_deg) } else { values.clone() };
                 (port.clone(), values)
             })
             .collect()
     }
 
     /// The robot's joint positions in the pose with the arm's joints at `arm_deg` (degrees).
-    pub fn configuration(&self, robot: &Robot, profile: &RobotProfile, arm_deg: &[f64]) -> Result<Vec<f64>, ModelError> {
+    pub fn configuration(
+        &self,
+        robot: &Robot,
+        profile: &RobotProfile,
+        arm_deg: &[f64],
+    ) -> Result<Vec<f64>, ModelError> {
         let mut q = robot.home_positions();
         for (port, values) in self.ports(arm_deg) {
             profile.encoders.apply(&port, &values, &mut q)?;

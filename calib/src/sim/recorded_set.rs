@@ -58,17 +58,20 @@ pub struct SetSimulator {
 
 impl SetSimulator {
     /// The simulator of `robot` (with its meshes) and its profile.
-    pub fn new(gpu: Arc<Gpu>, robot: &Robot, profile: &RobotProfile, settings: &SetSettings) -> Result<SetSimulator, SimError> {
+    pub fn new(
+        gpu: Arc<Gpu>,
+        robot: &Robot,
+        profile: &RobotProfile,
+        settings: &SetSettings,
+    ) -> Result<SetSimulator, SimError> {
         let pose = ReachPose::new(profile, &settings.arm)?;
         let n = pose.arm.joints.len();
         if settings.truth_deg.len() != n || settings.truth_deg.iter().any(|v| !v.is_finite()) {
             return Err(SimError::Settings(format!("truth_deg needs {n} finite offsets, one per joint of the arm")));
         }
-        let head_port = profile
-            .gaze()?
-            .port
-            .clone()
-            .ok_or_else(|| SimError::Settings("the profile's [gaze] names no `port`: the head cannot be recorded".into()))?;
+        let head_port = profile.gaze()?.port.clone().ok_or_else(|| {
+            SimError::Settings("the profile's [gaze] names no `port`: the head cannot be recorded".into())
+        })?;
         if !pose.simulation.pose_deg.contains_key(&head_port) {
             return Err(SimError::Settings(format!(
                 "the {} arm's simulation pose gives no values for the head's port '{head_port}'",
@@ -81,9 +84,17 @@ impl SetSimulator {
             Some(away) => (away.clone(), AWAY_EVERY),
             None => (vec![0.0; n], 0),
         };
-        let links_from = if settings.links_from.is_empty() { pose.arm.render_from.clone() } else { settings.links_from.clone() };
-        let cameras =
-            CameraSimulator::new(gpu, robot, &profile.cameras, &links_from, settings.clutter, settings.noise, settings.seed)?;
+        let links_from =
+            if settings.links_from.is_empty() { pose.arm.render_from.clone() } else { settings.links_from.clone() };
+        let cameras = CameraSimulator::new(
+            gpu,
+            robot,
+            &profile.cameras,
+            &links_from,
+            settings.clutter,
+            settings.noise,
+            settings.seed,
+        )?;
         let tracking = HandTracking::new(robot, profile, &pose.arm.name)?;
         Ok(SetSimulator {
             offsets: JointOffsets::new(robot, &pose.arm.joints)?,

@@ -353,7 +353,8 @@ fn warm_up(
     s: &ServoExperimentSettings,
     progress: &mut dyn FnMut(u64),
 ) -> Result<(), ServoExperimentError> {
-    let babbling = Babbling::new(&pose.arm_deg(), &pose.simulation.babble_deg, &vec![0.0; pose.arm.joints.len()], 0, s.seed);
+    let babbling =
+        Babbling::new(&pose.arm_deg(), &pose.simulation.babble_deg, &vec![0.0; pose.arm.joints.len()], 0, s.seed);
     let tracking = HandTracking::new(robot, profile, &pose.arm.name)?;
     for t in 0..s.warmup_frames {
         let still_head = pose.configuration(robot, profile, &babbling.at(t))?;

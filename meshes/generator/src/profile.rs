@@ -101,7 +101,12 @@ const GAZE_BOXES: [(&str, [[f64; 2]; 3]); 2] =
 fn write_gaze(out: &mut String) -> std::fmt::Result {
     writeln!(out)?;
     writeln!(out, "[gaze]")?;
-    for (key, joint) in [("neck_yaw", "neck_yaw"), ("neck_pitch", "neck_pitch"), ("left_eye_pan", "l_eye_pan"), ("right_eye_pan", "r_eye_pan")] {
+    for (key, joint) in [
+        ("neck_yaw", "neck_yaw"),
+        ("neck_pitch", "neck_pitch"),
+        ("left_eye_pan", "l_eye_pan"),
+        ("right_eye_pan", "r_eye_pan"),
+    ] {
         writeln!(out, "{key} = {}", quoted(joint))?;
     }
     writeln!(out, "port = \"head\"")?;
@@ -150,7 +155,13 @@ fn write_arm(out: &mut String, side: &crate::body::Side) -> std::fmt::Result {
     writeln!(out, "[arms.simulation]")?;
     let head = HEAD_POSE_DEG.iter().find(|(s, _)| *s == p).map_or([0.0; 6], |(_, h)| *h);
     let arm: Vec<f64> = ARM_POSE_DEG.iter().chain(&HAND_POSE_DEG).copied().collect();
-    writeln!(out, "pose_deg = {{ head = {}, torso = {}, {port} = {} }}", floats(&head), floats(&[0.0; 3]), floats(&arm))?;
+    writeln!(
+        out,
+        "pose_deg = {{ head = {}, torso = {}, {port} = {} }}",
+        floats(&head),
+        floats(&[0.0; 3]),
+        floats(&arm)
+    )?;
     writeln!(out, "babble_deg = {}", floats(&BABBLE_DEG))?;
     writeln!(out, "away_deg = {}", floats(&AWAY_DEG))?;
     writeln!(out, "offsets_deg = {}", floats(&OFFSETS_DEG))

@@ -142,7 +142,9 @@ impl ArmProfile {
                 .joints
                 .iter()
                 .map(|j| robot.variable_index(j).map(|v| robot.variable_joint(v).limits))
-                .map(|l| l.map(|l| if l.lower.is_finite() && l.upper.is_finite() { 0.5 * (l.lower + l.upper) } else { 0.0 }))
+                .map(|l| {
+                    l.map(|l| if l.lower.is_finite() && l.upper.is_finite() { 0.5 * (l.lower + l.upper) } else { 0.0 })
+                })
                 .collect::<Result<_, _>>()?,
         };
         let simulation = match &spec.simulation {
@@ -163,13 +165,19 @@ impl ArmProfile {
 }
 
 impl ArmSimulation {
-    fn from_spec(spec: &SimulationSpec, key: &str, arm: &ArmSpec, encoders: &EncoderMap) -> Result<ArmSimulation, ModelError> {
+    fn from_spec(
+        spec: &SimulationSpec,
+        key: &str,
+        arm: &ArmSpec,
+        encoders: &EncoderMap,
+    ) -> Result<ArmSimulation, ModelError> {
         let n = arm.joints.len();
         for (port, values) in &spec.pose_deg {
             let names = encoders.port_values(port).map_err(at(&format!("{key}.pose_deg.{port}")))?;
             finite_list(&format!("{key}.pose_deg.{port}"), values, names.len())?;
         }
-        let port = arm.port.as_deref().ok_or_else(|| invalid(key, "the arm's `port` must be named for the simulator"))?;
+        let port =
+            arm.port.as_deref().ok_or_else(|| invalid(key, "the arm's `port` must be named for the simulator"))?;
         if !spec.pose_deg.contains_key(port) {
             return Err(invalid(&format!("{key}.pose_deg"), format!("the pose must give the arm's port '{port}'")));
         }

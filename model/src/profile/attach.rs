@@ -34,7 +34,8 @@ pub struct AttachSpec {
 impl AttachSpec {
     /// The link and joint in URDF form; `index` names the entry (`attach[index]`) in errors.
     pub(crate) fn to_urdf(&self, index: usize) -> Result<(urdf_rs::Link, urdf_rs::Joint), ModelError> {
-        let invalid = |field: &str, message: String| ModelError::Invalid { key: format!("attach[{index}].{field}"), message };
+        let invalid =
+            |field: &str, message: String| ModelError::Invalid { key: format!("attach[{index}].{field}"), message };
         let kind = match self.kind.as_str() {
             "revolute" => urdf_rs::JointType::Revolute,
             "continuous" => urdf_rs::JointType::Continuous,
@@ -62,8 +63,12 @@ impl AttachSpec {
         }
         let velocity = self.velocity.unwrap_or(if linear { 0.5 } else { 100.0 });
         finite("velocity", &[velocity])?;
-        let link =
-            urdf_rs::Link { name: self.link.clone(), inertial: Default::default(), visual: Vec::new(), collision: Vec::new() };
+        let link = urdf_rs::Link {
+            name: self.link.clone(),
+            inertial: Default::default(),
+            visual: Vec::new(),
+            collision: Vec::new(),
+        };
         let joint = urdf_rs::Joint {
             name: self.joint.clone(),
             joint_type: kind,
@@ -71,7 +76,12 @@ impl AttachSpec {
             parent: urdf_rs::LinkName { link: self.parent.clone() },
             child: urdf_rs::LinkName { link: self.link.clone() },
             axis: urdf_rs::Axis { xyz: urdf_rs::Vec3(axis) },
-            limit: urdf_rs::JointLimit { lower: unit(lower), upper: unit(upper), velocity: unit(velocity), ..Default::default() },
+            limit: urdf_rs::JointLimit {
+                lower: unit(lower),
+                upper: unit(upper),
+                velocity: unit(velocity),
+                ..Default::default()
+            },
             calibration: None,
             dynamics: None,
             mimic: None,

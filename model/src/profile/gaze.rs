@@ -72,7 +72,9 @@ pub struct GazeProfile {
 impl GazeProfile {
     pub(crate) fn from_spec(spec: &GazeSpec, robot: &Robot, encoders: &EncoderMap) -> Result<GazeProfile, ModelError> {
         let joints = [&spec.neck_yaw, &spec.neck_pitch, &spec.left_eye_pan, &spec.right_eye_pan];
-        for (key, joint) in ["gaze.neck_yaw", "gaze.neck_pitch", "gaze.left_eye_pan", "gaze.right_eye_pan"].iter().zip(joints) {
+        for (key, joint) in
+            ["gaze.neck_yaw", "gaze.neck_pitch", "gaze.left_eye_pan", "gaze.right_eye_pan"].iter().zip(joints)
+        {
             robot.variable_index(joint).map_err(at(key))?;
         }
         if let Some(port) = &spec.port {

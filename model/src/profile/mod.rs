@@ -216,7 +216,10 @@ impl RobotProfile {
         for (index, arm) in spec.arms.iter().enumerate() {
             if spec.arms[..index].iter().any(|a| a.name == arm.name) {
                 let key = format!("arms[{index}].name");
-                return Err(in_profile(ModelError::Invalid { key, message: format!("arm '{}' is named twice", arm.name) }));
+                return Err(in_profile(ModelError::Invalid {
+                    key,
+                    message: format!("arm '{}' is named twice", arm.name),
+                }));
             }
             arms.push(ArmProfile::from_spec(arm, index, robot, &encoders).map_err(in_profile)?);
         }

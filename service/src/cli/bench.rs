@@ -88,7 +88,14 @@ pub(super) fn run(command: BenchCommand) -> Result<()> {
     }
 }
 
-fn fk(robot: RobotArgs, from: Option<&str>, to: Option<&str>, seconds: f64, seed: u64, json: &std::path::Path) -> Result<()> {
+fn fk(
+    robot: RobotArgs,
+    from: Option<&str>,
+    to: Option<&str>,
+    seconds: f64,
+    seed: u64,
+    json: &std::path::Path,
+) -> Result<()> {
     let loaded = robot.load(false)?;
     let from = from.unwrap_or(&loaded.profile.base).to_owned();
     let to = match to {

@@ -8,10 +8,10 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_model::PartSet;
-use bodyschema_renderer::{ChamferSum, DistanceImage};
 use bodyschema_calib::vision::{self, EdgeOptions, Image8};
+use bodyschema_model::PartSet;
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
+use bodyschema_renderer::{ChamferSum, DistanceImage};
 use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
 use serde_json::json;

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
-use bodyschema_calib::estimation::{Calibrator, CalibratorSettings, Estimate, FilterConfig, RefineConfig, Refined, WideSearch};
+use bodyschema_calib::estimation::{
+    Calibrator, CalibratorSettings, Estimate, FilterConfig, RefineConfig, Refined, WideSearch,
+};
 use bodyschema_calib::vision::EdgeOptions;
 use bodyschema_model::{HandGeometry, HandView, JointOffsets, PartSet};
 use bodyschema_renderer::{AdapterChoice, Gpu};
@@ -153,7 +155,10 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     let settings = args.settings();
     // The calibrator checks these too; here the error names the flags.
-    settings.edges.checked().with_context(|| format!("--canny-low {}, --canny-high {}", args.canny_low, args.canny_high))?;
+    settings
+        .edges
+        .checked()
+        .with_context(|| format!("--canny-low {}, --canny-high {}", args.canny_low, args.canny_high))?;
     for (flag, value) in [("--truncate-px", args.truncate_px), ("--truncate-start-px", args.truncate_start_px)] {
         if !(value.is_finite() && value > 0.0) {
             anyhow::bail!("{flag} must be a positive number of pixels, got {value}");

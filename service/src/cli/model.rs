@@ -54,7 +54,12 @@ pub(super) fn run(command: ModelCommand) -> Result<()> {
             let q = configuration.positions(&loaded)?;
             let to = match to {
                 Some(to) => to,
-                None => loaded.profile.arm("").context("--to (the profile has no arm whose hand is the default)")?.hand.clone(),
+                None => loaded
+                    .profile
+                    .arm("")
+                    .context("--to (the profile has no arm whose hand is the default)")?
+                    .hand
+                    .clone(),
             };
             fk(&loaded, &from, &to, &q, jacobian, json)
         }

@@ -89,4 +89,3 @@ pub(super) fn measured_positions(loaded: &LoadedRobot, frame: &FrameRecord) -> R
     }
     Ok(q)
 }
-

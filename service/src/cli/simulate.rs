@@ -84,7 +84,8 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
         seed: args.seed,
     };
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
-    let mut simulator = SetSimulator::new(gpu, robot, profile, &settings).context("--noise, --clutter, --links-from")?;
+    let mut simulator =
+        SetSimulator::new(gpu, robot, profile, &settings).context("--noise, --clutter, --links-from")?;
     let joints = simulator.joints().to_vec();
     let manifest = Manifest {
         format: FORMAT.into(),

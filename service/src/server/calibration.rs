@@ -4,8 +4,8 @@ use std::pin::Pin;
 use std::sync::{Arc, Mutex};
 
 use bodyschema_calib::estimation::FilterConfig;
-use bodyschema_model::{JointOffsets, PartSet};
 use bodyschema_calib::vision::EdgeOptions;
+use bodyschema_model::{JointOffsets, PartSet};
 use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::calibration_server::Calibration;
 use prost::Message;
@@ -15,8 +15,8 @@ use tonic::{Request, Response, Status, Streaming};
 use super::convert::{finite, image, invalid, positions};
 use super::state::{ServerState, Session, lock};
 use super::store::{Published, SessionProgress};
-use bodyschema_calib::estimation::{Calibrator, CalibratorSettings};
 use crate::recording::{FrameRecord, Recording, SetFormat};
+use bodyschema_calib::estimation::{Calibrator, CalibratorSettings};
 
 #[derive(Debug, Clone)]
 pub(crate) struct CalibrationService {
@@ -176,8 +176,7 @@ impl CalibrationService {
                     &format!("frame.images[{k}].image"),
                 )?);
             }
-            let distances =
-                session.calibrator.distances(&images).map_err(|e| invalid("frame.images", e))?;
+            let distances = session.calibrator.distances(&images).map_err(|e| invalid("frame.images", e))?;
             let outcome = session.calibrator.observe(q, distances).map_err(internal)?;
             session.last_frame_used = outcome.used;
             session.last_timestamp_s = timestamp;

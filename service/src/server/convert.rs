@@ -1,8 +1,8 @@
 //! Checked conversions between the `bodyschema.v1` messages and the library's types. Every
 //! failure is an `INVALID_ARGUMENT` (or `NOT_FOUND`) status that names the field.
 
-use bodyschema_model::Camera;
 use bodyschema_calib::vision::Image8;
+use bodyschema_model::Camera;
 use bodyschema_proto::v1 as pb;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use tonic::Status;

@@ -20,7 +20,8 @@ pub(crate) struct HandPoseService {
 impl HandPose for HandPoseService {
     async fn get(&self, request: Request<pb::HandPoseRequest>) -> Result<Response<pb::HandPoseResponse>, Status> {
         let request = request.into_inner();
-        let k = Kinematics::of(&self.state, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
+        let k =
+            Kinematics::of(&self.state, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
         let camera = camera_index(&k.robot, &request.camera)?;
         let cameras = &k.robot.loaded.profile.cameras;
         let geometry = k.robot.arm(&k.arm, "arm")?.hand.as_ref().ok_or_else(|| {
@@ -53,4 +54,3 @@ impl HandPose for HandPoseService {
         }))
     }
 }
-

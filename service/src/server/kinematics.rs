@@ -35,7 +35,8 @@ impl Kinematics {
         let (robot, arm, joints, offsets) = if session_id.is_empty() {
             let robot = state.robot(robot, "robot")?;
             let arm = robot.loaded.profile.arm(arm).map_err(|e| Status::not_found(format!("arm: {e}")))?;
-            let joints = JointOffsets::new(&robot.loaded.robot, &arm.joints).map_err(|e| Status::internal(e.to_string()))?;
+            let joints =
+                JointOffsets::new(&robot.loaded.robot, &arm.joints).map_err(|e| Status::internal(e.to_string()))?;
             let name = arm.name.clone();
             (robot, name, joints, Vec::new())
         } else {
@@ -79,4 +80,3 @@ pub(crate) fn offsets_message(k: &Kinematics) -> Vec<pb::JointOffset> {
         .map(|(joint, o)| pb::JointOffset { joint: joint.clone(), offset_deg: o.to_degrees(), std_deg: 0.0 })
         .collect()
 }
-

@@ -30,9 +30,9 @@ use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic::{Request, Status};
 
 use self::state::{ArmEntry, ArmReach, Limits, RobotEntry, ServerState};
+use crate::robot_args::RobotArgs;
 use bodyschema_calib::reach::ReachSetup;
 use bodyschema_model::HandGeometry;
-use crate::robot_args::RobotArgs;
 
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {

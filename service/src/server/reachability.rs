@@ -118,13 +118,15 @@ impl Reachability for ReachabilityService {
         let (robot, arm) = self.entry(request.map.as_ref())?;
         let g = gaze(request.gaze.as_ref(), "gaze")?;
         let defaults = PrepareConfig::default();
-        let confidence_weight =
-            finite("confidence_weight", request.confidence_weight.unwrap_or(defaults.std_weight))?;
+        let confidence_weight = finite("confidence_weight", request.confidence_weight.unwrap_or(defaults.std_weight))?;
         if confidence_weight < 0.0 {
             return Err(invalid("confidence_weight", format!("{confidence_weight} is negative")));
         }
-        let config =
-            PrepareConfig { r_max: finite("r_max", request.r_max.unwrap_or(1.0))?, std_weight: confidence_weight, ..defaults };
+        let config = PrepareConfig {
+            r_max: finite("r_max", request.r_max.unwrap_or(1.0))?,
+            std_weight: confidence_weight,
+            ..defaults
+        };
         let (_, reach) = robot.arm_reach(&arm, "map.arm")?;
         let map = lock(&reach.map)?;
         let estimate = map.estimate(&g).map_err(|e| map_error("gaze", e))?;

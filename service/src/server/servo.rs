@@ -22,7 +22,8 @@ impl Servo for ServoService {
     async fn step(&self, request: Request<pb::ServoStepRequest>) -> Result<Response<pb::ServoStepResponse>, Status> {
         use pb::servo_step_response::Status as StepStatus;
         let request = request.into_inner();
-        let k = Kinematics::of(&self.state, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
+        let k =
+            Kinematics::of(&self.state, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
         let camera = camera_index(&k.robot, &request.camera)?;
         let camera = &k.robot.loaded.profile.cameras[camera];
         let desired = isometry(request.desired.as_ref(), "desired")?;

@@ -150,4 +150,3 @@ pub enum FilterError {
     #[error(transparent)]
     Model(#[from] bodyschema_model::ModelError),
 }
-

@@ -470,7 +470,6 @@ impl ParticleFilter {
         let confidence = (-chamfer_px / 8.0).exp() * (-rms_std_deg / 1.5).exp();
         Estimate { offsets: self.particle(best).to_vec(), mean, std, chamfer_px, confidence }
     }
-
 }
 
 #[cfg(test)]

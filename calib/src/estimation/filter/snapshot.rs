@@ -52,7 +52,6 @@ impl ParticleFilter {
         ParticleFilter::restore(snapshot)
     }
 
-
     /// The filter's whole state, for saving.
     pub fn snapshot(&self) -> FilterSnapshot {
         FilterSnapshot {
