@@ -3,19 +3,41 @@
 # evaluate it against its ground truth, with the default offsets and with random offsets
 # within ±15°. Prints one JSON object (per-run figures and their summary) on stdout.
 #
-#   scripts/bench-calibration.sh [SEEDS (default "1 2 3 4 5")] [FRAMES (default 60)]
+#   scripts/bench-calibration.sh [--urdf FILE] [--profile FILE] [--arm NAME]
+#                                [SEEDS (default "1 2 3 4 5")] [FRAMES (default 60)]
+#
+# Without --urdf the bundled robot is used; --profile defaults to the one beside the URDF,
+# --arm to the profile's first arm.
 #
 # Work files go to ${BENCH_DIR:-target/bench-calibration}. Extra calibrate flags can be
 # passed in CALIBRATE_FLAGS (for example "--particles 400"). With RESULTS_MD=FILE the run
 # also rewrites that file's generated table (docs/RESULTS.md, section "bench-calibration").
 set -euo pipefail
+urdf=()
+profile=()
+arm_flag=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --urdf) urdf=("$2"); shift 2 ;;
+    --profile) profile=(--profile "$2"); shift 2 ;;
+    --arm) arm_flag=(--arm "$2"); shift 2 ;;
+    *) break ;;
+  esac
+done
+robot=("${urdf[@]}" "${profile[@]}")
 seeds=${1:-"1 2 3 4 5"}
 frames=${2:-60}
 dir=${BENCH_DIR:-target/bench-calibration}
 bin=${BODYSCHEMA:-target/release/bodyschema}
 export XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp}
 mkdir -p "$dir"
-joints=(r_shoulder_pitch r_shoulder_roll r_shoulder_yaw r_elbow r_wrist_prosup r_wrist_pitch r_wrist_yaw)
+# The arm's joints, for the random offsets.
+mapfile -t joints < <("$bin" model info "${robot[@]}" --json - 2>/dev/null | python3 -c "
+import json, sys
+info = json.load(sys.stdin); arm = sys.argv[1]
+arms = [a for a in info['arms'] if not arm or a['name'] == arm]
+print('\n'.join(arms[0]['joints']))" "${arm_flag[1]:-}")
+[ ${#joints[@]} -gt 0 ] || { echo "bench-calibration: the profile has no such arm" >&2; exit 1; }
 runs=()
 for seed in $seeds; do
   # Random offsets within ±15°, reproducible from the seed.
@@ -25,10 +47,10 @@ for seed in $seeds; do
     offsets=()
     [ "$kind" = random ] && offsets=(--offsets "$random")
     echo "bench-calibration: seed $seed, $kind offsets" >&2
-    "$bin" simulate --out "$set_dir" --frames "$frames" --seed "$seed" "${offsets[@]}" >&2
+    "$bin" simulate "${robot[@]}" "${arm_flag[@]}" --out "$set_dir" --frames "$frames" --seed "$seed" "${offsets[@]}" >&2
     # shellcheck disable=SC2086
-    "$bin" calibrate "$set_dir" --out "$set_dir/result.json" --seed "$seed" ${CALIBRATE_FLAGS:-} >&2
-    "$bin" evaluate "$set_dir" "$set_dir/result.json" --json "$set_dir/evaluation.json" \
+    "$bin" calibrate "$set_dir" "${robot[@]}" --out "$set_dir/result.json" --seed "$seed" ${CALIBRATE_FLAGS:-} >&2
+    "$bin" evaluate "$set_dir" "$set_dir/result.json" "${robot[@]}" --json "$set_dir/evaluation.json" \
       --csv "$set_dir/error_vs_frames.csv" --plot "$set_dir/error_vs_frames.png" >&2
     runs+=("$set_dir")
   done

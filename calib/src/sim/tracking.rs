@@ -6,7 +6,8 @@ use nalgebra::Vector3;
 use crate::control::gaze::{GazeError, GazeModel};
 
 /// Each frame the head fixates the real hand's centre (halfway from the hand link to the
-/// centroid of its fingertips) with neck yaw, neck pitch and vergence. While the arm swings
+/// centroid of its fingertips; for a hand without fingertip links, the centre of the hand
+/// link's mesh) with neck yaw, neck pitch and vergence. While the arm swings
 /// away, the head keeps looking where the babbling would have put the hand, so the hand
 /// leaves the view.
 #[derive(Debug, Clone)]
@@ -14,6 +15,8 @@ pub struct HandTracking {
     gaze: GazeModel,
     hand: Chain,
     fingertips: Vec<Chain>,
+    /// Where the hand's centre lies in the hand link when no fingertips say (metres).
+    hand_from_centre: Vector3<f64>,
 }
 
 impl HandTracking {
@@ -24,19 +27,29 @@ impl HandTracking {
         let base = &profile.base;
         let fingertips =
             arm.fingertips.iter().map(|tip| Chain::new(robot, base, tip)).collect::<Result<Vec<_>, ModelError>>()?;
-        Ok(HandTracking { gaze, hand: Chain::new(robot, base, &arm.hand)?, fingertips })
+        let hand_link = robot.link_index(&arm.hand)?;
+        let hand_from_centre = robot
+            .meshes_of(&[hand_link])
+            .first()
+            .and_then(|m| m.mesh.bounds())
+            .map_or_else(Vector3::zeros, |(lo, hi)| Vector3::from([0, 1, 2].map(|k| 0.5 * f64::from(lo[k] + hi[k]))));
+        Ok(HandTracking { gaze, hand: Chain::new(robot, base, &arm.hand)?, fingertips, hand_from_centre })
     }
 
     /// `q` with the gaze joints fixating the hand as it stands in `q`; `q` unchanged when the
     /// hand is out of the head's reach.
     pub fn look_at_hand(&self, q: &[f64]) -> Result<Vec<f64>, GazeError> {
-        let hand = self.hand.forward(q)?.translation.vector;
-        let mut tips = Vector3::zeros();
-        for tip in &self.fingertips {
-            tips += tip.forward(q)?.translation.vector;
-        }
-        let centre = if self.fingertips.is_empty() { hand } else { (hand + tips / self.fingertips.len() as f64) / 2.0 };
-        Ok(match self.gaze.fixate(q, &centre.into()) {
+        let base_from_hand = self.hand.forward(q)?;
+        let centre = if self.fingertips.is_empty() {
+            base_from_hand * nalgebra::Point3::from(self.hand_from_centre)
+        } else {
+            let mut tips = Vector3::zeros();
+            for tip in &self.fingertips {
+                tips += tip.forward(q)?.translation.vector;
+            }
+            nalgebra::Point3::from((base_from_hand.translation.vector + tips / self.fingertips.len() as f64) / 2.0)
+        };
+        Ok(match self.gaze.fixate(q, &centre) {
             Ok(gaze) => self.gaze.apply(q, &gaze),
             Err(_) => q.to_vec(),
         })

@@ -6,6 +6,7 @@ mod bench_render;
 mod calibrate;
 mod evaluate;
 mod model;
+mod profile;
 mod reach;
 mod recorded_set;
 mod render;
@@ -26,6 +27,9 @@ pub enum Command {
     /// Inspect robot descriptions
     #[command(subcommand)]
     Model(model::ModelCommand),
+    /// Draft and check robot profiles
+    #[command(subcommand)]
+    Profile(profile::ProfileCommand),
     /// Render the robot from its cameras to PNG files (shaded, silhouette, edges, depth, part ids)
     Render(render::RenderArgs),
     /// Find the joint offsets of a recorded set (the main job)
@@ -49,6 +53,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Model(command) => model::run(command),
+        Command::Profile(command) => profile::run(command),
         Command::Render(args) => render::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Calibrate(args) => calibrate::calibrate(args),

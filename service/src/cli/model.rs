@@ -43,7 +43,10 @@ pub(super) fn run(command: ModelCommand) -> Result<()> {
     match command {
         ModelCommand::Info { robot, json } => {
             let loaded = robot.load(true)?;
-            print!("{}", info_text(&loaded));
+            // With `--json -` stdout carries the JSON alone, for scripts.
+            if json.as_deref() != Some(std::path::Path::new("-")) {
+                print!("{}", info_text(&loaded));
+            }
             if let Some(path) = json {
                 crate::results::write_json(&path, &info_json(&loaded))?;
             }
@@ -190,6 +193,16 @@ fn info_json(loaded: &LoadedRobot) -> serde_json::Value {
         "cameras": cameras,
         "encoder_ports": ports,
         "calibrated_joints": profile.calibrated_joints.names(),
+        "base": profile.base,
+        "arms": profile.arms.iter().map(|a| json!({
+            "name": a.name,
+            "joints": a.joints,
+            "hand": a.hand,
+            "fingertips": a.fingertips,
+            "render_from": a.render_from,
+            "port": a.port,
+        })).collect::<Vec<_>>(),
+        "scoring_triangles": profile.scoring_triangles(),
     })
 }
 
