@@ -10,8 +10,10 @@
 //! deeper basin before it narrows down.
 
 use nalgebra::{DMatrix, DVector};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+
+use crate::random::standard_normal;
 
 /// Settings of [`minimise`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,10 +45,150 @@ pub struct CmaResult {
     pub evaluations: usize,
 }
 
-fn normal(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = 1.0 - rng.random::<f64>();
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+/// A CMA-ES run that is driven a generation at a time ([`Cma::ask`], then [`Cma::tell`]):
+/// for an objective that changes between generations (frames arriving online) as well as
+/// for [`minimise`].
+#[derive(Debug, Clone)]
+pub struct Cma {
+    n: usize,
+    lambda: usize,
+    weights: Vec<f64>,
+    mueff: f64,
+    cc: f64,
+    cs: f64,
+    c1: f64,
+    cmu: f64,
+    damps: f64,
+    chi_n: f64,
+    bound: f64,
+    rng: ChaCha8Rng,
+    mean: DVector<f64>,
+    sigma: f64,
+    covariance: DMatrix<f64>,
+    pc: DVector<f64>,
+    ps: DVector<f64>,
+    generations: usize,
+    candidates: Vec<f64>,
+    /// The eigen-decomposition of the covariance the candidates were drawn with: B and D.
+    basis: DMatrix<f64>,
+    scales: DVector<f64>,
+}
+
+impl Cma {
+    /// A run around `mean` with the step size `config.initial_sigma` (`population`, `bound`
+    /// and `seed` from `config` too).
+    pub fn new(mean: &[f64], config: &CmaConfig) -> Cma {
+        let n = mean.len();
+        let lambda = if config.population > 0 { config.population } else { 4 + (3.0 * (n as f64).ln()) as usize };
+        let mu = lambda / 2;
+        // Recombination weights, log-decreasing, normalised.
+        let raw: Vec<f64> = (0..mu).map(|i| ((lambda as f64 + 1.0) / 2.0).ln() - ((i + 1) as f64).ln()).collect();
+        let total: f64 = raw.iter().sum();
+        let weights: Vec<f64> = raw.iter().map(|w| w / total).collect();
+        let mueff = 1.0 / weights.iter().map(|w| w * w).sum::<f64>();
+        let nf = n as f64;
+        let cs = (mueff + 2.0) / (nf + mueff + 5.0);
+        Cma {
+            n,
+            lambda,
+            cc: (4.0 + mueff / nf) / (nf + 4.0 + 2.0 * mueff / nf),
+            cs,
+            c1: 2.0 / ((nf + 1.3).powi(2) + mueff),
+            cmu: (1.0 - 2.0 / ((nf + 1.3).powi(2) + mueff))
+                .min(2.0 * (mueff - 2.0 + 1.0 / mueff) / ((nf + 2.0).powi(2) + mueff)),
+            damps: 2.0 * mueff / lambda as f64 + 0.3 + cs,
+            chi_n: nf.sqrt() * (1.0 - 1.0 / (4.0 * nf) + 1.0 / (21.0 * nf * nf)),
+            weights,
+            mueff,
+            bound: config.bound,
+            rng: ChaCha8Rng::seed_from_u64(config.seed),
+            mean: DVector::from_column_slice(mean),
+            sigma: config.initial_sigma,
+            covariance: DMatrix::identity(n, n),
+            pc: DVector::zeros(n),
+            ps: DVector::zeros(n),
+            generations: 0,
+            candidates: vec![0.0; lambda * n],
+            basis: DMatrix::identity(n, n),
+            scales: DVector::from_element(n, 1.0),
+        }
+    }
+
+    /// The current step size.
+    pub fn sigma(&self) -> f64 {
+        self.sigma
+    }
+
+    /// The current mean.
+    pub fn mean(&self) -> &[f64] {
+        self.mean.as_slice()
+    }
+
+    /// Generations told so far.
+    pub fn generations(&self) -> usize {
+        self.generations
+    }
+
+    /// Candidates per generation.
+    pub fn population(&self) -> usize {
+        self.lambda
+    }
+
+    /// The next generation's candidates (candidate-major), to be scored and passed to
+    /// [`Cma::tell`].
+    pub fn ask(&mut self) -> &[f64] {
+        let n = self.n;
+        // C = B·D²·Bᵀ; sampling x = m + σ·B·D·z.
+        let eigen = self.covariance.clone().symmetric_eigen();
+        self.scales = eigen.eigenvalues.map(|v| v.max(1e-20).sqrt());
+        self.basis = eigen.eigenvectors;
+        let bd = &self.basis * DMatrix::from_diagonal(&self.scales);
+        for k in 0..self.lambda {
+            let z = DVector::from_fn(n, |_, _| standard_normal(&mut self.rng));
+            let x = &self.mean + (&bd * z) * self.sigma;
+            for (slot, v) in self.candidates[k * n..(k + 1) * n].iter_mut().zip(x.iter()) {
+                *slot = v.clamp(-self.bound, self.bound);
+            }
+        }
+        &self.candidates
+    }
+
+    /// Updates the distribution from the values of the candidates [`Cma::ask`] gave (lower is
+    /// better); returns the index of the best.
+    pub fn tell(&mut self, values: &[f64]) -> usize {
+        let (n, nf) = (self.n, self.n as f64);
+        self.generations += 1;
+        let mut order: Vec<usize> = (0..self.lambda).collect();
+        order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+        let candidate = |k: usize| DVector::from_column_slice(&self.candidates[k * n..(k + 1) * n]);
+        let old_mean = self.mean.clone();
+        let mut mean = DVector::zeros(n);
+        for (w, &k) in self.weights.iter().zip(&order) {
+            mean += candidate(k) * *w;
+        }
+        let step = (&mean - &old_mean) / self.sigma;
+        // C^(-1/2)·step through the eigen-decomposition.
+        let b = &self.basis;
+        let inv_sqrt = b * DMatrix::from_diagonal(&self.scales.map(|v| 1.0 / v)) * b.transpose();
+        let (cs, cc, mueff) = (self.cs, self.cc, self.mueff);
+        self.ps = &self.ps * (1.0 - cs) + (&inv_sqrt * &step) * (cs * (2.0 - cs) * mueff).sqrt();
+        let generation = self.generations as f64;
+        let hsig =
+            self.ps.norm() / (1.0 - (1.0 - cs).powf(2.0 * generation)).sqrt() / self.chi_n < 1.4 + 2.0 / (nf + 1.0);
+        self.pc = &self.pc * (1.0 - cc) + &step * if hsig { (cc * (2.0 - cc) * mueff).sqrt() } else { 0.0 };
+        let mut rank_mu = DMatrix::<f64>::zeros(n, n);
+        for (w, &k) in self.weights.iter().zip(&order) {
+            let y = (candidate(k) - &old_mean) / self.sigma;
+            rank_mu += &y * y.transpose() * *w;
+        }
+        let correction = if hsig { 0.0 } else { self.c1 * cc * (2.0 - cc) };
+        self.covariance = &self.covariance * (1.0 - self.c1 - self.cmu + correction)
+            + &self.pc * self.pc.transpose() * self.c1
+            + rank_mu * self.cmu;
+        self.sigma *= ((cs / self.damps) * (self.ps.norm() / self.chi_n - 1.0)).exp();
+        self.mean = mean;
+        order[0]
+    }
 }
 
 /// Minimises `objective` from `start`. `objective` gets candidates (candidate-major, one
@@ -58,73 +200,21 @@ pub fn minimise<E>(
     mut objective: impl FnMut(&[f64], &mut [f64]) -> Result<(), E>,
 ) -> Result<CmaResult, E> {
     let n = start.len();
-    let lambda = if config.population > 0 { config.population } else { 4 + (3.0 * (n as f64).ln()) as usize };
-    let mu = lambda / 2;
-    // Recombination weights, log-decreasing, normalised.
-    let raw: Vec<f64> = (0..mu).map(|i| ((lambda as f64 + 1.0) / 2.0).ln() - ((i + 1) as f64).ln()).collect();
-    let total: f64 = raw.iter().sum();
-    let weights: Vec<f64> = raw.iter().map(|w| w / total).collect();
-    let mueff = 1.0 / weights.iter().map(|w| w * w).sum::<f64>();
-    let nf = n as f64;
-    let cc = (4.0 + mueff / nf) / (nf + 4.0 + 2.0 * mueff / nf);
-    let cs = (mueff + 2.0) / (nf + mueff + 5.0);
-    let c1 = 2.0 / ((nf + 1.3).powi(2) + mueff);
-    let cmu = (1.0 - c1).min(2.0 * (mueff - 2.0 + 1.0 / mueff) / ((nf + 2.0).powi(2) + mueff));
-    let damps = 2.0 * mueff / lambda as f64 + 0.3 + cs;
-    let chi_n = nf.sqrt() * (1.0 - 1.0 / (4.0 * nf) + 1.0 / (21.0 * nf * nf));
-
-    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-    let mut mean = DVector::from_column_slice(start);
-    let mut sigma = config.initial_sigma;
-    let mut covariance = DMatrix::<f64>::identity(n, n);
-    let (mut pc, mut ps) = (DVector::<f64>::zeros(n), DVector::<f64>::zeros(n));
+    let mut cma = Cma::new(start, config);
     let mut first = [0.0];
     objective(start, &mut first)?;
     let mut result = CmaResult { best: start.to_vec(), value: first[0], generations: 0, evaluations: 1 };
-    let mut candidates = vec![0.0; lambda * n];
-    let mut values = vec![0.0; lambda];
-    while result.generations < config.generations && sigma >= config.min_sigma {
+    let mut values = vec![0.0; cma.population()];
+    while result.generations < config.generations && cma.sigma() >= config.min_sigma {
         result.generations += 1;
-        // C = B·D²·Bᵀ; sampling x = m + σ·B·D·z.
-        let eigen = covariance.clone().symmetric_eigen();
-        let d = eigen.eigenvalues.map(|v| v.max(1e-20).sqrt());
-        let b = eigen.eigenvectors;
-        let bd = &b * DMatrix::from_diagonal(&d);
-        for k in 0..lambda {
-            let z = DVector::from_fn(n, |_, _| normal(&mut rng));
-            let x = &mean + (&bd * z) * sigma;
-            for (slot, v) in candidates[k * n..(k + 1) * n].iter_mut().zip(x.iter()) {
-                *slot = v.clamp(-config.bound, config.bound);
-            }
-        }
+        let candidates = cma.ask().to_vec();
         objective(&candidates, &mut values)?;
-        result.evaluations += lambda;
-        let mut order: Vec<usize> = (0..lambda).collect();
-        order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
-        if values[order[0]] < result.value {
-            result.value = values[order[0]];
-            result.best = candidates[order[0] * n..(order[0] + 1) * n].to_vec();
+        result.evaluations += values.len();
+        let best = cma.tell(&values);
+        if values[best] < result.value {
+            result.value = values[best];
+            result.best = candidates[best * n..(best + 1) * n].to_vec();
         }
-        let old_mean = mean.clone();
-        mean = DVector::zeros(n);
-        for (w, &k) in weights.iter().zip(&order) {
-            mean += DVector::from_column_slice(&candidates[k * n..(k + 1) * n]) * *w;
-        }
-        let step = (&mean - &old_mean) / sigma;
-        // C^(-1/2)·step through the eigen-decomposition.
-        let inv_sqrt = &b * DMatrix::from_diagonal(&d.map(|v| 1.0 / v)) * b.transpose();
-        ps = &ps * (1.0 - cs) + (&inv_sqrt * &step) * (cs * (2.0 - cs) * mueff).sqrt();
-        let generation = result.generations as f64;
-        let hsig = ps.norm() / (1.0 - (1.0 - cs).powf(2.0 * generation)).sqrt() / chi_n < 1.4 + 2.0 / (nf + 1.0);
-        pc = &pc * (1.0 - cc) + &step * if hsig { (cc * (2.0 - cc) * mueff).sqrt() } else { 0.0 };
-        let mut rank_mu = DMatrix::<f64>::zeros(n, n);
-        for (w, &k) in weights.iter().zip(&order) {
-            let y = (DVector::from_column_slice(&candidates[k * n..(k + 1) * n]) - &old_mean) / sigma;
-            rank_mu += &y * y.transpose() * *w;
-        }
-        let correction = if hsig { 0.0 } else { c1 * cc * (2.0 - cc) };
-        covariance = &covariance * (1.0 - c1 - cmu + correction) + &pc * pc.transpose() * c1 + rank_mu * cmu;
-        sigma *= ((cs / damps) * (ps.norm() / chi_n - 1.0)).exp();
     }
     Ok(result)
 }
