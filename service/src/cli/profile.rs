@@ -104,7 +104,7 @@ impl Side {
 }
 
 /// Where a drafted camera's link came from.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 enum CameraSource {
     /// A link named like a camera.
     CameraLink,
@@ -300,6 +300,9 @@ fn find_arm(robot: &Robot, base: &str, side: Side) -> Option<FoundArm> {
         .map(|v| robot.variable_joint(v).name.clone())
         .filter(|name| side.prefixes(name) && !FINGER_WORDS.iter().any(|w| name.contains(w)))
         .collect();
+    if joints.is_empty() {
+        return None;
+    }
     let upper_arm = side.prefixes.iter().map(|p| format!("{p}upper_arm")).find(|n| robot.link_index(n).is_ok());
     let (render_from, render_guessed) = match upper_arm {
         Some(link) => (link, false),
@@ -350,7 +353,7 @@ fn draft_toml(draft: &Draft) -> String {
     for side in &draft.sides_without_arm {
         out += &format!(
             "\n# TODO: [[arms]] {side}: no hand link of this side (r_hand/l_hand, right_hand/left_hand, or one named \
-             like a hand, gripper or wrist with the side's prefix)\n"
+             like a hand, gripper or wrist with the side's prefix) with moving joints of the side above it\n"
         );
     }
     out += &draft_cameras(draft);
@@ -604,6 +607,9 @@ fn check(args: CheckArgs) -> Result<()> {
         check_arm_chain(&robot, &profile, index, arm, &mut report);
         check_hand_view(&robot, &profile, index, arm, &mut report);
     }
+    if profile.arms.is_empty() {
+        report.notes.push("the profile has no [[arms]]: calibrate, simulate and servo-sim need one".into());
+    }
     if profile.cameras.is_empty() {
         report.notes.push("the profile has no cameras, so no hand's view is checked".into());
     }
@@ -785,7 +791,8 @@ fn add_load_error(report: &mut Report, error: ModelError, robot: &Robot) {
     let message_of = |line: &str| line.split_once(": ").map_or(line.to_owned(), |(_, m)| m.to_owned());
     let repeated = report.problems.iter().any(|p| message_of(p) == message_of(&line));
     let ports_reported = report.problems.iter().any(|p| p.starts_with("ports") || p.starts_with("couplings"));
-    if !repeated && !(from_ports && ports_reported) {
+    let covered = repeated || (from_ports && ports_reported);
+    if !covered {
         report.problems.push(line);
     }
 }
@@ -814,8 +821,8 @@ fn check_arm_chain(robot: &Robot, profile: &RobotProfile, index: usize, arm: &Ar
     }
 }
 
-/// Joint positions at an arm's reference pose: home positions with the `[arms.simulation]`
-/// pose's port values applied; `None` for the pose when the arm has none.
+/// Joint positions at an arm's reference pose (home positions with the `[arms.simulation]`
+/// pose's port values applied) and `true`; home positions and `false` for an arm without one.
 fn reference_positions(
     robot: &Robot,
     profile: &RobotProfile,
@@ -829,16 +836,26 @@ fn reference_positions(
     Ok((q, true))
 }
 
-/// The pixel where a camera sees a link's origin, or why it does not see it.
-fn link_pixel(robot: &Robot, camera: &Camera, link: &str, q: &[f64]) -> Result<Result<(f64, f64), String>, ModelError> {
+/// How a camera sees a point.
+#[derive(Debug)]
+enum Sight {
+    /// Inside the image, at this pixel.
+    Inside(f64, f64),
+    /// Out of view, for the reason given.
+    Outside(String),
+}
+
+/// How a camera sees a link's origin at joint positions `q`.
+fn link_sight(robot: &Robot, camera: &Camera, link: &str, q: &[f64]) -> Result<Sight, ModelError> {
     let pose = Chain::from_camera(robot, camera, link)?.forward(q)?;
     let k = camera.intrinsics;
     Ok(match k.project(&Point3::from(pose.translation.vector)) {
-        Some(p) if k.contains(&p) => Ok((p.x, p.y)),
-        Some(p) => {
-            Err(format!("it projects to ({:.1}, {:.1}) px, outside the {}x{} image", p.x, p.y, k.width, k.height))
-        }
-        None => Err("it is behind the camera".into()),
+        Some(p) if k.contains(&p) => Sight::Inside(p.x, p.y),
+        Some(p) => Sight::Outside(format!(
+            "it projects to ({:.1}, {:.1}) px, outside the {}x{} image",
+            p.x, p.y, k.width, k.height
+        )),
+        None => Sight::Outside("it is behind the camera".into()),
     })
 }
 
@@ -852,9 +869,11 @@ fn check_hand_view(robot: &Robot, profile: &RobotProfile, index: usize, arm: &Ar
     };
     let (mut seen, mut unseen) = (Vec::new(), Vec::new());
     for camera in &profile.cameras {
-        match link_pixel(robot, camera, &arm.hand, &q) {
-            Ok(Ok((u, v))) => seen.push(format!("{} at ({u:.0}, {v:.0}) px", camera.name)),
-            Ok(Err(why)) => unseen.push(format!("camera '{}' does not see hand '{}' ({why})", camera.name, arm.hand)),
+        match link_sight(robot, camera, &arm.hand, &q) {
+            Ok(Sight::Inside(u, v)) => seen.push(format!("{} at ({u:.0}, {v:.0}) px", camera.name)),
+            Ok(Sight::Outside(why)) => {
+                unseen.push(format!("camera '{}' does not see hand '{}' ({why})", camera.name, arm.hand))
+            }
             Err(e) => return report.problem(&format!("arms[{index}].hand"), e),
         }
     }
