@@ -164,8 +164,8 @@ fn cs_score(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_i
     // Lanes walk along the rows of the view's rectangle, four pixels each: neighbouring
     // lanes read neighbouring memory and no lane divides (integer division is scalar on
     // SIMD software rasterisers).
-    for (var y = rect.y; y < rect.w; y++) {
-        for (var k = rect.x / 4u + lane; k < (rect.z + 3u) / 4u; k += WORKGROUP) {
+    for (var y = rect.y + (lane >> 3u); y < rect.w; y += 8u) {
+        for (var k = rect.x / 4u + (lane & 7u); k < (rect.z + 3u) / 4u; k += 8u) {
             let at = base + y * pitch + k;
             let centers = tiles[at];
             var up = vec4<u32>(0u);
