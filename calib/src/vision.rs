@@ -131,6 +131,55 @@ pub fn edges(image: &Image8, options: &EdgeOptions) -> Result<Vec<u8>, VisionErr
     Ok(out.data_bytes()?.to_vec())
 }
 
+/// A binary edge map, one bit per pixel (row-major, the first pixel in the lowest bit):
+/// what a kept frame's distances are computed from again when a saved calibration goes on.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct EdgeMap {
+    /// Image width (pixels).
+    pub width: u32,
+    /// Image height (pixels).
+    pub height: u32,
+    /// The bits, base64 in a saved state.
+    #[serde(with = "base64_bits")]
+    bits: Vec<u8>,
+}
+
+impl EdgeMap {
+    /// The edge map of a mask (non-zero: edge), `width × height` values.
+    pub fn from_mask(width: u32, height: u32, mask: &[u8]) -> Result<EdgeMap, VisionError> {
+        if mask.len() != width as usize * height as usize {
+            return Err(VisionError::Input(format!("an edge mask of {width}×{height} needs as many values, got {}", mask.len())));
+        }
+        let mut bits = vec![0u8; mask.len().div_ceil(8)];
+        for (i, _) in mask.iter().enumerate().filter(|(_, v)| **v != 0) {
+            bits[i / 8] |= 1 << (i % 8);
+        }
+        Ok(EdgeMap { width, height, bits })
+    }
+
+    /// The mask: 255 on an edge, 0 elsewhere; `None` when the bits do not fit the size (a
+    /// damaged saved state).
+    pub fn to_mask(&self) -> Option<Vec<u8>> {
+        let pixels = self.width as usize * self.height as usize;
+        (self.bits.len() == pixels.div_ceil(8))
+            .then(|| (0..pixels).map(|i| if self.bits[i / 8] >> (i % 8) & 1 == 1 { 255 } else { 0 }).collect())
+    }
+}
+
+mod base64_bits {
+    use base64::Engine;
+    use base64::engine::general_purpose::STANDARD;
+
+    pub(super) fn serialize<S: serde::Serializer>(bits: &[u8], serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(&STANDARD.encode(bits))
+    }
+
+    pub(super) fn deserialize<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<Vec<u8>, D::Error> {
+        let text: String = serde::Deserialize::deserialize(deserializer)?;
+        STANDARD.decode(text).map_err(serde::de::Error::custom)
+    }
+}
+
 /// Each pixel's distance (pixels) to the nearest non-zero pixel of `edge_map`, clamped to 255;
 /// 255 everywhere when there is no edge at all.
 pub fn distance_transform(

@@ -25,6 +25,22 @@ impl Intrinsics {
     pub const ICUB_320X240: Intrinsics =
         Intrinsics { width: 320, height: 240, fx: 257.34, fy: 257.34, cx: 160.0, cy: 120.0 };
 
+    /// The same camera at 1/`factor` of its resolution (sizes rounded down): pixel (u, v) of
+    /// the coarse image covers pixels `factor`·u … `factor`·u + `factor` − 1 of the fine one
+    /// (pixel coordinates start at the top-left corner of the first pixel). 0 counts as 1.
+    pub fn downscaled(&self, factor: u32) -> Intrinsics {
+        let f = factor.max(1);
+        let scale = f as f64;
+        Intrinsics {
+            width: self.width / f,
+            height: self.height / f,
+            fx: self.fx / scale,
+            fy: self.fy / scale,
+            cx: self.cx / scale,
+            cy: self.cy / scale,
+        }
+    }
+
     /// The pixel where a point in the camera frame projects, or `None` behind the camera.
     pub fn project(&self, p_camera: &Point3<f64>) -> Option<Point2<f64>> {
         (p_camera.z > 0.0).then(|| {

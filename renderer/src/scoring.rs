@@ -58,6 +58,34 @@ impl DistanceImage {
         DistanceImage { width, height, data }
     }
 
+    /// The image at 1/`factor` of its resolution, for a renderer whose cameras are
+    /// [`Intrinsics::downscaled`](bodyschema_model::Intrinsics::downscaled) by the same
+    /// factor: each coarse pixel holds the mean of the `factor` × `factor` pixels it covers
+    /// (the distance at its centre, near enough), still in pixels of the full image, so a
+    /// Chamfer mean means the same at either resolution. 0 and 1 leave it as it is.
+    pub fn downscaled(&self, factor: u32) -> DistanceImage {
+        if factor <= 1 {
+            return self.clone();
+        }
+        let (width, height) = ((self.width / factor).max(1), (self.height / factor).max(1));
+        let f = factor as usize;
+        let mut data = Vec::with_capacity(width as usize * height as usize);
+        for y in 0..height as usize {
+            for x in 0..width as usize {
+                let (mut sum, mut count) = (0.0f32, 0.0f32);
+                for row in (y * f..(y + 1) * f).filter(|&r| r < self.height as usize) {
+                    let start = row * self.width as usize;
+                    for v in self.data[start..start + self.width as usize].iter().skip(x * f).take(f) {
+                        sum += v;
+                        count += 1.0;
+                    }
+                }
+                data.push(if count > 0.0 { sum / count } else { Self::MAX });
+            }
+        }
+        DistanceImage { width, height, data }
+    }
+
     /// Every distance capped at `limit` pixels (a truncated Chamfer distance): a model edge
     /// with no image edge near it costs `limit`, however far the nearest clutter is. Without
     /// the cap, an outline the camera does not show (an arm as grey as the wall behind it)
@@ -124,4 +152,20 @@ pub trait Scorer {
     /// `camera_from_part[(h · cameras + c) · parts + p]` is the pose of part p in camera c for
     /// hypothesis h; `out[h · cameras + c]` receives that view's sums.
     fn score(&mut self, camera_from_part: &[Isometry3<f32>], out: &mut [ChamferSum]) -> Result<(), ScoreError>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_downscaled_distance_image_holds_the_mean_of_each_block_in_full_pixels() {
+        // 5 × 3 pixels holding x + 10·y; halved to 2 × 1 (the odd column and row dropped).
+        let data = (0..15).map(|i| (i % 5 + 10 * (i / 5)) as f32).collect();
+        let image = DistanceImage::new(5, 3, data).expect("image");
+        let half = image.downscaled(2);
+        assert_eq!((half.width, half.height), (2, 1));
+        assert_eq!(half.data, vec![5.5, 7.5]);
+        assert_eq!(image.downscaled(1), image);
+    }
 }

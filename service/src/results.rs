@@ -15,7 +15,7 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 /// The version of every result format written by this build.
-pub const RESULT_VERSION: u32 = 1;
+pub const RESULT_VERSION: u32 = 2;
 
 /// Offsets (or their spreads) by joint name, degrees.
 pub type DegreesByJoint = BTreeMap<String, f64>;
@@ -35,10 +35,18 @@ pub struct CalibrationResult {
     pub version: u32,
     /// The calibrated joints, in the filter's order.
     pub joints: Vec<String>,
-    /// The result: after the wide search and the refinement when they ran, else the filter's.
+    /// The result: which estimate it is says `estimate`.
     pub offsets_deg: DegreesByJoint,
+    /// What `offsets_deg` is: "online" (the online refinement's last estimate), "offline"
+    /// (after the offline search and refinement) or "filter" (the filter's alone).
+    pub estimate: String,
+    /// The last estimate the calibration published frame by frame, before any offline pass:
+    /// the online refinement's, or the filter's when the refinement is off.
+    pub online_offsets_deg: DegreesByJoint,
     /// The particle filter's estimate after the last frame.
     pub filter_offsets_deg: DegreesByJoint,
+    /// The online refinement after the last frame (none when it was off).
+    pub online: Option<OnlineReport>,
     pub refine: Option<RefineReport>,
     pub search: Option<SearchReport>,
     /// The filter's weighted mean and spread after the last frame.
@@ -50,7 +58,10 @@ pub struct CalibrationResult {
     pub frames_skipped: usize,
     pub adapter: String,
     pub settings: CalibrationSettingsReport,
+    /// Wall time of the frames (the filter and the online refinement), per frame.
     pub seconds_per_frame: f64,
+    /// Wall time of the whole command (seconds).
+    pub seconds_total: f64,
     /// One entry per frame, in the set's order.
     pub history: Vec<FrameReport>,
 }
@@ -68,6 +79,24 @@ pub struct CalibrationSettingsReport {
     pub canny: [f64; 2],
     pub window: usize,
     pub window_spacing: usize,
+    /// The filter scores at 1/this of the cameras' resolution.
+    pub filter_downscale: u32,
+    /// Kept frames scored per online generation (0: no online refinement).
+    pub online_frames: usize,
+    pub online_population: usize,
+}
+
+/// The online refinement's state after the last frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OnlineReport {
+    /// Generations run over the set.
+    pub generations: usize,
+    /// Frames the last generation scored.
+    pub frames: usize,
+    /// The estimate's charged d̄ on them (pixels).
+    pub chamfer_px: f64,
+    /// The search's spread at the end (degrees).
+    pub step_deg: f64,
 }
 
 /// The refinement over the kept frames.
@@ -87,7 +116,8 @@ pub struct SearchReport {
     pub offsets_deg: DegreesByJoint,
     pub generations: usize,
     pub chamfer_px: f64,
-    pub filter_chamfer_px: f64,
+    /// The published estimate's d̄ (the online refinement's, else the filter's).
+    pub estimate_chamfer_px: f64,
     /// The search's offsets fitted better and started the refinement.
     pub adopted: bool,
     pub seconds: f64,
@@ -99,11 +129,14 @@ pub struct FrameReport {
     pub frame: usize,
     /// False when the hand was not visible enough and the frame changed nothing.
     pub used: bool,
-    /// The estimate, its spread and confidence, and its d̄ (none before the first estimate).
+    /// The filter's estimate, its spread and confidence, and its d̄ (none before the first estimate).
     pub offsets_deg: Option<Vec<f64>>,
     pub std_deg: Option<Vec<f64>>,
     pub confidence: Option<f64>,
     pub chamfer_px: Option<f64>,
+    /// The online refinement's estimate after the frame, the one published (none before
+    /// its first generation, or when it is off).
+    pub online_offsets_deg: Option<Vec<f64>>,
     pub noise_deg: f64,
     /// The calibrated hand pose in the first camera.
     pub hand_in_camera: HandInCamera,
@@ -134,6 +167,9 @@ pub struct FingertipsPx {
 pub struct EvaluationReport {
     pub format: String,
     pub version: u32,
+    /// The estimate scored: "online" (the last one published frame by frame), "offline"
+    /// (after the offline pass) or "filter" (the filter's alone).
+    pub estimate: String,
     pub abs_error_deg: DegreesByJoint,
     pub median_abs_error_deg: f64,
     pub max_abs_error_deg: f64,
@@ -273,6 +309,7 @@ mod tests {
             fingertip_reprojection_px: 0.5,
             uncalibrated_fingertip_reprojection_px: 9.0,
             frames: 3,
+            estimate: "online".into(),
         }
     }
 

@@ -268,8 +268,6 @@ fn servo_sim_calibrates_while_it_reaches_and_writes_the_table_and_the_trace() {
         "16",
         "--max-steps",
         "20",
-        "--polish-every",
-        "10",
         "--json",
         json.to_str().expect("utf-8"),
         "--out",

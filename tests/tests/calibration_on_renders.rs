@@ -61,7 +61,7 @@ fn a_short_run_on_rendered_frames_moves_the_estimate_towards_the_true_offsets() 
                 vision::distance_to_edges(&image, &EdgeOptions::default()).expect("distances").truncated(10.0)
             })
             .collect();
-        let newest = WindowFrame { measured, distances };
+        let newest = WindowFrame { measured, distances, edges: Vec::new() };
         let slots = window.with_newest(&newest);
         let all: Vec<DistanceImage> = slots.iter().flat_map(|f| f.distances.iter().cloned()).collect();
         renderer.set_distance_images(&all).expect("distances");

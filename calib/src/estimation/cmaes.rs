@@ -12,6 +12,7 @@
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
 use crate::random::standard_normal;
 
@@ -69,6 +70,8 @@ pub struct Cma {
     ps: DVector<f64>,
     generations: usize,
     candidates: Vec<f64>,
+    /// Which candidates of the generation were injected ([`Cma::inject`]).
+    injected: Vec<bool>,
     /// The eigen-decomposition of the covariance the candidates were drawn with: B and D.
     basis: DMatrix<f64>,
     scales: DVector<f64>,
@@ -109,6 +112,7 @@ impl Cma {
             ps: DVector::zeros(n),
             generations: 0,
             candidates: vec![0.0; lambda * n],
+            injected: vec![false; lambda],
             basis: DMatrix::identity(n, n),
             scales: DVector::from_element(n, 1.0),
         }
@@ -117,6 +121,17 @@ impl Cma {
     /// The current step size.
     pub fn sigma(&self) -> f64 {
         self.sigma
+    }
+
+    /// Raises the step size to `min` when it has fallen below: for an objective that keeps
+    /// changing (frames arriving), a run that has narrowed to nothing cannot follow it.
+    pub fn hold_sigma_at_least(&mut self, min: f64) {
+        self.sigma = self.sigma.max(min);
+    }
+
+    /// Each variable's spread in the search distribution: σ·√Cᵢᵢ.
+    pub fn spread(&self) -> Vec<f64> {
+        (0..self.n).map(|i| self.sigma * self.covariance[(i, i)].max(0.0).sqrt()).collect()
     }
 
     /// The current mean.
@@ -150,6 +165,28 @@ impl Cma {
                 *slot = v.clamp(-self.bound, self.bound);
             }
         }
+        self.injected.iter_mut().for_each(|i| *i = false);
+        &self.candidates
+    }
+
+    /// Replaces candidate `k` of the generation [`Cma::ask`] gave by `x` (a point found
+    /// elsewhere: the best so far, another estimator's), kept within the bounds. It is
+    /// scored as it is; in the update its step from the mean counts at most as far as a
+    /// typical sample's (Hansen 2011, "Injecting external solutions into CMA-ES"), so a
+    /// far point pulls the search toward it without blowing up the step size.
+    pub fn inject(&mut self, k: usize, x: &[f64]) {
+        let n = self.n;
+        if k >= self.lambda || x.len() != n {
+            return;
+        }
+        for (slot, v) in self.candidates[k * n..(k + 1) * n].iter_mut().zip(x) {
+            *slot = v.clamp(-self.bound, self.bound);
+        }
+        self.injected[k] = true;
+    }
+
+    /// The candidates of the generation, as scored (candidate-major).
+    pub fn candidates(&self) -> &[f64] {
         &self.candidates
     }
 
@@ -160,16 +197,26 @@ impl Cma {
         self.generations += 1;
         let mut order: Vec<usize> = (0..self.lambda).collect();
         order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
-        let candidate = |k: usize| DVector::from_column_slice(&self.candidates[k * n..(k + 1) * n]);
         let old_mean = self.mean.clone();
-        let mut mean = DVector::zeros(n);
-        for (w, &k) in self.weights.iter().zip(&order) {
-            mean += candidate(k) * *w;
-        }
-        let step = (&mean - &old_mean) / self.sigma;
-        // C^(-1/2)·step through the eigen-decomposition.
+        // C^(-1/2) through the eigen-decomposition.
         let b = &self.basis;
         let inv_sqrt = b * DMatrix::from_diagonal(&self.scales.map(|v| 1.0 / v)) * b.transpose();
+        // Each selected candidate's step from the mean in units of σ; an injected one's
+        // clipped to the Mahalanobis length √n + 2n/(n + 2).
+        let clip = nf.sqrt() + 2.0 * nf / (nf + 2.0);
+        let steps: Vec<DVector<f64>> = order[..self.weights.len()]
+            .iter()
+            .map(|&k| {
+                let y = (DVector::from_column_slice(&self.candidates[k * n..(k + 1) * n]) - &old_mean) / self.sigma;
+                let length = (&inv_sqrt * &y).norm();
+                if self.injected[k] && length > clip { y * (clip / length) } else { y }
+            })
+            .collect();
+        let mut step = DVector::zeros(n);
+        for (w, y) in self.weights.iter().zip(&steps) {
+            step += y * *w;
+        }
+        let mean = &old_mean + &step * self.sigma;
         let (cs, cc, mueff) = (self.cs, self.cc, self.mueff);
         self.ps = &self.ps * (1.0 - cs) + (&inv_sqrt * &step) * (cs * (2.0 - cs) * mueff).sqrt();
         let generation = self.generations as f64;
@@ -177,9 +224,8 @@ impl Cma {
             self.ps.norm() / (1.0 - (1.0 - cs).powf(2.0 * generation)).sqrt() / self.chi_n < 1.4 + 2.0 / (nf + 1.0);
         self.pc = &self.pc * (1.0 - cc) + &step * if hsig { (cc * (2.0 - cc) * mueff).sqrt() } else { 0.0 };
         let mut rank_mu = DMatrix::<f64>::zeros(n, n);
-        for (w, &k) in self.weights.iter().zip(&order) {
-            let y = (candidate(k) - &old_mean) / self.sigma;
-            rank_mu += &y * y.transpose() * *w;
+        for (w, y) in self.weights.iter().zip(&steps) {
+            rank_mu += y * y.transpose() * *w;
         }
         let correction = if hsig { 0.0 } else { self.c1 * cc * (2.0 - cc) };
         self.covariance = &self.covariance * (1.0 - self.c1 - self.cmu + correction)
@@ -188,6 +234,69 @@ impl Cma {
         self.sigma *= ((cs / self.damps) * (self.ps.norm() / self.chi_n - 1.0)).exp();
         self.mean = mean;
         order[0]
+    }
+}
+
+/// A [`Cma`] run's state between generations, for saving and restoring it bit for bit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CmaSnapshot {
+    /// The mean, the step size, the covariance (row-major) and the two evolution paths.
+    pub mean: Vec<f64>,
+    /// The step size.
+    pub sigma: f64,
+    /// The covariance matrix, row-major.
+    pub covariance: Vec<f64>,
+    /// The covariance's evolution path.
+    pub pc: Vec<f64>,
+    /// The step size's evolution path.
+    pub ps: Vec<f64>,
+    /// Generations told so far.
+    pub generations: usize,
+    /// The ChaCha8 random stream: its seed, stream number and position (32-bit words).
+    pub rng_seed: [u8; 32],
+    /// The stream number.
+    pub rng_stream: u64,
+    /// The position in the stream.
+    pub rng_word_pos: u128,
+}
+
+impl Cma {
+    /// The run's state after a [`Cma::tell`] (the draws of an unanswered [`Cma::ask`] are not kept).
+    pub fn snapshot(&self) -> CmaSnapshot {
+        CmaSnapshot {
+            mean: self.mean.as_slice().to_vec(),
+            sigma: self.sigma,
+            covariance: self.covariance.transpose().as_slice().to_vec(),
+            pc: self.pc.as_slice().to_vec(),
+            ps: self.ps.as_slice().to_vec(),
+            generations: self.generations,
+            rng_seed: self.rng.get_seed(),
+            rng_stream: self.rng.get_stream(),
+            rng_word_pos: self.rng.get_word_pos(),
+        }
+    }
+
+    /// A run with `config`'s population and bound in the state `snapshot`; `None` when its
+    /// sizes do not agree or it holds values that are not finite.
+    pub fn restore(config: &CmaConfig, snapshot: &CmaSnapshot) -> Option<Cma> {
+        let n = snapshot.mean.len();
+        let sizes = n > 0 && snapshot.covariance.len() == n * n && snapshot.pc.len() == n && snapshot.ps.len() == n;
+        let values = [&snapshot.mean, &snapshot.covariance, &snapshot.pc, &snapshot.ps];
+        let finite = values.iter().all(|v| v.iter().all(|x| x.is_finite())) && snapshot.sigma.is_finite();
+        if !(sizes && finite && snapshot.sigma > 0.0) {
+            return None;
+        }
+        let mut cma = Cma::new(&snapshot.mean, config);
+        cma.sigma = snapshot.sigma;
+        cma.covariance = DMatrix::from_row_slice(n, n, &snapshot.covariance);
+        cma.pc = DVector::from_column_slice(&snapshot.pc);
+        cma.ps = DVector::from_column_slice(&snapshot.ps);
+        cma.generations = snapshot.generations;
+        let mut rng = ChaCha8Rng::from_seed(snapshot.rng_seed);
+        rng.set_stream(snapshot.rng_stream);
+        rng.set_word_pos(snapshot.rng_word_pos);
+        cma.rng = rng;
+        Some(cma)
     }
 }
 
@@ -263,6 +372,30 @@ mod tests {
             CmaConfig { population: 16, initial_sigma: 0.2, min_sigma: 1e-4, generations: 500, bound: 1.0, seed: 1 };
         let result = minimise(&[0.0; 4], &config, batch(f, 4)).expect("runs");
         assert!(result.best.iter().all(|v| (v - 0.35).abs() < 0.01), "{:?}", result.best);
+    }
+
+    #[test]
+    fn a_restored_run_draws_and_moves_exactly_as_the_original() {
+        let config =
+            CmaConfig { population: 8, initial_sigma: 0.3, min_sigma: 0.0, generations: 0, bound: 1.0, seed: 4 };
+        let f = |x: &[f64]| x.iter().enumerate().map(|(i, v)| (i as f64 + 1.0) * (v - 0.2).powi(2)).sum::<f64>();
+        let mut original = Cma::new(&[0.0; 3], &config);
+        let generation = |cma: &mut Cma| {
+            let values: Vec<f64> = cma.ask().chunks_exact(3).map(f).collect();
+            cma.tell(&values);
+        };
+        for _ in 0..5 {
+            generation(&mut original);
+        }
+        let mut restored = Cma::restore(&config, &original.snapshot()).expect("restores");
+        for _ in 0..5 {
+            generation(&mut original);
+            generation(&mut restored);
+        }
+        assert_eq!(restored.snapshot(), original.snapshot());
+        let mut broken = original.snapshot();
+        broken.pc.pop();
+        assert!(Cma::restore(&config, &broken).is_none());
     }
 
     #[test]

@@ -7,6 +7,7 @@ mod calibrator;
 mod charge;
 pub mod cmaes;
 mod filter;
+mod online;
 mod particle_scoring;
 mod refine;
 #[cfg(test)]
@@ -14,11 +15,15 @@ mod test_scenes;
 mod window;
 
 pub use bodyschema_renderer::{ChamferSum, DistanceImage};
-pub use calibrator::{Calibrator, CalibratorError, CalibratorSettings, SharedRenderer, WideSearch};
+pub use calibrator::{
+    Calibrator, CalibratorError, CalibratorRenderers, CalibratorSettings, CalibratorSnapshot, FrameEdges, SavedFrame,
+    SharedRenderer, WideSearch,
+};
 pub use charge::charged_mean;
 pub use filter::{
     DEFAULT_MISSING_EDGE_FRACTION, Estimate, FilterConfig, FilterError, FilterSnapshot, FrameOutcome, ParticleFilter,
 };
+pub use online::{OnlineConfig, OnlineEstimate, OnlineRefiner, OnlineSnapshot};
 pub use particle_scoring::ParticleScoring;
 pub use refine::{RefineConfig, Refined, refine};
 pub use window::{FrameWindow, WindowFrame};

@@ -3,6 +3,7 @@
 use bodyschema_renderer::DistanceImage;
 
 use super::FilterError;
+use crate::vision::EdgeMap;
 
 /// One frame as the filter scores it: the measured joints and a distance image per camera.
 #[derive(Debug, Clone)]
@@ -11,6 +12,9 @@ pub struct WindowFrame {
     pub measured: Vec<f64>,
     /// One distance image per camera, in the cameras' order.
     pub distances: Vec<DistanceImage>,
+    /// The edge maps the distances were computed from (empty when not known): what a saved
+    /// calibration stores of the frame.
+    pub edges: Vec<EdgeMap>,
 }
 
 /// Earlier frames in which the hand was seen, scored together with the newest one. One arm
@@ -58,6 +62,11 @@ impl FrameWindow {
         self.recent.push_front(frame);
         self.recent.truncate((self.slots - 1) * self.spacing);
     }
+
+    /// The frames kept, newest first.
+    pub fn recent(&self) -> impl Iterator<Item = &WindowFrame> {
+        self.recent.iter()
+    }
 }
 #[cfg(test)]
 mod tests {
@@ -68,6 +77,7 @@ mod tests {
         let frame = |i: usize| WindowFrame {
             measured: vec![i as f64],
             distances: vec![DistanceImage::new(1, 1, vec![0.0]).expect("image")],
+            edges: Vec::new(),
         };
         let mut window = FrameWindow::new(3, 2).expect("window");
         let ids = |window: &FrameWindow, newest: &WindowFrame| -> Vec<f64> {

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::{Babbling, CameraSimulator, HandTracking, ReachPose, SimError};
 use crate::control::gaze::GazeError;
 use crate::control::servo::{self, Gain, RunStatus, ServoConfig, ServoError, ServoModel};
-use crate::estimation::{Calibrator, CalibratorError, CalibratorSettings, FilterConfig, RefineConfig};
+use crate::estimation::{Calibrator, CalibratorError, CalibratorSettings, FilterConfig};
 
 /// The pudding box (m): width between the fingers, depth, height.
 pub const BOX_SIZE_M: [f64; 3] = [0.089, 0.035, 0.11];
@@ -89,8 +89,6 @@ pub struct ServoExperimentSettings {
     pub warmup_frames: usize,
     /// Control steps per reach at most.
     pub max_steps: usize,
-    /// The estimate is refined over the kept frames every this many frames while reaching.
-    pub refine_every: usize,
     /// How cluttered the simulated wall behind the arm is (0: plain grey, 1: dense; at most 10).
     pub clutter: f64,
 }
@@ -244,8 +242,8 @@ pub fn run(
     if s.trace_place == 0 || s.trace_place > s.places {
         return Err(ServoExperimentError::Settings(format!("trace_place must be between 1 and places ({})", s.places)));
     }
-    if s.max_steps == 0 || s.refine_every == 0 {
-        return Err(ServoExperimentError::Settings("max_steps and refine_every must be at least 1".into()));
+    if s.max_steps == 0 {
+        return Err(ServoExperimentError::Settings("max_steps must be at least 1".into()));
     }
     let pose = ReachPose::new(profile, &s.arm)?;
     let joints = pose.arm.joints.clone();
@@ -296,7 +294,8 @@ pub fn run(
         CameraSimulator::new(gpu.clone(), robot, &profile.cameras, &pose.arm.render_from, s.clutter, 3.0, s.seed)?;
     let calibrator_settings = CalibratorSettings {
         filter: FilterConfig { particles: s.particles, cycles: 1, seed: s.seed, ..Default::default() },
-        keep_at_most: 20,
+        // As `bodyschema calibrate` keeps them: every used frame, at most 40 spread over the run.
+        keep_every: 1,
         ..Default::default()
     };
     let mut calibrator = Calibrator::new(
@@ -307,10 +306,8 @@ pub fn run(
         calibrator_settings,
     )?;
     warm_up(robot, profile, &pose, &world, &mut cameras, &mut calibrator, s, progress)?;
-    let mut beta = match calibrator.refine(None, &RefineConfig::default())? {
-        Some(p) => p.offsets,
-        None => calibrator.estimate().map_or(vec![0.0; joints.len()], |e| e.offsets.clone()),
-    };
+    // The servo uses the estimate as the calibrator publishes it after each frame.
+    let mut beta = calibrator.published_offsets().map_or(vec![0.0; joints.len()], <[f64]>::to_vec);
     let mut closed_loop = Vec::new();
     let mut trace = Vec::new();
     // β̂ as the servo sees it follows the calibrator's at most this fast, so a new estimate
@@ -363,8 +360,8 @@ fn warm_up(
         // Only the gaze joints moved: the encoders read the head's motion as it is.
         let measured: Vec<f64> =
             still_head.iter().zip(real.iter().zip(&real_still)).map(|(m, (r, s))| m + (r - s)).collect();
-        let distances = calibrator.distances(&cameras.images(&real)?)?;
-        calibrator.observe(measured, distances)?;
+        let frame = calibrator.frame_edges(&cameras.images(&real)?)?;
+        calibrator.observe(measured, frame)?;
         progress(1);
     }
     Ok(())
@@ -391,20 +388,16 @@ impl ClosedLoopReach<'_> {
         s: &ServoExperimentSettings,
         progress: &mut dyn FnMut(u64),
     ) -> Result<(Vec<f64>, usize, bool), ServoExperimentError> {
-        // The re-refinement during the reaches starts near its answer: probes alone, no population.
-        let again = RefineConfig { initial_step_deg: 0.5, iterations: 20, population: 0, ..Default::default() };
         let max_beta_step = 0.25f64.to_radians();
         let mut measured = start.to_vec();
         let mut steps = 0;
         while steps < s.max_steps {
-            let distances = self.calibrator.distances(&self.cameras.images(&self.world.real(&measured)?)?)?;
-            self.calibrator.observe(measured.clone(), distances)?;
+            let frame = self.calibrator.frame_edges(&self.cameras.images(&self.world.real(&measured)?)?)?;
+            self.calibrator.observe(measured.clone(), frame)?;
             progress(1);
             steps += 1;
-            if steps % s.refine_every == 0
-                && let Some(p) = self.calibrator.refine(Some(self.beta), &again)?
-            {
-                *self.beta = p.offsets;
+            if let Some(published) = self.calibrator.published_offsets() {
+                self.beta.copy_from_slice(published);
             }
             for (b_servo, b) in self.beta_servo.iter_mut().zip(self.beta.iter()) {
                 *b_servo += (b - *b_servo).clamp(-max_beta_step, max_beta_step);

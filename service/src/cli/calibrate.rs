@@ -1,12 +1,13 @@
-//! `bodyschema calibrate`: the main job on a recorded set — the particle filter frame by
-//! frame, then the wide search and the refinement over frames kept across the set.
+//! `bodyschema calibrate`: the main job on a recorded set — frame by frame the particle
+//! filter and the online refinement over frames kept across the set; with `--offline`, the
+//! wide search and the refinement over all the kept frames after the last frame.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use bodyschema_calib::estimation::{
-    Calibrator, CalibratorSettings, Estimate, FilterConfig, RefineConfig, Refined, WideSearch,
+    Calibrator, CalibratorSettings, Estimate, FilterConfig, OnlineConfig, RefineConfig, Refined, WideSearch,
 };
 use bodyschema_calib::vision::EdgeOptions;
 use bodyschema_model::{HandGeometry, HandView, JointOffsets, PartSet};
@@ -14,10 +15,11 @@ use bodyschema_renderer::{AdapterChoice, Gpu};
 
 use super::recorded_set::{SetArgs, SetRobot, measured_positions, set_robot};
 use crate::overlay::OverlayWriter;
+use crate::progress::Progress;
 use crate::recording::Recording;
 use crate::results::{
     CalibrationResult, CalibrationSettingsReport, DegreesByJoint, FingertipsPx, FrameReport, HandInCamera,
-    RefineReport, SearchReport, TipPixels,
+    OnlineReport, RefineReport, SearchReport, TipPixels,
 };
 use crate::robot_args::RobotArgs;
 
@@ -67,12 +69,30 @@ pub struct CalibrateArgs {
     canny_low: f64,
     #[arg(long, default_value_t = EdgeOptions::default().canny_high)]
     canny_high: f64,
-    /// Frames (spread over the set) kept for the wide search and the refinement of the
-    /// filter's estimate; 0: report the filter's estimate as it is
+    /// Frames (spread over the set) kept for the online refinement and the offline pass;
+    /// 0: report the filter's estimate as it is
     #[arg(long, default_value_t = 40)]
     polish_frames: usize,
-    /// Generations at most of the wide search over the kept frames (CMA-ES from zero
-    /// offsets with --initial-spread), which replaces the filter's estimate as the
+    /// Of the kept frames, this many (spread over them) are scored by each generation of
+    /// the online refinement; 0: no online refinement, the filter's estimate is published
+    #[arg(long, default_value_t = OnlineConfig::default().frames)]
+    online_frames: usize,
+    /// Candidates per generation of the online refinement
+    #[arg(long, default_value_t = OnlineConfig::default().population)]
+    online_population: usize,
+    /// Generations of the online refinement per used frame
+    #[arg(long, default_value_t = OnlineConfig::default().generations_per_frame)]
+    online_generations: usize,
+    /// The filter scores at 1/N of the cameras' resolution (the online refinement and the
+    /// offline pass at full resolution)
+    #[arg(long, default_value_t = CalibratorSettings::default().filter_downscale, value_name = "N")]
+    filter_downscale: u32,
+    /// After the last frame, also run the offline pass over all the kept frames (the wide
+    /// search, then the refinement): minutes more, for the last tenth of a degree
+    #[arg(long)]
+    offline: bool,
+    /// Generations at most of the offline wide search over the kept frames (CMA-ES from zero
+    /// offsets with --initial-spread), which replaces the online estimate as the
     /// refinement's start when it fits them better; 0: no search
     #[arg(long, default_value_t = 150)]
     search_generations: usize,
@@ -117,6 +137,13 @@ impl CalibrateArgs {
             edges: EdgeOptions { canny_low: self.canny_low, canny_high: self.canny_high, ..EdgeOptions::default() },
             keep_every: if self.polish_frames > 0 { 1 } else { 0 },
             keep_at_most: self.polish_frames,
+            filter_downscale: self.filter_downscale,
+            online: OnlineConfig {
+                frames: self.online_frames,
+                population: self.online_population,
+                generations_per_frame: self.online_generations,
+                ..OnlineConfig::default()
+            },
         }
     }
 
@@ -131,11 +158,15 @@ impl CalibrateArgs {
             canny: [self.canny_low, self.canny_high],
             window: self.window,
             window_spacing: self.window_spacing,
+            filter_downscale: self.filter_downscale,
+            online_frames: if self.polish_frames > 0 { self.online_frames } else { 0 },
+            online_population: self.online_population,
         }
     }
 }
 
 pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
+    let command_started = std::time::Instant::now();
     let recording = args.set.open(&args.dir, &args.robot)?;
     if recording.frames.is_empty() {
         anyhow::bail!("{}: the set has no frames", args.dir.display());
@@ -153,17 +184,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         "scoring meshes"
     );
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
-    let settings = args.settings();
-    // The calibrator checks these too; here the error names the flags.
-    settings
-        .edges
-        .checked()
-        .with_context(|| format!("--canny-low {}, --canny-high {}", args.canny_low, args.canny_high))?;
-    for (flag, value) in [("--truncate-px", args.truncate_px), ("--truncate-start-px", args.truncate_start_px)] {
-        if !(value.is_finite() && value > 0.0) {
-            anyhow::bail!("{flag} must be a positive number of pixels, got {value}");
-        }
-    }
+    let settings = checked_settings(&args)?;
     let mut calibrator =
         Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
     let mut overlay = match &args.overlay {
@@ -174,31 +195,17 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let history = filter_frames(&recording, &set, &mut calibrator, overlay.as_mut(), &parts)?;
     let seconds_per_frame = start.elapsed().as_secs_f64() / recording.frames.len() as f64;
     let estimate = calibrator.estimate().context("no frame showed the hand: nothing was estimated")?.clone();
-    let (searched, search_seconds) = timed(|| calibrator.wide_search(args.search_generations, SEARCH_POPULATION))?;
-    if let Some(s) = &searched {
-        tracing::info!(
-            seconds = search_seconds,
-            generations = s.generations,
-            search_px = s.chamfer_px,
-            filter_px = s.filter_chamfer_px,
-            adopted = s.adopted,
-            "searched the kept frames"
-        );
-    }
-    let start = searched.as_ref().filter(|s| s.adopted).map(|s| s.offsets.as_slice());
-    let (refined, refine_seconds) = timed(|| calibrator.refine(start, &RefineConfig::default()))?;
-    if let Some(refined) = &refined {
-        tracing::info!(
-            frames = calibrator.kept_frames(),
-            iterations = refined.iterations,
-            from_px = refined.start_chamfer_px,
-            to_px = refined.chamfer_px,
-            seconds = refine_seconds,
-            "refined the estimate"
-        );
-    }
-    let offsets = refined.as_ref().map_or(&estimate.offsets, |p| &p.offsets);
-    print_summary(&calibrator, &estimate, offsets, seconds_per_frame);
+    let online = calibrator.online_estimate().cloned();
+    let published = calibrator.published_offsets().unwrap_or(&estimate.offsets).to_vec();
+    let offline = if args.offline { Some(offline_pass(&mut calibrator, &args)?) } else { None };
+    let refined = offline.as_ref().and_then(|o| o.refined.as_ref());
+    let offsets = refined.map_or(&published, |p| &p.offsets);
+    let kind = match (refined, &online) {
+        (Some(_), _) => "offline",
+        (None, Some(_)) => "online",
+        (None, None) => "filter",
+    };
+    print_summary(&calibrator, &estimate, offsets, kind, seconds_per_frame);
     let names = set.offsets.names();
     let by_joint = |values: &[f64]| -> DegreesByJoint {
         names.iter().cloned().zip(values.iter().map(|v| v.to_degrees())).collect()
@@ -209,9 +216,21 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         version,
         joints: names.to_vec(),
         offsets_deg: by_joint(offsets),
+        estimate: kind.to_owned(),
+        online_offsets_deg: by_joint(&published),
         filter_offsets_deg: by_joint(&estimate.offsets),
-        refine: refined.as_ref().map(|p| refine_report(p, calibrator.kept_frames(), refine_seconds)),
-        search: searched.as_ref().map(|s| search_report(s, &by_joint(&s.offsets), search_seconds)),
+        online: online.as_ref().map(|o| OnlineReport {
+            generations: o.generations,
+            frames: o.frames,
+            chamfer_px: o.chamfer_px,
+            step_deg: o.step_deg,
+        }),
+        refine: offline.as_ref().and_then(|o| {
+            o.refined.as_ref().map(|p| refine_report(p, calibrator.kept_frames(), o.refine_seconds))
+        }),
+        search: offline.as_ref().and_then(|o| {
+            o.searched.as_ref().map(|s| search_report(s, &by_joint(&s.offsets), o.search_seconds))
+        }),
         mean_deg: by_joint(&estimate.mean),
         std_deg: by_joint(&estimate.std),
         confidence: estimate.confidence,
@@ -220,9 +239,75 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         adapter: calibrator.adapter().to_string(),
         settings: args.settings_report(),
         seconds_per_frame,
+        seconds_total: command_started.elapsed().as_secs_f64(),
         history,
     };
     crate::results::write_json(&args.out, &result)
+}
+
+/// The calibrator's settings from the flags, checked with errors that name the flags.
+fn checked_settings(args: &CalibrateArgs) -> Result<CalibratorSettings> {
+    let settings = args.settings();
+    settings
+        .edges
+        .checked()
+        .with_context(|| format!("--canny-low {}, --canny-high {}", args.canny_low, args.canny_high))?;
+    for (flag, value) in [("--truncate-px", args.truncate_px), ("--truncate-start-px", args.truncate_start_px)] {
+        if !(value.is_finite() && value > 0.0) {
+            anyhow::bail!("{flag} must be a positive number of pixels, got {value}");
+        }
+    }
+    if !(1..=8).contains(&args.filter_downscale) {
+        anyhow::bail!("--filter-downscale must be 1 to 8, got {}", args.filter_downscale);
+    }
+    if args.online_frames > 0 && (args.online_population < 4 || args.online_generations == 0) {
+        anyhow::bail!(
+            "--online-population must be at least 4 and --online-generations at least 1, got {} and {}",
+            args.online_population,
+            args.online_generations
+        );
+    }
+    Ok(settings)
+}
+
+/// What the offline pass found, and how long each stage took (seconds).
+struct OfflinePass {
+    searched: Option<WideSearch>,
+    search_seconds: f64,
+    refined: Option<Refined>,
+    refine_seconds: f64,
+}
+
+/// The wide search, then the refinement over all the kept frames, from the search's
+/// offsets when they fit better than the published estimate.
+fn offline_pass(calibrator: &mut Calibrator, args: &CalibrateArgs) -> Result<OfflinePass> {
+    let progress = Progress::new(0, "", "offline pass: searching the kept frames");
+    let (searched, search_seconds) = timed(|| calibrator.wide_search(args.search_generations, SEARCH_POPULATION))?;
+    if let Some(s) = &searched {
+        tracing::info!(
+            seconds = search_seconds,
+            generations = s.generations,
+            search_px = s.chamfer_px,
+            estimate_px = s.estimate_chamfer_px,
+            adopted = s.adopted,
+            "searched the kept frames"
+        );
+    }
+    progress.set_message("offline pass: refining over the kept frames");
+    let start = searched.as_ref().filter(|s| s.adopted).map(|s| s.offsets.clone());
+    let (refined, refine_seconds) = timed(|| calibrator.refine(start.as_deref(), &RefineConfig::default()))?;
+    progress.finish();
+    if let Some(refined) = &refined {
+        tracing::info!(
+            frames = calibrator.kept_frames(),
+            iterations = refined.iterations,
+            from_px = refined.start_chamfer_px,
+            to_px = refined.chamfer_px,
+            seconds = refine_seconds,
+            "refined the estimate"
+        );
+    }
+    Ok(OfflinePass { searched, search_seconds, refined, refine_seconds })
 }
 
 /// Runs `work` and says how long it took (seconds).
@@ -243,13 +328,13 @@ fn filter_frames(
     let geometry = HandGeometry::new(&set.loaded.robot, &set.cameras, &set.arm.hand, &set.arm.fingertips)?;
     let zero = vec![0.0; set.offsets.len()];
     let mut history = Vec::new();
-    let progress = crate::progress::bar(recording.frames.len() as u64, "calibrating");
+    let progress = Progress::new(recording.frames.len() as u64, "frames", "calibrating");
     for frame in &recording.frames {
         let measured = measured_positions(&set.loaded, frame)?;
         let images: Vec<_> =
             recording.manifest.cameras.iter().map(|camera| recording.image(frame, camera)).collect::<Result<_>>()?;
-        let distances = calibrator.distances(&images).with_context(|| format!("frame {}", frame.index))?;
-        let outcome = calibrator.observe(measured.clone(), distances)?;
+        let edges = calibrator.frame_edges(&images).with_context(|| format!("frame {}", frame.index))?;
+        let outcome = calibrator.observe(measured.clone(), edges)?;
         if !outcome.used {
             tracing::info!(
                 frame = frame.index,
@@ -258,15 +343,17 @@ fn filter_frames(
             );
         }
         let estimate = calibrator.estimate();
-        let calibrated_q = with_offsets(&set.offsets, &measured, estimate.map_or(&zero, |e| &e.offsets))?;
+        let published = calibrator.published_offsets().unwrap_or(&zero);
+        let calibrated_q = with_offsets(&set.offsets, &measured, published)?;
         let (before, after) = (geometry.views(&measured)?, geometry.views(&calibrated_q)?);
         if let Some(overlay) = overlay.as_deref_mut() {
             overlay.write(recording, frame, parts, &measured, &calibrated_q, &before, &after)?;
         }
-        history.push(frame_report(frame.index, &outcome, estimate, set, &geometry, &before, &after));
+        let online = calibrator.online_estimate().map(|o| o.offsets.as_slice());
+        history.push(frame_report(frame.index, &outcome, estimate, online, set, &geometry, &before, &after));
         progress.inc(1);
     }
-    progress.finish_and_clear();
+    progress.finish();
     Ok(history)
 }
 
@@ -274,6 +361,7 @@ fn frame_report(
     frame: usize,
     outcome: &bodyschema_calib::estimation::FrameOutcome,
     estimate: Option<&Estimate>,
+    online: Option<&[f64]>,
     set: &SetRobot,
     geometry: &HandGeometry,
     before: &[HandView],
@@ -292,6 +380,7 @@ fn frame_report(
         std_deg: estimate.map(|e| degrees(&e.std)),
         confidence: estimate.map(|e| e.confidence),
         chamfer_px: estimate.map(|e| e.chamfer_px),
+        online_offsets_deg: online.map(degrees),
         noise_deg: outcome.noise_deg,
         hand_in_camera: HandInCamera {
             camera: set.cameras[0].name.clone(),
@@ -307,7 +396,8 @@ fn frame_report(
     }
 }
 
-fn print_summary(calibrator: &Calibrator, estimate: &Estimate, offsets: &[f64], seconds_per_frame: f64) {
+fn print_summary(calibrator: &Calibrator, estimate: &Estimate, offsets: &[f64], kind: &str, seconds_per_frame: f64) {
+    println!("the {kind} estimate:");
     println!("{:<20} {:>12} {:>10} {:>14}", "joint", "offset [°]", "std [°]", "filter's [°]");
     let names = calibrator.offsets().names();
     for (name, ((b, s), f)) in names.iter().zip(offsets.iter().zip(&estimate.std).zip(&estimate.offsets)) {
@@ -339,7 +429,7 @@ fn search_report(searched: &WideSearch, offsets_deg: &DegreesByJoint, seconds: f
         offsets_deg: offsets_deg.clone(),
         generations: searched.generations,
         chamfer_px: searched.chamfer_px,
-        filter_chamfer_px: searched.filter_chamfer_px,
+        estimate_chamfer_px: searched.estimate_chamfer_px,
         adopted: searched.adopted,
         seconds,
     }

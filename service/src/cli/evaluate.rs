@@ -21,6 +21,10 @@ pub struct EvaluateArgs {
     set: SetArgs,
     /// A result of `bodyschema calibrate`
     result: PathBuf,
+    /// Which of the result's estimates to score: its result (`offsets_deg`) or the last
+    /// estimate published frame by frame (`online_offsets_deg`)
+    #[arg(long, value_enum, default_value_t = Which::Final)]
+    estimate: Which,
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
     /// Each joint's absolute error against frames, from the result's history, as CSV
@@ -33,7 +37,17 @@ pub struct EvaluateArgs {
     robot: RobotArgs,
 }
 
-/// Each joint's absolute error (degrees) after every frame of a result's history; frames
+/// The estimates of a result `evaluate` can score.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Which {
+    /// The result (`offsets_deg`): the online estimate, or the offline pass's when it ran
+    Final,
+    /// The last estimate published frame by frame (`online_offsets_deg`)
+    Online,
+}
+
+/// Each joint's absolute error (degrees) after every frame of a result's history, of the
+/// estimate published after it (the online refinement's, else the filter's); frames
 /// before the first estimate have none.
 fn error_history(result: &CalibrationResult, truth: &[f64], what: &Path) -> Result<Vec<(usize, Option<Vec<f64>>)>> {
     result
@@ -41,7 +55,7 @@ fn error_history(result: &CalibrationResult, truth: &[f64], what: &Path) -> Resu
         .iter()
         .enumerate()
         .map(|(i, entry)| {
-            let errors = match &entry.offsets_deg {
+            let errors = match entry.online_offsets_deg.as_ref().or(entry.offsets_deg.as_ref()) {
                 None => None,
                 Some(values) if values.len() == truth.len() => {
                     Some(values.iter().zip(truth).map(|(v, t)| (v - t.to_degrees()).abs()).collect())
@@ -91,7 +105,7 @@ fn write_error_history(
             .collect();
         crate::plots::line_plot(
             path,
-            "absolute offset error per joint: the filter's, frame by frame; the result's (dots)",
+            "absolute offset error per joint: as published frame by frame; the result's (dots)",
             "frame",
             "|error| [°]",
             &series,
@@ -123,7 +137,11 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
     let truth = Recording::ground_truth(&args.dir)?;
     let truth = offsets_from(&truth.offsets_deg, &names, &args.dir.join("ground_truth.json"))?;
     let result: CalibrationResult = crate::results::read(&args.result)?;
-    let estimate = offsets_from(&result.offsets_deg, &names, &args.result)?;
+    let chosen = match args.estimate {
+        Which::Final => &result.offsets_deg,
+        Which::Online => &result.online_offsets_deg,
+    };
+    let estimate = offsets_from(chosen, &names, &args.result)?;
     let errors: Vec<f64> = estimate.iter().zip(&truth).map(|(e, t)| (e - t).abs().to_degrees()).collect();
     if args.csv.is_some() || args.plot.is_some() {
         let history = error_history(&result, &truth, &args.result)?;
@@ -150,6 +168,11 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
         let report = EvaluationReport {
             format,
             version,
+            estimate: match args.estimate {
+                Which::Final => result.estimate.clone(),
+                Which::Online if result.online.is_some() => "online".to_owned(),
+                Which::Online => "filter".to_owned(),
+            },
             abs_error_deg: names.iter().cloned().zip(errors.iter().copied()).collect(),
             median_abs_error_deg: median,
             max_abs_error_deg: max,

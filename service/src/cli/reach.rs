@@ -140,7 +140,7 @@ fn learn_map(bench: &ReachSetup, trials: usize, seed: u64, test: &[Attempt]) -> 
     let mut map = ReachabilityMap::new(&bench.arm_name, bench.lower, bench.upper)?;
     let mut nmse_after = BTreeMap::new();
     let (mut update_s, mut query_s, mut queries) = (0.0, 0.0, 0usize);
-    let progress = crate::progress::bar(trials as u64, "reaching");
+    let progress = crate::progress::Progress::new(trials as u64, "attempts", "reaching");
     while map.attempts().len() < trials {
         let Some(attempt) = bench.attempt(&bench.draw(&mut rng))? else { continue };
         let start = std::time::Instant::now();
@@ -155,7 +155,7 @@ fn learn_map(bench: &ReachSetup, trials: usize, seed: u64, test: &[Attempt]) -> 
         }
         progress.inc(1);
     }
-    progress.finish_and_clear();
+    progress.finish();
     Ok(Learnt {
         map,
         nmse_after,
@@ -287,7 +287,7 @@ fn wholebody(args: WholebodyArgs) -> Result<()> {
     let config = PrepareConfig::default();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0xb0d1);
     let mut rows = Vec::with_capacity(args.targets);
-    let progress = crate::progress::bar(args.targets as u64, "whole-body reaching");
+    let progress = crate::progress::Progress::new(args.targets as u64, "targets", "whole-body reaching");
     for _ in 0..args.targets {
         let target = draw_hard_target(&bench, &map, &mut rng)?;
         let prepared = body.prepare(&map, &start, &target, &config)?;
@@ -306,7 +306,7 @@ fn wholebody(args: WholebodyArgs) -> Result<()> {
         });
         progress.inc(1);
     }
-    progress.finish_and_clear();
+    progress.finish();
     println!(
         "{:>3} {:>10} {:>7} {:>7} {:>8} {:>22} {:>6}",
         "#", "R alone", "R est", "R real", "reached", "torso yaw/pitch/roll °", "steps"

@@ -47,9 +47,6 @@ pub struct ServoSimArgs {
     /// Control steps per reach at most
     #[arg(long, default_value_t = 120)]
     max_steps: usize,
-    /// The estimate is polished over the kept frames every this many frames while reaching
-    #[arg(long, default_value_t = 15)]
-    polish_every: usize,
     #[arg(long, default_value_t = 0.3)]
     clutter: f64,
 }
@@ -62,8 +59,8 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
     if args.trace_pose == 0 || args.trace_pose > args.poses {
         bail!("--trace-pose must be between 1 and --poses ({})", args.poses);
     }
-    if args.max_steps == 0 || args.polish_every == 0 {
-        bail!("--max-steps and --polish-every must be at least 1");
+    if args.max_steps == 0 {
+        bail!("--max-steps must be at least 1");
     }
     let started = std::time::Instant::now();
     let loaded = args.robot.load(true)?;
@@ -80,14 +77,13 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
         particles: args.particles,
         warmup_frames: args.warmup_frames,
         max_steps: args.max_steps,
-        refine_every: args.polish_every,
         clutter: args.clutter,
     };
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     let total = args.warmup_frames + args.poses * args.max_steps;
-    let progress = crate::progress::bar(total as u64, "servo-sim");
+    let progress = crate::progress::Progress::new(total as u64, "frames", "servo-sim");
     let experiment = servo_experiment::run(gpu, robot, profile, &settings, &mut |n| progress.inc(n))?;
-    progress.finish_and_clear();
+    progress.finish();
 
     print_table(&experiment.open_loop, &experiment.closed_loop);
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;

@@ -116,7 +116,7 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
         frames: args.frames,
     };
     let mut writer = RecordingWriter::create(&args.out, &manifest)?;
-    let progress = crate::progress::bar(args.frames as u64, "simulating");
+    let progress = crate::progress::Progress::new(args.frames as u64, "frames", "simulating");
     for t in 0..args.frames {
         let frame = simulator.frame(robot, profile, t)?;
         let mut images = BTreeMap::new();
@@ -129,7 +129,7 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
         writer.add_frame(&record)?;
         progress.inc(1);
     }
-    progress.finish_and_clear();
+    progress.finish();
     let truth_file = GroundTruth { offsets_deg: joints.iter().cloned().zip(truth_deg.iter().copied()).collect() };
     let path = args.out.join("ground_truth.json");
     std::fs::write(&path, serde_json::to_string_pretty(&truth_file)? + "\n")

@@ -90,9 +90,11 @@ fn settings(
         truncate_start_px: base.truncate_start_px,
         coarse_frames: base.coarse_frames,
         edges,
-        // The service publishes the filter's estimate; it keeps no frames for a polish.
-        keep_every: 0,
-        keep_at_most: 0,
+        // The same online refinement as `bodyschema calibrate`'s, over the same kept frames.
+        keep_every: 1,
+        keep_at_most: base.keep_at_most,
+        filter_downscale: base.filter_downscale,
+        online: base.online,
     };
     Ok((filled, settings))
 }
@@ -114,30 +116,38 @@ fn frames_seen(session: &Session) -> u64 {
     (filter.frames_used() + filter.frames_skipped()) as u64
 }
 
+/// The session's published estimate: the online refinement's once it has run, the
+/// filter's before; the filter's also as `filter_offsets`.
 fn estimate_message(session: &Session) -> pb::CalibrationEstimate {
-    let estimate = session.calibrator.estimate();
-    let names = session.calibrator.offsets().names();
+    let calibrator = &session.calibrator;
+    let filter = calibrator.estimate();
+    let online = calibrator.online_estimate();
+    let names = calibrator.offsets().names();
+    let joint_offsets = |offsets: &[f64], std: &[f64]| -> Vec<pb::JointOffset> {
+        names
+            .iter()
+            .zip(offsets.iter().zip(std))
+            .map(|(joint, (o, s))| pb::JointOffset { joint: joint.clone(), offset_deg: o.to_degrees(), std_deg: s.to_degrees() })
+            .collect()
+    };
+    let filter_offsets = filter.map(|e| joint_offsets(&e.offsets, &e.std)).unwrap_or_default();
+    let (kind, offsets, chamfer_px) = match (online, filter) {
+        (Some(o), _) => (pb::EstimateKind::Refined, joint_offsets(&o.offsets, &o.spread), o.chamfer_px),
+        (None, Some(f)) => (pb::EstimateKind::Filter, filter_offsets.clone(), f.chamfer_px),
+        (None, None) => (pb::EstimateKind::Filter, Vec::new(), 0.0),
+    };
     pb::CalibrationEstimate {
         session_id: session.id.clone(),
         timestamp_s: session.last_timestamp_s,
         frames: frames_seen(session),
-        frames_used: session.calibrator.filter().frames_used() as u64,
+        frames_used: calibrator.filter().frames_used() as u64,
         last_frame_used: session.last_frame_used,
-        offsets: estimate
-            .map(|e| {
-                names
-                    .iter()
-                    .zip(e.offsets.iter().zip(&e.std))
-                    .map(|(joint, (o, s))| pb::JointOffset {
-                        joint: joint.clone(),
-                        offset_deg: o.to_degrees(),
-                        std_deg: s.to_degrees(),
-                    })
-                    .collect()
-            })
-            .unwrap_or_default(),
-        confidence: estimate.map_or(0.0, |e| e.confidence),
-        chamfer_px: estimate.map_or(0.0, |e| e.chamfer_px),
+        offsets,
+        confidence: filter.map_or(0.0, |e| e.confidence),
+        chamfer_px,
+        kind: kind as i32,
+        filter_offsets,
+        refine_generations: online.map_or(0, |o| o.generations as u64),
     }
 }
 
@@ -176,8 +186,8 @@ impl CalibrationService {
                     &format!("frame.images[{k}].image"),
                 )?);
             }
-            let distances = session.calibrator.distances(&images).map_err(|e| invalid("frame.images", e))?;
-            let outcome = session.calibrator.observe(q, distances).map_err(internal)?;
+            let frame = session.calibrator.frame_edges(&images).map_err(|e| invalid("frame.images", e))?;
+            let outcome = session.calibrator.observe(q, frame).map_err(internal)?;
             session.last_frame_used = outcome.used;
             session.last_timestamp_s = timestamp;
             let estimate = estimate_message(&session);
@@ -233,12 +243,12 @@ pub(crate) async fn open_session(
         let renderer = match shared {
             Some(renderer) => renderer,
             None => {
-                let renderer = Calibrator::renderer_for(worker.gpu.clone(), &parts, &cameras, settings.window)
+                let renderer = Calibrator::renderers_for(worker.gpu.clone(), &parts, &cameras, &settings)
                     .map_err(internal)?;
                 lock(&worker.renderers)?.entry(key).or_insert(renderer).clone()
             }
         };
-        Calibrator::with_renderer(worker.gpu.clone(), renderer, parts, cameras, offsets, settings).map_err(internal)
+        Calibrator::with_renderers(worker.gpu.clone(), renderer, parts, cameras, offsets, settings).map_err(internal)
     })
     .await
     .map_err(|e| Status::internal(format!("creating the session failed: {e}")))??;
@@ -258,7 +268,8 @@ pub(crate) async fn open_session(
 /// Saves the session's filter state and counters, and `published` when it is an estimate.
 fn record(state: &ServerState, session: &Session, published: Option<&pb::CalibrationEstimate>) -> Result<(), Status> {
     let progress = SessionProgress {
-        filter_snapshot: Some(session.calibrator.filter().to_json().map_err(internal)?),
+        // The whole calibrator: the filter, the online refinement and the frames they score.
+        filter_snapshot: Some(session.calibrator.to_json().map_err(internal)?),
         last_frame_used: session.last_frame_used,
         last_timestamp_s: session.last_timestamp_s,
     };

@@ -126,7 +126,7 @@ async fn resume_session(state: &Arc<ServerState>, row: &store::StoredSession) ->
         .map_err(|e| anyhow::anyhow!("{}", e.message()))?;
     let progress = &row.progress;
     if let Some(snapshot) = &progress.filter_snapshot {
-        session.calibrator.restore_filter(snapshot)?;
+        session.calibrator.restore(snapshot)?;
     }
     (session.last_frame_used, session.last_timestamp_s) = (progress.last_frame_used, progress.last_timestamp_s);
     Ok(session)

@@ -5,7 +5,7 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
-use bodyschema_calib::estimation::{Calibrator, SharedRenderer};
+use bodyschema_calib::estimation::{Calibrator, CalibratorRenderers};
 use bodyschema_calib::reach::map::ReachabilityMap;
 use bodyschema_calib::reach::wholebody::WholeBody;
 use bodyschema_model::HandGeometry;
@@ -80,7 +80,7 @@ pub(crate) struct ServerState {
     pub(crate) store: Mutex<super::store::Store>,
     /// One renderer per robot, camera list and window, shared by the sessions that have
     /// them (each frame takes it in turn).
-    pub(crate) renderers: Mutex<HashMap<RendererKey, SharedRenderer>>,
+    pub(crate) renderers: Mutex<HashMap<RendererKey, CalibratorRenderers>>,
 }
 
 /// A poisoned lock means a panic mid-update; the state may be half-written, so say so.

@@ -9,11 +9,14 @@ use bodyschema_model::{Camera, Intrinsics, JointOffsets, ModelError, PartSet};
 use bodyschema_renderer::{AdapterReport, BatchRenderer, ChamferSum, DistanceImage, Gpu, RenderError, RendererOptions};
 
 use super::{
-    Estimate, FilterConfig, FilterError, FrameOutcome, FrameWindow, ParticleFilter, ParticleScoring, RefineConfig,
-    Refined, WindowFrame, charged_mean, refine,
+    Estimate, FilterConfig, FilterError, FrameOutcome, FrameWindow, OnlineConfig, OnlineEstimate, OnlineRefiner,
+    ParticleFilter, ParticleScoring, RefineConfig, Refined, WindowFrame, charged_mean, refine,
 };
 use crate::settings::first_not_positive;
-use crate::vision::{self, EdgeOptions, Image8, VisionError};
+use crate::vision::{self, EdgeMap, EdgeOptions, Image8, VisionError};
+
+mod snapshot;
+pub use snapshot::{CalibratorSnapshot, SavedFrame};
 
 /// What can stop a calibrator; each names the setting, camera or state at fault.
 #[derive(Debug, thiserror::Error)]
@@ -72,6 +75,12 @@ pub struct CalibratorSettings {
     /// At most this many frames are kept; beyond, every other kept frame is dropped and
     /// `keep_every` doubles, so the kept frames stay spread over the whole run.
     pub keep_at_most: usize,
+    /// The filter renders and scores at 1/`filter_downscale` of the cameras' resolution
+    /// (1: full). The filter only needs to find the right basin and the refinement works
+    /// at full resolution; half the resolution scores a particle about 2.5 times as fast.
+    pub filter_downscale: u32,
+    /// The refinement after every used frame over a sample of the kept frames.
+    pub online: OnlineConfig,
 }
 
 impl Default for CalibratorSettings {
@@ -86,6 +95,8 @@ impl Default for CalibratorSettings {
             edges: EdgeOptions::default(),
             keep_every: 2,
             keep_at_most: 40,
+            filter_downscale: 2,
+            online: OnlineConfig::default(),
         }
     }
 }
@@ -100,11 +111,24 @@ pub struct Calibrator {
     settings: CalibratorSettings,
     filter: ParticleFilter,
     window: FrameWindow,
-    /// One camera per window slot and camera, slot-major.
-    renderer: SharedRenderer,
+    /// The filter's: one camera per window slot and camera, slot-major; the online
+    /// refinement's: one per scored frame and camera.
+    renderers: CalibratorRenderers,
     scoring: ParticleScoring,
+    /// Kept frames at full resolution.
     kept: Vec<WindowFrame>,
     keep_every: usize,
+    online: OnlineRefiner,
+}
+
+/// One frame's edges and their truncated distance transforms, one per camera: what
+/// [`Calibrator::observe`] takes.
+#[derive(Debug, Clone)]
+pub struct FrameEdges {
+    /// Each camera's edge map.
+    pub edges: Vec<EdgeMap>,
+    /// Each camera's distances to the edges, truncated at the widest cap (pixels).
+    pub distances: Vec<DistanceImage>,
 }
 
 /// What [`Calibrator::wide_search`] found.
@@ -114,43 +138,89 @@ pub struct WideSearch {
     pub offsets: Vec<f64>,
     /// CMA-ES generations run.
     pub generations: usize,
-    /// d̄ over the kept frames at the fine cap, of the search's offsets and of the filter's
-    /// estimate, both charged against the better of the two.
+    /// d̄ over the kept frames at the fine cap, of the search's offsets and of the published
+    /// estimate ([`Calibrator::published_offsets`]), both charged against the better of the two.
     pub chamfer_px: f64,
-    /// The same for the filter's estimate (pixels).
-    pub filter_chamfer_px: f64,
-    /// The search's offsets fit better and replace the filter's estimate as the refinement's start.
+    /// The same for the published estimate (pixels).
+    pub estimate_chamfer_px: f64,
+    /// The search's offsets fit better and replace the published estimate as the refinement's start.
     pub adopted: bool,
 }
 
 /// A filter at its prior and an empty frame window.
 fn prior(settings: &CalibratorSettings, joints: usize) -> Result<(ParticleFilter, FrameWindow)> {
     // The missing-edge charge follows the distance cap, set before each frame (`observe`).
-    let filter = ParticleFilter::new(settings.filter, joints)?;
+    // Edge pixels are counted at the filter's resolution: an outline's length in pixels
+    // shrinks with it.
+    let config = FilterConfig {
+        min_edge_pixels: settings.filter.min_edge_pixels / settings.filter_downscale.max(1) as f64,
+        ..settings.filter
+    };
+    let filter = ParticleFilter::new(config, joints)?;
     let window = FrameWindow::new(settings.window, settings.window_spacing)?;
     Ok((filter, window))
+}
+
+/// The renderers of a calibrator, which several calibrators can share (see [`SharedRenderer`]).
+#[derive(Debug, Clone)]
+pub struct CalibratorRenderers {
+    /// The filter's: window slots × cameras at the filter's resolution.
+    pub filter: SharedRenderer,
+    /// The online refinement's: its frames × cameras at full resolution; `None` when the
+    /// refinement is off.
+    pub online: Option<SharedRenderer>,
 }
 
 /// A renderer several calibrators can share: each frame takes it for its scoring, so the
 /// sessions of a server use one set of GPU buffers per camera layout.
 pub type SharedRenderer = Arc<Mutex<BatchRenderer>>;
 
-/// How a calibrator's renderer scores: with a margin around each image wide enough that a
-/// hand pushed out of view by a hypothesis still has its edges charged, not hidden.
-fn scoring_options() -> RendererOptions {
-    RendererOptions { margin_px: 48, ..RendererOptions::default() }
+/// How a calibrator's renderer scores at 1/`downscale` of the resolution: with a margin
+/// around each image wide enough that a hand pushed out of view by a hypothesis still has
+/// its edges charged, not hidden.
+fn scoring_options(downscale: u32) -> RendererOptions {
+    RendererOptions { margin_px: 48 / downscale.max(1), ..RendererOptions::default() }
 }
 
-/// The intrinsics of every view a calibrator renders: each window slot × each camera.
-fn window_intrinsics(cameras: &[Camera], window: usize) -> Vec<Intrinsics> {
-    (0..window).flat_map(|_| cameras.iter().map(|c| c.intrinsics)).collect()
+/// The intrinsics of every view the online refinement renders: each frame it scores × each
+/// camera, at full resolution.
+fn online_intrinsics(cameras: &[Camera], online: &OnlineConfig) -> Vec<Intrinsics> {
+    (0..online.frames).flat_map(|_| cameras.iter().map(|c| c.intrinsics)).collect()
+}
+
+/// The intrinsics of every view the filter renders: each window slot × each camera, at
+/// the filter's resolution.
+fn window_intrinsics(cameras: &[Camera], settings: &CalibratorSettings) -> Vec<Intrinsics> {
+    let downscale = settings.filter_downscale;
+    (0..settings.window).flat_map(|_| cameras.iter().map(move |c| c.intrinsics.downscaled(downscale))).collect()
 }
 
 impl Calibrator {
-    /// A renderer for calibrators of `parts` seen by `cameras` with a window of `window`.
-    pub fn renderer_for(gpu: Arc<Gpu>, parts: &PartSet, cameras: &[Camera], window: usize) -> Result<SharedRenderer> {
-        let intrinsics = window_intrinsics(cameras, window);
-        Ok(Arc::new(Mutex::new(BatchRenderer::new(gpu, &parts.meshes, &intrinsics, scoring_options())?)))
+    /// The renderers for calibrators of `parts` seen by `cameras` with the window,
+    /// resolution and online refinement of `settings`.
+    pub fn renderers_for(
+        gpu: Arc<Gpu>,
+        parts: &PartSet,
+        cameras: &[Camera],
+        settings: &CalibratorSettings,
+    ) -> Result<CalibratorRenderers> {
+        let intrinsics = window_intrinsics(cameras, settings);
+        let options = scoring_options(settings.filter_downscale);
+        let filter = Arc::new(Mutex::new(BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, options)?));
+        let online = &settings.online;
+        let online = if online.frames > 0 && settings.keep_every > 0 {
+            let intrinsics = online_intrinsics(cameras, online);
+            // A generation in two submissions: half the atlas memory for little loss of
+            // throughput.
+            let options = RendererOptions {
+                max_views_per_submission: online.population.div_ceil(2) * intrinsics.len(),
+                ..scoring_options(1)
+            };
+            Some(Arc::new(Mutex::new(BatchRenderer::new(gpu, &parts.meshes, &intrinsics, options)?)))
+        } else {
+            None
+        };
+        Ok(CalibratorRenderers { filter, online })
     }
 
     /// A calibrator with a renderer of its own (see [`Calibrator::renderer_for`]).
@@ -161,15 +231,15 @@ impl Calibrator {
         offsets: JointOffsets,
         settings: CalibratorSettings,
     ) -> Result<Calibrator> {
-        let renderer = Calibrator::renderer_for(gpu.clone(), &parts, &cameras, settings.window)?;
-        Calibrator::with_renderer(gpu, renderer, parts, cameras, offsets, settings)
+        let renderers = Calibrator::renderers_for(gpu.clone(), &parts, &cameras, &settings)?;
+        Calibrator::with_renderers(gpu, renderers, parts, cameras, offsets, settings)
     }
 
-    /// A calibrator on a renderer made by [`Calibrator::renderer_for`] with the same parts,
-    /// cameras and window (possibly shared with others).
-    pub fn with_renderer(
+    /// A calibrator on renderers made by [`Calibrator::renderers_for`] with the same parts,
+    /// cameras and settings (possibly shared with others).
+    pub fn with_renderers(
         gpu: Arc<Gpu>,
-        renderer: SharedRenderer,
+        renderers: CalibratorRenderers,
         parts: PartSet,
         cameras: Vec<Camera>,
         offsets: JointOffsets,
@@ -185,11 +255,25 @@ impl Calibrator {
                 settings.edges.canny_low, settings.edges.canny_high
             ))
         })?;
+        if !(1..=8).contains(&settings.filter_downscale) {
+            return Err(CalibratorError::Settings(format!(
+                "filter_downscale must be 1 to 8, got {}",
+                settings.filter_downscale
+            )));
+        }
         let (filter, window) = prior(&settings, offsets.len())?;
-        let expected = window_intrinsics(&cameras, settings.window);
-        if renderer.lock().map_err(|_| CalibratorError::RendererPoisoned)?.intrinsics() != expected.as_slice() {
+        let online = OnlineRefiner::new(OnlineConfig { seed: settings.filter.seed, ..settings.online })?;
+        let expected = window_intrinsics(&cameras, &settings);
+        let online_expected = (settings.online.frames > 0 && settings.keep_every > 0)
+            .then(|| online_intrinsics(&cameras, &settings.online));
+        let online_made = match &renderers.online {
+            Some(r) => Some(r.lock().map_err(|_| CalibratorError::RendererPoisoned)?.intrinsics().to_vec()),
+            None => None,
+        };
+        let filter_made = renderers.filter.lock().map_err(|_| CalibratorError::RendererPoisoned)?.intrinsics().to_vec();
+        if filter_made != expected || online_made != online_expected {
             return Err(CalibratorError::Input(
-                "the renderer was made for other cameras or another window than this calibrator's".into(),
+                "the renderers were made for other cameras, window or refinement than this calibrator's".into(),
             ));
         }
         Ok(Calibrator {
@@ -201,9 +285,10 @@ impl Calibrator {
             settings,
             filter,
             window,
-            renderer,
+            renderers,
             scoring: ParticleScoring::default(),
             kept: Vec::new(),
+            online,
         })
     }
 
@@ -211,25 +296,9 @@ impl Calibrator {
     /// the settings and the renderer kept.
     pub fn reset(&mut self) -> Result<()> {
         (self.filter, self.window) = prior(&self.settings, self.offsets.len())?;
+        self.online.reset();
         self.kept.clear();
         self.keep_every = self.settings.keep_every;
-        Ok(())
-    }
-
-    /// Goes on from a filter state saved with `filter().to_json()` (after a restart): the
-    /// particle cloud and its random stream come back; the frame window starts empty.
-    pub fn restore_filter(&mut self, snapshot: &str) -> Result<()> {
-        let filter = ParticleFilter::from_json(snapshot)?;
-        if filter.config().particles != self.settings.filter.particles || filter.joints() != self.offsets.len() {
-            return Err(CalibratorError::Input(format!(
-                "the snapshot has {} particles of {} joints, the session {} of {}",
-                filter.config().particles,
-                filter.joints(),
-                self.settings.filter.particles,
-                self.offsets.len()
-            )));
-        }
-        self.filter = filter;
         Ok(())
     }
 
@@ -263,17 +332,35 @@ impl Calibrator {
         self.kept.len()
     }
 
-    /// The truncated distance transforms of one frame's images (one per camera).
-    pub fn distances(&self, images: &[Image8]) -> Result<Vec<DistanceImage>> {
+    /// The edges of one frame's images (one per camera) and their truncated distance
+    /// transforms, for [`Calibrator::observe`].
+    pub fn frame_edges(&self, images: &[Image8]) -> Result<FrameEdges> {
         if images.len() != self.cameras.len() {
             return Err(CalibratorError::Input(format!("{} images for {} cameras", images.len(), self.cameras.len())));
         }
-        images
+        let mut frame = FrameEdges { edges: Vec::with_capacity(images.len()), distances: Vec::new() };
+        for (image, camera) in images.iter().zip(&self.cameras) {
+            let vision_error = |source| CalibratorError::Vision { camera: camera.name.clone(), source };
+            let mask = vision::edges(image, &self.settings.edges).map_err(vision_error)?;
+            frame.edges.push(EdgeMap::from_mask(image.width, image.height, &mask).map_err(vision_error)?);
+        }
+        frame.distances = self.distances_of(&frame.edges)?;
+        Ok(frame)
+    }
+
+    /// The truncated distance transforms of edge maps (one per camera).
+    fn distances_of(&self, edges: &[EdgeMap]) -> Result<Vec<DistanceImage>> {
+        edges
             .iter()
             .zip(&self.cameras)
-            .map(|(image, camera)| {
-                let distances = vision::distance_to_edges(image, &self.settings.edges)
-                    .map_err(|source| CalibratorError::Vision { camera: camera.name.clone(), source })?;
+            .map(|(edges, camera)| {
+                let vision_error = |source| CalibratorError::Vision { camera: camera.name.clone(), source };
+                let mask = edges.to_mask().ok_or_else(|| {
+                    CalibratorError::Input(format!("camera '{}': an edge map's bits do not fit its size", camera.name))
+                })?;
+                let distances =
+                    vision::distance_transform(edges.width, edges.height, &mask, self.settings.edges.precise_distance)
+                        .map_err(vision_error)?;
                 Ok(distances.truncated(self.widest_cap() as f32))
             })
             .collect()
@@ -299,15 +386,17 @@ impl Calibrator {
         start + (end - start) * progress
     }
 
-    /// One frame: measured joint positions and one distance image per camera.
-    pub fn observe(&mut self, measured: Vec<f64>, distances: Vec<DistanceImage>) -> Result<FrameOutcome> {
-        let newest = WindowFrame { measured, distances };
+    /// One frame: measured joint positions and the frame's edges ([`Calibrator::frame_edges`]).
+    /// The filter weighs its particles on it; when it used the frame, the online refinement
+    /// runs its generations.
+    pub fn observe(&mut self, measured: Vec<f64>, frame: FrameEdges) -> Result<FrameOutcome> {
+        let (full, newest) = self.window_frames(measured, frame)?;
         let slots = self.window.with_newest(&newest);
         let cap = self.distance_cap();
         self.filter.set_missing_edge_px(cap);
         let all: Vec<DistanceImage> =
             slots.iter().flat_map(|f| f.distances.iter().map(|d| d.clone().truncated(cap as f32))).collect();
-        let mut guard = self.renderer.lock().map_err(|_| CalibratorError::RendererPoisoned)?;
+        let mut guard = self.renderers.filter.lock().map_err(|_| CalibratorError::RendererPoisoned)?;
         guard.set_distances(&all)?;
         let (renderer, scoring, parts, offsets) = (&mut *guard, &mut self.scoring, &self.parts, &self.offsets);
         let outcome = self
@@ -317,7 +406,7 @@ impl Calibrator {
         drop((slots, guard));
         if outcome.used {
             if self.keep_every > 0 && (self.filter.frames_used() - 1).is_multiple_of(self.keep_every) {
-                self.kept.push(newest.clone());
+                self.kept.push(full);
                 if self.kept.len() > self.settings.keep_at_most.max(1) {
                     let mut index = 0;
                     self.kept.retain(|_| {
@@ -328,8 +417,60 @@ impl Calibrator {
                 }
             }
             self.window.push(newest);
+            self.refine_online(cap)?;
         }
         Ok(outcome)
+    }
+
+    /// The frame at full resolution (kept for the refinement) and at the filter's (for the
+    /// window), after checking it has one image per camera of the cameras' size.
+    fn window_frames(&self, measured: Vec<f64>, frame: FrameEdges) -> Result<(WindowFrame, WindowFrame)> {
+        let sizes_fit = frame.edges.len() == self.cameras.len()
+            && frame.distances.len() == self.cameras.len()
+            && self.cameras.iter().zip(frame.edges.iter().zip(&frame.distances)).all(|(c, (e, d))| {
+                let size = (c.intrinsics.width, c.intrinsics.height);
+                (e.width, e.height) == size && (d.width, d.height) == size
+            });
+        if !sizes_fit {
+            return Err(CalibratorError::Input(format!(
+                "a frame needs one edge map and one distance image per camera ({}), each of the camera's size",
+                self.cameras.len()
+            )));
+        }
+        let downscale = self.settings.filter_downscale;
+        let coarse = frame.distances.iter().map(|d| d.downscaled(downscale)).collect();
+        let newest = WindowFrame { measured: measured.clone(), distances: coarse, edges: frame.edges.clone() };
+        let full = WindowFrame { measured, distances: frame.distances, edges: frame.edges };
+        Ok((full, newest))
+    }
+
+    /// The online refinement's generations after a used frame.
+    fn refine_online(&mut self, cap: f64) -> Result<()> {
+        let Some(filter_offsets) = self.filter.estimate().map(|e| e.offsets.clone()) else { return Ok(()) };
+        let Some(renderer) = &self.renderers.online else { return Ok(()) };
+        if self.kept.is_empty() {
+            return Ok(());
+        }
+        let mut guard = renderer.lock().map_err(|_| CalibratorError::RendererPoisoned)?;
+        let (parts, offsets) = (&self.parts, &self.offsets);
+        self.online.after_frame(&mut *guard, parts, offsets, &self.kept, &filter_offsets, cap, &mut self.scoring)?;
+        Ok(())
+    }
+
+    /// The online refinement's estimate; `None` before its first generation (or when it is
+    /// off: [`OnlineConfig::frames`] 0).
+    pub fn online_estimate(&self) -> Option<&OnlineEstimate> {
+        self.online.estimate()
+    }
+
+    /// The offsets a calibration publishes after each frame: the online refinement's, or
+    /// the filter's until the refinement has run (or when it is off); `None` before the
+    /// first used frame.
+    pub fn published_offsets(&self) -> Option<&[f64]> {
+        match self.online.estimate() {
+            Some(online) => Some(&online.offsets),
+            None => self.filter.estimate().map(|e| e.offsets.as_slice()),
+        }
     }
 
     /// A wide search over all the kept frames, for when the filter settled in a wrong basin
@@ -339,7 +480,7 @@ impl Calibrator {
     /// outlines tens of pixels off still pull, each candidate charged against its
     /// generation's median. `None` with nothing kept or estimated yet, or `generations` 0.
     pub fn wide_search(&mut self, generations: usize, population: usize) -> Result<Option<WideSearch>> {
-        let Some(estimate) = self.filter.estimate().map(|e| e.offsets.clone()) else { return Ok(None) };
+        let Some(estimate) = self.published_offsets().map(<[f64]>::to_vec) else { return Ok(None) };
         if self.kept.is_empty() || generations == 0 {
             return Ok(None);
         }
@@ -363,18 +504,18 @@ impl Calibrator {
         let sums = self.kept_sums(&[searched.offsets.clone(), estimate], fine)?;
         let outside = |s: &ChamferSum| s.edge_pixels - s.visible_pixels;
         let reference = (sums[0].edge_pixels.max(sums[1].edge_pixels), outside(&sums[0]).min(outside(&sums[1])));
-        let [chamfer_px, filter_chamfer_px] =
+        let [chamfer_px, estimate_chamfer_px] =
             [0, 1].map(|k| charged_mean(&sums[k], reference, fine, self.settings.filter.missing_edge_fraction));
         Ok(Some(WideSearch {
             offsets: searched.offsets,
             generations: searched.generations,
             chamfer_px,
-            filter_chamfer_px,
-            adopted: chamfer_px < filter_chamfer_px,
+            estimate_chamfer_px,
+            adopted: chamfer_px < estimate_chamfer_px,
         }))
     }
 
-    /// [`refine`] over all the kept frames from `start` (the filter's estimate when `None`),
+    /// [`refine`] over all the kept frames from `start` (the published estimate when `None`),
     /// along the joints and the cloud's principal axes. `None` when no frame is kept or
     /// nothing was estimated yet.
     pub fn refine(&mut self, start: Option<&[f64]>, config: &RefineConfig) -> Result<Option<Refined>> {
@@ -382,7 +523,7 @@ impl Calibrator {
         if self.kept.is_empty() {
             return Ok(None);
         }
-        let start = start.unwrap_or(&estimate.offsets).to_vec();
+        let start = start.or(self.published_offsets()).unwrap_or(&estimate.offsets).to_vec();
         let axes = self.filter.principal_axes();
         Ok(Some(self.descend(&start, &axes, config, self.settings.truncate_px)?))
     }
@@ -390,7 +531,7 @@ impl Calibrator {
     /// A renderer of the kept frames with their distances capped at `cap` pixels.
     fn kept_renderer(&self, cap: f64) -> Result<BatchRenderer> {
         let intrinsics: Vec<_> = self.kept.iter().flat_map(|_| self.cameras.iter().map(|c| c.intrinsics)).collect();
-        let mut renderer = BatchRenderer::new(self.gpu.clone(), &self.parts.meshes, &intrinsics, scoring_options())?;
+        let mut renderer = BatchRenderer::new(self.gpu.clone(), &self.parts.meshes, &intrinsics, scoring_options(1))?;
         let distances: Vec<DistanceImage> =
             self.kept.iter().flat_map(|f| f.distances.iter().map(|d| d.clone().truncated(cap as f32))).collect();
         renderer.set_distances(&distances)?;
