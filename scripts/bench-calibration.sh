@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # The calibration acceptance benchmark: for each seed, simulate a set, calibrate it and
 # evaluate it against its ground truth, with the default offsets and with random offsets
-# within ±15°. Prints one JSON object (per-run figures and their summary) on stdout.
+# within ±15°. Prints one JSON object (per-run figures and their summary) on stdout: the
+# result's final estimate (the online one unless CALIBRATE_FLAGS has --offline) and, under
+# "online", the last estimate the session published, each scored by `evaluate`, and the
+# wall time of each calibration (seconds_total).
 #
 #   scripts/bench-calibration.sh [--urdf FILE] [--profile FILE] [--arm NAME]
 #                                [SEEDS (default "1 2 3 4 5")] [FRAMES (default 60)]
@@ -52,6 +55,8 @@ for seed in $seeds; do
     "$bin" calibrate "$set_dir" "${robot[@]}" --out "$set_dir/result.json" --seed "$seed" ${CALIBRATE_FLAGS:-} >&2
     "$bin" evaluate "$set_dir" "$set_dir/result.json" "${robot[@]}" --json "$set_dir/evaluation.json" \
       --csv "$set_dir/error_vs_frames.csv" --plot "$set_dir/error_vs_frames.png" >&2
+    "$bin" evaluate "$set_dir" "$set_dir/result.json" "${robot[@]}" --estimate online \
+      --json "$set_dir/evaluation-online.json" >&2
     runs+=("$set_dir")
   done
 done
@@ -61,22 +66,29 @@ import json, os, statistics, sys
 runs = []
 for d in sys.argv[1:]:
     e = json.load(open(f"{d}/evaluation.json")); r = json.load(open(f"{d}/result.json"))
-    runs.append({"set": d, "median_abs_error_deg": e["median_abs_error_deg"], "max_abs_error_deg": e["max_abs_error_deg"],
+    o = json.load(open(f"{d}/evaluation-online.json"))
+    runs.append({"set": d, "estimate": r["estimate"], "seconds_total": r["seconds_total"],
+                 "median_abs_error_deg": e["median_abs_error_deg"], "max_abs_error_deg": e["max_abs_error_deg"],
                  "hand_position_error_mm": e["hand_position_error_mm"],
+                 "online": {k: o[k] for k in ["median_abs_error_deg", "max_abs_error_deg", "hand_position_error_mm", "abs_error_deg"]},
                  "uncalibrated_hand_position_error_mm": e["uncalibrated_hand_position_error_mm"],
                  "fingertip_reprojection_px": e["fingertip_reprojection_px"], "abs_error_deg": e["abs_error_deg"],
                  "seconds_per_frame": r["seconds_per_frame"], "particles": r["settings"]["particles"], "adapter": r["adapter"],
                  "search_adopted": (r.get("search") or {}).get("adopted"),
                  "search_seconds": (r.get("search") or {}).get("seconds"),
                  "refine_seconds": (r.get("refine") or {}).get("seconds")})
-def summary(key):
-    v = [r[key] for r in runs]
+def summary(key, of=lambda r: r):
+    v = [of(r)[key] for r in runs]
     return {"median": statistics.median(v), "max": max(v), "mean": statistics.fmean(v)}
-met = [r["median_abs_error_deg"] <= 0.5 and r["max_abs_error_deg"] <= 2.0 and r["hand_position_error_mm"] <= 3.0 for r in runs]
+def meets(r):
+    return r["median_abs_error_deg"] <= 0.5 and r["max_abs_error_deg"] <= 2.0 and r["hand_position_error_mm"] <= 3.0
+keys = ["median_abs_error_deg", "max_abs_error_deg", "hand_position_error_mm"]
+met = [meets(r) for r in runs]
 cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "unknown CPU")
 print(json.dumps({"benchmark": "calibration", "machine": f"{cpu}, {os.cpu_count()} cores", "runs": runs,
-                  "summary": {k: summary(k) for k in ["median_abs_error_deg", "max_abs_error_deg", "hand_position_error_mm", "seconds_per_frame"]},
-                  "targets_met": sum(met), "of": len(met)}, indent=1))
+                  "summary": {k: summary(k) for k in keys + ["seconds_per_frame", "seconds_total"]},
+                  "online_summary": {k: summary(k, lambda r: r["online"]) for k in keys},
+                  "targets_met": sum(met), "online_targets_met": sum(meets(r["online"]) for r in runs), "of": len(met)}, indent=1))
 PY
 cat "$out"
 if [ -n "${RESULTS_MD:-}" ]; then

@@ -11,16 +11,21 @@ import sys
 
 
 def calibration(bench):
-    rows = ["| set | median error [°] | max error [°] | hand [mm] | uncalibrated hand [mm] | s/frame | target met |",
-            "|---|---|---|---|---|---|---|"]
+    rows = ["| set | estimate | median error [°] | max error [°] | hand [mm] | online: median / max [°], hand [mm] "
+            "| uncalibrated hand [mm] | s/frame | wall [s] | target met |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     for r in bench["runs"]:
         met = r["median_abs_error_deg"] <= 0.5 and r["max_abs_error_deg"] <= 2.0 and r["hand_position_error_mm"] <= 3.0
-        rows.append(f"| {r['set'].split('/')[-1]} | {r['median_abs_error_deg']:.3f} | {r['max_abs_error_deg']:.3f} | "
-                    f"{r['hand_position_error_mm']:.2f} | {r['uncalibrated_hand_position_error_mm']:.1f} | "
-                    f"{r['seconds_per_frame']:.2f} | {'yes' if met else 'no'} |")
+        o = r["online"]
+        rows.append(f"| {r['set'].split('/')[-1]} | {r['estimate']} | {r['median_abs_error_deg']:.3f} | "
+                    f"{r['max_abs_error_deg']:.3f} | {r['hand_position_error_mm']:.2f} | "
+                    f"{o['median_abs_error_deg']:.3f} / {o['max_abs_error_deg']:.3f}, {o['hand_position_error_mm']:.2f} | "
+                    f"{r['uncalibrated_hand_position_error_mm']:.1f} | {r['seconds_per_frame']:.2f} | "
+                    f"{r['seconds_total']:.0f} | {'yes' if met else 'no'} |")
     adapter = bench["runs"][0]["adapter"] if bench["runs"] else "?"
     rows.append("")
-    rows.append(f"{bench['targets_met']} of {bench['of']} runs meet the targets (adapter: {adapter}; "
+    rows.append(f"{bench['targets_met']} of {bench['of']} runs meet the targets with the result's estimate, "
+                f"{bench.get('online_targets_met', '?')} with the online one (adapter: {adapter}; "
                 f"machine: {bench.get('machine', '?')}).")
     return rows
 

@@ -161,19 +161,31 @@ fn simulate_calibrate_and_evaluate_run_end_to_end_on_a_small_set() {
         dir.path().join("overlay").to_str().expect("utf-8"),
         "--overlay-every",
         "2",
+        "--offline",
     ]);
     assert!(output.status.success(), "{}", stderr(&output));
     let overlays: Vec<_> = std::fs::read_dir(dir.path().join("overlay")).expect("overlay dir").collect();
     assert_eq!(overlays.len(), 2, "frames 0 and 2 get a picture");
     let value: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&result).expect("result")).expect("JSON");
-    for key in ["joints", "offsets_deg", "std_deg", "confidence", "frames_used", "frames_skipped", "adapter", "history"]
-    {
+    for key in [
+        "joints",
+        "offsets_deg",
+        "online_offsets_deg",
+        "seconds_total",
+        "std_deg",
+        "confidence",
+        "frames_used",
+        "frames_skipped",
+        "adapter",
+        "history",
+    ] {
         assert!(value.get(key).is_some(), "result.json lacks {key}");
     }
     assert_eq!(value["joints"].as_array().map(Vec::len), Some(7));
     assert_eq!(value["history"].as_array().map(Vec::len), Some(3));
     assert!(value["search"]["adopted"].is_boolean(), "the wide search is reported: {}", value["search"]);
+    assert_eq!(value["estimate"], "offline", "--offline makes the offline pass's estimate the result");
     let last = &value["history"][2];
     assert_eq!(last["hand_in_camera"]["translation_m"].as_array().map(Vec::len), Some(3));
     for camera in ["left", "right"] {

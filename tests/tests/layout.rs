@@ -106,6 +106,10 @@ fn code_outside_tests(text: &str) -> Vec<(usize, String)> {
     out
 }
 
+/// `profile init` drafts a profile by the iCub ecosystem's naming conventions (neck_yaw,
+/// root_link, ...): guesses the user reviews, which the rest then reads from the profile.
+const DRAFTS_BY_NAMING_CONVENTION: &str = "service/src/cli/profile.rs";
+
 #[test]
 fn no_link_or_joint_name_of_the_bundled_robot_is_written_into_the_maths_or_the_service() {
     let root = workspace_root();
@@ -125,7 +129,7 @@ fn no_link_or_joint_name_of_the_bundled_robot_is_written_into_the_maths_or_the_s
                 stack.push(path);
                 continue;
             }
-            if path.extension().is_none_or(|e| e != "rs") {
+            if path.extension().is_none_or(|e| e != "rs") || path.ends_with(DRAFTS_BY_NAMING_CONVENTION) {
                 continue;
             }
             let text = std::fs::read_to_string(&path).expect("source");

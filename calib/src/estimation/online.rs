@@ -32,8 +32,14 @@ pub struct OnlineConfig {
     pub min_frames: usize,
     /// CMA-ES candidates per generation.
     pub population: usize,
-    /// Generations per used frame.
+    /// Generations per used frame once the search has narrowed to `narrow_step_deg`.
     pub generations_per_frame: usize,
+    /// Generations per used frame while the search is wider than `narrow_step_deg`: the
+    /// first frames of a set carry the most to find, and a short set would end before one
+    /// generation a frame narrowed the search.
+    pub generations_per_frame_wide: usize,
+    /// The step (degrees) below which the search counts as narrowed.
+    pub narrow_step_deg: f64,
     /// The search starts at the filter's estimate with this spread (degrees): the prior's,
     /// so it also searches away from the filter's estimate, which a few frames can put in
     /// a wrong basin.
@@ -57,6 +63,8 @@ impl Default for OnlineConfig {
             min_frames: 6,
             population: 16,
             generations_per_frame: 1,
+            generations_per_frame_wide: 3,
+            narrow_step_deg: 1.0,
             initial_step_deg: 10.0,
             min_step_deg: 0.05,
             missing_edge_fraction: super::DEFAULT_MISSING_EDGE_FRACTION,
@@ -72,6 +80,7 @@ impl OnlineConfig {
         let positive = [
             ("initial_step_deg", self.initial_step_deg),
             ("min_step_deg", self.min_step_deg),
+            ("narrow_step_deg", self.narrow_step_deg),
             ("max_offset_deg", self.max_offset_deg),
         ];
         if let Some(problem) = first_not_positive(&positive) {
@@ -228,7 +237,13 @@ impl OnlineRefiner {
         let j = filter_offsets.len();
         let used = chosen.len();
         let mut per_frame = Vec::new();
-        for _ in 0..config.generations_per_frame {
+        let most = config.generations_per_frame.max(config.generations_per_frame_wide);
+        for generation in 0..most {
+            let narrow = cma.sigma().to_degrees() <= config.narrow_step_deg;
+            if generation >= config.generations_per_frame && (narrow || generation >= config.generations_per_frame_wide)
+            {
+                break;
+            }
             let lambda = cma.ask().len() / j;
             // The estimate so far and the filter's compete in every generation, and pull the
             // search toward them when they win.

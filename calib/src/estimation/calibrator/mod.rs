@@ -204,6 +204,16 @@ impl Calibrator {
         cameras: &[Camera],
         settings: &CalibratorSettings,
     ) -> Result<CalibratorRenderers> {
+        // Checked here at full resolution: the renderers see the downscaled sizes.
+        if let Some(first) = cameras.first() {
+            let size = |c: &Camera| (c.intrinsics.width, c.intrinsics.height);
+            if let Some((i, c)) = cameras.iter().enumerate().find(|(_, c)| size(c) != size(first)) {
+                return Err(CalibratorError::Input(format!(
+                    "camera {i} ('{}') is {}×{} but camera 0 is {}×{}; one renderer needs one image size",
+                    c.name, c.intrinsics.width, c.intrinsics.height, first.intrinsics.width, first.intrinsics.height
+                )));
+            }
+        }
         let intrinsics = window_intrinsics(cameras, settings);
         let options = scoring_options(settings.filter_downscale);
         let filter = Arc::new(Mutex::new(BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, options)?));

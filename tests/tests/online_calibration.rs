@@ -1,0 +1,115 @@
+//! A calibration session as the CLI and the server run it (the calibrator: the filter at
+//! half resolution, then the online refinement over the kept frames after every frame), on
+//! frames simulated as `simulate` makes them. CI-sized: 16 frames, 48 particles
+//! (seed 2: the filter ends 6.4° from the truth, the published estimate 2.5°).
+//!
+//! - the published (refined) estimate must end closer to the truth than the filter's;
+//! - the same seed must publish the same estimates, frame by frame;
+//! - a session saved halfway and restored into a fresh calibrator must go on to publish
+//!   exactly what the uninterrupted one does.
+
+use bodyschema_calib::estimation::{Calibrator, CalibratorSettings, FilterConfig, OnlineConfig};
+use bodyschema_calib::sim::{SetSettings, SetSimulator};
+use bodyschema_calib::vision::Image8;
+use bodyschema_tests::{ArmScene, gpu};
+
+const TRUTH_DEG: [f64; 7] = [-10.0, -10.0, 6.0, -7.0, -1.0, -20.0, 7.0];
+const FRAMES: usize = 16;
+
+fn error_deg(offsets: &[f64]) -> f64 {
+    offsets.iter().zip(TRUTH_DEG).map(|(b, t)| (b.to_degrees() - t).powi(2)).sum::<f64>().sqrt()
+}
+
+/// The encoder readings and the camera images of each frame, as `simulate` makes them: the
+/// arm babbles, the head tracks the hand, on a cluttered wall with sensor noise.
+fn simulated_frames(scene: &ArmScene) -> Vec<(Vec<f64>, Vec<Image8>)> {
+    let settings = SetSettings {
+        arm: String::new(),
+        truth_deg: TRUTH_DEG.to_vec(),
+        links_from: Vec::new(),
+        clutter: 0.3,
+        noise: 3.0,
+        seed: 2,
+    };
+    let (robot, profile) = (&scene.robot, &scene.profile);
+    let mut simulator = SetSimulator::new(gpu(), robot, profile, &settings).expect("simulator");
+    (0..FRAMES)
+        .map(|t| {
+            let frame = simulator.frame(robot, profile, t).expect("frame");
+            let mut measured = robot.home_positions();
+            for (port, values) in &frame.encoders {
+                profile.encoders.apply(port, values, &mut measured).expect("encoders");
+            }
+            (measured, frame.images)
+        })
+        .collect()
+}
+
+fn settings() -> CalibratorSettings {
+    CalibratorSettings {
+        filter: FilterConfig { particles: 48, cycles: 1, seed: 3, ..Default::default() },
+        window: 2,
+        window_spacing: 1,
+        coarse_frames: 6,
+        keep_every: 1,
+        online: OnlineConfig { frames: 6, min_frames: 4, population: 12, seed: 5, ..Default::default() },
+        ..Default::default()
+    }
+}
+
+fn calibrator(scene: &ArmScene) -> Calibrator {
+    Calibrator::new(
+        gpu(),
+        scene.parts.clone(),
+        scene.profile.cameras.clone(),
+        scene.profile.calibrated_joints.clone(),
+        settings(),
+    )
+    .expect("calibrator")
+}
+
+/// Feeds `frames` and returns the published offsets after each.
+fn run(calibrator: &mut Calibrator, frames: &[(Vec<f64>, Vec<Image8>)]) -> Vec<Vec<f64>> {
+    frames
+        .iter()
+        .map(|(measured, images)| {
+            let edges = calibrator.frame_edges(images).expect("edges");
+            calibrator.observe(measured.clone(), edges).expect("observe");
+            calibrator.published_offsets().expect("an estimate").to_vec()
+        })
+        .collect()
+}
+
+#[test]
+fn the_session_publishes_a_refined_estimate_that_beats_the_filter_deterministically_and_across_a_restart() {
+    let scene = ArmScene::bundled();
+    let frames = simulated_frames(&scene);
+
+    let mut whole = calibrator(&scene);
+    let published = run(&mut whole, &frames);
+    let online = whole.online_estimate().expect("the refinement ran").clone();
+    let filter = error_deg(&whole.estimate().expect("filter estimate").offsets);
+    let refined = error_deg(published.last().expect("frames"));
+    eprintln!(
+        "offset error {:.1}° at the start, {filter:.2}° the filter's, {refined:.2}° published after {} generations",
+        error_deg(&[0.0; 7]),
+        online.generations
+    );
+    assert_eq!(published.last(), Some(&online.offsets), "the refined estimate is the one published");
+    assert!(refined < 0.5 * filter, "published {refined:.2}°, filter {filter:.2}°");
+    assert!(refined < 3.0, "published {refined:.2}° from the truth");
+
+    // Saved after half the frames, as the server stores a session, and restored into a
+    // fresh calibrator: the same seed publishes the same before, and the same after.
+    let half = FRAMES / 2;
+    let mut first = calibrator(&scene);
+    let before = run(&mut first, &frames[..half]);
+    assert_eq!(before, published[..half], "the same seed publishes the same estimates");
+    let saved = first.to_json().expect("saved");
+    drop(first);
+    let mut resumed = calibrator(&scene);
+    resumed.restore(&saved).expect("restored");
+    assert_eq!(resumed.kept_frames(), half, "the kept frames are restored");
+    let after = run(&mut resumed, &frames[half..]);
+    assert_eq!(after, published[half..], "a restored session goes on as the uninterrupted one");
+}
