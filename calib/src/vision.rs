@@ -148,7 +148,10 @@ impl EdgeMap {
     /// The edge map of a mask (non-zero: edge), `width × height` values.
     pub fn from_mask(width: u32, height: u32, mask: &[u8]) -> Result<EdgeMap, VisionError> {
         if mask.len() != width as usize * height as usize {
-            return Err(VisionError::Input(format!("an edge mask of {width}×{height} needs as many values, got {}", mask.len())));
+            return Err(VisionError::Input(format!(
+                "an edge mask of {width}×{height} needs as many values, got {}",
+                mask.len()
+            )));
         }
         let mut bits = vec![0u8; mask.len().div_ceil(8)];
         for (i, _) in mask.iter().enumerate().filter(|(_, v)| **v != 0) {

@@ -225,12 +225,12 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
             chamfer_px: o.chamfer_px,
             step_deg: o.step_deg,
         }),
-        refine: offline.as_ref().and_then(|o| {
-            o.refined.as_ref().map(|p| refine_report(p, calibrator.kept_frames(), o.refine_seconds))
-        }),
-        search: offline.as_ref().and_then(|o| {
-            o.searched.as_ref().map(|s| search_report(s, &by_joint(&s.offsets), o.search_seconds))
-        }),
+        refine: offline
+            .as_ref()
+            .and_then(|o| o.refined.as_ref().map(|p| refine_report(p, calibrator.kept_frames(), o.refine_seconds))),
+        search: offline
+            .as_ref()
+            .and_then(|o| o.searched.as_ref().map(|s| search_report(s, &by_joint(&s.offsets), o.search_seconds))),
         mean_deg: by_joint(&estimate.mean),
         std_deg: by_joint(&estimate.std),
         confidence: estimate.confidence,

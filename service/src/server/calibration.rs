@@ -127,7 +127,11 @@ fn estimate_message(session: &Session) -> pb::CalibrationEstimate {
         names
             .iter()
             .zip(offsets.iter().zip(std))
-            .map(|(joint, (o, s))| pb::JointOffset { joint: joint.clone(), offset_deg: o.to_degrees(), std_deg: s.to_degrees() })
+            .map(|(joint, (o, s))| pb::JointOffset {
+                joint: joint.clone(),
+                offset_deg: o.to_degrees(),
+                std_deg: s.to_degrees(),
+            })
             .collect()
     };
     let filter_offsets = filter.map(|e| joint_offsets(&e.offsets, &e.std)).unwrap_or_default();
@@ -243,8 +247,8 @@ pub(crate) async fn open_session(
         let renderer = match shared {
             Some(renderer) => renderer,
             None => {
-                let renderer = Calibrator::renderers_for(worker.gpu.clone(), &parts, &cameras, &settings)
-                    .map_err(internal)?;
+                let renderer =
+                    Calibrator::renderers_for(worker.gpu.clone(), &parts, &cameras, &settings).map_err(internal)?;
                 lock(&worker.renderers)?.entry(key).or_insert(renderer).clone()
             }
         };
