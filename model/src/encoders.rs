@@ -143,8 +143,19 @@ impl EncoderMap {
         if let Some(w) = port.writes.iter().find(|w| w.variable >= q.len()) {
             return Err(ModelError::Length { what: "joint positions".into(), expected: w.variable + 1, got: q.len() });
         }
-        for w in &port.writes {
-            q[w.variable] = w.unit * w.terms.iter().map(|&(slot, gain)| gain * values_deg[slot]).sum::<f64>();
+        // Finite values can still couple into an infinite joint (1.7e308 + 1.7e308): checked
+        // before anything is written, so a refused reading leaves `q` as it was.
+        let mut written = Vec::with_capacity(port.writes.len());
+        for (k, w) in port.writes.iter().enumerate() {
+            let value = w.unit * w.terms.iter().map(|&(slot, gain)| gain * values_deg[slot]).sum::<f64>();
+            ensure_finite(
+                || format!("encoder port '{}': coupled joint {k} (variable {})", port.name, w.variable),
+                value,
+            )?;
+            written.push(value);
+        }
+        for (w, value) in port.writes.iter().zip(written) {
+            q[w.variable] = value;
         }
         Ok(())
     }

@@ -3,6 +3,7 @@
 //! The maths lives in `bodyschema-calib`, the robot model in `bodyschema-model`.
 
 pub mod cli;
+pub mod image_decode;
 pub mod logging;
 pub mod map_slice;
 pub mod overlay;
@@ -13,4 +14,5 @@ pub mod recording;
 pub mod results;
 pub mod robot_args;
 pub mod server;
+pub mod set_files;
 pub mod yarp_dump;

@@ -5,13 +5,16 @@
 //! ([`crate::yarp_dump`]), with the cameras and joints of the robot profile.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use bodyschema_calib::vision::Image8;
 use bodyschema_model::{Intrinsics, RobotProfile};
 use serde::{Deserialize, Serialize};
+
+use crate::image_decode::SizeLimits;
+use crate::set_files::SetFiles;
 
 pub const FORMAT: &str = "bodyschema-recording";
 pub const VERSION: u32 = 1;
@@ -73,7 +76,12 @@ pub struct Recording {
     pub dir: PathBuf,
     pub manifest: Manifest,
     pub frames: Vec<FrameRecord>,
+    /// Where and how much its images may be read from.
+    pub files: SetFiles,
 }
+
+/// The largest manifest, layout file or ground truth read (bytes).
+const MAX_SMALL_FILE_BYTES: u64 = 1 << 20;
 
 /// Which layout a recorded set's folder holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -89,20 +97,23 @@ pub enum SetFormat {
 impl Recording {
     /// Opens a set in `format`; a dump takes its cameras (the gaze's), the joints and links of
     /// `profile`'s arm `arm` (the first when empty) and its ports from `profile`, its folders
-    /// from `layout` (a TOML file) or the iCub defaults.
+    /// from `layout` (a TOML file) or the iCub defaults; every file is read through `files`.
     pub fn open_as(
         dir: &Path,
         format: SetFormat,
         layout: Option<&Path>,
         profile: &RobotProfile,
         arm: &str,
+        files: &SetFiles,
     ) -> Result<Recording> {
-        if !dir.is_dir() {
-            bail!("{} is not a recorded set: no such folder", dir.display());
+        if !files.is_dir(dir) {
+            return Err(
+                crate::set_files::SetFileError { path: files.shown(dir), problem: "no such folder".into() }.into()
+            );
         }
         let format = match format {
-            SetFormat::Auto if dir.join("manifest.json").is_file() => SetFormat::Bodyschema,
-            SetFormat::Auto if crate::yarp_dump::is_dump(dir) => SetFormat::Yarp,
+            SetFormat::Auto if files.is_file(&dir.join("manifest.json")) => SetFormat::Bodyschema,
+            SetFormat::Auto if crate::yarp_dump::is_dump(dir, files) => SetFormat::Yarp,
             SetFormat::Auto => bail!(
                 "{}: neither a recorded set (manifest.json) nor a yarpdatadumper dump (port folders with data.log)",
                 dir.display()
@@ -110,10 +121,10 @@ impl Recording {
             other => other,
         };
         if format == SetFormat::Bodyschema {
-            return Recording::open(dir);
+            return Recording::open_in(dir, files);
         }
         let layout = match layout {
-            Some(path) => crate::yarp_dump::YarpLayout::load(path)?,
+            Some(path) => crate::yarp_dump::YarpLayout::load(path, files)?,
             None => crate::yarp_dump::YarpLayout::default(),
         };
         let ports: BTreeMap<String, usize> = profile
@@ -125,7 +136,7 @@ impl Recording {
         let gaze = profile.gaze().context("a dump's cameras are the profile's [gaze] cameras")?;
         let required: Vec<String> = [gaze.port.clone(), arm.port.clone()].into_iter().flatten().collect();
         let cameras = [gaze.left_camera.as_str(), gaze.right_camera.as_str()];
-        let dump = crate::yarp_dump::read_dump(dir, &layout, &ports, &required, cameras)?;
+        let dump = crate::yarp_dump::read_dump(dir, &layout, &ports, &required, cameras, files)?;
         for line in &dump.malformed {
             tracing::warn!("skipped a malformed line: {line}");
         }
@@ -169,12 +180,19 @@ impl Recording {
                 .collect::<Result<_>>()?,
             frames: dump.frames.len(),
         };
-        Ok(Recording { dir: dir.to_owned(), manifest, frames: dump.frames })
+        Ok(Recording { dir: dir.to_owned(), manifest, frames: dump.frames, files: files.clone() })
     }
 
+    /// Opens a set in the project's own format from the command line's files.
     pub fn open(dir: &Path) -> Result<Recording> {
+        Recording::open_in(dir, &SetFiles::anywhere())
+    }
+
+    /// Opens a set in the project's own format, reading through `files`.
+    pub fn open_in(dir: &Path, files: &SetFiles) -> Result<Recording> {
         let manifest_path = dir.join("manifest.json");
-        let text = std::fs::read_to_string(&manifest_path)
+        let text = files
+            .read_text(&manifest_path, MAX_SMALL_FILE_BYTES)
             .with_context(|| format!("{} is not a recorded set: cannot read manifest.json", dir.display()))?;
         let manifest: Manifest = serde_json::from_str(&text)
             .with_context(|| format!("{}: not a valid manifest", manifest_path.display()))?;
@@ -187,15 +205,13 @@ impl Recording {
             );
         }
         let frames_path = dir.join("frames.jsonl");
-        let file =
-            std::fs::File::open(&frames_path).with_context(|| format!("cannot open {}", frames_path.display()))?;
+        let text = files.read_text(&frames_path, u64::MAX)?;
         let mut frames = Vec::new();
-        for (line_number, line) in std::io::BufReader::new(file).lines().enumerate() {
-            let line = line.with_context(|| format!("{}: line {}", frames_path.display(), line_number + 1))?;
+        for (line_number, line) in text.lines().enumerate() {
             if line.trim().is_empty() {
                 continue;
             }
-            let frame: FrameRecord = serde_json::from_str(&line).with_context(|| {
+            let frame: FrameRecord = serde_json::from_str(line).with_context(|| {
                 format!("{}: line {} is not a frame record", frames_path.display(), line_number + 1)
             })?;
             for camera in &manifest.cameras {
@@ -205,69 +221,53 @@ impl Recording {
             }
             frames.push(frame);
         }
-        Ok(Recording { dir: dir.to_owned(), manifest, frames })
+        Ok(Recording { dir: dir.to_owned(), manifest, frames, files: files.clone() })
     }
 
-    /// The image of one camera in one frame, checked against the camera's size.
+    /// The image of one camera in one frame, its declared size checked against the camera's
+    /// before it is decoded.
     pub fn image(&self, frame: &FrameRecord, camera: &CameraEntry) -> Result<Image8> {
         let file = frame
             .images
             .get(&camera.name)
             .with_context(|| format!("frame {}: no image for camera '{}'", frame.index, camera.name))?;
-        let path = self.dir.join(file);
-        let is_pnm = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("ppm") || e.eq_ignore_ascii_case("pgm"));
-        let image = if is_pnm { crate::yarp_dump::read_pnm(&path) } else { read_png(&path) }
-            .with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))?;
-        let size = (camera.intrinsics.width, camera.intrinsics.height);
-        if (image.width, image.height) != size {
-            bail!(
-                "frame {}: {} is {}×{} but camera '{}' is {}×{}",
-                frame.index,
-                path.display(),
-                image.width,
-                image.height,
-                camera.name,
-                size.0,
-                size.1
-            );
-        }
-        Ok(image)
+        let path = SetFiles::join(&self.dir, file)?;
+        let limits =
+            SizeLimits::for_camera(self.files.max_image_pixels(), camera.intrinsics.width, camera.intrinsics.height);
+        read_image(&self.files, &path, &limits)
+            .with_context(|| format!("frame {}: camera '{}': {}", frame.index, camera.name, path.display()))
     }
 
     pub fn ground_truth(dir: &Path) -> Result<GroundTruth> {
         let path = dir.join("ground_truth.json");
-        let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        let text = SetFiles::anywhere()
+            .read_text(&path, MAX_SMALL_FILE_BYTES)
+            .with_context(|| format!("cannot read {}", path.display()))?;
         serde_json::from_str(&text).with_context(|| format!("{}: not a valid ground truth", path.display()))
     }
 }
 
-/// An 8-bit gray or RGB PNG (RGBA and gray+alpha lose their alpha).
-pub fn read_png(path: &Path) -> Result<Image8> {
-    let file = std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    decode_png(std::io::BufReader::new(file), &path.display().to_string())
+/// A PPM/PGM (by its extension) or PNG file read through `files` within `limits`.
+fn read_image(files: &SetFiles, path: &Path, limits: &SizeLimits) -> Result<Image8> {
+    let is_pnm = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("ppm") || e.eq_ignore_ascii_case("pgm"));
+    let (file, _) = files.open(path, u64::MAX)?;
+    let reader = std::io::BufReader::new(file);
+    if is_pnm {
+        crate::image_decode::decode_pnm(reader, limits)
+    } else {
+        crate::image_decode::decode_png(reader, limits)
+    }
 }
 
-/// Decodes a PNG (grey, RGB, with or without alpha; 16-bit stripped to 8) named `what` in errors.
+/// An 8-bit gray or RGB PNG (RGBA and gray+alpha lose their alpha), of at most 4096 × 4096.
+pub fn read_png(path: &Path) -> Result<Image8> {
+    read_image(&SetFiles::anywhere(), path, &SizeLimits::default()).with_context(|| path.display().to_string())
+}
+
+/// Decodes a PNG (grey, RGB, with or without alpha; 16-bit stripped to 8) of at most
+/// 4096 × 4096 pixels, named `what` in errors.
 pub fn decode_png(source: impl std::io::BufRead + std::io::Seek, what: &str) -> Result<Image8> {
-    let mut decoder = png::Decoder::new(source);
-    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-    let mut reader = decoder.read_info().with_context(|| format!("{what} is not a PNG"))?;
-    let size = reader.output_buffer_size().with_context(|| format!("{what}: image too large"))?;
-    let mut data = vec![0; size];
-    let info = reader.next_frame(&mut data).with_context(|| format!("{what}: cannot decode"))?;
-    data.truncate(info.buffer_size());
-    let (width, height) = (info.width, info.height);
-    let data: Vec<u8> = match info.color_type {
-        png::ColorType::Grayscale => data,
-        png::ColorType::Rgb => return Image8 { width, height, channels: 3, data }.checked().map_err(Into::into),
-        png::ColorType::GrayscaleAlpha => data.chunks_exact(2).map(|p| p[0]).collect(),
-        png::ColorType::Rgba => {
-            let rgb = data.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
-            return Image8 { width, height, channels: 3, data: rgb }.checked().map_err(Into::into);
-        }
-        other => bail!("{what}: colour type {other:?} is not supported"),
-    };
-    Image8::gray(width, height, data).map_err(Into::into)
+    crate::image_decode::decode_png(source, &SizeLimits::default()).with_context(|| what.to_owned())
 }
 
 /// Writes a set as it is recorded: the manifest, then one line per frame.

@@ -14,6 +14,10 @@ use bodyschema_calib::vision::Image8;
 use serde::Deserialize;
 
 use crate::recording::FrameRecord;
+use crate::set_files::SetFiles;
+
+/// The largest layout file read (bytes).
+const MAX_LAYOUT_BYTES: u64 = 64 << 10;
 
 /// Which folder of a dump holds which port, relative to the dump. A TOML file with the same
 /// keys overrides the iCub defaults: `left`, `right`, `tolerance_s` and an `[encoders]` table
@@ -65,8 +69,10 @@ fn encoder_folders(port: &str) -> Vec<String> {
 }
 
 impl YarpLayout {
-    pub fn load(path: &Path) -> Result<YarpLayout> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    /// Reads a layout file (TOML, at most 64 KiB) through `files`.
+    pub fn load(path: &Path, files: &SetFiles) -> Result<YarpLayout> {
+        let text =
+            files.read_text(path, MAX_LAYOUT_BYTES).with_context(|| format!("cannot read {}", path.display()))?;
         let layout: YarpLayout =
             toml::from_str(&text).with_context(|| format!("{}: not a dump layout", path.display()))?;
         if !(layout.tolerance_s.is_finite() && layout.tolerance_s > 0.0) {
@@ -77,11 +83,9 @@ impl YarpLayout {
 }
 
 /// True when `dir` looks like a dump: some folder below it (two levels at most) has a `data.log`.
-pub fn is_dump(dir: &Path) -> bool {
-    let has_log = |d: &Path| d.join("data.log").is_file();
-    let children = |d: &Path| -> Vec<PathBuf> {
-        std::fs::read_dir(d).map(|e| e.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect()).unwrap_or_default()
-    };
+pub fn is_dump(dir: &Path, files: &SetFiles) -> bool {
+    let has_log = |d: &Path| files.is_file(&d.join("data.log"));
+    let children = |d: &Path| -> Vec<PathBuf> { files.subfolders(d) };
     children(dir).iter().any(|c| has_log(c) || children(c).iter().any(|g| has_log(g)))
 }
 
@@ -94,9 +98,9 @@ struct Entry {
 }
 
 /// What reading a port gave: its entries and the malformed lines (file:line: why).
-fn read_port(folder: &Path) -> Result<(Vec<Entry>, Vec<String>)> {
+fn read_port(folder: &Path, files: &SetFiles) -> Result<(Vec<Entry>, Vec<String>)> {
     let path = folder.join("data.log");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = files.read_text(&path, u64::MAX).with_context(|| format!("cannot read {}", path.display()))?;
     let mut entries = Vec::new();
     let mut malformed = Vec::new();
     for (number, line) in text.lines().enumerate() {
@@ -148,31 +152,45 @@ pub struct YarpDump {
     pub folders: BTreeMap<String, String>,
 }
 
-fn find_folder(dir: &Path, given: Option<&String>, candidates: &[&str], what: &str) -> Result<Option<String>> {
+fn find_folder(
+    dir: &Path,
+    given: Option<&String>,
+    candidates: &[&str],
+    what: &str,
+    files: &SetFiles,
+) -> Result<Option<String>> {
+    let has_log = |folder: &str| -> Result<bool> { Ok(files.is_file(&SetFiles::join(dir, folder)?.join("data.log"))) };
     if let Some(folder) = given {
-        if !dir.join(folder).join("data.log").is_file() {
+        if !has_log(folder)? {
             bail!("{}: the layout's {what} folder '{folder}' has no data.log", dir.display());
         }
         return Ok(Some(folder.clone()));
     }
-    Ok(candidates.iter().find(|c| dir.join(c).join("data.log").is_file()).map(|c| (*c).to_owned()))
+    for candidate in candidates {
+        if has_log(candidate)? {
+            return Ok(Some((*candidate).to_owned()));
+        }
+    }
+    Ok(None)
 }
 
 /// Reads a dump. `ports` are the encoder ports of the robot profile (name → value count):
 /// the `required` ones (the head's and the arm's) must be there, the others are used when
 /// found. The left and right images become the frames' images of the cameras `cameras`.
+/// Every file is read through `files`.
 pub fn read_dump(
     dir: &Path,
     layout: &YarpLayout,
     ports: &BTreeMap<String, usize>,
     required: &[String],
     cameras: [&str; 2],
+    files: &SetFiles,
 ) -> Result<YarpDump> {
     let mut folders = BTreeMap::new();
-    let left = find_folder(dir, layout.left.as_ref(), &LEFT_FOLDERS, "left")?.with_context(|| {
+    let left = find_folder(dir, layout.left.as_ref(), &LEFT_FOLDERS, "left", files)?.with_context(|| {
         format!("{}: no left image port (tried {}); name it in a layout file", dir.display(), LEFT_FOLDERS.join(", "))
     })?;
-    let right = find_folder(dir, layout.right.as_ref(), &RIGHT_FOLDERS, "right")?.with_context(|| {
+    let right = find_folder(dir, layout.right.as_ref(), &RIGHT_FOLDERS, "right", files)?.with_context(|| {
         format!("{}: no right image port (tried {}); name it in a layout file", dir.display(), RIGHT_FOLDERS.join(", "))
     })?;
     folders.insert(cameras[0].to_owned(), left.clone());
@@ -180,7 +198,7 @@ pub fn read_dump(
     for port in ports.keys() {
         let defaults = encoder_folders(port);
         let defaults: Vec<&str> = defaults.iter().map(String::as_str).collect();
-        match find_folder(dir, layout.encoders.get(port), &defaults, port)? {
+        match find_folder(dir, layout.encoders.get(port), &defaults, port, files)? {
             Some(folder) => {
                 folders.insert(port.clone(), folder);
             }
@@ -196,7 +214,7 @@ pub fn read_dump(
     }
     let mut malformed = Vec::new();
     let mut read = |folder: &str| -> Result<Vec<Entry>> {
-        let (entries, bad) = read_port(&dir.join(folder))?;
+        let (entries, bad) = read_port(&SetFiles::join(dir, folder)?, files)?;
         malformed.extend(bad);
         Ok(entries)
     };
@@ -253,47 +271,12 @@ pub fn read_dump(
     Ok(YarpDump { frames, unmatched, malformed, folders })
 }
 
-/// A binary PPM (P6, RGB) or PGM (P5, gray), 8-bit, as yarpdatadumper writes them.
+/// A binary PPM (P6, RGB) or PGM (P5, gray), 8-bit, as yarpdatadumper writes them, of at
+/// most 4096 × 4096 pixels.
 pub fn read_pnm(path: &Path) -> Result<Image8> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot open {}", path.display()))?;
-    let mut fields = Vec::new();
-    let mut i = 0;
-    while fields.len() < 4 {
-        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        if i < bytes.len() && bytes[i] == b'#' {
-            while i < bytes.len() && bytes[i] != b'\n' {
-                i += 1;
-            }
-            continue;
-        }
-        let start = i;
-        while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        if start == i {
-            bail!("{}: truncated PPM/PGM header", path.display());
-        }
-        fields.push(String::from_utf8_lossy(&bytes[start..i]).into_owned());
-    }
-    i += 1; // the single whitespace after maxval
-    let channels = match fields[0].as_str() {
-        "P6" => 3,
-        "P5" => 1,
-        other => bail!("{}: '{other}' is not a binary PPM (P6) or PGM (P5)", path.display()),
-    };
-    let number = |k: usize, what: &str| -> Result<u32> {
-        fields[k].parse().with_context(|| format!("{}: the {what} '{}' is not a number", path.display(), fields[k]))
-    };
-    let (width, height, max) = (number(1, "width")?, number(2, "height")?, number(3, "maximum value")?);
-    if max != 255 {
-        bail!("{}: only 8-bit images (maximum 255) are read, this one has {max}", path.display());
-    }
-    let size = width as usize * height as usize * channels;
-    let data =
-        bytes.get(i..i + size).with_context(|| format!("{}: fewer pixels than {width}×{height}", path.display()))?;
-    Image8 { width, height, channels: channels as u32, data: data.to_vec() }.checked().map_err(Into::into)
+    let (file, _) = SetFiles::anywhere().open(path, u64::MAX)?;
+    crate::image_decode::decode_pnm(std::io::BufReader::new(file), &crate::image_decode::SizeLimits::default())
+        .with_context(|| path.display().to_string())
 }
 
 #[cfg(test)]
@@ -349,10 +332,11 @@ mod tests {
         arm += "oops this is not a line\n9 100.5 1 2 3\n";
         write(&d.join("head/data.log"), &head);
         write(&d.join("rightArm/data.log"), &arm);
-        assert!(is_dump(d));
+        let files = SetFiles::anywhere();
+        assert!(is_dump(d, &files));
         let ports = BTreeMap::from([("head".to_owned(), 6), ("right_arm".to_owned(), 16), ("torso".to_owned(), 3)]);
         let required = ["head".to_owned(), "right_arm".to_owned()];
-        let dump = read_dump(d, &YarpLayout::default(), &ports, &required, ["left", "right"]).expect("dump");
+        let dump = read_dump(d, &YarpLayout::default(), &ports, &required, ["left", "right"], &files).expect("dump");
         assert_eq!(dump.frames.len(), 3);
         assert_eq!(dump.unmatched, 1, "the left image without a right one");
         assert_eq!(dump.malformed.len(), 2, "{:?}", dump.malformed);
@@ -368,9 +352,13 @@ mod tests {
         // A layout naming a folder that does not exist is an error naming it.
         let layout = YarpLayout { left: Some("nowhere".into()), ..Default::default() };
         let error =
-            read_dump(d, &layout, &ports, &required, ["left", "right"]).expect_err("missing folder").to_string();
+            read_dump(d, &layout, &ports, &required, ["left", "right"], &files).expect_err("missing").to_string();
         assert!(error.contains("nowhere"), "{error}");
         std::fs::write(d.join("bad.ppm"), b"P3\n1 1\n255\n0 0 0").expect("write");
-        assert!(read_pnm(&d.join("bad.ppm")).expect_err("ASCII PPM").to_string().contains("P3"));
+        let error = format!("{:#}", read_pnm(&d.join("bad.ppm")).expect_err("ASCII PPM"));
+        assert!(
+            error.contains("not a binary PPM") && !error.contains("P3"),
+            "the file's bytes are not echoed: {error}"
+        );
     }
 }

@@ -89,12 +89,13 @@ class GrpcTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.tmp = tempfile.TemporaryDirectory()
-        cls.set_dir = os.path.join(cls.tmp.name, "set")
+        cls.set_dir = os.path.join(cls.tmp.name, "sets", "set")
         subprocess.run([BINARY, "simulate", "--out", cls.set_dir, "--frames", "6", "--seed", "1"],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         with open(os.path.join(cls.set_dir, "frames.jsonl")) as f:
             cls.records = [json.loads(line) for line in f if line.strip()]
-        cls.server, cls.address = start_server(os.path.join(cls.tmp.name, "data"))
+        cls.server, cls.address = start_server(os.path.join(cls.tmp.name, "data"), "--sets-dir",
+                                               os.path.join(cls.tmp.name, "sets"))
         cls.stubs = client.connect(cls.address)
 
     @classmethod
@@ -134,14 +135,16 @@ class GrpcTest(unittest.TestCase):
         for offset in last.offsets:
             self.assertAlmostEqual(offset.offset_deg, cli["filter_offsets_deg"][offset.joint], places=9, msg=offset.joint)
 
-        # The server reads the same set from its own disk: the same estimate again.
+        # The server reads the same set from its own disk (under --sets-dir): the same estimate again.
         replayed = self.new_session()
         answers = list(self.stubs.calibration.Replay(pb.ReplayRequest(session_id=replayed.session_id,
-                                                                      path=self.set_dir)))
+                                                                      path="set")))
         self.assertEqual(len(answers), len(self.records))
         self.assertEqual(list(answers[-1].offsets), list(last.offsets))
         self.expect(grpc.StatusCode.NOT_FOUND, "path", self.stubs.calibration.Replay,
-                    pb.ReplayRequest(session_id=replayed.session_id, path="/no/such/set"))
+                    pb.ReplayRequest(session_id=replayed.session_id, path="no/such/set"))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "path", self.stubs.calibration.Replay,
+                    pb.ReplayRequest(session_id=replayed.session_id, path=self.set_dir))
         self.stubs.calibration.DeleteSession(pb.SessionRef(session_id=replayed.session_id))
 
         listed = self.stubs.calibration.ListSessions(pb.ListSessionsRequest()).sessions
@@ -207,7 +210,7 @@ class GrpcTest(unittest.TestCase):
         self.expect(grpc.StatusCode.INVALID_ARGUMENT, "frame.images[0].image", stream, bad)
         bad = pb.Frame(); bad.CopyFrom(frame)
         bad.images[0].image.CopyFrom(pb.Image(encoding=pb.Image.RAW8, width=16, height=8, data=bytes(128)))
-        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "camera 'left' is 320×240", stream, bad)
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "the camera is 320×240", stream, bad)
         bad = pb.Frame(); bad.CopyFrom(frame); bad.images[0].camera = "middle"
         self.expect(grpc.StatusCode.INVALID_ARGUMENT, "'middle' is not a camera", stream, bad)
         self.expect(grpc.StatusCode.INVALID_ARGUMENT, "filter.particles",

@@ -30,6 +30,10 @@ pub enum ServoError {
     /// The robot model failed (an unknown joint or link, wrong joint positions).
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// The joints or the goal give an error or a Jacobian that is not finite, or J_s's SVD did
+    /// not converge within its iteration cap.
+    #[error("servo numbers: {0}")]
+    Numeric(String),
 }
 
 /// The gain Λ: one value for all six error components, or one per component
@@ -246,10 +250,15 @@ pub struct ServoCommand {
     pub smallest_singular_value: f64,
 }
 
+/// Sweeps J_s's SVD may take: far more than a 6 × n matrix needs, so that only a matrix it
+/// cannot decompose (never a finite one in practice) runs into it.
+const SVD_MAX_ITERATIONS: usize = 1000;
+
 /// J⁺ by damped least squares: σ/(σ² + μ²) with μ² = damping²·(1 − (σ_min/threshold)²) when
-/// σ_min falls below the threshold (Nakamura), plain pseudo-inverse otherwise.
-fn damped_pinv(j: &DMatrix<f64>, damping: f64, threshold: f64) -> (DMatrix<f64>, f64) {
-    let svd = j.clone().svd(true, true);
+/// σ_min falls below the threshold (Nakamura), plain pseudo-inverse otherwise. `None` when
+/// the SVD does not converge within [`SVD_MAX_ITERATIONS`].
+fn damped_pinv(j: &DMatrix<f64>, damping: f64, threshold: f64) -> Option<(DMatrix<f64>, f64)> {
+    let svd = j.clone().try_svd(true, true, f64::EPSILON, SVD_MAX_ITERATIONS)?;
     let sigma_min = svd.singular_values.iter().copied().fold(f64::INFINITY, f64::min);
     let mu2 = if threshold > 0.0 && sigma_min < threshold {
         damping * damping * (1.0 - (sigma_min / threshold).powi(2))
@@ -257,7 +266,7 @@ fn damped_pinv(j: &DMatrix<f64>, damping: f64, threshold: f64) -> (DMatrix<f64>,
         0.0
     };
     let (Some(u), Some(v_t)) = (svd.u.clone(), svd.v_t.clone()) else {
-        return (DMatrix::zeros(j.ncols(), j.nrows()), sigma_min);
+        return Some((DMatrix::zeros(j.ncols(), j.nrows()), sigma_min));
     };
     let mut inverse = DMatrix::zeros(j.ncols(), j.nrows());
     for (k, &s) in svd.singular_values.iter().enumerate() {
@@ -270,7 +279,7 @@ fn damped_pinv(j: &DMatrix<f64>, damping: f64, threshold: f64) -> (DMatrix<f64>,
         };
         inverse += v_t.row(k).transpose() * u.column(k).transpose() * factor;
     }
-    (inverse, sigma_min)
+    Some((inverse, sigma_min))
 }
 
 /// One step of the law at real joint positions `q` (measured + β̂, all robot variables):
@@ -284,7 +293,13 @@ pub fn servo_step(
     config: &ServoConfig,
 ) -> Result<ServoCommand, ServoError> {
     config.check()?;
+    if let Some(v) = model.joints.variables().iter().find(|&&v| !q.get(v).is_some_and(|x| x.is_finite())) {
+        return Err(ServoError::Numeric(format!("joint position {v} is missing or not finite")));
+    }
     let (e, js) = model.error_and_jacobian(q, camera_from_desired)?;
+    if !e.iter().chain(js.iter()).all(|v| v.is_finite()) {
+        return Err(ServoError::Numeric("the pose error or its Jacobian is not finite".into()));
+    }
     let n = model.joints.len();
     let theta = Vector3::new(e[3], e[4], e[5]).norm();
     let translation = Vector3::new(e[0], e[1], e[2]).norm();
@@ -310,7 +325,7 @@ pub fn servo_step(
                 j.column_mut(k).fill(0.0);
             }
         }
-        let (pinv, sigma_min) = damped_pinv(&j, config.damping, config.singular_threshold);
+        let (pinv, sigma_min) = damped_pinv(&j, config.damping, config.singular_threshold)?;
         let mut qdot = -(&pinv * &scaled_error);
         if config.null_space_gain > 0.0 {
             let away = DVector::from_iterator(
@@ -339,11 +354,11 @@ pub fn servo_step(
         let (lo, hi) = (lower[k] + config.limit_margin_rad, upper[k] - config.limit_margin_rad);
         (next > hi && qdot[k] > 0.0) || (next < lo && qdot[k] < 0.0)
     };
-    if let Some(((qdot, sigma_min), held)) = hold_at_limits(n, solve, pushes_out) {
-        command.velocities = qdot.iter().copied().collect();
-        command.smallest_singular_value = sigma_min;
-        command.held_at_limit = held;
-    }
+    let ((qdot, sigma_min), held) = hold_at_limits(n, solve, pushes_out)
+        .ok_or_else(|| ServoError::Numeric(format!("J_s's SVD did not converge in {SVD_MAX_ITERATIONS} sweeps")))?;
+    command.velocities = qdot.iter().copied().collect();
+    command.smallest_singular_value = sigma_min;
+    command.held_at_limit = held;
     Ok(command)
 }
 

@@ -180,6 +180,47 @@ struct Field {
     meta_h: Vec<f64>,
 }
 
+/// The largest magnitude a field's statistic may have in a model read from a file: any
+/// product of two stays finite.
+const MAX_STATISTIC: f64 = 1e100;
+
+impl Field {
+    /// Every value finite and within ±[`MAX_STATISTIC`], the forgetting rate in (0, 1], the
+    /// learning rates positive, and the weight sum and data counts at most one per update the
+    /// model has had (each update adds a weight of at most 1): a file with 1e308 in them
+    /// would overflow on the next update.
+    fn in_range(&self, updates: u64) -> bool {
+        let vectors = [
+            &self.centre,
+            &self.m,
+            &self.alpha,
+            &self.x0,
+            &self.u,
+            &self.p,
+            &self.sx_res_y_res,
+            &self.ss_x_res,
+            &self.beta,
+            &self.ss_s2,
+            &self.ss_y_res,
+            &self.sum_e_cv2,
+            &self.n_data,
+            &self.h,
+            &self.r,
+            &self.meta_b,
+            &self.meta_h,
+        ];
+        let scalars = [self.beta0, self.sum_w, self.sum_e2, self.ss_p, self.lambda];
+        let counted = updates as f64 + 1.0;
+        let count = |v: f64| (0.0..=counted).contains(&v);
+        vectors.iter().flat_map(|v| v.iter()).chain(&scalars).all(|v| v.is_finite() && v.abs() <= MAX_STATISTIC)
+            && self.lambda > 0.0
+            && self.lambda <= 1.0
+            && self.alpha.iter().all(|a| *a > 0.0)
+            && count(self.sum_w)
+            && self.n_data.iter().all(|n| count(*n))
+    }
+}
+
 /// A trained model; serialises (versioned) and restores exactly.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Lwpr {
@@ -678,6 +719,12 @@ impl Lwpr {
         if !model.fields.iter().all(consistent) {
             return Err(LwprError::Format("a receptive field's sizes do not match the model's inputs".into()));
         }
+        if let Some(k) = model.fields.iter().position(|f| !f.in_range(model.updates)) {
+            return Err(LwprError::Format(format!(
+                "receptive field {k} holds values that are not finite or out of range (its forgetting rate, \
+                 weight sums and data counts, statistics beyond ±1e100)"
+            )));
+        }
         Ok(model)
     }
 }
@@ -745,9 +792,16 @@ mod tests {
         let mut bad_rate = restored.clone();
         bad_rate.config.meta_rate = f64::NAN;
         assert!(Lwpr::from_json(&bad_rate.to_json().expect("json")).is_err());
-        let mut no_traces = restored;
+        let mut no_traces = restored.clone();
         no_traces.fields[0].meta_h.clear();
         assert!(Lwpr::from_json(&no_traces.to_json().expect("json")).is_err());
+        // Finite but absurd statistics are refused too: they overflow on the next update.
+        for change in [|f: &mut Field| f.lambda = 2.0, |f: &mut Field| f.sum_w = 1e308, |f: &mut Field| f.beta0 = 1e200]
+        {
+            let mut absurd = restored.clone();
+            change(&mut absurd.fields[0]);
+            assert!(Lwpr::from_json(&absurd.to_json().expect("json")).is_err());
+        }
     }
 
     #[test]

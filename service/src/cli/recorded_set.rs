@@ -35,7 +35,8 @@ impl SetArgs {
             return Recording::open(dir);
         }
         let profile = robot.load(false)?.profile;
-        Recording::open_as(dir, self.format, self.layout.as_deref(), &profile, &self.arm)
+        let files = crate::set_files::SetFiles::anywhere();
+        Recording::open_as(dir, self.format, self.layout.as_deref(), &profile, &self.arm, &files)
     }
 }
 

@@ -1,22 +1,31 @@
 //! The `Calibration` service: sessions of the particle filter, fed frame by frame.
+//!
+//! A frame goes through three steps, none on an async worker: its images are decoded on the
+//! CPU pool (sizes checked before any pixel buffer is made); the session is taken (an async
+//! lock, so other calls never wait on a worker for it); the filter step and the save run on
+//! the GPU pool. Each step's permits travel with its blocking job, so a cancelled call still
+//! holds its slot until its work ends. A session's last estimate is published apart from its
+//! work: GetEstimate, ListSessions and HandPose never wait for a frame.
 
 use std::pin::Pin;
 use std::sync::{Arc, Mutex};
 
-use bodyschema_calib::estimation::FilterConfig;
-use bodyschema_calib::vision::EdgeOptions;
-use bodyschema_model::{JointOffsets, PartSet};
+use bodyschema_calib::estimation::Calibrator;
+use bodyschema_calib::vision::Image8;
+use bodyschema_model::{Camera, JointOffsets, PartSet};
 use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::calibration_server::Calibration;
 use prost::Message;
+use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
 use super::convert::{finite, image, invalid, positions};
-use super::state::{ServerState, Session, lock};
-use super::store::{Published, SessionProgress};
-use crate::recording::{FrameRecord, Recording, SetFormat};
-use bodyschema_calib::estimation::{Calibrator, CalibratorSettings};
+use super::filter_settings::settings;
+use super::renderer_cache::{RendererKey, renderer_bytes};
+use super::state::{Published, RobotEntry, ServerState, Session, SessionHandle, clip, lock, shutting_down};
+use super::store::{self, SessionProgress};
+use crate::recording::{Recording, SetFormat};
 
 #[derive(Debug, Clone)]
 pub(crate) struct CalibrationService {
@@ -27,98 +36,18 @@ fn internal(e: impl std::fmt::Display) -> Status {
     Status::internal(e.to_string())
 }
 
-/// The filter settings with every default filled in, checked against the server's limits.
-fn settings(
-    given: Option<&pb::FilterParameters>,
-    max_particles: usize,
-) -> Result<(pb::FilterParameters, CalibratorSettings), Status> {
-    let given = given.cloned().unwrap_or_default();
-    let defaults = FilterConfig::default();
-    let base = CalibratorSettings::default();
-    let filled = pb::FilterParameters {
-        particles: Some(given.particles.unwrap_or(defaults.particles as u32)),
-        seed: Some(given.seed.unwrap_or(1)),
-        lambda: Some(given.lambda.unwrap_or(defaults.lambda)),
-        window: Some(given.window.unwrap_or(base.window as u32)),
-        window_spacing: Some(given.window_spacing.unwrap_or(base.window_spacing as u32)),
-        truncate_px: Some(given.truncate_px.unwrap_or(base.truncate_px)),
-        prior_std_deg: Some(given.prior_std_deg.unwrap_or(defaults.initial_spread_deg)),
-        canny_low: Some(given.canny_low.unwrap_or(base.edges.canny_low)),
-        canny_high: Some(given.canny_high.unwrap_or(base.edges.canny_high)),
-    };
-    let particles = filled.particles.unwrap_or_default() as usize;
-    if !(2..=max_particles).contains(&particles) {
-        return Err(invalid(
-            "filter.particles",
-            format!("{particles} is not in 2..={max_particles} (the server's --max-particles)"),
-        ));
-    }
-    let positive = |field: &str, v: Option<f64>| -> Result<f64, Status> {
-        let v = finite(field, v.unwrap_or_default())?;
-        if v > 0.0 { Ok(v) } else { Err(invalid(field, format!("{v} is not positive"))) }
-    };
-    let window = filled.window.unwrap_or_default() as usize;
-    if !(1..=16).contains(&window) {
-        return Err(invalid("filter.window", format!("{window} is not in 1..=16")));
-    }
-    let window_spacing = filled.window_spacing.unwrap_or_default() as usize;
-    if window_spacing == 0 {
-        return Err(invalid("filter.window_spacing", "must be at least 1"));
-    }
-    let edges = EdgeOptions {
-        canny_low: filled.canny_low.unwrap_or_default(),
-        canny_high: filled.canny_high.unwrap_or_default(),
-        ..base.edges
-    }
-    .checked()
-    .map_err(|e| invalid("filter.canny_low", e.to_string()))?;
-    let settings = CalibratorSettings {
-        // One cycle per frame, as `bodyschema calibrate` runs by default: the same frames and
-        // seed give the same estimate here and there.
-        filter: FilterConfig {
-            particles,
-            seed: filled.seed.unwrap_or_default(),
-            lambda: positive("filter.lambda", filled.lambda)?,
-            initial_spread_deg: positive("filter.prior_std_deg", filled.prior_std_deg)?,
-            cycles: 1,
-            ..defaults
-        },
-        window,
-        window_spacing,
-        truncate_px: positive("filter.truncate_px", filled.truncate_px)?,
-        // The same coarse-to-fine distance cap as `bodyschema calibrate`'s.
-        truncate_start_px: base.truncate_start_px,
-        coarse_frames: base.coarse_frames,
-        edges,
-        // The service publishes the filter's estimate; it keeps no frames for a polish.
-        keep_every: 0,
-        keep_at_most: 0,
-    };
-    Ok((filled, settings))
-}
-
-fn session_message(session: &Session) -> pb::Session {
-    pb::Session {
-        session_id: session.id.clone(),
-        robot: session.robot.clone(),
-        joints: session.calibrator.offsets().names().to_vec(),
-        cameras: session.cameras.clone(),
-        filter: Some(session.filter),
-        arm: session.arm.clone(),
-    }
-}
-
 /// Every frame goes through the filter, used or skipped.
 fn frames_seen(session: &Session) -> u64 {
     let filter = session.calibrator.filter();
     (filter.frames_used() + filter.frames_skipped()) as u64
 }
 
-fn estimate_message(session: &Session) -> pb::CalibrationEstimate {
+/// The estimate the session publishes now, and its offsets.
+fn published(id: &str, session: &Session) -> Published {
     let estimate = session.calibrator.estimate();
     let names = session.calibrator.offsets().names();
-    pb::CalibrationEstimate {
-        session_id: session.id.clone(),
+    let message = pb::CalibrationEstimate {
+        session_id: id.to_owned(),
         timestamp_s: session.last_timestamp_s,
         frames: frames_seen(session),
         frames_used: session.calibrator.filter().frames_used() as u64,
@@ -138,86 +67,155 @@ fn estimate_message(session: &Session) -> pb::CalibrationEstimate {
             .unwrap_or_default(),
         confidence: estimate.map_or(0.0, |e| e.confidence),
         chamfer_px: estimate.map_or(0.0, |e| e.chamfer_px),
+    };
+    Published { estimate: message, offsets: estimate.map(|e| e.offsets.clone()).unwrap_or_default() }
+}
+
+/// The session's cameras, by the names it was made with.
+fn session_cameras(robot: &RobotEntry, names: &[String]) -> Result<Vec<Camera>, Status> {
+    names.iter().map(|n| robot.loaded.profile.camera(n).cloned().map_err(internal)).collect()
+}
+
+/// A frame's joint positions and images, one per session camera, decoded and checked.
+fn decode_frame(
+    robot: &RobotEntry,
+    cameras: &[Camera],
+    frame: &pb::Frame,
+    max_pixels: u64,
+) -> Result<(Vec<f64>, Vec<Image8>), Status> {
+    let q = positions(&robot.loaded, frame.encoders.as_ref(), "frame.encoders")?;
+    for (k, given) in frame.images.iter().enumerate() {
+        let field = format!("frame.images[{k}].camera");
+        if !cameras.iter().any(|c| c.name == given.camera) {
+            let names: Vec<&str> = cameras.iter().map(|c| c.name.as_str()).collect();
+            let why = format!("'{}' is not a camera of this session ({})", clip(&given.camera), names.join(", "));
+            return Err(invalid(&field, why));
+        }
+        if frame.images[..k].iter().any(|i| i.camera == given.camera) {
+            return Err(invalid(&field, format!("'{}' has an image already", given.camera)));
+        }
+    }
+    let mut images = Vec::with_capacity(cameras.len());
+    for camera in cameras {
+        let (k, given) = frame
+            .images
+            .iter()
+            .enumerate()
+            .find(|(_, i)| i.camera == camera.name)
+            .ok_or_else(|| invalid("frame.images", format!("no image for camera '{}'", camera.name)))?;
+        images.push(image(given.image.as_ref(), camera, max_pixels, &format!("frame.images[{k}].image"))?);
+    }
+    Ok((q, images))
+}
+
+/// Goes back to the filter as last stored (or the prior) after a frame that could not be saved.
+fn roll_back(session: &mut Session, before: (bool, f64)) {
+    let restored = match &session.stored_snapshot {
+        Some(snapshot) => session.calibrator.restore_filter(snapshot),
+        None => session.calibrator.reset(),
+    };
+    if let Err(e) = restored {
+        tracing::error!("a session could not go back to its stored state: {e}");
+    }
+    (session.last_frame_used, session.last_timestamp_s) = before;
+}
+
+/// The filter step and the save of one decoded frame; on any failure the session goes back
+/// to where it was.
+fn step(
+    state: &ServerState,
+    handle: &SessionHandle,
+    session: &mut Session,
+    (q, images): (Vec<f64>, Vec<Image8>),
+    timestamp: f64,
+) -> Result<pb::CalibrationEstimate, Status> {
+    let distances = session.calibrator.distances(&images).map_err(|e| invalid("frame.images", e))?;
+    let before = (session.last_frame_used, session.last_timestamp_s);
+    let outcome = match session.calibrator.observe(q, distances) {
+        Ok(outcome) => outcome,
+        Err(e) => {
+            roll_back(session, before);
+            return Err(internal(e));
+        }
+    };
+    (session.last_frame_used, session.last_timestamp_s) = (outcome.used, timestamp);
+    let now = published(&handle.info.session_id, session);
+    let estimate = (!now.estimate.offsets.is_empty()).then_some(&now.estimate);
+    match record(state, &handle.info, session, estimate) {
+        Ok(snapshot) => {
+            session.stored_snapshot = Some(snapshot);
+            let message = now.estimate.clone();
+            *lock(&handle.published)? = now;
+            Ok(message)
+        }
+        Err(status) => {
+            roll_back(session, before);
+            Err(status)
+        }
     }
 }
 
-impl CalibrationService {
-    /// One frame of a stream: checked and decoded, then scored on the GPU in turn.
-    async fn observe(state: Arc<ServerState>, request: pb::StreamRequest) -> Result<pb::CalibrationEstimate, Status> {
-        let session = state.session(&request.session_id, "session_id")?;
-        let frame = request.frame.ok_or_else(|| invalid("frame", "missing"))?;
-        let timestamp = finite("frame.timestamp_s", frame.timestamp_s)?;
-        let _turn = state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
-        let worker = state.clone();
-        tokio::task::spawn_blocking(move || {
-            let mut session = lock(&session)?;
-            let robot = worker.robot(&session.robot, "robot")?;
-            let q = positions(&robot.loaded, frame.encoders.as_ref(), "frame.encoders")?;
-            for (k, given) in frame.images.iter().enumerate() {
-                if !session.cameras.contains(&given.camera) {
-                    return Err(invalid(
-                        &format!("frame.images[{k}].camera"),
-                        format!("'{}' is not a camera of this session ({})", given.camera, session.cameras.join(", ")),
-                    ));
-                }
-            }
-            let mut images = Vec::with_capacity(session.cameras.len());
-            for camera in session.calibrator.cameras() {
-                let (k, given) = frame
-                    .images
-                    .iter()
-                    .enumerate()
-                    .find(|(_, i)| i.camera == camera.name)
-                    .ok_or_else(|| invalid("frame.images", format!("no image for camera '{}'", camera.name)))?;
-                images.push(image(
-                    given.image.as_ref(),
-                    camera,
-                    worker.limits.max_image_pixels,
-                    &format!("frame.images[{k}].image"),
-                )?);
-            }
-            let distances = session.calibrator.distances(&images).map_err(|e| invalid("frame.images", e))?;
-            let outcome = session.calibrator.observe(q, distances).map_err(internal)?;
-            session.last_frame_used = outcome.used;
-            session.last_timestamp_s = timestamp;
-            let estimate = estimate_message(&session);
-            record(&worker, &session, (!estimate.offsets.is_empty()).then_some(&estimate))?;
-            Ok(estimate)
+/// One frame of a stream: checked and decoded, then scored on the GPU in turn. `queued` is the
+/// frame's place in the server's queue, held until its work ends.
+async fn observe(
+    state: &Arc<ServerState>,
+    request: pb::StreamRequest,
+    queued: OwnedSemaphorePermit,
+) -> Result<pb::CalibrationEstimate, Status> {
+    let handle = state.session(&request.session_id, "session_id")?;
+    let in_session = handle.queue.clone().try_acquire_owned().map_err(|_| {
+        Status::resource_exhausted(format!(
+            "session_id: the session has {} frames waiting already (the server's --max-session-queue)",
+            state.limits.max_session_queue
+        ))
+    })?;
+    let frame = request.frame.ok_or_else(|| invalid("frame", "missing"))?;
+    let timestamp = finite("frame.timestamp_s", frame.timestamp_s)?;
+    let robot = state.robot(&handle.info.robot, "robot")?;
+    let cameras = session_cameras(&robot, &handle.info.cameras)?;
+    let max_pixels = state.limits.max_image_pixels;
+    let decoded =
+        state.on_cpu("decoding the frame", move || decode_frame(&robot, &cameras, &frame, max_pixels)).await?;
+    let mut session = handle.work.clone().lock_owned().await;
+    let worker = state.clone();
+    state
+        .on_gpu("the frame", move || {
+            let _held = (queued, in_session);
+            step(&worker, &handle, &mut session, decoded, timestamp)
         })
         .await
-        .map_err(|e| Status::internal(format!("the frame's worker failed: {e}")))?
-    }
 }
 
 /// A session from its creation request, with the request as it is stored (robot, joints,
-/// cameras and filter settings resolved, so a restart rebuilds the same session).
+/// cameras and filter settings resolved, so a restart rebuilds the same session), going on
+/// from `progress` when it is resumed.
 pub(crate) async fn open_session(
     state: &Arc<ServerState>,
     request: &pb::CreateSessionRequest,
     id: String,
-) -> Result<(Session, pb::CreateSessionRequest), Status> {
+    progress: Option<SessionProgress>,
+) -> Result<(SessionHandle, pb::CreateSessionRequest), Status> {
     let entry = state.robot(&request.robot, "robot")?;
     let (robot, profile) = (&entry.loaded.robot, &entry.loaded.profile);
     let arm = profile.arm(&request.arm).map_err(|e| Status::not_found(format!("arm: {e}")))?;
     let joints: Vec<String> = if request.joints.is_empty() { arm.joints.clone() } else { request.joints.clone() };
     let offsets = JointOffsets::new(robot, &joints).map_err(|e| invalid("joints", e))?;
-    let cameras = if request.cameras.is_empty() {
+    let cameras: Vec<Camera> = if request.cameras.is_empty() {
         profile.cameras.clone()
     } else {
-        request
-            .cameras
-            .iter()
-            .enumerate()
-            .map(|(k, name)| profile.camera(name).cloned().map_err(|e| Status::not_found(format!("cameras[{k}]: {e}"))))
-            .collect::<Result<_, _>>()?
+        let mut found = Vec::with_capacity(request.cameras.len());
+        for (k, name) in request.cameras.iter().enumerate() {
+            if request.cameras[..k].contains(name) {
+                return Err(invalid(&format!("cameras[{k}]"), format!("'{}' is named twice", clip(name))));
+            }
+            found.push(profile.camera(name).cloned().map_err(|e| Status::not_found(format!("cameras[{k}]: {e}")))?);
+        }
+        found
     };
     if cameras.is_empty() {
         return Err(invalid("cameras", "the robot profile has no cameras"));
     }
-    let (filter, settings) = settings(request.filter.as_ref(), state.limits.max_particles)?;
-    let parts = PartSet::below(robot, &cameras, &arm.render_from)
-        .map_err(internal)?
-        .within_triangle_budget(profile.scoring_triangles());
+    let (filter, settings) = settings(request.filter.as_ref(), &state.limits, cameras.len())?;
     let stored = pb::CreateSessionRequest {
         robot: profile.name.clone(),
         joints: joints.clone(),
@@ -225,56 +223,122 @@ pub(crate) async fn open_session(
         filter: Some(filter),
         arm: arm.name.clone(),
     };
-    let _turn = state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
-    let worker = state.clone();
-    let key = (profile.name.clone(), arm.name.clone(), stored.cameras.clone(), settings.window);
-    let calibrator = tokio::task::spawn_blocking(move || -> Result<Calibrator, Status> {
-        let shared = lock(&worker.renderers)?.get(&key).cloned();
-        let renderer = match shared {
-            Some(renderer) => renderer,
-            None => {
-                let renderer = Calibrator::renderer_for(worker.gpu.clone(), &parts, &cameras, settings.window)
+    let key: RendererKey = (profile.name.clone(), arm.name.clone(), stored.cameras.clone(), settings.window);
+    let (worker, render_from, budget) = (entry.clone(), arm.render_from.clone(), profile.scoring_triangles());
+    let parts = state
+        .on_cpu("preparing the session's meshes", move || {
+            let parts = PartSet::below(&worker.loaded.robot, &cameras, &render_from).map_err(internal)?;
+            Ok((parts.within_triangle_budget(budget), cameras))
+        })
+        .await?;
+    let (worker, session_offsets) = (state.clone(), offsets.clone());
+    let session = state
+        .on_gpu("creating the session", move || {
+            let (parts, cameras) = parts;
+            let renderer = shared_renderer(&worker, key, &parts, &cameras, settings.window)?;
+            let calibrator =
+                Calibrator::with_renderer(worker.gpu.clone(), renderer, parts, cameras, session_offsets, settings)
                     .map_err(internal)?;
-                lock(&worker.renderers)?.entry(key).or_insert(renderer).clone()
-            }
-        };
-        Calibrator::with_renderer(worker.gpu.clone(), renderer, parts, cameras, offsets, settings).map_err(internal)
-    })
-    .await
-    .map_err(|e| Status::internal(format!("creating the session failed: {e}")))??;
-    let session = Session {
-        id,
+            resumed(calibrator, progress)
+        })
+        .await?;
+    let info = pb::Session {
+        session_id: id,
         robot: profile.name.clone(),
-        arm: stored.arm.clone(),
+        joints,
         cameras: stored.cameras.clone(),
-        filter,
-        calibrator,
-        last_frame_used: false,
-        last_timestamp_s: 0.0,
+        filter: Some(filter),
+        arm: arm.name.clone(),
     };
-    Ok((session, stored))
+    let now = published(&info.session_id, &session);
+    let handle = SessionHandle {
+        info,
+        joints: offsets,
+        published: Mutex::new(now),
+        work: Arc::new(tokio::sync::Mutex::new(session)),
+        queue: Arc::new(Semaphore::new(state.limits.max_session_queue)),
+    };
+    Ok((handle, stored))
 }
 
-/// Saves the session's filter state and counters, and `published` when it is an estimate.
-fn record(state: &ServerState, session: &Session, published: Option<&pb::CalibrationEstimate>) -> Result<(), Status> {
+/// A new session's work state, going on from `progress` when it is resumed.
+fn resumed(mut calibrator: Calibrator, progress: Option<SessionProgress>) -> Result<Session, Status> {
+    let Some(progress) = progress else {
+        return Ok(Session { calibrator, last_frame_used: false, last_timestamp_s: 0.0, stored_snapshot: None });
+    };
+    if let Some(snapshot) = &progress.filter_snapshot {
+        calibrator.restore_filter(snapshot).map_err(|e| invalid("filter_snapshot", e))?;
+    }
+    Ok(Session {
+        calibrator,
+        last_frame_used: progress.last_frame_used,
+        last_timestamp_s: finite("last_timestamp_s", progress.last_timestamp_s)?,
+        stored_snapshot: progress.filter_snapshot,
+    })
+}
+
+/// The renderer for `key`, shared when there is one, else made within the renderer budget.
+fn shared_renderer(
+    state: &ServerState,
+    key: RendererKey,
+    parts: &PartSet,
+    cameras: &[Camera],
+    window: usize,
+) -> Result<bodyschema_calib::estimation::SharedRenderer, Status> {
+    // Held while a renderer is made, so that two new ones cannot both take the last room.
+    let mut cache = lock(&state.renderers)?;
+    if let Some(renderer) = cache.get(&key) {
+        return Ok(renderer);
+    }
+    let bytes = renderer_bytes(cameras[0].intrinsics.width, cameras[0].intrinsics.height);
+    cache.reserve(bytes)?;
+    let renderer = Calibrator::renderer_for(state.gpu.clone(), parts, cameras, window).map_err(internal)?;
+    let renderer = cache.insert(key, renderer, bytes);
+    tracing::info!(bytes = cache.bytes(), "renderers held");
+    Ok(renderer)
+}
+
+/// Saves the session's filter state and counters, and `published` when it is an estimate;
+/// returns the filter's snapshot as stored.
+fn record(
+    state: &ServerState,
+    info: &pb::Session,
+    session: &Session,
+    published: Option<&pb::CalibrationEstimate>,
+) -> Result<String, Status> {
+    let snapshot = session.calibrator.filter().to_json().map_err(internal)?;
     let progress = SessionProgress {
-        filter_snapshot: Some(session.calibrator.filter().to_json().map_err(internal)?),
+        filter_snapshot: Some(snapshot),
         last_frame_used: session.last_frame_used,
         last_timestamp_s: session.last_timestamp_s,
     };
     let bytes = published.map(|e| e.encode_to_vec());
-    let published = published.zip(bytes.as_deref()).map(|(e, estimate)| Published {
+    let published = published.zip(bytes.as_deref()).map(|(e, estimate)| store::Published {
         frames: e.frames,
         frames_used: e.frames_used,
         estimate,
     });
-    lock(&state.store)?
-        .record_frame(&session.id, &session.robot, &progress, published)
-        .map_err(|e| Status::internal(format!("cannot store the frame's estimate: {e:#}")))
+    lock(&state.store)?.record_frame(&info.session_id, &info.robot, &progress, published).map_err(|e| {
+        tracing::error!(session = %info.session_id, "cannot store the frame's estimate: {e:#}");
+        Status::internal("cannot store the frame's estimate (see the server's log); the session is as it was")
+    })?;
+    Ok(progress.filter_snapshot.unwrap_or_default())
 }
 
-/// A recorded frame as a client would stream it (raw images, encoder ports).
-fn replay_frame(recording: &Recording, record: &FrameRecord) -> Result<pb::Frame, Status> {
+/// A status for a recorded set that cannot be read: the access problem when it is one (the
+/// path relative to --sets-dir and what is wrong), else a general one; the details go to the log.
+fn set_status(field: &str, error: &anyhow::Error) -> Status {
+    tracing::warn!("{field}: {error:#}");
+    match error.chain().find_map(|c| c.downcast_ref::<crate::set_files::SetFileError>()) {
+        Some(access) if access.is_missing() => Status::not_found(format!("{field}: {access}")),
+        Some(access) => invalid(field, access),
+        None => invalid(field, "not a recorded set the server can read (its log says why)"),
+    }
+}
+
+/// Frame `k` of a recorded set as a client would stream it (raw images, encoder ports).
+fn replay_frame(recording: &Recording, k: usize) -> Result<pb::Frame, Status> {
+    let record = &recording.frames[k];
     let ports = record
         .encoders
         .iter()
@@ -282,8 +346,10 @@ fn replay_frame(recording: &Recording, record: &FrameRecord) -> Result<pb::Frame
         .collect();
     let mut images = Vec::with_capacity(recording.manifest.cameras.len());
     for camera in &recording.manifest.cameras {
-        let image =
-            recording.image(record, camera).map_err(|e| Status::data_loss(format!("frame {}: {e:#}", record.index)))?;
+        let image = recording.image(record, camera).map_err(|e| {
+            let status = set_status(&format!("path (frame {})", record.index), &e);
+            Status::data_loss(status.message())
+        })?;
         images.push(pb::CameraImage {
             camera: camera.name.clone(),
             image: Some(pb::Image {
@@ -302,24 +368,73 @@ fn replay_frame(recording: &Recording, record: &FrameRecord) -> Result<pb::Frame
     })
 }
 
+/// Where a stream's frames come from.
+enum FrameSource {
+    /// A client's `Stream` call.
+    Client(Streaming<pb::StreamRequest>),
+    /// A recorded set on the server's disk, frame `next` on.
+    Set { recording: Arc<Recording>, session_id: String, next: usize },
+}
+
+impl FrameSource {
+    /// The next request: its place in the server's frame queue is taken first, so a client
+    /// is read from only when the server can hold its frame.
+    async fn next(
+        &mut self,
+        state: &Arc<ServerState>,
+    ) -> Option<Result<(OwnedSemaphorePermit, pb::StreamRequest), Status>> {
+        let permit = match state.frame_queue.clone().acquire_owned().await {
+            Ok(permit) => permit,
+            Err(_) => return Some(Err(shutting_down())),
+        };
+        let request = match self {
+            FrameSource::Client(requests) => requests.next().await?,
+            FrameSource::Set { recording, session_id, next } => {
+                let k = *next;
+                if k >= recording.frames.len() {
+                    return None;
+                }
+                *next += 1;
+                let (recording, session_id) = (recording.clone(), session_id.clone());
+                state
+                    .on_cpu("reading the set", move || {
+                        let frame = replay_frame(&recording, k)?;
+                        Ok(pb::StreamRequest { session_id, frame: Some(frame) })
+                    })
+                    .await
+            }
+        };
+        Some(request.map(|r| (permit, r)))
+    }
+}
+
 type EstimateStream = Pin<Box<dyn Stream<Item = Result<pb::CalibrationEstimate, Status>> + Send>>;
 
 /// One estimate per request, in order, until the requests end or one fails: gRPC has one
-/// status per call, so an error ends the call (the session stays as it was).
-fn answer_each(
-    state: Arc<ServerState>,
-    mut requests: impl Stream<Item = Result<pb::StreamRequest, Status>> + Send + Unpin + 'static,
-) -> EstimateStream {
-    let (sender, receiver) = tokio::sync::mpsc::channel(2);
+/// status per call, so an error ends the call (the session stays as it was). When the server
+/// shuts down, a stream waiting for its next request ends with UNAVAILABLE.
+fn answer_each(state: Arc<ServerState>, mut source: FrameSource) -> EstimateStream {
+    let (sender, receiver) = tokio::sync::mpsc::channel(1);
     tokio::spawn(async move {
-        while let Some(message) = requests.next().await {
-            let answer = match message {
-                Ok(request) => CalibrationService::observe(state.clone(), request).await,
+        let mut shutdown = state.shutdown.clone();
+        loop {
+            let next = tokio::select! {
+                biased;
+                _ = shutdown.wait_for(|stop| *stop) => Some(Err(shutting_down())),
+                _ = sender.closed() => return,
+                next = source.next(&state) => next,
+            };
+            let Some(next) = next else { return };
+            let answer = match next {
+                Ok((permit, request)) => tokio::select! {
+                    _ = sender.closed() => return,
+                    answer = observe(&state, request, permit) => answer,
+                },
                 Err(status) => Err(status),
             };
             let failed = answer.is_err();
             if sender.send(answer).await.is_err() || failed {
-                break;
+                return;
             }
         }
     });
@@ -333,20 +448,14 @@ impl Calibration for CalibrationService {
         request: Request<pb::CreateSessionRequest>,
     ) -> Result<Response<pb::Session>, Status> {
         let state = self.state.clone();
-        if lock(&state.sessions)?.len() >= state.limits.max_sessions {
-            return Err(Status::resource_exhausted(format!(
-                "the server holds its --max-sessions {} sessions: delete one first",
-                state.limits.max_sessions
-            )));
-        }
+        let slot = super::sessions::reserve(&state.sessions, state.limits.max_sessions)?;
         let id = format!("{:016x}", rand::random::<u64>());
-        let (session, stored) = open_session(&state, &request.into_inner(), id.clone()).await?;
-        let message = session_message(&session);
-        lock(&state.store)?
-            .put_session(&id, &message.robot, &stored.encode_to_vec())
-            .map_err(|e| Status::internal(format!("cannot store the session: {e:#}")))?;
+        let (handle, stored) = open_session(&state, &request.into_inner(), id.clone(), None).await?;
+        let message = handle.info.clone();
+        let (row, robot) = (id.clone(), message.robot.clone());
+        state.with_store(move |store| store.put_session(&row, &robot, &stored.encode_to_vec())).await?;
         tracing::info!(session = %id, robot = %message.robot, joints = message.joints.len(), "session created");
-        lock(&state.sessions)?.insert(id, Arc::new(Mutex::new(session)));
+        slot.fill(id, Arc::new(handle))?;
         Ok(Response::new(message))
     }
 
@@ -356,69 +465,89 @@ impl Calibration for CalibrationService {
         &self,
         request: Request<Streaming<pb::StreamRequest>>,
     ) -> Result<Response<Self::StreamStream>, Status> {
-        Ok(Response::new(answer_each(self.state.clone(), request.into_inner())))
+        Ok(Response::new(answer_each(self.state.clone(), FrameSource::Client(request.into_inner()))))
     }
 
     type ReplayStream = EstimateStream;
 
     async fn replay(&self, request: Request<pb::ReplayRequest>) -> Result<Response<Self::ReplayStream>, Status> {
         let request = request.into_inner();
-        let session = self.state.session(&request.session_id, "session_id")?;
-        let (robot_name, arm) = {
-            let session = lock(&session)?;
-            (session.robot.clone(), session.arm.clone())
-        };
-        let robot = self.state.robot(&robot_name, "robot")?;
+        let sets = self.state.sets.clone().ok_or_else(|| {
+            Status::failed_precondition("path: Replay is off: the server was started without --sets-dir")
+        })?;
+        let handle = self.state.session(&request.session_id, "session_id")?;
+        let robot = self.state.robot(&handle.info.robot, "robot")?;
         let format = match request.format.as_str() {
             "" | "auto" => SetFormat::Auto,
             "bodyschema" => SetFormat::Bodyschema,
             "yarp" => SetFormat::Yarp,
-            other => return Err(invalid("format", format!("'{other}' is not auto, bodyschema or yarp"))),
+            other => return Err(invalid("format", format!("'{}' is not auto, bodyschema or yarp", clip(other)))),
         };
-        let dir = std::path::PathBuf::from(&request.path);
-        let layout = (!request.layout.is_empty()).then(|| std::path::PathBuf::from(&request.layout));
-        let profile = robot.loaded.profile.clone();
-        let recording =
-            tokio::task::spawn_blocking(move || Recording::open_as(&dir, format, layout.as_deref(), &profile, &arm))
-                .await
-                .map_err(|e| Status::internal(format!("reading the set failed: {e}")))?
-                .map_err(|e| Status::not_found(format!("path: {e:#}")))?;
-        let id = request.session_id;
-        let frames = recording.frames.len();
-        let requests = tokio_stream::iter(0..frames).map(move |k| {
-            let frame = replay_frame(&recording, &recording.frames[k])?;
-            Ok(pb::StreamRequest { session_id: id.clone(), frame: Some(frame) })
-        });
-        Ok(Response::new(answer_each(self.state.clone(), requests)))
+        let dir = sets.resolve(&request.path).map_err(|e| invalid("path", e))?;
+        let layout = match request.layout.as_str() {
+            "" => None,
+            name => Some(sets.resolve(name).map_err(|e| invalid("layout", e))?),
+        };
+        let (profile, arm) = (robot.loaded.profile.clone(), handle.info.arm.clone());
+        let recording = self
+            .state
+            .on_cpu("reading the set", move || {
+                if let Some(layout) = &layout {
+                    sets.open(layout, 64 << 10).map_err(|e| {
+                        if e.is_missing() { Status::not_found(format!("layout: {e}")) } else { invalid("layout", e) }
+                    })?;
+                }
+                Recording::open_as(&dir, format, layout.as_deref(), &profile, &arm, &sets)
+                    .map_err(|e| set_status("path", &e))
+            })
+            .await?;
+        let source =
+            FrameSource::Set { recording: Arc::new(recording), session_id: request.session_id.clone(), next: 0 };
+        Ok(Response::new(answer_each(self.state.clone(), source)))
     }
 
     async fn get_estimate(
         &self,
         request: Request<pb::SessionRef>,
     ) -> Result<Response<pb::CalibrationEstimate>, Status> {
-        let session = self.state.session(&request.get_ref().session_id, "session_id")?;
-        let session = lock(&session)?;
-        Ok(Response::new(estimate_message(&session)))
+        let handle = self.state.session(&request.get_ref().session_id, "session_id")?;
+        let estimate = lock(&handle.published)?.estimate.clone();
+        Ok(Response::new(estimate))
     }
 
     async fn reset(&self, request: Request<pb::SessionRef>) -> Result<Response<pb::Session>, Status> {
-        let session = self.state.session(&request.get_ref().session_id, "session_id")?;
-        let mut session = lock(&session)?;
-        session.calibrator.reset().map_err(internal)?;
-        session.last_frame_used = false;
-        record(&self.state, &session, None)?;
-        Ok(Response::new(session_message(&session)))
+        let handle = self.state.session(&request.get_ref().session_id, "session_id")?;
+        let mut session = handle.work.clone().lock_owned().await;
+        let (worker, held) = (self.state.clone(), handle.clone());
+        self.state
+            .on_cpu("resetting the session", move || {
+                session.calibrator.reset().map_err(internal)?;
+                session.last_frame_used = false;
+                session.stored_snapshot = Some(record(&worker, &held.info, &session, None)?);
+                *lock(&held.published)? = published(&held.info.session_id, &session);
+                Ok(())
+            })
+            .await?;
+        Ok(Response::new(handle.info.clone()))
     }
 
     async fn delete_session(
         &self,
         request: Request<pb::SessionRef>,
     ) -> Result<Response<pb::DeleteSessionResponse>, Status> {
-        let id = &request.get_ref().session_id;
+        let id = request.into_inner().session_id;
         lock(&self.state.sessions)?
-            .remove(id)
-            .ok_or_else(|| Status::not_found(format!("session_id: no session '{id}'")))?;
-        lock(&self.state.store)?.delete_session(id).map_err(|e| Status::internal(format!("{e:#}")))?;
+            .remove(&id)
+            .ok_or_else(|| Status::not_found(format!("session_id: no session '{}'", clip(&id))))?;
+        let row = id.clone();
+        self.state.with_store(move |store| store.delete_session(&row)).await?;
+        let state = self.state.clone();
+        self.state
+            .on_cpu("freeing renderers", move || {
+                lock(&state.renderers)?.release_unused();
+                Ok(())
+            })
+            .await?;
         tracing::info!(session = %id, "session deleted");
         Ok(Response::new(pb::DeleteSessionResponse {}))
     }
@@ -427,11 +556,7 @@ impl Calibration for CalibrationService {
         &self,
         _: Request<pb::ListSessionsRequest>,
     ) -> Result<Response<pb::ListSessionsResponse>, Status> {
-        let sessions: Vec<_> = lock(&self.state.sessions)?.values().cloned().collect();
-        let mut listed = Vec::with_capacity(sessions.len());
-        for session in sessions {
-            listed.push(session_message(&*lock(&session)?));
-        }
+        let mut listed: Vec<pb::Session> = lock(&self.state.sessions)?.all().iter().map(|s| s.info.clone()).collect();
         listed.sort_by(|a, b| a.session_id.cmp(&b.session_id));
         Ok(Response::new(pb::ListSessionsResponse { sessions: listed }))
     }
@@ -441,10 +566,13 @@ impl Calibration for CalibrationService {
         let robot = self.state.robot(&request.robot, "robot")?;
         let from = finite("from_s", request.from_s.unwrap_or(0.0))?;
         let to = finite("to_s", request.to_s.unwrap_or(f64::MAX))?;
-        let limit = request.limit.unwrap_or(10_000) as usize;
-        let rows = lock(&self.state.store)?
-            .history(&robot.loaded.profile.name, from, to, limit)
-            .map_err(|e| Status::internal(format!("{e:#}")))?;
+        let max = self.state.limits.max_history;
+        let limit = request.limit.map_or(max, |l| l as usize);
+        if limit > max {
+            return Err(invalid("limit", format!("{limit} entries: at most {max} per call (--max-history-page)")));
+        }
+        let name = robot.loaded.profile.name.clone();
+        let rows = self.state.with_store(move |store| store.history(&name, from, to, limit)).await?;
         let entries = rows
             .into_iter()
             .map(|(published_s, bytes)| {

@@ -7,6 +7,7 @@ use bodyschema_proto::v1 as pb;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use tonic::Status;
 
+use crate::image_decode::{SizeLimits, decode_jpeg, decode_png, decode_raw8};
 use crate::robot_args::LoadedRobot;
 
 pub(crate) fn invalid(field: &str, message: impl std::fmt::Display) -> Status {
@@ -17,7 +18,12 @@ pub(crate) fn finite(field: &str, value: f64) -> Result<f64, Status> {
     if value.is_finite() { Ok(value) } else { Err(invalid(field, format!("{value} is not a finite number"))) }
 }
 
-/// Joint positions from home, then the ports, then the named joints (degrees on the wire).
+/// The largest joint value accepted (radians or metres), encoders and couplings applied: far
+/// beyond any joint's range, small enough that kinematics and their Jacobians stay finite.
+const MAX_JOINT_VALUE: f64 = 1e4;
+
+/// Joint positions from home, then the ports, then the named joints (degrees on the wire);
+/// every resulting joint value (couplings applied) must be finite and within ±10⁴.
 pub(crate) fn positions(
     loaded: &LoadedRobot,
     encoders: Option<&pb::Encoders>,
@@ -27,21 +33,28 @@ pub(crate) fn positions(
     let mut q = robot.home_positions();
     let Some(encoders) = encoders else { return Ok(q) };
     for (k, reading) in encoders.ports.iter().enumerate() {
-        loaded
-            .profile
-            .encoders
-            .apply(&reading.port, &reading.values_deg, &mut q)
-            .map_err(|e| invalid(&format!("{field}.ports[{k}]"), e))?;
+        let what = format!("{field}.ports[{k}]");
+        loaded.profile.encoders.apply(&reading.port, &reading.values_deg, &mut q).map_err(|e| invalid(&what, e))?;
+        check_joints(loaded, &q, &what)?;
     }
     for (name, value) in &encoders.joints_deg {
-        let what = format!("{field}.joints_deg[{name}]");
+        let what = format!("{field}.joints_deg[{}]", super::state::clip(name));
         let v = robot.variable_index(name).map_err(|e| invalid(&what, e))?;
         q[v] = finite(&what, *value)?.to_radians();
     }
+    check_joints(loaded, &q, field)?;
     Ok(q)
 }
 
-/// Decodes an image and checks it against the camera's size and the server's pixel limit.
+/// Refuses joint positions that are not finite or beyond ±[`MAX_JOINT_VALUE`], naming the joint.
+fn check_joints(loaded: &LoadedRobot, q: &[f64], field: &str) -> Result<(), Status> {
+    let Some(v) = q.iter().position(|v| !(v.is_finite() && v.abs() <= MAX_JOINT_VALUE)) else { return Ok(()) };
+    let joint = loaded.robot.joints().iter().find(|j| j.variable == Some(v)).map_or("?", |j| j.name.as_str());
+    Err(invalid(field, format!("joint '{joint}' comes out at {} (not finite or beyond ±{MAX_JOINT_VALUE})", q[v])))
+}
+
+/// Decodes an image and checks it against the camera's size and the server's pixel limit,
+/// both before any pixel buffer is made.
 pub(crate) fn image(
     image: Option<&pb::Image>,
     camera: &Camera,
@@ -51,65 +64,33 @@ pub(crate) fn image(
     use pb::image::Encoding;
     let image = image.ok_or_else(|| invalid(field, "no image"))?;
     let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
-    if u64::from(image.width) * u64::from(image.height) > max_pixels {
-        return Err(invalid(
-            field,
-            format!("{}×{} exceeds the server's --max-image-pixels {max_pixels}", image.width, image.height),
-        ));
+    let limits = SizeLimits::for_camera(max_pixels, w, h);
+    let wrong_size = |e: anyhow::Error| invalid(field, format!("{e:#} ('{}')", camera.name));
+    // Sizes given with a PNG or JPEG are checked before decoding, and against the decoded image.
+    if image.width != 0 || image.height != 0 {
+        limits.check(image.width, image.height).map_err(wrong_size)?;
     }
     let decoded = match Encoding::try_from(image.encoding).unwrap_or(Encoding::Unspecified) {
-        Encoding::Png => crate::recording::decode_png(std::io::Cursor::new(&image.data), field)
-            .map_err(|e| invalid(field, format!("{e:#}")))?,
-        Encoding::Jpeg => decode_jpeg(&image.data, max_pixels).map_err(|e| invalid(field, e))?,
+        Encoding::Png => decode_png(std::io::Cursor::new(&image.data), &limits).map_err(wrong_size)?,
+        Encoding::Jpeg => decode_jpeg(&image.data, &limits).map_err(wrong_size)?,
         Encoding::Raw8 => {
             let channels = if image.channels == 0 { 1 } else { image.channels };
-            let expected = u64::from(image.width) * u64::from(image.height) * u64::from(channels);
-            if image.data.len() as u64 != expected {
-                return Err(invalid(
-                    field,
-                    format!(
-                        "{} bytes for {}×{}×{channels} raw pixels ({expected} expected)",
-                        image.data.len(),
-                        image.width,
-                        image.height
-                    ),
-                ));
-            }
-            Image8 { width: image.width, height: image.height, channels, data: image.data.clone() }
-                .checked()
-                .map_err(|e| invalid(field, e))?
+            decode_raw8(&image.data, image.width, image.height, channels, &limits).map_err(wrong_size)?
         }
         Encoding::Unspecified => return Err(invalid(field, "encoding is not set (PNG, JPEG or RAW8)")),
     };
-    if u64::from(decoded.width) * u64::from(decoded.height) > max_pixels {
-        return Err(invalid(field, format!("the decoded image exceeds the server's --max-image-pixels {max_pixels}")));
-    }
-    if (decoded.width, decoded.height) != (w, h)
-        || (image.width != 0 && (image.width, image.height) != (decoded.width, decoded.height))
-    {
-        return Err(invalid(
-            field,
-            format!("the image is {}×{}, camera '{}' is {w}×{h}", decoded.width, decoded.height, camera.name),
-        ));
-    }
     Ok(decoded)
 }
 
-/// Decodes a grey or RGB JPEG, refusing (before allocating) one larger than `max_pixels`:
-/// the decoder itself has no limit, and a header can claim 65535 × 65535 pixels.
-fn decode_jpeg(data: &[u8], max_pixels: u64) -> Result<Image8, String> {
-    let mut decoder = jpeg_decoder::Decoder::new(std::io::Cursor::new(data));
-    decoder.set_max_decoding_buffer_size(usize::try_from(max_pixels.saturating_mul(3)).unwrap_or(usize::MAX));
-    let pixels = decoder.decode().map_err(|e| format!("not a JPEG: {e}"))?;
-    let info = decoder.info().ok_or("a JPEG without a header")?;
-    let channels = match info.pixel_format {
-        jpeg_decoder::PixelFormat::L8 => 1,
-        jpeg_decoder::PixelFormat::RGB24 => 3,
-        other => return Err(format!("JPEG pixel format {other:?} is not supported (grey or RGB)")),
-    };
-    Image8 { width: u32::from(info.width), height: u32::from(info.height), channels, data: pixels }
-        .checked()
-        .map_err(|e| e.to_string())
+/// A pose computed from a client's joints, refused when it is not finite.
+pub(crate) fn finite_pose(p: &Isometry3<f64>, field: &str) -> Result<pb::Pose, Status> {
+    let message = pose(p);
+    let values = [message.x_m, message.y_m, message.z_m, message.qw, message.qx, message.qy, message.qz];
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(message)
+    } else {
+        Err(invalid(field, "the joints give a pose that is not finite"))
+    }
 }
 
 pub(crate) fn pose(p: &Isometry3<f64>) -> pb::Pose {
@@ -122,7 +103,10 @@ pub(crate) fn isometry(p: Option<&pb::Pose>, field: &str) -> Result<Isometry3<f6
     let p = p.ok_or_else(|| invalid(field, "no pose"))?;
     let values = [p.x_m, p.y_m, p.z_m, p.qw, p.qx, p.qy, p.qz];
     for (name, v) in ["x_m", "y_m", "z_m", "qw", "qx", "qy", "qz"].iter().zip(values) {
-        finite(&format!("{field}.{name}"), v)?;
+        let what = format!("{field}.{name}");
+        if finite(&what, v)?.abs() > 1e4 {
+            return Err(invalid(&what, format!("{v} is beyond ±10⁴")));
+        }
     }
     let q = Quaternion::new(p.qw, p.qx, p.qy, p.qz);
     if q.norm() < 1e-6 {
@@ -131,13 +115,18 @@ pub(crate) fn isometry(p: Option<&pb::Pose>, field: &str) -> Result<Isometry3<f6
     Ok(Isometry3::from_parts(Translation3::new(p.x_m, p.y_m, p.z_m), UnitQuaternion::from_quaternion(q)))
 }
 
+/// A gaze in radians; each angle must be finite and within ±360°.
 pub(crate) fn gaze(g: Option<&pb::Gaze>, field: &str) -> Result<[f64; 3], Status> {
     let g = g.ok_or_else(|| invalid(field, "no gaze"))?;
-    Ok([
-        finite(&format!("{field}.yaw_deg"), g.yaw_deg)?.to_radians(),
-        finite(&format!("{field}.pitch_deg"), g.pitch_deg)?.to_radians(),
-        finite(&format!("{field}.vergence_deg"), g.vergence_deg)?.to_radians(),
-    ])
+    let angle = |name: &str, v: f64| -> Result<f64, Status> {
+        let what = format!("{field}.{name}");
+        let v = finite(&what, v)?;
+        if v.abs() > 360.0 {
+            return Err(invalid(&what, format!("{v}° is beyond ±360°")));
+        }
+        Ok(v.to_radians())
+    };
+    Ok([angle("yaw_deg", g.yaw_deg)?, angle("pitch_deg", g.pitch_deg)?, angle("vergence_deg", g.vergence_deg)?])
 }
 
 pub(crate) fn gaze_deg(g: &[f64; 3]) -> pb::Gaze {
@@ -171,14 +160,10 @@ mod tests {
         let error = image(Some(&message), camera, 1000, "frame.images[0].image").expect_err("over the limit");
         assert_eq!(error.code(), tonic::Code::InvalidArgument);
         assert!(error.message().starts_with("frame.images[0].image"), "{}", error.message());
-        assert!(
-            error.message().contains("exceeds maximum allowed size"),
-            "the decoder stopped it: {}",
-            error.message()
-        );
+        assert!(error.message().contains("exceeds the limit"), "the header check stopped it: {}", error.message());
         let wrong = pb::Image { data: jpeg(64, 48), ..message.clone() };
         let error = image(Some(&wrong), camera, 1 << 24, "f").expect_err("wrong size");
-        assert!(error.message().contains("camera 'left' is 320×240"), "{}", error.message());
+        assert!(error.message().contains("the camera is 320×240"), "{}", error.message());
         let broken = pb::Image { data: b"not a jpeg".to_vec(), ..message };
         assert!(image(Some(&broken), camera, 1 << 24, "f").expect_err("broken").message().contains("not a JPEG"));
     }

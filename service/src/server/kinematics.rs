@@ -8,7 +8,7 @@ use bodyschema_proto::v1 as pb;
 use tonic::Status;
 
 use super::convert::{invalid, positions};
-use super::state::{RobotEntry, ServerState, lock};
+use super::state::{RobotEntry, ServerState, clip, lock};
 
 /// The robot, the measured and the calibrated joint positions, the joints the offsets are
 /// for and the offsets applied (none without a session or before its first estimate).
@@ -40,14 +40,18 @@ impl Kinematics {
             let name = arm.name.clone();
             (robot, name, joints, Vec::new())
         } else {
+            // The session's last published estimate: never waits for a frame in work.
             let session = state.session(session_id, "session_id")?;
-            let session = lock(&session)?;
-            if !arm.is_empty() && arm != session.arm {
-                return Err(invalid("arm", format!("the session calibrates the {} arm, not '{arm}'", session.arm)));
+            let info = &session.info;
+            if !arm.is_empty() && arm != info.arm {
+                return Err(invalid(
+                    "arm",
+                    format!("the session calibrates the {} arm, not '{}'", info.arm, clip(arm)),
+                ));
             }
-            let robot = state.robot(&session.robot, "robot")?;
-            let offsets = session.calibrator.estimate().map(|e| e.offsets.clone()).unwrap_or_default();
-            (robot, session.arm.clone(), session.calibrator.offsets().clone(), offsets)
+            let robot = state.robot(&info.robot, "robot")?;
+            let offsets = lock(&session.published)?.offsets.clone();
+            (robot, info.arm.clone(), session.joints.clone(), offsets)
         };
         let measured = positions(&robot.loaded, encoders, "encoders")?;
         let mut calibrated = measured.clone();
@@ -68,7 +72,7 @@ pub(crate) fn camera_index(robot: &RobotEntry, name: &str) -> Result<usize, Stat
     }
     cameras.iter().position(|c| c.name == name).ok_or_else(|| {
         let known: Vec<_> = cameras.iter().map(|c| c.name.as_str()).collect();
-        Status::not_found(format!("camera: no camera '{name}' ({})", known.join(", ")))
+        Status::not_found(format!("camera: no camera '{}' ({})", clip(name), known.join(", ")))
     })
 }
 

@@ -1,13 +1,20 @@
 //! `bodyschema serve`: the gRPC server. `main` only wires; each service is a struct over the
-//! shared [`ServerState`] that delegates to library code.
+//! shared [`ServerState`] that delegates to library code. [`lifecycle`] holds what a server
+//! does once: the data-dir lock, restoring (or quarantining) stored state, the shutdown.
 
+mod auth;
 mod calibration;
+mod connections;
 mod convert;
+mod filter_settings;
 mod hand_pose;
 mod kinematics;
+mod lifecycle;
 mod reachability;
+mod renderer_cache;
 mod robot;
 mod servo;
+mod sessions;
 mod state;
 mod store;
 
@@ -15,9 +22,9 @@ use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::reach::map::ReachabilityMap;
 use bodyschema_proto::v1::calibration_server::CalibrationServer;
 use bodyschema_proto::v1::hand_pose_server::HandPoseServer;
 use bodyschema_proto::v1::reachability_server::ReachabilityServer;
@@ -27,13 +34,16 @@ use bodyschema_renderer::{AdapterChoice, Gpu};
 use prost::Message;
 use tokio::sync::Semaphore;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
-use tonic::{Request, Status};
 
-use self::state::{ArmEntry, ArmReach, Limits, RobotEntry, ServerState};
+use self::connections::ConnectionLimits;
+use self::renderer_cache::RendererCache;
+use self::sessions::SessionTable;
+use self::state::{Limits, ServerState};
 use crate::robot_args::RobotArgs;
-use bodyschema_calib::reach::ReachSetup;
-use bodyschema_model::HandGeometry;
+use crate::set_files::SetFiles;
 
+/// `bodyschema serve`'s flags: where it listens and keeps its state, and the limits that keep
+/// one client from exhausting it (each error a client gets names the flag it ran into).
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {
     #[command(flatten)]
@@ -41,9 +51,13 @@ pub struct ServeArgs {
     /// Address to listen on (port 0: any free port; the address is printed)
     #[arg(long, default_value = "127.0.0.1:50051")]
     listen: SocketAddr,
-    /// Folder for the server's state
+    /// Folder for the server's state (one server per folder: a lock file refuses a second)
     #[arg(long, value_name = "DIR")]
     data_dir: PathBuf,
+    /// Folder Replay reads recorded sets from (paths relative to it; no symbolic links);
+    /// without it Replay is off
+    #[arg(long, value_name = "DIR")]
+    sets_dir: Option<PathBuf>,
     /// TLS certificate and key (PEM); required to listen on a non-loopback address
     #[arg(long, value_name = "FILE", requires = "tls_key")]
     tls_cert: Option<PathBuf>,
@@ -55,125 +69,113 @@ pub struct ServeArgs {
     /// A file holding the bearer token every call must carry (`authorization: Bearer TOKEN`)
     #[arg(long, value_name = "FILE")]
     token_file: Option<PathBuf>,
-    /// Calibration sessions held at once
+    /// Calibration sessions held at once (also when stored ones are resumed)
     #[arg(long, default_value_t = 16)]
     max_sessions: usize,
     /// Particles a session may ask for
     #[arg(long, default_value_t = 2000)]
     max_particles: usize,
-    /// Pixels of one image
+    /// Views one frame of a session renders: particles × cameras × window
+    #[arg(long, default_value_t = 16_000)]
+    max_views_per_frame: usize,
+    /// Frames a session keeps for its window: (window − 1) × window_spacing
+    #[arg(long, default_value_t = 64)]
+    max_window_frames: usize,
+    /// Pixels of one image (checked against the header before decoding)
     #[arg(long, default_value_t = 4096 * 4096)]
     max_image_pixels: u64,
     /// Size of one request message (bytes)
-    #[arg(long, default_value_t = 64 << 20)]
+    #[arg(long, default_value_t = 16 << 20)]
     max_message_bytes: usize,
+    /// Frames the server holds at once, read and waiting or in work (a stream is read from
+    /// only when there is room)
+    #[arg(long, default_value_t = 16)]
+    max_queued_frames: usize,
+    /// Frames of one session waiting or in work (more: RESOURCE_EXHAUSTED)
+    #[arg(long, default_value_t = 2)]
+    max_session_queue: usize,
     /// GPU jobs (frames, renders) run at once; the rest wait their turn in arrival order
     #[arg(long, default_value_t = 2)]
     gpu_jobs: usize,
+    /// CPU jobs (image decoding, kinematics, maps) run at once [default: the CPU cores]
+    #[arg(long)]
+    cpu_jobs: Option<usize>,
+    /// Memory the sessions' shared renderers may take (bytes, counted at 6 per atlas pixel)
+    #[arg(long, default_value_t = 2 << 30)]
+    max_renderer_bytes: u64,
+    /// TCP connections held at once
+    #[arg(long, default_value_t = 256)]
+    max_connections: usize,
+    /// TCP connections held at once from one address
+    #[arg(long, default_value_t = 64)]
+    max_connections_per_ip: usize,
+    /// Concurrent calls (HTTP/2 streams) on one connection
+    #[arg(long, default_value_t = 32)]
+    max_streams_per_connection: u32,
+    /// Seconds a new connection has to send its first bytes
+    #[arg(long, default_value_t = 10)]
+    handshake_timeout_s: u64,
+    /// Seconds a connection may send nothing (keep-alive pings are sent every 30 s)
+    #[arg(long, default_value_t = 300)]
+    idle_timeout_s: u64,
+    /// Entries one History call returns at most
+    #[arg(long, default_value_t = 10_000)]
+    max_history_page: usize,
+    /// Attempts one reachability map holds
+    #[arg(long, default_value_t = 20_000)]
+    max_map_attempts: usize,
+    /// Largest file Replay reads from a set (bytes)
+    #[arg(long, default_value_t = crate::set_files::DEFAULT_MAX_FILE_BYTES)]
+    max_set_file_bytes: u64,
 }
 
-/// The token check every call goes through, before any state is touched.
-fn authenticate(token: Option<Arc<str>>) -> impl Fn(Request<()>) -> Result<Request<()>, Status> + Clone {
-    move |request: Request<()>| {
-        let Some(token) = &token else { return Ok(request) };
-        let given = request.metadata().get("authorization").and_then(|v| v.to_str().ok()).unwrap_or_default();
-        match given.strip_prefix("Bearer ") {
-            Some(t) if t.as_bytes() == token.as_bytes() => Ok(request),
-            _ => Err(Status::unauthenticated("a valid `authorization: Bearer TOKEN` is required")),
+impl ServeArgs {
+    fn limits(&self) -> Limits {
+        Limits {
+            max_sessions: self.max_sessions,
+            max_particles: self.max_particles,
+            max_image_pixels: self.max_image_pixels,
+            max_message_bytes: self.max_message_bytes,
+            max_views_per_frame: self.max_views_per_frame,
+            max_window_frames: self.max_window_frames,
+            max_session_queue: self.max_session_queue,
+            max_history: self.max_history_page,
+            max_map_attempts: self.max_map_attempts,
         }
     }
-}
 
-/// The robot and its arms' maps: the stored map of an arm when there is one, else an empty
-/// map over the arm's gaze box.
-fn robot_entry(args: &RobotArgs, store: &store::Store) -> Result<RobotEntry> {
-    let loaded = args.load(true)?;
-    let mut arms = Vec::new();
-    for arm in &loaded.profile.arms {
-        let hand = HandGeometry::new(&loaded.robot, &loaded.profile.cameras, &arm.hand, &arm.fingertips)
-            .inspect_err(|e| tracing::warn!(arm = %arm.name, "HandPose is off for this arm: {e:#}"))
-            .ok();
-        // An arm without a gaze box (or a robot without a stereo head) serves no map.
-        let reach = match ReachSetup::new(&loaded.robot, &loaded.profile, &arm.name) {
-            Ok(setup) => {
-                let body = setup.whole_body()?;
-                let map = match store.map(&loaded.profile.name, &arm.name)? {
-                    Some((json, revision)) => {
-                        let map = ReachabilityMap::from_json(&json)
-                            .with_context(|| format!("the stored {} arm map (revision {revision})", arm.name))?;
-                        tracing::info!(arm = %arm.name, revision, attempts = map.attempts().len(), "map restored");
-                        map
-                    }
-                    None => ReachabilityMap::new(&arm.name, setup.lower, setup.upper)?,
-                };
-                Some(ArmReach { body, map: Mutex::new(map) })
-            }
-            Err(e) => {
-                tracing::warn!(arm = %arm.name, "Reachability is off for this arm: {e}");
-                None
-            }
-        };
-        arms.push(ArmEntry { name: arm.name.clone(), hand, reach });
-    }
-    Ok(RobotEntry { loaded, arms })
-}
-
-async fn resume_session(state: &Arc<ServerState>, row: &store::StoredSession) -> Result<state::Session> {
-    let request = bodyschema_proto::v1::CreateSessionRequest::decode(row.request.as_slice())
-        .context("its creation request does not decode")?;
-    let (mut session, _) = calibration::open_session(state, &request, row.id.clone())
-        .await
-        .map_err(|e| anyhow::anyhow!("{}", e.message()))?;
-    let progress = &row.progress;
-    if let Some(snapshot) = &progress.filter_snapshot {
-        session.calibrator.restore_filter(snapshot)?;
-    }
-    (session.last_frame_used, session.last_timestamp_s) = (progress.last_frame_used, progress.last_timestamp_s);
-    Ok(session)
-}
-
-/// Rebuilds the stored sessions, each with its particle cloud where it was.
-async fn resume_sessions(state: &Arc<ServerState>) -> Result<()> {
-    let stored = state::lock(&state.store).map_err(|e| anyhow::anyhow!("{e}"))?.sessions()?;
-    for row in stored {
-        // A session that cannot come back (its robot is no longer served, its snapshot does not
-        // fit) is left in the database and named in the log; the others resume.
-        match resume_session(state, &row).await {
-            Ok(session) => {
-                tracing::info!(session = %row.id, frames_used = session.calibrator.filter().frames_used(), "session resumed");
-                state::lock(&state.sessions)
-                    .map_err(|e| anyhow::anyhow!("{e}"))?
-                    .insert(row.id.clone(), Arc::new(Mutex::new(session)));
-            }
-            Err(e) => tracing::error!(session = %row.id, "cannot resume the stored session: {e:#}"),
+    fn connection_limits(&self) -> ConnectionLimits {
+        ConnectionLimits {
+            total: self.max_connections,
+            per_ip: self.max_connections_per_ip,
+            handshake: Duration::from_secs(self.handshake_timeout_s),
+            idle: Duration::from_secs(self.idle_timeout_s),
         }
     }
-    Ok(())
-}
 
-async fn shutdown_signal() {
-    let interrupt = tokio::signal::ctrl_c();
-    #[cfg(unix)]
-    {
-        let mut terminate = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(s) => s,
-            Err(e) => {
-                tracing::warn!("cannot listen for SIGTERM: {e}");
-                let _ = interrupt.await;
-                return;
-            }
-        };
-        tokio::select! {
-            _ = interrupt => {}
-            _ = terminate.recv() => {}
+    /// Refuses limits of 0 (every one must let something through).
+    fn check(&self) -> Result<()> {
+        let counts = [
+            ("--gpu-jobs", self.gpu_jobs),
+            ("--max-queued-frames", self.max_queued_frames),
+            ("--max-session-queue", self.max_session_queue),
+            ("--max-connections", self.max_connections),
+            ("--max-connections-per-ip", self.max_connections_per_ip),
+            ("--max-streams-per-connection", self.max_streams_per_connection as usize),
+            ("--handshake-timeout-s", self.handshake_timeout_s as usize),
+            ("--idle-timeout-s", self.idle_timeout_s as usize),
+        ];
+        if let Some((flag, _)) = counts.iter().find(|(_, v)| *v == 0) {
+            bail!("{flag} must be at least 1");
         }
+        if self.cpu_jobs == Some(0) {
+            bail!("--cpu-jobs must be at least 1");
+        }
+        Ok(())
     }
-    #[cfg(not(unix))]
-    let _ = interrupt.await;
-    tracing::info!("shutting down: finishing the calls in flight");
 }
 
-pub fn run(args: ServeArgs) -> Result<()> {
+fn tls_config(args: &ServeArgs) -> Result<Option<ServerTlsConfig>> {
     let tls = match (&args.tls_cert, &args.tls_key) {
         (Some(cert), Some(key)) => {
             let cert = std::fs::read(cert).with_context(|| format!("cannot read --tls-cert {}", cert.display()))?;
@@ -188,58 +190,76 @@ pub fn run(args: ServeArgs) -> Result<()> {
             args.listen
         );
     }
-    let token: Option<Arc<str>> = match &args.token_file {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read --token-file {}", path.display()))?;
-            let token = text.trim();
-            if token.is_empty() {
-                bail!("--token-file {} is empty", path.display());
-            }
-            Some(token.into())
-        }
-        None => None,
-    };
-    if args.gpu_jobs == 0 {
-        bail!("--gpu-jobs must be at least 1");
+    Ok(tls)
+}
+
+fn token(args: &ServeArgs) -> Result<Option<Arc<str>>> {
+    let Some(path) = &args.token_file else { return Ok(None) };
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read --token-file {}", path.display()))?;
+    let token = text.trim();
+    if token.is_empty() {
+        bail!("--token-file {} is empty", path.display());
     }
+    Ok(Some(token.into()))
+}
+
+pub fn run(args: ServeArgs) -> Result<()> {
+    args.check()?;
+    let tls = tls_config(&args)?;
+    let token = token(&args)?;
     std::fs::create_dir_all(&args.data_dir)
         .with_context(|| format!("cannot create --data-dir {}", args.data_dir.display()))?;
-    let store = store::Store::open(&args.data_dir)?;
+    // Held until the process ends: a second server on the folder is refused.
+    let _lock = lifecycle::lock_data_dir(&args.data_dir)?;
+    let sets = match &args.sets_dir {
+        Some(dir) => Some(
+            SetFiles::under(dir, args.max_set_file_bytes, args.max_image_pixels)
+                .with_context(|| format!("--sets-dir {}", dir.display()))?,
+        ),
+        None => None,
+    };
+    let mut store = store::Store::open(&args.data_dir)?;
     tracing::info!(data_dir = %args.data_dir.display(), schema = store.schema_version()?, "database open");
-    let entry = robot_entry(&args.robot, &store)?;
+    let entry = lifecycle::robot_entry(&args.robot, &mut store)?;
     let name = entry.loaded.profile.name.clone();
     store.put_robot(&name, &robot::describe(&entry).encode_to_vec())?;
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     tracing::info!(robot = %name, adapter = %gpu.report, "loaded");
+    let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let (stop, stopping) = tokio::sync::watch::channel(false);
     let state = Arc::new(ServerState {
         robots: HashMap::from([(name.clone(), Arc::new(entry))]),
         default_robot: name,
         gpu,
-        sessions: Mutex::new(HashMap::new()),
-        gpu_jobs: Semaphore::new(args.gpu_jobs),
-        limits: Limits {
-            max_sessions: args.max_sessions,
-            max_particles: args.max_particles,
-            max_image_pixels: args.max_image_pixels,
-            max_message_bytes: args.max_message_bytes,
-        },
+        sessions: Mutex::new(SessionTable::default()),
+        gpu_jobs: Arc::new(Semaphore::new(args.gpu_jobs)),
+        cpu_jobs: Arc::new(Semaphore::new(args.cpu_jobs.unwrap_or(cores))),
+        frame_queue: Arc::new(Semaphore::new(args.max_queued_frames)),
+        limits: args.limits(),
         store: Mutex::new(store),
-        renderers: Mutex::new(HashMap::new()),
+        renderers: Mutex::new(RendererCache::new(args.max_renderer_bytes)),
+        sets,
+        shutdown: stopping,
     });
     let runtime =
         tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start the runtime")?;
-    runtime.block_on(async {
-        resume_sessions(&state).await?;
-        serve(args.listen, tls, token, state).await
-    })
+    let served = runtime.block_on(async {
+        lifecycle::resume_sessions(&state).await?;
+        serve(&args, tls, token, state, stop).await
+    });
+    // Work still running on blocking threads (a frame on the GPU) is left behind: each save is
+    // one transaction, so at most that frame is lost.
+    runtime.shutdown_timeout(Duration::from_millis(500));
+    tracing::info!("stopped");
+    served
 }
 
 async fn serve(
-    listen: SocketAddr,
+    args: &ServeArgs,
     tls: Option<ServerTlsConfig>,
     token: Option<Arc<str>>,
     state: Arc<ServerState>,
+    stop: tokio::sync::watch::Sender<bool>,
 ) -> Result<()> {
     let limit = state.limits.max_message_bytes;
     let (health, health_service) = tonic_health::server::health_reporter();
@@ -256,14 +276,19 @@ async fn serve(
     // v1 for grpcurl and current clients, v1alpha for older ones (grpcio-reflection).
     let reflection_v1 = reflection().build_v1().context("reflection")?;
     let reflection_v1alpha = reflection().build_v1alpha().context("reflection")?;
+    let listen = args.listen;
     let listener = tokio::net::TcpListener::bind(listen).await.with_context(|| format!("cannot listen on {listen}"))?;
     let address = listener.local_addr()?;
-    let mut server = Server::builder();
+    let mut server = Server::builder()
+        .max_concurrent_streams(args.max_streams_per_connection)
+        .http2_keepalive_interval(Some(Duration::from_secs(30)))
+        .http2_keepalive_timeout(Some(Duration::from_secs(20)))
+        .http2_max_header_list_size(64 << 10);
     if let Some(tls) = tls {
         server = server.tls_config(tls).context("TLS")?;
     }
     let router = server
-        .layer(tonic::service::InterceptorLayer::new(authenticate(token)))
+        .layer(tonic::service::InterceptorLayer::new(auth::authenticate(token)))
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
@@ -285,10 +310,23 @@ async fn serve(
     use std::io::Write as _;
     let _ = std::io::stdout().flush();
     tracing::info!(%address, "serving");
-    router
-        .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown_signal())
-        .await
-        .context("the server failed")?;
-    tracing::info!("stopped");
+    let incoming = connections::admitted(listener, args.connection_limits());
+    tokio::spawn(async move {
+        lifecycle::shutdown_signal().await;
+        let _ = stop.send(true);
+    });
+    let mut signalled = state.shutdown.clone();
+    let serving = router.serve_with_incoming_shutdown(incoming, async move {
+        let _ = signalled.wait_for(|stop| *stop).await;
+    });
+    let mut signalled = state.shutdown.clone();
+    let deadline = async move {
+        let _ = signalled.wait_for(|stop| *stop).await;
+        tokio::time::sleep(lifecycle::SHUTDOWN_GRACE).await;
+    };
+    tokio::select! {
+        served = serving => served.context("the server failed")?,
+        _ = deadline => tracing::warn!("calls still open {:?} after the signal: stopping without them", lifecycle::SHUTDOWN_GRACE),
+    }
     Ok(())
 }

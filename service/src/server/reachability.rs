@@ -9,10 +9,10 @@ use bodyschema_proto::v1::reachability_server::Reachability;
 use tonic::{Request, Response, Status};
 
 use super::convert::{finite, gaze, gaze_deg, invalid};
-use super::state::{ArmEntry, RobotEntry, ServerState, lock};
+use super::state::{ArmEntry, RobotEntry, ServerState, clip, lock};
 
 /// Most gaze configurations one `Query` may ask about.
-const MAX_QUERIES: usize = 100_000;
+const MAX_QUERIES: usize = 10_000;
 
 #[derive(Debug, Clone)]
 pub(crate) struct ReachabilityService {
@@ -40,11 +40,72 @@ fn info(robot: &RobotEntry, arm: &ArmEntry, map: &ReachabilityMap) -> pb::MapInf
     }
 }
 
-/// Writes the map to the database (under its lock, so stored revisions follow updates).
-fn store_map(state: &ServerState, robot: &RobotEntry, arm: &ArmEntry, map: &ReachabilityMap) -> Result<(), Status> {
-    lock(&state.store)?
-        .put_map(&robot.loaded.profile.name, &arm.name, &map.to_json().map_err(|e| Status::internal(e.to_string()))?)
-        .map_err(|e| Status::internal(format!("cannot store the map: {e:#}")))
+/// The map as JSON after it has been read back: a map with a value that is not finite (JSON
+/// null) or out of range is refused before it is stored or used.
+fn checked_json(map: &ReachabilityMap, field: &str) -> Result<String, Status> {
+    let json = map.to_json().map_err(|e| invalid(field, e))?;
+    ReachabilityMap::from_json(&json).map_err(|e| invalid(field, format!("the map would not be valid: {e}")))?;
+    Ok(json)
+}
+
+/// Writes the map to the database (under the map's lock, so stored revisions follow updates).
+fn store_map(state: &ServerState, robot: &RobotEntry, arm: &ArmEntry, json: &str) -> Result<(), Status> {
+    lock(&state.store)?.put_map(&robot.loaded.profile.name, &arm.name, json).map_err(|e| {
+        tracing::error!(arm = %arm.name, "cannot store the map: {e:#}");
+        Status::internal("cannot store the map (see the server's log); the map is as it was")
+    })
+}
+
+/// Refuses a gaze outside the map's box, naming the axis.
+fn inside_box(map: &ReachabilityMap, gaze: &[f64; 3], field: &str) -> Result<(), Status> {
+    for (k, name) in ["yaw_deg", "pitch_deg", "vergence_deg"].iter().enumerate() {
+        let (lower, upper) = (map.lower[k], map.upper[k]);
+        // A gaze sent back in degrees as the box was given may be off by a rounding.
+        if !(lower - 1e-9..=upper + 1e-9).contains(&gaze[k]) {
+            return Err(invalid(
+                &format!("{field}.{name}"),
+                format!(
+                    "{:.3}° is outside the map's box [{:.3}, {:.3}]°",
+                    gaze[k].to_degrees(),
+                    lower.to_degrees(),
+                    upper.to_degrees()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Learns one attempt on a copy of the map, checks and stores the copy, then keeps it: a
+/// refused or failed update leaves the map as it was.
+fn learn(
+    state: &ServerState,
+    robot: &RobotEntry,
+    arm: &str,
+    attempt: Attempt,
+) -> Result<pb::ReportOutcomeResponse, Status> {
+    let (entry, reach) = robot.arm_reach(arm, "map.arm")?;
+    let mut map = reach.map.write().map_err(|_| poisoned())?;
+    inside_box(&map, &attempt.gaze, "gaze")?;
+    let max = state.limits.max_map_attempts;
+    if map.attempts().len() >= max {
+        return Err(Status::resource_exhausted(format!(
+            "the {} arm's map holds the server's --max-map-attempts {max} attempts; save it, load a thinned one \
+             or restart the server with a higher limit",
+            entry.name
+        )));
+    }
+    let mut next = map.clone();
+    next.update(attempt).map_err(|e| map_error("r", e))?;
+    let json = checked_json(&next, "r")?;
+    let r_after = next.r(&attempt.gaze).map_err(|e| map_error("gaze", e))?;
+    store_map(state, robot, entry, &json)?;
+    *map = next;
+    Ok(pb::ReportOutcomeResponse { map: Some(info(robot, entry, &map)), r_after })
+}
+
+fn poisoned() -> Status {
+    Status::internal("a previous request failed mid-update; restart the server")
 }
 
 fn per_degree(gradient: &[f64; 3]) -> pb::Gaze {
@@ -54,6 +115,27 @@ fn per_degree(gradient: &[f64; 3]) -> pb::Gaze {
 
 fn map_error(field: &str, e: impl std::fmt::Display) -> Status {
     invalid(field, e)
+}
+
+/// R and its gradient at each gaze; an answer that is not finite is refused.
+fn estimates(map: &ReachabilityMap, gazes: &[[f64; 3]]) -> Result<Vec<pb::ReachabilityEstimate>, Status> {
+    gazes
+        .iter()
+        .enumerate()
+        .map(|(k, g)| {
+            let field = format!("gaze[{k}]");
+            let e = map.estimate(g).map_err(|e| map_error(&field, e))?;
+            if !(e.r.is_finite() && e.gradient.iter().all(|v| v.is_finite())) {
+                return Err(invalid(&field, "the map's estimate there is not finite"));
+            }
+            Ok(pb::ReachabilityEstimate {
+                r: e.r,
+                gradient_per_deg: Some(per_degree(&e.gradient)),
+                confidence: e.std,
+                inside: e.inside,
+            })
+        })
+        .collect()
 }
 
 #[tonic::async_trait]
@@ -73,20 +155,14 @@ impl Reachability for ReachabilityService {
             .enumerate()
             .map(|(k, g)| gaze(Some(g), &format!("gaze[{k}]")))
             .collect::<Result<_, _>>()?;
-        let map = lock(&robot.arm_reach(&arm, "map.arm")?.1.map)?;
-        let results = gazes
-            .iter()
-            .enumerate()
-            .map(|(k, g)| {
-                let e = map.estimate(g).map_err(|e| map_error(&format!("gaze[{k}]"), e))?;
-                Ok(pb::ReachabilityEstimate {
-                    r: e.r,
-                    gradient_per_deg: Some(per_degree(&e.gradient)),
-                    confidence: e.std,
-                    inside: e.inside,
-                })
+        // Off the async workers: where no field is active the map scans its attempts per gaze.
+        let results = self
+            .state
+            .on_cpu("the query", move || {
+                let map = robot.arm_reach(&arm, "map.arm")?.1.map.read().map_err(|_| poisoned())?;
+                estimates(&map, &gazes)
             })
-            .collect::<Result<_, Status>>()?;
+            .await?;
         Ok(Response::new(pb::QueryResponse { results }))
     }
 
@@ -98,19 +174,15 @@ impl Reachability for ReachabilityService {
         let (robot, arm) = self.entry(request.map.as_ref())?;
         let g = gaze(request.gaze.as_ref(), "gaze")?;
         let r = finite("r", request.r)?;
+        if !(0.0..=1.0).contains(&r) {
+            return Err(invalid("r", format!("{r} is outside [0, 1]")));
+        }
         let state = Arc::clone(&self.state);
         // Off the async workers: an update that lands on a refit (the attempts doubled)
         // relearns the whole map, and the map is written to the store.
-        tokio::task::spawn_blocking(move || {
-            let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
-            let mut map = lock(&reach.map)?;
-            map.update(Attempt { gaze: g, r, reached: request.reached }).map_err(|e| map_error("r", e))?;
-            store_map(&state, &robot, entry, &map)?;
-            let r_after = map.r(&g).map_err(|e| map_error("gaze", e))?;
-            Ok(Response::new(pb::ReportOutcomeResponse { map: Some(info(&robot, entry, &map)), r_after }))
-        })
-        .await
-        .map_err(|e| Status::internal(format!("the map update failed: {e}")))?
+        let attempt = Attempt { gaze: g, r, reached: request.reached };
+        let answer = self.state.on_cpu("the map update", move || learn(&state, &robot, &arm, attempt)).await?;
+        Ok(Response::new(answer))
     }
 
     async fn suggest(&self, request: Request<pb::SuggestRequest>) -> Result<Response<pb::SuggestResponse>, Status> {
@@ -119,25 +191,34 @@ impl Reachability for ReachabilityService {
         let g = gaze(request.gaze.as_ref(), "gaze")?;
         let defaults = PrepareConfig::default();
         let confidence_weight = finite("confidence_weight", request.confidence_weight.unwrap_or(defaults.std_weight))?;
-        if confidence_weight < 0.0 {
-            return Err(invalid("confidence_weight", format!("{confidence_weight} is negative")));
+        if !(0.0..=1e6).contains(&confidence_weight) {
+            return Err(invalid("confidence_weight", format!("{confidence_weight} is not in [0, 10⁶]")));
         }
-        let config = PrepareConfig {
-            r_max: finite("r_max", request.r_max.unwrap_or(1.0))?,
-            std_weight: confidence_weight,
-            ..defaults
-        };
-        let (_, reach) = robot.arm_reach(&arm, "map.arm")?;
-        let map = lock(&reach.map)?;
-        let estimate = map.estimate(&g).map_err(|e| map_error("gaze", e))?;
-        let (gaze_velocity, torso) = reach.body.preparatory_motion(&map, &g, &estimate, &config);
-        Ok(Response::new(pb::SuggestResponse {
-            r: estimate.r,
-            gaze_velocity_deg_s: Some(gaze_deg(&[gaze_velocity[0], gaze_velocity[1], gaze_velocity[2]])),
-            torso_yaw_deg_s: torso[0].to_degrees(),
-            torso_pitch_deg_s: torso[1].to_degrees(),
-            torso_roll_deg_s: torso[2].to_degrees(),
-        }))
+        let r_max = finite("r_max", request.r_max.unwrap_or(1.0))?;
+        if !(0.0..=1.0).contains(&r_max) {
+            return Err(invalid("r_max", format!("{r_max} is outside [0, 1]")));
+        }
+        let config = PrepareConfig { r_max, std_weight: confidence_weight, ..defaults };
+        let answer = self
+            .state
+            .on_cpu("the suggestion", move || {
+                let (_, reach) = robot.arm_reach(&arm, "map.arm")?;
+                let map = reach.map.read().map_err(|_| poisoned())?;
+                let estimate = map.estimate(&g).map_err(|e| map_error("gaze", e))?;
+                let (gaze_velocity, torso) = reach.body.preparatory_motion(&map, &g, &estimate, &config);
+                if !gaze_velocity.iter().chain(torso.iter()).all(|v| v.is_finite()) {
+                    return Err(invalid("gaze", "the map's slope there is not finite"));
+                }
+                Ok(pb::SuggestResponse {
+                    r: estimate.r,
+                    gaze_velocity_deg_s: Some(gaze_deg(&[gaze_velocity[0], gaze_velocity[1], gaze_velocity[2]])),
+                    torso_yaw_deg_s: torso[0].to_degrees(),
+                    torso_pitch_deg_s: torso[1].to_degrees(),
+                    torso_roll_deg_s: torso[2].to_degrees(),
+                })
+            })
+            .await?;
+        Ok(Response::new(answer))
     }
 
     async fn export_slice(
@@ -148,42 +229,84 @@ impl Reachability for ReachabilityService {
         let (robot, arm) = self.entry(request.map.as_ref())?;
         let pitch = finite("pitch_deg", request.pitch_deg)?;
         let tolerance = finite("tolerance_deg", request.tolerance_deg.unwrap_or(4.0))?;
-        let map = lock(&robot.arm_reach(&arm, "map.arm")?.1.map)?.clone();
-        let (png, _) = tokio::task::spawn_blocking(move || crate::map_slice::slice_png(&map, pitch, tolerance))
-            .await
-            .map_err(|e| Status::internal(format!("drawing the slice failed: {e}")))?
-            .map_err(|e| invalid("pitch_deg", format!("{e:#}")))?;
+        if pitch.abs() > 360.0 || !(0.0..=360.0).contains(&tolerance) {
+            return Err(invalid("pitch_deg", "pitch beyond ±360° or tolerance outside [0, 360]°"));
+        }
+        let png = self
+            .state
+            .on_cpu("drawing the slice", move || {
+                let map = robot.arm_reach(&arm, "map.arm")?.1.map.read().map_err(|_| poisoned())?;
+                crate::map_slice::slice_png(&map, pitch, tolerance)
+                    .map(|(png, _)| png)
+                    .map_err(|e| invalid("pitch_deg", format!("{e:#}")))
+            })
+            .await?;
         Ok(Response::new(pb::ExportSliceResponse { png }))
     }
 
     async fn save_map(&self, request: Request<pb::MapRef>) -> Result<Response<pb::MapBlob>, Status> {
         let (robot, arm) = self.entry(Some(request.get_ref()))?;
-        let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
-        let json = lock(&reach.map)?.to_json().map_err(|e| Status::internal(e.to_string()))?.into_bytes();
-        let map = Some(pb::MapRef { robot: robot.loaded.profile.name.clone(), arm: entry.name.clone() });
-        Ok(Response::new(pb::MapBlob { map, json }))
+        let answer = self
+            .state
+            .on_cpu("saving the map", move || {
+                let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
+                let json =
+                    reach.map.read().map_err(|_| poisoned())?.to_json().map_err(|e| Status::internal(e.to_string()))?;
+                let map = Some(pb::MapRef { robot: robot.loaded.profile.name.clone(), arm: entry.name.clone() });
+                Ok(pb::MapBlob { map, json: json.into_bytes() })
+            })
+            .await?;
+        Ok(Response::new(answer))
     }
 
     async fn load_map(&self, request: Request<pb::MapBlob>) -> Result<Response<pb::MapInfo>, Status> {
         let request = request.into_inner();
         let (robot, arm) = self.entry(request.map.as_ref())?;
-        let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
-        let text = std::str::from_utf8(&request.json).map_err(|e| invalid("json", e))?;
-        let map = ReachabilityMap::from_json(text).map_err(|e| invalid("json", e))?;
-        if map.arm != entry.name {
-            return Err(invalid("json", format!("the map is for the {} arm, not the {} arm", map.arm, entry.name)));
-        }
-        let answer = info(&robot, entry, &map);
-        let mut held = lock(&reach.map)?;
-        store_map(&self.state, &robot, entry, &map)?;
-        *held = map;
+        let state = self.state.clone();
+        let answer = self
+            .state
+            .on_cpu("loading the map", move || {
+                let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
+                let text = std::str::from_utf8(&request.json).map_err(|_| invalid("json", "not UTF-8 text"))?;
+                let map = ReachabilityMap::from_json(text).map_err(|e| invalid("json", e))?;
+                if map.arm != entry.name {
+                    return Err(invalid(
+                        "json",
+                        format!("the map is for the {} arm, not the {} arm", clip(&map.arm), entry.name),
+                    ));
+                }
+                if let Some(k) =
+                    map.attempts().iter().position(|a| a.gaze.iter().any(|g| g.abs() > 2.0 * std::f64::consts::PI))
+                {
+                    return Err(invalid("json", format!("attempt {k} has a gaze beyond ±360°")));
+                }
+                let max = state.limits.max_map_attempts;
+                if map.attempts().len() > max {
+                    return Err(invalid(
+                        "json",
+                        format!("{} attempts: the server's --max-map-attempts is {max}", map.attempts().len()),
+                    ));
+                }
+                let json = checked_json(&map, "json")?;
+                let mut held = reach.map.write().map_err(|_| poisoned())?;
+                store_map(&state, &robot, entry, &json)?;
+                *held = map;
+                Ok(info(&robot, entry, &held))
+            })
+            .await?;
         Ok(Response::new(answer))
     }
 
     async fn describe_map(&self, request: Request<pb::MapRef>) -> Result<Response<pb::MapInfo>, Status> {
         let (robot, arm) = self.entry(Some(request.get_ref()))?;
-        let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
-        let map = lock(&reach.map)?;
-        Ok(Response::new(info(&robot, entry, &map)))
+        let answer = self
+            .state
+            .on_cpu("describing the map", move || {
+                let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
+                let map = reach.map.read().map_err(|_| poisoned())?;
+                Ok(info(&robot, entry, &map))
+            })
+            .await?;
+        Ok(Response::new(answer))
     }
 }

@@ -2,10 +2,10 @@
 
 use std::sync::Arc;
 
-use bodyschema_model::PartSet;
+use bodyschema_model::{Camera, PartSet};
 use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::robot_server::Robot;
-use bodyschema_renderer::{BatchRenderer, RendererOptions};
+use bodyschema_renderer::{BatchRenderer, Gpu, RendererOptions};
 use tonic::{Request, Response, Status};
 
 use super::convert::positions;
@@ -77,26 +77,32 @@ impl Robot for RobotService {
             profile.camera(&request.camera).cloned().map_err(|e| Status::not_found(format!("camera: {e}")))?
         };
         let gpu = self.state.gpu.clone();
-        let _turn =
-            self.state.gpu_jobs.acquire().await.map_err(|_| Status::unavailable("the server is shutting down"))?;
         let worker = entry.clone();
         let (width, height) = (camera.intrinsics.width, camera.intrinsics.height);
-        let png = tokio::task::spawn_blocking(move || -> anyhow::Result<Vec<u8>> {
-            // The whole robot as the camera sees it (every link with a mesh).
-            let root = worker.loaded.robot.links().first().ok_or_else(|| anyhow::anyhow!("the robot has no links"))?;
-            let roots = [root.name.as_str()];
-            let parts = PartSet::below(&worker.loaded.robot, std::slice::from_ref(&camera), &roots)?;
-            let mut renderer =
-                BatchRenderer::new(gpu, &parts.meshes, &[camera.intrinsics], RendererOptions::default())?;
-            let mut poses = Vec::new();
-            parts.push_hypothesis(&q, &mut poses)?;
-            let views = renderer.render_images(&poses, true)?;
-            let view = views.first().ok_or_else(|| anyhow::anyhow!("the renderer returned no view"))?;
-            crate::png_out::encode(view.width, view.height, png::ColorType::Grayscale, view.shaded())
-        })
-        .await
-        .map_err(|e| Status::internal(format!("rendering failed: {e}")))?
-        .map_err(|e| Status::internal(format!("{e:#}")))?;
+        let png = self
+            .state
+            .on_gpu("rendering", move || {
+                render_png(&worker, gpu, camera, &q).map_err(|e| {
+                    tracing::error!("Render: {e:#}");
+                    Status::internal("rendering failed (see the server's log)")
+                })
+            })
+            .await?;
         Ok(Response::new(pb::RenderResponse { png, width, height }))
     }
+}
+
+/// The whole robot as `camera` sees it at `q` (every link with a mesh), shaded, as a PNG: a
+/// renderer of one view, made for the call and freed after it.
+fn render_png(entry: &RobotEntry, gpu: Arc<Gpu>, camera: Camera, q: &[f64]) -> anyhow::Result<Vec<u8>> {
+    let root = entry.loaded.robot.links().first().ok_or_else(|| anyhow::anyhow!("the robot has no links"))?;
+    let roots = [root.name.as_str()];
+    let parts = PartSet::below(&entry.loaded.robot, std::slice::from_ref(&camera), &roots)?;
+    let options = RendererOptions { max_views_per_submission: 1, ..RendererOptions::default() };
+    let mut renderer = BatchRenderer::new(gpu, &parts.meshes, &[camera.intrinsics], options)?;
+    let mut poses = Vec::new();
+    parts.push_hypothesis(q, &mut poses)?;
+    let views = renderer.render_images(&poses, true)?;
+    let view = views.first().ok_or_else(|| anyhow::anyhow!("the renderer returned no view"))?;
+    crate::png_out::encode(view.width, view.height, png::ColorType::Grayscale, view.shaded())
 }

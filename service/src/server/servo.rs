@@ -20,44 +20,49 @@ pub(crate) struct ServoService {
 #[tonic::async_trait]
 impl Servo for ServoService {
     async fn step(&self, request: Request<pb::ServoStepRequest>) -> Result<Response<pb::ServoStepResponse>, Status> {
-        use pb::servo_step_response::Status as StepStatus;
         let request = request.into_inner();
-        let k =
-            Kinematics::of(&self.state, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
-        let camera = camera_index(&k.robot, &request.camera)?;
-        let camera = &k.robot.loaded.profile.cameras[camera];
-        let desired = isometry(request.desired.as_ref(), "desired")?;
-        let config = ServoConfig {
-            gain: Gain::Scalar(finite("gain", request.gain.unwrap_or(1.0))?),
-            period_s: finite("period_s", request.period_s.unwrap_or(0.05))?,
-            ..ServoConfig::default()
-        };
-        config.check().map_err(|e| invalid("gain/period_s", e))?;
-        let hand = &k.robot.loaded.profile.arm(&k.arm).map_err(|e| Status::not_found(format!("arm: {e}")))?.hand;
-        let model = ServoModel::new(&k.robot.loaded.robot, camera, hand, k.joints.names())
-            .map_err(|e| Status::failed_precondition(format!("the arm cannot be servoed: {e}")))?;
-        let command = servo_step(&model, &k.calibrated, &desired, &config).map_err(|e| invalid("encoders", e))?;
-        let names = model.joint_names();
-        let held: Vec<String> =
-            names.iter().zip(&command.held_at_limit).filter(|(_, h)| **h).map(|(n, _)| n.clone()).collect();
-        let status = if command.converged {
-            StepStatus::Converged
-        } else if held.is_empty() {
-            StepStatus::Moving
-        } else {
-            StepStatus::AtLimits
-        };
-        let e = command.error;
-        Ok(Response::new(pb::ServoStepResponse {
-            status: status as i32,
-            joint_velocities_deg_s: names
-                .iter()
-                .cloned()
-                .zip(command.velocities.iter().map(|v| v.to_degrees()))
-                .collect(),
-            translation_error_m: (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt(),
-            rotation_error_deg: (e[3] * e[3] + e[4] * e[4] + e[5] * e[5]).sqrt().to_degrees(),
-            joints_held_at_limits: held,
-        }))
+        let state = self.state.clone();
+        let answer = self.state.on_cpu("the servo step", move || step(&state, &request)).await?;
+        Ok(Response::new(answer))
     }
+}
+
+/// One servo step as the request asks; a step whose numbers are not finite is refused.
+fn step(state: &ServerState, request: &pb::ServoStepRequest) -> Result<pb::ServoStepResponse, Status> {
+    use pb::servo_step_response::Status as StepStatus;
+    let k = Kinematics::of(state, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
+    let camera = camera_index(&k.robot, &request.camera)?;
+    let camera = &k.robot.loaded.profile.cameras[camera];
+    let desired = isometry(request.desired.as_ref(), "desired")?;
+    let config = ServoConfig {
+        gain: Gain::Scalar(finite("gain", request.gain.unwrap_or(1.0))?),
+        period_s: finite("period_s", request.period_s.unwrap_or(0.05))?,
+        ..ServoConfig::default()
+    };
+    config.check().map_err(|e| invalid("gain/period_s", e))?;
+    let hand = &k.robot.loaded.profile.arm(&k.arm).map_err(|e| Status::not_found(format!("arm: {e}")))?.hand;
+    let model = ServoModel::new(&k.robot.loaded.robot, camera, hand, k.joints.names())
+        .map_err(|e| Status::failed_precondition(format!("the arm cannot be servoed: {e}")))?;
+    let command = servo_step(&model, &k.calibrated, &desired, &config).map_err(|e| invalid("encoders", e))?;
+    if !command.velocities.iter().chain(&command.error).all(|v| v.is_finite()) {
+        return Err(invalid("gain", "the step's velocities are not finite (gain, pose and encoders too large)"));
+    }
+    let names = model.joint_names();
+    let held: Vec<String> =
+        names.iter().zip(&command.held_at_limit).filter(|(_, h)| **h).map(|(n, _)| n.clone()).collect();
+    let status = if command.converged {
+        StepStatus::Converged
+    } else if held.is_empty() {
+        StepStatus::Moving
+    } else {
+        StepStatus::AtLimits
+    };
+    let e = command.error;
+    Ok(pb::ServoStepResponse {
+        status: status as i32,
+        joint_velocities_deg_s: names.iter().cloned().zip(command.velocities.iter().map(|v| v.to_degrees())).collect(),
+        translation_error_m: (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt(),
+        rotation_error_deg: (e[3] * e[3] + e[4] * e[4] + e[5] * e[5]).sqrt().to_degrees(),
+        joints_held_at_limits: held,
+    })
 }

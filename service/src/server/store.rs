@@ -11,7 +11,8 @@ use anyhow::{Context, Result, bail};
 use rusqlite::{Connection, OptionalExtension, params};
 
 /// Migrations in order: the database is at version N when the first N have run.
-const MIGRATIONS: [&str; 1] = ["
+const MIGRATIONS: [&str; 2] = [
+    "
     CREATE TABLE robots (
         name TEXT PRIMARY KEY,
         description BLOB NOT NULL,          -- bodyschema.v1.RobotDescription (protobuf)
@@ -46,7 +47,19 @@ const MIGRATIONS: [&str; 1] = ["
         updated_s REAL NOT NULL,
         PRIMARY KEY (robot, arm)
     );
-"];
+",
+    "
+    CREATE TABLE quarantine (
+        id INTEGER PRIMARY KEY,
+        kind TEXT NOT NULL,                 -- 'session' or 'map'
+        key TEXT NOT NULL,                  -- the session id, or robot/arm
+        reason TEXT NOT NULL,               -- why it did not load
+        data BLOB NOT NULL,                 -- the row as it was: the request, or the map's JSON
+        extra TEXT,                         -- a session's filter snapshot
+        quarantined_s REAL NOT NULL
+    );
+",
+];
 
 pub(crate) fn now_s() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
@@ -166,9 +179,11 @@ impl Store {
         Ok(())
     }
 
+    /// The stored sessions, the most recently updated first.
     pub(crate) fn sessions(&self) -> Result<Vec<StoredSession>> {
         let mut statement = self.connection.prepare(
-            "SELECT id, request, filter_snapshot, last_frame_used, last_timestamp_s FROM sessions ORDER BY id",
+            "SELECT id, request, filter_snapshot, last_frame_used, last_timestamp_s FROM sessions
+             ORDER BY updated_s DESC, id",
         )?;
         let rows = statement.query_map([], |r| {
             Ok(StoredSession {
@@ -202,6 +217,40 @@ impl Store {
             params![robot, arm, map, now_s()],
         )?;
         Ok(())
+    }
+
+    /// Moves a stored session that does not load into the quarantine table, with `reason`.
+    pub(crate) fn quarantine_session(&mut self, id: &str, reason: &str) -> Result<()> {
+        let transaction = self.connection.transaction()?;
+        transaction.execute(
+            "INSERT INTO quarantine (kind, key, reason, data, extra, quarantined_s)
+             SELECT 'session', id, ?2, request, filter_snapshot, ?3 FROM sessions WHERE id = ?1",
+            params![id, reason, now_s()],
+        )?;
+        transaction.execute("DELETE FROM sessions WHERE id = ?1", params![id])?;
+        transaction.commit()?;
+        Ok(())
+    }
+
+    /// Moves the stored map of `robot`'s `arm` that does not load into the quarantine table.
+    pub(crate) fn quarantine_map(&mut self, robot: &str, arm: &str, reason: &str) -> Result<()> {
+        let transaction = self.connection.transaction()?;
+        transaction.execute(
+            "INSERT INTO quarantine (kind, key, reason, data, quarantined_s)
+             SELECT 'map', robot || '/' || arm, ?3, map, ?4 FROM maps WHERE robot = ?1 AND arm = ?2",
+            params![robot, arm, reason, now_s()],
+        )?;
+        transaction.execute("DELETE FROM maps WHERE robot = ?1 AND arm = ?2", params![robot, arm])?;
+        transaction.commit()?;
+        Ok(())
+    }
+
+    /// What was quarantined: (kind, key, reason), oldest first.
+    #[cfg(test)]
+    pub(crate) fn quarantined(&self) -> Result<Vec<(String, String, String)>> {
+        let mut statement = self.connection.prepare("SELECT kind, key, reason FROM quarantine ORDER BY id")?;
+        let rows = statement.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?;
+        Ok(rows.collect::<Result<_, _>>()?)
     }
 
     /// The stored map of `robot`'s `arm` and its revision.
@@ -247,6 +296,15 @@ mod tests {
         assert_eq!(history[0].1, b"estimate");
         assert!(store.history("other", 0.0, f64::MAX, 10).expect("history").is_empty());
         assert_eq!(store.map("icub-like", "right").expect("map"), Some(("{\"map\":2}".into(), 2)));
+        let mut store = store;
+        store.put_session("s2", "icub-like", b"broken").expect("session");
+        store.quarantine_session("s2", "does not decode").expect("quarantine");
+        store.quarantine_map("icub-like", "right", "not finite").expect("quarantine");
+        assert_eq!(store.sessions().expect("sessions").len(), 1, "the quarantined session left the table");
+        assert_eq!(store.map("icub-like", "right").expect("map"), None);
+        let moved = store.quarantined().expect("quarantined");
+        assert_eq!(moved[0], ("session".into(), "s2".into(), "does not decode".into()));
+        assert_eq!(moved[1], ("map".into(), "icub-like/right".into(), "not finite".into()));
         store.delete_session("s1").expect("delete");
         assert!(store.sessions().expect("sessions").is_empty());
         // A database from a newer bodyschema is refused, not damaged.
