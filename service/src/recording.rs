@@ -106,11 +106,7 @@ impl Recording {
         arm: &str,
         files: &SetFiles,
     ) -> Result<Recording> {
-        if !files.is_dir(dir) {
-            return Err(
-                crate::set_files::SetFileError { path: files.shown(dir), problem: "no such folder".into() }.into()
-            );
-        }
+        files.check_dir(dir)?;
         let format = match format {
             SetFormat::Auto if files.is_file(&dir.join("manifest.json")) => SetFormat::Bodyschema,
             SetFormat::Auto if crate::yarp_dump::is_dump(dir, files) => SetFormat::Yarp,

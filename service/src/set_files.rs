@@ -26,6 +26,11 @@ impl SetFileError {
         SetFileError { path: path.to_string(), problem: problem.into() }
     }
 
+    /// The error for a path that does not exist.
+    pub fn missing(path: impl std::fmt::Display) -> SetFileError {
+        SetFileError::new(path, MISSING)
+    }
+
     /// True when the path does not exist (rather than being refused).
     pub fn is_missing(&self) -> bool {
         self.problem == MISSING
@@ -118,6 +123,15 @@ impl SetFiles {
             };
         }
         Ok(metadata)
+    }
+
+    /// `path` is a folder that may be read, or why not.
+    pub fn check_dir(&self, path: &Path) -> Result<(), SetFileError> {
+        match self.inspect(path)? {
+            None => Err(SetFileError::missing(self.shown(path))),
+            Some(m) if !m.is_dir() => Err(SetFileError::new(self.shown(path), "not a folder")),
+            Some(_) => Ok(()),
+        }
     }
 
     /// True when `path` is a folder that may be read.

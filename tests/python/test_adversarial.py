@@ -82,7 +82,8 @@ class Server:
         return 0.0
 
     def logged(self):
-        self.log.flush()
+        if not self.log.closed:
+            self.log.flush()
         with open(self.log_path) as f:
             return f.read()
 
