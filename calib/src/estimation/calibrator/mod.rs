@@ -233,6 +233,24 @@ impl Calibrator {
         Ok(CalibratorRenderers { filter, online })
     }
 
+    /// Pixels of the render atlases that [`Calibrator::renderers_for`] makes (views per
+    /// submission × image with its margin), to budget their memory before making them.
+    pub fn atlas_pixels(cameras: &[Camera], settings: &CalibratorSettings) -> u64 {
+        let Some(first) = cameras.first() else { return 0 };
+        let tile = |f: u32, margin: u32| {
+            let i = first.intrinsics.downscaled(f);
+            u64::from(i.width + 2 * margin) * u64::from(i.height + 2 * margin)
+        };
+        let filter = scoring_options(settings.filter_downscale);
+        let mut pixels = filter.max_views_per_submission as u64 * tile(settings.filter_downscale, filter.margin_px);
+        let online = &settings.online;
+        if online.frames > 0 && settings.keep_every > 0 {
+            let views = (online.population.div_ceil(2) * online.frames * cameras.len()) as u64;
+            pixels += views * tile(1, scoring_options(1).margin_px);
+        }
+        pixels
+    }
+
     /// A calibrator with a renderer of its own (see [`Calibrator::renderer_for`]).
     pub fn new(
         gpu: Arc<Gpu>,
