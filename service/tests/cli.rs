@@ -244,7 +244,7 @@ fn broken_recorded_sets_give_errors_naming_the_frame_and_field() {
     std::fs::remove_file(set.join("frames/000001-left.png")).expect("remove");
     calibrate("frame 1: camera 'left'");
     std::fs::write(set.join("frames/000001-left.png"), b"not a png").expect("write");
-    calibrate("000001-left.png is not a PNG");
+    calibrate("000001-left.png: not a PNG");
     std::fs::copy(set.join("frames/000000-left.png"), set.join("frames/000001-left.png")).expect("copy");
 
     std::fs::write(set.join("frames.jsonl"), frames.replacen("\"head\":[", "\"head\":[NaN,", 1)).expect("write");

@@ -126,13 +126,20 @@ class GrpcTest(unittest.TestCase):
 
         result = os.path.join(self.tmp.name, "result.json")
         subprocess.run([BINARY, "calibrate", self.set_dir, "--out", result, "--particles", "40", "--seed", "3",
-                        "--window", "2", "--polish-frames", "0"],
+                        "--window", "2"],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         with open(result) as f:
             cli = json.load(f)
         self.assertEqual(last.frames_used, cli["frames_used"])
-        self.assertEqual({o.joint for o in last.offsets}, set(cli["filter_offsets_deg"]))
+        # The session publishes what the CLI's session published last: the refined estimate once
+        # the online refinement has run (6 used frames), the filter's before; the filter's also
+        # as filter_offsets.
+        kind = pb.ESTIMATE_KIND_REFINED if cli["estimate"] == "online" else pb.ESTIMATE_KIND_FILTER
+        self.assertEqual(last.kind, kind, cli["estimate"])
+        self.assertEqual({o.joint for o in last.offsets}, set(cli["online_offsets_deg"]))
         for offset in last.offsets:
+            self.assertAlmostEqual(offset.offset_deg, cli["online_offsets_deg"][offset.joint], places=9, msg=offset.joint)
+        for offset in last.filter_offsets:
             self.assertAlmostEqual(offset.offset_deg, cli["filter_offsets_deg"][offset.joint], places=9, msg=offset.joint)
 
         # The server reads the same set from its own disk (under --sets-dir): the same estimate again.
@@ -274,7 +281,7 @@ class GrpcTest(unittest.TestCase):
         self.expect(grpc.StatusCode.INVALID_ARGUMENT, "not the left arm",
                     reach.LoadMap, pb.MapBlob(map=pb.MapRef(arm="left"), json=blob.json))
         self.assertEqual(reach.LoadMap(blob).attempts, 2 * len(grid))
-        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "map.arm", reach.DescribeMap, pb.MapRef(arm="middle"))
+        self.expect(grpc.StatusCode.NOT_FOUND, "map.arm", reach.DescribeMap, pb.MapRef(arm="middle"))
 
     def test_robot_health_and_reflection(self):
         pb = self.stubs.pb

@@ -72,7 +72,7 @@ pub struct CalibrateArgs {
     /// Frames (spread over the set) kept for the online refinement and the offline pass;
     /// 0: report the filter's estimate as it is
     #[arg(long, default_value_t = 40)]
-    polish_frames: usize,
+    kept_frames: usize,
     /// Of the kept frames, this many (spread over them) are scored by each generation of
     /// the online refinement; 0: no online refinement, the filter's estimate is published
     #[arg(long, default_value_t = OnlineConfig::default().frames)]
@@ -135,8 +135,8 @@ impl CalibrateArgs {
             truncate_start_px: self.truncate_start_px,
             coarse_frames: self.coarse_frames,
             edges: EdgeOptions { canny_low: self.canny_low, canny_high: self.canny_high, ..EdgeOptions::default() },
-            keep_every: if self.polish_frames > 0 { 1 } else { 0 },
-            keep_at_most: self.polish_frames,
+            keep_every: if self.kept_frames > 0 { 1 } else { 0 },
+            keep_at_most: self.kept_frames,
             filter_downscale: self.filter_downscale,
             online: OnlineConfig {
                 frames: self.online_frames,
@@ -159,7 +159,7 @@ impl CalibrateArgs {
             window: self.window,
             window_spacing: self.window_spacing,
             filter_downscale: self.filter_downscale,
-            online_frames: if self.polish_frames > 0 { self.online_frames } else { 0 },
+            online_frames: if self.kept_frames > 0 { self.online_frames } else { 0 },
             online_population: self.online_population,
         }
     }
