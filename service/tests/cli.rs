@@ -262,7 +262,7 @@ fn broken_recorded_sets_give_errors_naming_the_frame_and_field() {
     let output = bodyschema(&["calibrate", &set_arg, "--canny-low", "100", "--canny-high", "50"]);
     assert!(stderr(&output).contains("--canny-low 100, --canny-high 50"), "{}", stderr(&output));
     let output = bodyschema(&["calibrate", "/nonexistent/set"]);
-    assert!(stderr(&output).contains("/nonexistent/set is not a recorded set"), "{}", stderr(&output));
+    assert!(stderr(&output).contains("'/nonexistent/set': no such file or folder"), "{}", stderr(&output));
 }
 
 #[test]
