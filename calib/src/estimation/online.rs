@@ -64,7 +64,7 @@ impl Default for OnlineConfig {
             population: 16,
             generations_per_frame: 1,
             generations_per_frame_wide: 3,
-            narrow_step_deg: 1.0,
+            narrow_step_deg: 0.5,
             initial_step_deg: 10.0,
             min_step_deg: 0.05,
             missing_edge_fraction: super::DEFAULT_MISSING_EDGE_FRACTION,
