@@ -180,6 +180,9 @@ impl World {
     }
 }
 
+/// A grasp: the hand pose in the left eye and where the two grasping fingertips are then.
+type GraspGoal = (Isometry3<f64>, [Vector3<f64>; 2]);
+
 /// The grasp poses: the hand pose in the left eye and the two fingertips, at each place
 /// (jittered by ±2° per joint from `seed`); each must be in view of every camera.
 fn grasp_poses(
@@ -189,7 +192,7 @@ fn grasp_poses(
     model: &ServoModel,
     world: &World,
     settings: &ServoExperimentSettings,
-) -> Result<Vec<(Isometry3<f64>, [Vector3<f64>; 2])>, ServoExperimentError> {
+) -> Result<Vec<GraspGoal>, ServoExperimentError> {
     let mut jitter = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ 0x0b1ec7);
     let mut goals = Vec::new();
     let centre = pose.arm_deg();

@@ -350,7 +350,7 @@ fn filter_frames(
             overlay.write(recording, frame, parts, &measured, &calibrated_q, &before, &after)?;
         }
         let online = calibrator.online_estimate().map(|o| o.offsets.as_slice());
-        history.push(frame_report(frame.index, &outcome, estimate, online, set, &geometry, &before, &after));
+        history.push(frame_report(frame.index, &outcome, estimate, online, set, &geometry, [&before, &after]));
         progress.inc(1);
     }
     progress.finish();
@@ -364,8 +364,7 @@ fn frame_report(
     online: Option<&[f64]>,
     set: &SetRobot,
     geometry: &HandGeometry,
-    before: &[HandView],
-    after: &[HandView],
+    [before, after]: [&[HandView]; 2],
 ) -> FrameReport {
     let degrees = |values: &[f64]| values.iter().map(|v| v.to_degrees()).collect::<Vec<_>>();
     let hand = &after[0].camera_from_hand;

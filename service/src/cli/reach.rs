@@ -49,7 +49,7 @@ struct ArmArgs {
 impl ArmArgs {
     fn setup(&self) -> Result<ReachSetup> {
         let loaded = self.robot.load(false)?;
-        Ok(ReachSetup::new(&loaded.robot, &loaded.profile, &self.arm).context("--arm")?)
+        ReachSetup::new(&loaded.robot, &loaded.profile, &self.arm).context("--arm")
     }
 }
 

@@ -383,6 +383,13 @@ impl Calibrator {
             .zip(&self.cameras)
             .map(|(edges, camera)| {
                 let vision_error = |source| CalibratorError::Vision { camera: camera.name.clone(), source };
+                // Checked before any image is made: a saved state is not trusted.
+                if (edges.width, edges.height) != (camera.intrinsics.width, camera.intrinsics.height) {
+                    return Err(CalibratorError::Input(format!(
+                        "camera '{}': an edge map of {}×{} for a {}×{} camera",
+                        camera.name, edges.width, edges.height, camera.intrinsics.width, camera.intrinsics.height
+                    )));
+                }
                 let mask = edges.to_mask().ok_or_else(|| {
                     CalibratorError::Input(format!("camera '{}': an edge map's bits do not fit its size", camera.name))
                 })?;
