@@ -96,7 +96,12 @@ impl RendererCache {
     }
 
     /// Adds a renderer made for `key`; when one was added meanwhile, that one is returned.
-    pub(crate) fn insert(&mut self, key: RendererKey, renderers: CalibratorRenderers, bytes: u64) -> CalibratorRenderers {
+    pub(crate) fn insert(
+        &mut self,
+        key: RendererKey,
+        renderers: CalibratorRenderers,
+        bytes: u64,
+    ) -> CalibratorRenderers {
         self.clock += 1;
         let clock = self.clock;
         let entry = self.entries.entry(key).or_insert(Entry { renderers, bytes, last_used: clock });
