@@ -366,9 +366,11 @@ class AdversarialTest(unittest.TestCase):
         self.assertEqual(done, {"query": 10000, "frame": 1})
         self.assertGreater(reads, 0, "the session was read while its frame was in work")
         # Cancelled renders give their GPU slot back only when their work ends; the server goes on.
+        # (A 1 ms deadline expires before any render can answer: an idle machine rendered the
+        # default view within 50 ms.)
         for _ in range(4):
             with self.assertRaises(grpc.RpcError):
-                stubs.robot.Render(pb.RenderRequest(), timeout=0.05)
+                stubs.robot.Render(pb.RenderRequest(), timeout=0.001)
         self.server.assert_healthy()
         self.assertEqual(stubs.robot.Render(pb.RenderRequest(), timeout=600).width, 320)
         stubs.calibration.DeleteSession(pb.SessionRef(session_id=session.session_id))
