@@ -7,7 +7,7 @@ RSS_BUDGET_MB: the server holds at most two shared renderers here (about 430 MB 
 320 × 240 on lavapipe) plus the robot, the GPU device and the frames in work; 2.5 GB leaves
 room for that and none for a decoded 24000 × 24000 image or a 2 × 10^15-pixel PNG.
 
-Run by `cargo test -p bodyschema --test adversarial`:
+Run by `cargo test -p bodyschema --test python_client`:
     .venv-python/bin/python tests/python/test_adversarial.py [--server BIN]
 """
 
