@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod control;
+pub mod decide;
 pub mod estimation;
 pub mod random;
 pub mod reach;

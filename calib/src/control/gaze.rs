@@ -6,9 +6,9 @@
 //! Vergence follows the iCub convention: left pan = version + vergence/2, right pan =
 //! version − vergence/2, so positive vergence turns the optical axes towards each other.
 
-use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point2, Point3, Vector3};
 
-use bodyschema_model::{Camera, Chain, ModelError, Robot, RobotProfile};
+use bodyschema_model::{Camera, Chain, Intrinsics, ModelError, Robot, RobotProfile};
 
 /// An error of the gaze geometry: a model error, or a point the eyes cannot fixate.
 #[derive(Debug, thiserror::Error)]
@@ -193,6 +193,46 @@ impl GazeModel {
             (Some((ul, vl)), Some((ur, vr))) => Some(Vector3::new((ul + ur) / 2.0, (vl + vr) / 2.0, ul - ur)),
             _ => None,
         })
+    }
+
+    /// The pixels where `point` (root frame) projects in the left and the right image at `q`,
+    /// with each camera's intrinsics and the point's depth along its optical axis (m);
+    /// `None` when it lies behind either camera.
+    pub fn stereo_pixels(
+        &self,
+        q: &[f64],
+        point: &Point3<f64>,
+    ) -> Result<Option<[(Point2<f64>, Intrinsics, f64); 2]>, GazeError> {
+        let (l, r) = self.cameras(q)?;
+        let project = |camera: &Camera, root_from_camera: &Isometry3<f64>| {
+            let p = root_from_camera.inverse() * point;
+            camera.intrinsics.project(&p).map(|px| (px, camera.intrinsics, p.z))
+        };
+        Ok(match (project(&self.left_camera, &l), project(&self.right_camera, &r)) {
+            (Some(left), Some(right)) => Some([left, right]),
+            _ => None,
+        })
+    }
+
+    /// The point (root frame) seen at `left` and `right` pixels at `q`: the midpoint of the
+    /// closest points of the two viewing rays; `None` when the rays are parallel or meet
+    /// behind the eyes.
+    pub fn triangulate(
+        &self,
+        q: &[f64],
+        left: &Point2<f64>,
+        right: &Point2<f64>,
+    ) -> Result<Option<Point3<f64>>, GazeError> {
+        let (l, r) = self.cameras(q)?;
+        let ray = |camera: &Camera, root_from_camera: &Isometry3<f64>, px: &Point2<f64>| {
+            let i = &camera.intrinsics;
+            let direction = Vector3::new((px.x - i.cx) / i.fx, (px.y - i.cy) / i.fy, 1.0);
+            (Point3::from(root_from_camera.translation.vector), root_from_camera.rotation * direction)
+        };
+        let ((pl, dl), (pr, dr)) = (ray(&self.left_camera, &l, left), ray(&self.right_camera, &r, right));
+        Ok(closest_points(&pl, &dl, &pr, &dr)
+            .filter(|(s, t)| *s > 0.0 && *t > 0.0)
+            .map(|(s, t)| Point3::from(((pl + dl * s).coords + (pr + dr * t).coords) / 2.0)))
     }
 
     /// ∂x/∂q_gaze at `q` for `target`, by central differences.

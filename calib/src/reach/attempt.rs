@@ -62,6 +62,11 @@ impl ReachModel {
         Ok(ReachModel { chain, joints })
     }
 
+    /// The variable indices of the arm's joints, in the model's joint order.
+    pub fn variables(&self) -> &[usize] {
+        self.joints.variables()
+    }
+
     /// The hand's position in the root frame at `q` (metres).
     pub fn hand(&self, q: &[f64]) -> Result<Point3<f64>, ModelError> {
         Ok(Point3::from(self.chain.forward(q)?.translation.vector))

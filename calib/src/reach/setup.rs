@@ -6,7 +6,8 @@ use bodyschema_model::{ModelError, Robot, RobotProfile};
 use rand::Rng;
 
 use super::attempt::{ReachConfig, ReachModel, StereoEyes, attempt};
-use super::map::Attempt;
+use super::lwpr::LwprError;
+use super::map::{Attempt, ReachabilityMap};
 use super::wholebody::{WholeBody, WholeBodyError};
 use crate::control::gaze::{GazeError, GazeModel};
 
@@ -34,6 +35,9 @@ pub enum ReachSetupError {
     /// The whole-body model could not be made.
     #[error(transparent)]
     WholeBody(#[from] WholeBodyError),
+    /// The map could not learn an attempt.
+    #[error(transparent)]
+    Map(#[from] LwprError),
 }
 
 /// The attempt machinery for the head and one arm.
@@ -113,6 +117,25 @@ impl ReachSetup {
         let Some(target) = self.gaze.fixation(&q)? else { return Ok(None) };
         let outcome = attempt(&self.arm, &self.eyes, &q, &target, &ReachConfig::default())?;
         Ok(Some(Attempt { gaze: *g, r: outcome.r, reached: outcome.reached }))
+    }
+
+    /// A map learnt from `trials` attempts at gaze configurations drawn from the box with
+    /// `rng`; `after_each` sees the map after every attempt with the time the map's update
+    /// took (for checkpoints, progress and timing).
+    pub fn learn_map<E: From<ReachSetupError>>(
+        &self,
+        trials: usize,
+        rng: &mut impl Rng,
+        mut after_each: impl FnMut(&ReachabilityMap, std::time::Duration) -> Result<(), E>,
+    ) -> Result<ReachabilityMap, E> {
+        let mut map = ReachabilityMap::new(&self.arm_name, self.lower, self.upper).map_err(ReachSetupError::from)?;
+        while map.attempts().len() < trials {
+            let Some(attempt) = self.attempt(&self.draw(rng))? else { continue };
+            let start = std::time::Instant::now();
+            map.update(attempt).map_err(ReachSetupError::from)?;
+            after_each(&map, start.elapsed())?;
+        }
+        Ok(map)
     }
 
     /// The torso carrying the gaze, K_bh taken at the rest posture fixating the box's centre.

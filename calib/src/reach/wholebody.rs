@@ -75,7 +75,7 @@ const CLIMB_GAIN: f64 = 2.0;
 const CLIMB_R_BELOW: f64 = 0.7;
 
 /// Gains and stopping rules of [`WholeBody::prepare`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PrepareConfig {
     /// Control period (s).
     pub period_s: f64,
@@ -197,6 +197,20 @@ impl WholeBody {
     /// The torso joints [yaw, pitch, roll] at `q` (radians).
     pub fn torso(&self, q: &[f64]) -> [f64; 3] {
         self.torso.map(|v| q[v])
+    }
+
+    /// The torso joints' lower and upper limits (radians).
+    pub fn torso_limits(&self) -> ([f64; 3], [f64; 3]) {
+        (self.torso_lower, self.torso_upper)
+    }
+
+    /// `q` with the torso joints [yaw, pitch, roll] set to `torso`, clipped to their limits.
+    pub fn with_torso(&self, q: &[f64], torso: &[f64; 3]) -> Vec<f64> {
+        let mut q = q.to_vec();
+        for k in 0..3 {
+            q[self.torso[k]] = torso[k].clamp(self.torso_lower[k], self.torso_upper[k]);
+        }
+        q
     }
 
     /// The preparatory motion at `gaze` with the map's `estimate` there: the desired gaze

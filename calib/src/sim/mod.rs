@@ -4,10 +4,12 @@
 //! as iCub's gaze controller does ([`HandTracking`]).
 
 mod cameras;
+pub mod detections;
 mod images;
 mod reach_pose;
 mod recorded_set;
 pub mod servo_experiment;
+pub mod strategy_experiment;
 mod tracking;
 
 pub use cameras::{CameraSimulator, SimError};

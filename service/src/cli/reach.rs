@@ -8,6 +8,7 @@
 //! - `wholebody`: targets the head alone fixates badly (R < 0.5) or not at all are made
 //!   reachable by moving torso and gaze up the map, then reached for.
 //! - `slice`: a picture of the map at one neck pitch.
+//! - `strategy`: which arm, with or without the torso, or none (`reach_strategy.rs`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -35,6 +36,9 @@ pub enum ReachCommand {
     Wholebody(WholebodyArgs),
     /// Draw the map at one neck pitch as a yaw × vergence picture with a colour bar
     Slice(SliceArgs),
+    /// Choose how to reach (which arm, with or without the torso, or not at all) for
+    /// simulated targets, against an oracle on the true model
+    Strategy(super::reach_strategy::StrategyArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -112,6 +116,7 @@ pub(super) fn run(command: ReachCommand) -> Result<()> {
         ReachCommand::Learn(args) => learn(args),
         ReachCommand::Wholebody(args) => wholebody(args),
         ReachCommand::Slice(args) => slice(args),
+        ReachCommand::Strategy(args) => super::reach_strategy::run(args),
     }
 }
 
@@ -137,24 +142,21 @@ struct Learnt {
 /// checkpoints (none when `test` is empty).
 fn learn_map(bench: &ReachSetup, trials: usize, seed: u64, test: &[Attempt]) -> Result<Learnt> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut map = ReachabilityMap::new(&bench.arm_name, bench.lower, bench.upper)?;
     let mut nmse_after = BTreeMap::new();
     let (mut update_s, mut query_s, mut queries) = (0.0, 0.0, 0usize);
     let progress = crate::progress::Progress::new(trials as u64, "attempts", "reaching");
-    while map.attempts().len() < trials {
-        let Some(attempt) = bench.attempt(&bench.draw(&mut rng))? else { continue };
-        let start = std::time::Instant::now();
-        map.update(attempt)?;
-        update_s += start.elapsed().as_secs_f64();
+    let map = bench.learn_map(trials, &mut rng, |map, update| -> Result<()> {
+        update_s += update.as_secs_f64();
         let done = map.attempts().len();
         if !test.is_empty() && (CHECKPOINTS.contains(&done) || done == trials) {
             let start = std::time::Instant::now();
-            nmse_after.insert(done, nmse(&map, test)?);
+            nmse_after.insert(done, nmse(map, test)?);
             query_s += start.elapsed().as_secs_f64();
             queries += test.len();
         }
         progress.inc(1);
-    }
+        Ok(())
+    })?;
     progress.finish();
     Ok(Learnt {
         map,

@@ -1,0 +1,469 @@
+//! Strategy selection with hysteresis, after the ASIMO whole-body interaction paper, for a
+//! robot that does not walk: each arm alone, each arm with the torso's preparatory motion
+//! (the paper's walking), or no reach at all. Every strategy has a predictor that says how
+//! well it would reach the target and at what cost; the cheapest reachable one is chosen.
+//!
+//! A strategy's cost is
+//!
+//! c = (1 − B) + w_d·D + λ·[torso] + w_t·T
+//!
+//! - B: how well the arm reaches the target, on the reachability map's scale
+//!   (R ≥ 0.5: reached, and the higher the more comfortably the arm does it): the map's lower
+//!   confidence bound R − κ·σ at the gaze that fixates the target (for the torso strategies,
+//!   the gaze where the whole-body preparation ends). Where the map's σ is high or the gaze
+//!   is outside its box, the fast predictor decides instead: the project's IK on the
+//!   calibrated model (encoders + β̂), clipped to the joint box, whose task error (the
+//!   distance between the ideal solution, the target itself, and the clipped one) gives B
+//!   by the map's own labels.
+//! - D: discomfort of the joints the strategy moves besides the arm (torso and neck), the
+//!   normalised squared distance from their range centres (the arm's is inside R already).
+//! - λ: the laziness penalty on moving the body.
+//! - T: time to target, the torso's largest joint travel over its speed limit.
+//!
+//! Hysteresis on the task error e = 1 − B: a strategy becomes reachable when e falls below
+//! ξ1 and stays so until e rises above ξ2 > ξ1. The chosen strategy is kept until another
+//! reachable one is cheaper by a margin, or it stops being reachable; once a torso strategy
+//! is chosen it is kept until the torso has arrived (commit until done), unless it stops
+//! being reachable. With no reachable strategy, or all above the cost band, none is chosen.
+
+use nalgebra::Point3;
+use serde::{Deserialize, Serialize};
+
+use crate::reach::attempt::{ReachConfig, ReachModel};
+use crate::reach::lwpr::LwprError;
+use crate::reach::map::ReachabilityMap;
+use crate::reach::wholebody::{PrepareConfig, Prepared, WholeBody, WholeBodyError};
+use bodyschema_model::ModelError;
+
+/// An error of a selection: the model, the gaze or the map failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StrategyError {
+    /// The whole-body preparation (gaze, model or map) failed.
+    #[error(transparent)]
+    WholeBody(#[from] WholeBodyError),
+    /// The robot model failed.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The map could not be read.
+    #[error(transparent)]
+    Map(#[from] LwprError),
+    /// The request does not fit the model; the message says how.
+    #[error("{0}")]
+    Input(String),
+}
+
+/// What one arm brings to the selection.
+#[derive(Debug, Clone, Copy)]
+pub struct ArmView<'a> {
+    /// The arm's name in the robot profile.
+    pub name: &'a str,
+    /// Its reaching kinematics (the fast predictor's IK).
+    pub model: &'a ReachModel,
+    /// The gaze and the torso that carries it.
+    pub body: &'a WholeBody,
+    /// The arm's reachability map.
+    pub map: &'a ReachabilityMap,
+}
+
+/// Weights and thresholds of the selection. The paper gives none; each value says why.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StrategyConfig {
+    /// κ of the map's bound R − κ·σ. 1: one σ, so a target the map has seen reached only
+    /// nearby is not trusted as much as one in the middle of its reached attempts, while the
+    /// bound of a well-learnt region (σ ≈ 0.02–0.05) stays within a few hundredths of R.
+    pub std_weight: f64,
+    /// Above this σ (or outside the map's box, or where no field is active) the fast
+    /// predictor decides instead of the map: 0.15 is where the map's bound would move by more
+    /// than the hysteresis band ξ2 − ξ1.
+    pub predictor_above_std: f64,
+    /// ξ1: a strategy becomes reachable when e = 1 − B falls below it. 0.45 (B ≥ 0.55):
+    /// R ≥ 0.5 means reached, and 0.05 above it keeps out the attempts that would end just on
+    /// the edge.
+    pub enter_error: f64,
+    /// ξ2: a reachable strategy is lost when e rises above it. 0.55 (B < 0.45): 0.05 below
+    /// the reached line, so that noise of ±0.05 in B (a few millimetres of target noise near
+    /// the edge of the reachable space) does not flip it.
+    pub leave_error: f64,
+    /// The chosen strategy is replaced only by one cheaper by this much. 0.05: the cost
+    /// noise of a target held still with 5 mm noise is about ±0.02.
+    pub switch_margin: f64,
+    /// w_d. 0.2: a torso and neck at their limits (D = 1) cost as much as 0.2 of R, a
+    /// strongly bent arm.
+    pub discomfort_weight: f64,
+    /// λ. 0.15: the torso moves only when that raises B by more than 0.15 (plus its travel
+    /// time), i.e. from an awkward reach (R ≈ 0.6) to a comfortable one (R ≈ 0.8).
+    pub laziness: f64,
+    /// w_t, cost per second of torso travel. 0.1: a full second of travel (0.4 rad) counts
+    /// less than the laziness penalty.
+    pub time_weight: f64,
+    /// No strategy above this cost is chosen. 1.0: a reachable strategy costs at most about
+    /// 0.55 + 0.2 + 0.15 + a second of travel.
+    pub cost_band: f64,
+    /// The predictor's task error that halves R (m): 0.1 m, the distance of the attempt
+    /// labels' 80 px visual error scale at 0.3 m.
+    pub predictor_error_scale_m: f64,
+    /// The torso counts as arrived within this travel (rad).
+    pub arrived_rad: f64,
+    /// A cached whole-body prediction is reused while the target moves less than this (m)
+    /// and the torso less than `arrived_rad`: a full preparation takes milliseconds.
+    pub reuse_within_m: f64,
+    /// The whole-body preparation the torso strategies predict with.
+    pub prepare: PrepareConfig,
+}
+
+impl Default for StrategyConfig {
+    fn default() -> Self {
+        StrategyConfig {
+            std_weight: 1.0,
+            predictor_above_std: 0.15,
+            enter_error: 0.45,
+            leave_error: 0.55,
+            switch_margin: 0.05,
+            discomfort_weight: 0.2,
+            laziness: 0.15,
+            time_weight: 0.1,
+            cost_band: 1.0,
+            predictor_error_scale_m: 0.1,
+            arrived_rad: 0.02,
+            reuse_within_m: 0.01,
+            prepare: PrepareConfig::default(),
+        }
+    }
+}
+
+impl StrategyConfig {
+    /// The same selection with no hysteresis: ξ1 = ξ2 = 0.5 and no switching margin (the
+    /// commit-until-done rule stays).
+    pub fn without_hysteresis(self) -> StrategyConfig {
+        StrategyConfig { enter_error: 0.5, leave_error: 0.5, switch_margin: 0.0, ..self }
+    }
+}
+
+/// Where a strategy's B came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// The reachability map.
+    Map,
+    /// The fast predictor (IK on the calibrated model).
+    Predictor,
+    /// An attempt on the true model (the oracle).
+    Attempt,
+    /// The target cannot be fixated (or the preparation lost it): B = 0.
+    Unfixated,
+}
+
+/// One strategy's prediction and cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StrategyCost {
+    /// "right", "left+torso", … (arm name, "+torso" for the torso strategies).
+    pub name: String,
+    /// Index of the arm in the selection's arms.
+    pub arm: usize,
+    /// Whether the torso moves.
+    pub torso: bool,
+    /// Predicted R (the map's mean, the predictor's label, or the attempt's).
+    pub r: f64,
+    /// B, the bound the decision uses.
+    pub bound: f64,
+    /// Where B came from.
+    pub source: Source,
+    /// D of torso and neck at the predicted posture.
+    pub discomfort: f64,
+    /// λ when the torso moves, else 0.
+    pub laziness: f64,
+    /// T (s).
+    pub time_to_target_s: f64,
+    /// The hysteresis' verdict (for the oracle: the attempt reached).
+    pub reachable: bool,
+    /// c.
+    pub cost: f64,
+    /// The gaze that fixates the target at the predicted posture (radians).
+    pub gaze: [f64; 3],
+    /// The torso joints [yaw, pitch, roll] at the predicted posture (radians).
+    pub torso_joints: [f64; 3],
+}
+
+/// The outcome of one selection cycle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Decision {
+    /// Index of the chosen strategy in `costs`; `None`: no reach.
+    pub chosen: Option<usize>,
+    /// Every strategy's cost, in the order arm 0, arm 0 + torso, arm 1, …
+    pub costs: Vec<StrategyCost>,
+    /// Whether the choice is held by the commit-until-done rule.
+    pub committed: bool,
+}
+
+impl Decision {
+    /// The chosen strategy's name, "none" when none is chosen.
+    pub fn name(&self) -> &str {
+        self.chosen.map_or("none", |k| self.costs[k].name.as_str())
+    }
+
+    /// The chosen strategy, if any.
+    pub fn strategy(&self) -> Option<&StrategyCost> {
+        self.chosen.map(|k| &self.costs[k])
+    }
+}
+
+/// A whole-body prediction kept for reuse.
+#[derive(Debug, Clone)]
+struct CachedPreparation {
+    target: Point3<f64>,
+    torso: [f64; 3],
+    prepared: Prepared,
+}
+
+/// The stateful selector: the hysteresis flags, the current choice, the commitment and the
+/// cached whole-body predictions.
+#[derive(Debug, Clone)]
+pub struct Selector {
+    config: StrategyConfig,
+    reachable: Vec<bool>,
+    chosen: Option<usize>,
+    committed: bool,
+    cache: Vec<Option<CachedPreparation>>,
+}
+
+/// The predictor of one strategy: given the posture it would reach from, B and where it came
+/// from. The selector's uses the map and the fast IK; the oracle's an attempt on the true model.
+pub trait Reachability {
+    /// (R, B, source) of reaching `target` with `arm` (the `index`th of the selection's
+    /// arms) from `q` (gaze already fixating).
+    fn predict(
+        &mut self,
+        index: usize,
+        arm: &ArmView,
+        q: &[f64],
+        gaze: &[f64; 3],
+        target: &Point3<f64>,
+    ) -> Result<(f64, f64, Source), StrategyError>;
+}
+
+/// The selector's predictor: the map where it is confident, the fast IK elsewhere.
+#[derive(Debug, Clone)]
+pub struct MapPredictor<'a> {
+    /// The selection's settings.
+    pub config: &'a StrategyConfig,
+    /// β̂ of each arm's joints (radians, the model's joint order; empty: none), added to the
+    /// encoders before the IK.
+    pub offsets: &'a [Vec<f64>],
+}
+
+impl Reachability for MapPredictor<'_> {
+    fn predict(
+        &mut self,
+        index: usize,
+        arm: &ArmView,
+        q: &[f64],
+        gaze: &[f64; 3],
+        target: &Point3<f64>,
+    ) -> Result<(f64, f64, Source), StrategyError> {
+        let estimate = arm.map.estimate(gaze)?;
+        if estimate.inside && estimate.std.is_finite() && estimate.std <= self.config.predictor_above_std {
+            return Ok((estimate.r, estimate.r - self.config.std_weight * estimate.std, Source::Map));
+        }
+        let mut start = q.to_vec();
+        if let Some(offsets) = self.offsets.get(index).filter(|o| !o.is_empty()) {
+            if offsets.len() != arm.model.variables().len() {
+                return Err(StrategyError::Input(format!(
+                    "{} offsets for the {} arm's {} joints",
+                    offsets.len(),
+                    arm.name,
+                    arm.model.variables().len()
+                )));
+            }
+            for (&v, b) in arm.model.variables().iter().zip(offsets) {
+                start[v] += b;
+            }
+        }
+        let config = ReachConfig::default();
+        let (q_ik, distance) = arm.model.solve(&start, target, &config)?;
+        let r = if distance <= config.epsilon_m {
+            (1.0 + (1.0 - arm.model.joint_cost(&q_ik).0).clamp(0.0, 1.0)) / 2.0
+        } else {
+            (1.0 - (distance / self.config.predictor_error_scale_m).min(1.0)) / 2.0
+        };
+        Ok((r, r, Source::Predictor))
+    }
+}
+
+/// Normalised squared distance of the torso and the neck from their range centres.
+fn discomfort(body: &WholeBody, q: &[f64]) -> f64 {
+    let torso = body.torso(q);
+    let (torso_lower, torso_upper) = body.torso_limits();
+    let gaze = body.gaze.gaze_of(q);
+    let (gaze_lower, gaze_upper) = body.gaze.limits();
+    let term = |v: f64, lo: f64, hi: f64| {
+        if hi > lo { ((v - 0.5 * (lo + hi)) / (0.5 * (hi - lo))).powi(2) } else { 0.0 }
+    };
+    let mut sum = 0.0;
+    for k in 0..3 {
+        sum += term(torso[k], torso_lower[k], torso_upper[k]);
+    }
+    for k in 0..2 {
+        sum += term(gaze[k], gaze_lower[k], gaze_upper[k]);
+    }
+    sum / 5.0
+}
+
+/// What one strategy predicts before its cost: the posture it would reach from and how far
+/// the torso travels there; `None`: the target cannot be fixated.
+struct Posture {
+    q: Vec<f64>,
+    gaze: [f64; 3],
+    travel: f64,
+}
+
+impl Selector {
+    /// A selector with no choice yet.
+    pub fn new(config: StrategyConfig) -> Selector {
+        Selector { config, reachable: Vec::new(), chosen: None, committed: false, cache: Vec::new() }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &StrategyConfig {
+        &self.config
+    }
+
+    /// The posture strategy (`arm`, `torso`) reaches from at `q`: the head alone fixating
+    /// the target, or the whole-body preparation's end (cached while target and torso stay).
+    fn posture(
+        &mut self,
+        slot: usize,
+        arm: &ArmView,
+        torso: bool,
+        q: &[f64],
+        target: &Point3<f64>,
+    ) -> Result<Option<Posture>, StrategyError> {
+        if !torso {
+            return Ok(match arm.body.gaze.fixate(q, target) {
+                Ok(gaze) => Some(Posture { q: arm.body.gaze.apply(q, &gaze), gaze, travel: 0.0 }),
+                Err(_) => None,
+            });
+        }
+        let now = arm.body.torso(q);
+        let reusable = self.cache[slot].as_ref().is_some_and(|c| {
+            (c.target - target).norm() <= self.config.reuse_within_m
+                && (0..3).all(|k| (c.torso[k] - now[k]).abs() <= self.config.arrived_rad)
+        });
+        if !reusable {
+            let prepared = arm.body.prepare(arm.map, q, target, &self.config.prepare)?;
+            self.cache[slot] = Some(CachedPreparation { target: *target, torso: now, prepared });
+        }
+        let prepared = &self.cache[slot].as_ref().expect("filled above").prepared;
+        if !prepared.fixated {
+            return Ok(None);
+        }
+        let end = arm.body.torso(&prepared.q);
+        let travel = (0..3).map(|k| (end[k] - now[k]).abs()).fold(0.0, f64::max);
+        Ok(Some(Posture { q: prepared.q.clone(), gaze: prepared.gaze, travel }))
+    }
+
+    /// Every strategy's cost for `target` (base frame) at posture `q`, B from `predictor`;
+    /// `hysteresis` false gives each the plain verdict B > 0.5 (as the oracle does).
+    pub fn costs(
+        &mut self,
+        arms: &[ArmView],
+        q: &[f64],
+        target: &Point3<f64>,
+        predictor: &mut impl Reachability,
+        hysteresis: bool,
+    ) -> Result<Vec<StrategyCost>, StrategyError> {
+        let slots = 2 * arms.len();
+        if self.reachable.len() != slots {
+            self.reachable = vec![false; slots];
+            self.cache = vec![None; slots];
+            self.chosen = None;
+            self.committed = false;
+        }
+        let config = self.config;
+        let mut costs = Vec::with_capacity(slots);
+        for (a, arm) in arms.iter().enumerate() {
+            for torso in [false, true] {
+                let slot = 2 * a + torso as usize;
+                let name = if torso { format!("{}+torso", arm.name) } else { arm.name.to_string() };
+                let posture = self.posture(slot, arm, torso, q, target)?;
+                let (r, bound, source, discomfort, travel, gaze, torso_joints) = match &posture {
+                    Some(p) => {
+                        let (r, bound, source) = predictor.predict(a, arm, &p.q, &p.gaze, target)?;
+                        (r, bound, source, discomfort(arm.body, &p.q), p.travel, p.gaze, arm.body.torso(&p.q))
+                    }
+                    None => (0.0, 0.0, Source::Unfixated, 0.0, 0.0, arm.body.gaze.gaze_of(q), arm.body.torso(q)),
+                };
+                let error = 1.0 - bound;
+                let reachable = if !hysteresis {
+                    source != Source::Unfixated && bound > 0.5
+                } else if self.reachable[slot] {
+                    source != Source::Unfixated && error <= config.leave_error
+                } else {
+                    source != Source::Unfixated && error <= config.enter_error
+                };
+                if hysteresis {
+                    self.reachable[slot] = reachable;
+                }
+                let laziness = if torso { config.laziness } else { 0.0 };
+                let time_to_target_s = travel / config.prepare.max_body_speed;
+                let cost = error + config.discomfort_weight * discomfort + laziness + config.time_weight * time_to_target_s;
+                costs.push(StrategyCost {
+                    name,
+                    arm: a,
+                    torso,
+                    r,
+                    bound,
+                    source,
+                    discomfort,
+                    laziness,
+                    time_to_target_s,
+                    reachable,
+                    cost,
+                    gaze,
+                    torso_joints,
+                });
+            }
+        }
+        Ok(costs)
+    }
+
+    /// One selection cycle: the costs (B from the map and the fast predictor with β̂
+    /// `offsets`), then the choice with hysteresis, the switching margin and the commitment.
+    pub fn select(
+        &mut self,
+        arms: &[ArmView],
+        q: &[f64],
+        target: &Point3<f64>,
+        offsets: &[Vec<f64>],
+    ) -> Result<Decision, StrategyError> {
+        let config = self.config;
+        let mut predictor = MapPredictor { config: &config, offsets };
+        let costs = self.costs(arms, q, target, &mut predictor, true)?;
+        Ok(self.choose(costs))
+    }
+
+    /// The choice among `costs` (from [`Selector::costs`]) with the switching rules.
+    pub fn choose(&mut self, costs: Vec<StrategyCost>) -> Decision {
+        let candidates = |k: &usize| costs[*k].reachable && costs[*k].cost <= self.config.cost_band;
+        let best = (0..costs.len()).filter(candidates).min_by(|a, b| costs[*a].cost.total_cmp(&costs[*b].cost));
+        let current = self.chosen.filter(candidates);
+        let arrived = |k: usize| costs[k].time_to_target_s * self.config.prepare.max_body_speed <= self.config.arrived_rad;
+        let (chosen, committed) = match (current, best) {
+            // Commit until done: a torso strategy on its way is kept while it stays reachable.
+            (Some(c), _) if self.committed && costs[c].torso && !arrived(c) => (Some(c), true),
+            (Some(c), Some(b)) if costs[b].cost < costs[c].cost - self.config.switch_margin => (Some(b), false),
+            (Some(c), _) => (Some(c), false),
+            (None, b) => (b, false),
+        };
+        self.committed = chosen.is_some_and(|k| costs[k].torso && !arrived(k));
+        self.chosen = chosen;
+        Decision { chosen, costs, committed: committed || self.committed }
+    }
+
+    /// Forgets the choice, the hysteresis and the cache (a new target).
+    pub fn reset(&mut self) {
+        self.reachable.clear();
+        self.cache.clear();
+        self.chosen = None;
+        self.committed = false;
+    }
+}
