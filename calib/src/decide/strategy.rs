@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use crate::reach::attempt::{ReachConfig, ReachModel};
 use crate::reach::lwpr::LwprError;
 use crate::reach::map::ReachabilityMap;
-use crate::reach::wholebody::{PrepareConfig, Prepared, WholeBody, WholeBodyError};
+use crate::reach::wholebody::{PrepareConfig, Preparation, WholeBody, WholeBodyError};
 use bodyschema_model::ModelError;
 
 /// An error of a selection: the model, the gaze or the map failed.
@@ -84,8 +84,10 @@ pub struct StrategyConfig {
     /// the reached line, so that noise of ±0.05 in B (a few millimetres of target noise near
     /// the edge of the reachable space) does not flip it.
     pub leave_error: f64,
-    /// The chosen strategy is replaced only by one cheaper by this much. 0.05: the cost
-    /// noise of a target held still with 5 mm noise is about ±0.02.
+    /// The chosen strategy is replaced only by one cheaper by this much. 0.015: several
+    /// times the spread of the cost difference of two strategies for a target held still with
+    /// 5 mm noise (`reach strategy` reports it), yet small enough that a target moving at a
+    /// few cm/s changes arm within about a second of where the oracle does.
     pub switch_margin: f64,
     /// w_d. 0.2: a torso and neck at their limits (D = 1) cost as much as 0.2 of R, a
     /// strongly bent arm.
@@ -104,9 +106,17 @@ pub struct StrategyConfig {
     pub predictor_error_scale_m: f64,
     /// The torso counts as arrived within this travel (rad).
     pub arrived_rad: f64,
-    /// A cached whole-body prediction is reused while the target moves less than this (m)
-    /// and the torso less than `arrived_rad`: a full preparation takes milliseconds.
+    /// A torso predictor keeps its target while the target moves less than this (m): 1 cm
+    /// moves the gaze that fixates it by about 2°, where the map changes little.
     pub reuse_within_m: f64,
+    /// A torso predictor given a target farther than this from its last one starts again from
+    /// the robot's posture; nearer, it goes on from where its preparation stands (m).
+    pub restart_beyond_m: f64,
+    /// Control steps each torso predictor runs per selection cycle. A full preparation runs up
+    /// to 1 500 steps of 50 ms and takes up to a few hundred milliseconds where the map has no
+    /// active field; 40 steps (2 s of the robot's time) per cycle of 40 ms runs it 50× faster
+    /// than real time, as the paper's predictors run ahead of the robot, and bounds a cycle.
+    pub predictor_steps_per_cycle: usize,
     /// The whole-body preparation the torso strategies predict with.
     pub prepare: PrepareConfig,
 }
@@ -118,7 +128,7 @@ impl Default for StrategyConfig {
             predictor_above_std: 0.15,
             enter_error: 0.45,
             leave_error: 0.55,
-            switch_margin: 0.05,
+            switch_margin: 0.015,
             discomfort_weight: 0.2,
             laziness: 0.15,
             time_weight: 0.1,
@@ -126,6 +136,8 @@ impl Default for StrategyConfig {
             predictor_error_scale_m: 0.1,
             arrived_rad: 0.02,
             reuse_within_m: 0.01,
+            restart_beyond_m: 0.1,
+            predictor_steps_per_cycle: 40,
             prepare: PrepareConfig::default(),
         }
     }
@@ -207,12 +219,12 @@ impl Decision {
     }
 }
 
-/// A whole-body prediction kept for reuse.
+/// The predictor of a torso strategy: a whole-body preparation run ahead of the robot, a
+/// bounded number of steps per selection cycle, towards the target it was last given.
 #[derive(Debug, Clone)]
-struct CachedPreparation {
+struct TorsoPredictor {
     target: Point3<f64>,
-    torso: [f64; 3],
-    prepared: Prepared,
+    preparation: Preparation,
 }
 
 /// The stateful selector: the hysteresis flags, the current choice, the commitment and the
@@ -223,7 +235,7 @@ pub struct Selector {
     reachable: Vec<bool>,
     chosen: Option<usize>,
     committed: bool,
-    cache: Vec<Option<CachedPreparation>>,
+    predictors: Vec<Option<TorsoPredictor>>,
 }
 
 /// The predictor of one strategy: given the posture it would reach from, B and where it came
@@ -319,7 +331,7 @@ struct Posture {
 impl Selector {
     /// A selector with no choice yet.
     pub fn new(config: StrategyConfig) -> Selector {
-        Selector { config, reachable: Vec::new(), chosen: None, committed: false, cache: Vec::new() }
+        Selector { config, reachable: Vec::new(), chosen: None, committed: false, predictors: Vec::new() }
     }
 
     /// The settings.
@@ -344,15 +356,23 @@ impl Selector {
             });
         }
         let now = arm.body.torso(q);
-        let reusable = self.cache[slot].as_ref().is_some_and(|c| {
-            (c.target - target).norm() <= self.config.reuse_within_m
-                && (0..3).all(|k| (c.torso[k] - now[k]).abs() <= self.config.arrived_rad)
-        });
-        if !reusable {
-            let prepared = arm.body.prepare(arm.map, q, target, &self.config.prepare)?;
-            self.cache[slot] = Some(CachedPreparation { target: *target, torso: now, prepared });
+        let config = &self.config;
+        match &mut self.predictors[slot] {
+            // A target that has moved a little: the preparation goes on from where it is.
+            Some(p) if (p.target - target).norm() <= config.restart_beyond_m => {
+                if (p.target - target).norm() > config.reuse_within_m {
+                    p.target = *target;
+                    p.preparation.retarget();
+                }
+            }
+            // A new target, or one that jumped: it starts again from the robot's posture.
+            predictor => {
+                *predictor = Some(TorsoPredictor { target: *target, preparation: Preparation::new(q, &config.prepare) })
+            }
         }
-        let prepared = &self.cache[slot].as_ref().expect("filled above").prepared;
+        let predictor = self.predictors[slot].as_mut().expect("set above");
+        predictor.preparation.run(arm.body, arm.map, target, config.predictor_steps_per_cycle)?;
+        let prepared = predictor.preparation.result(arm.body, arm.map)?;
         if !prepared.fixated {
             return Ok(None);
         }
@@ -374,7 +394,7 @@ impl Selector {
         let slots = 2 * arms.len();
         if self.reachable.len() != slots {
             self.reachable = vec![false; slots];
-            self.cache = vec![None; slots];
+            self.predictors = vec![None; slots];
             self.chosen = None;
             self.committed = false;
         }
@@ -426,6 +446,41 @@ impl Selector {
         Ok(costs)
     }
 
+    /// The costs once the torso predictors have finished for this target and posture: what
+    /// [`Selector::costs`] gives after enough cycles (at most 100) with both held still.
+    pub fn settled_costs(
+        &mut self,
+        arms: &[ArmView],
+        q: &[f64],
+        target: &Point3<f64>,
+        predictor: &mut impl Reachability,
+        hysteresis: bool,
+    ) -> Result<Vec<StrategyCost>, StrategyError> {
+        let mut costs = self.costs(arms, q, target, predictor, hysteresis)?;
+        for _ in 0..100 {
+            if self.predictions_settled() {
+                break;
+            }
+            costs = self.costs(arms, q, target, predictor, hysteresis)?;
+        }
+        Ok(costs)
+    }
+
+    /// One selection cycle for a target that has just appeared and stays still: the choice
+    /// once the torso predictors have finished ([`Selector::settled_costs`]).
+    pub fn select_settled(
+        &mut self,
+        arms: &[ArmView],
+        q: &[f64],
+        target: &Point3<f64>,
+        offsets: &[Vec<f64>],
+    ) -> Result<Decision, StrategyError> {
+        let config = self.config;
+        let mut predictor = MapPredictor { config: &config, offsets };
+        let costs = self.settled_costs(arms, q, target, &mut predictor, true)?;
+        Ok(self.choose(costs))
+    }
+
     /// One selection cycle: the costs (B from the map and the fast predictor with β̂
     /// `offsets`), then the choice with hysteresis, the switching margin and the commitment.
     pub fn select(
@@ -459,10 +514,16 @@ impl Selector {
         Decision { chosen, costs, committed: committed || self.committed }
     }
 
-    /// Forgets the choice, the hysteresis and the cache (a new target).
+    /// Whether every torso predictor has finished its preparation for the target it was
+    /// last given (a decision for a target that has just appeared waits for this).
+    pub fn predictions_settled(&self) -> bool {
+        self.predictors.iter().flatten().all(|p| p.preparation.finished())
+    }
+
+    /// Forgets the choice, the hysteresis and the predictors (a new target).
     pub fn reset(&mut self) {
         self.reachable.clear();
-        self.cache.clear();
+        self.predictors.clear();
         self.chosen = None;
         self.committed = false;
     }

@@ -259,19 +259,104 @@ impl WholeBody {
         target: &Point3<f64>,
         config: &PrepareConfig,
     ) -> Result<Prepared, WholeBodyError> {
-        let (lower, upper) = self.gaze.limits();
+        let mut preparation = Preparation::new(q0, config);
+        preparation.run(self, map, target, config.max_steps)?;
+        preparation.result(self, map)
+    }
+}
+
+/// A whole-body preparation in progress, advanced a number of control steps at a time (a
+/// predictor runs it faster than real time, a few steps per control cycle of the robot).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Preparation {
+    q: Vec<f64>,
+    r_first_fixated: Option<f64>,
+    best_bound: f64,
+    best_step: usize,
+    /// The settings the climb runs with: κ drops to 0 if the bound traps it.
+    climb: PrepareConfig,
+    steps: usize,
+    /// The step count when the target was last given ([`Preparation::retarget`]).
+    target_given_at: usize,
+    body_turning_steps: usize,
+    fixated: bool,
+    finished: bool,
+}
+
+impl Preparation {
+    /// A preparation starting at `q0`.
+    pub fn new(q0: &[f64], config: &PrepareConfig) -> Preparation {
+        Preparation {
+            q: q0.to_vec(),
+            r_first_fixated: None,
+            best_bound: f64::NEG_INFINITY,
+            best_step: 0,
+            climb: *config,
+            steps: 0,
+            target_given_at: 0,
+            body_turning_steps: 0,
+            fixated: false,
+            finished: false,
+        }
+    }
+
+    /// Whether it has ended (fixated with the bound no longer rising, out of steps, or the
+    /// target out of sight).
+    pub fn finished(&self) -> bool {
+        self.finished
+    }
+
+    /// The joint positions it has reached.
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// Control steps run so far.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Goes on towards a moved target from where it is: the climb's record and its step
+    /// limit restart.
+    pub fn retarget(&mut self) {
+        self.best_bound = f64::NEG_INFINITY;
+        self.best_step = self.steps;
+        self.target_given_at = self.steps;
+        self.finished = false;
+    }
+
+    /// Runs at most `budget` more control steps; returns whether it has finished.
+    pub fn run(
+        &mut self,
+        body: &WholeBody,
+        map: &ReachabilityMap,
+        target: &Point3<f64>,
+        budget: usize,
+    ) -> Result<bool, WholeBodyError> {
+        let (lower, upper) = body.gaze.limits();
+        let config = self.climb;
         let dt = config.period_s;
-        let mut q = q0.to_vec();
-        let (mut r_first_fixated, mut best_bound, mut best_step) = (None, f64::NEG_INFINITY, 0);
-        // The settings the climb runs with: κ drops to 0 if the bound traps it.
-        let mut climb = *config;
-        let (mut steps, mut body_turning_steps, mut fixated) = (0, 0, false);
-        while steps < config.max_steps {
-            let gaze = self.gaze.gaze_of(&q);
-            let Some(x) = self.gaze.stereo_error(&q, target)? else { break };
-            let Some(jacobian) = self.gaze.stereo_jacobian(&q, &gaze, target)? else { break };
-            let Some(inverse) = jacobian.try_inverse() else { break };
-            fixated = x.norm() <= config.fixated_px;
+        let mut q = std::mem::take(&mut self.q);
+        let end = self.steps.saturating_add(budget);
+        while !self.finished && self.steps < end {
+            if self.steps - self.target_given_at >= config.max_steps {
+                self.finished = true;
+                break;
+            }
+            let gaze = body.gaze.gaze_of(&q);
+            let Some(x) = body.gaze.stereo_error(&q, target)? else {
+                self.finished = true;
+                break;
+            };
+            let Some(jacobian) = body.gaze.stereo_jacobian(&q, &gaze, target)? else {
+                self.finished = true;
+                break;
+            };
+            let Some(inverse) = jacobian.try_inverse() else {
+                self.finished = true;
+                break;
+            };
+            self.fixated = x.norm() <= config.fixated_px;
             let mut gaze_velocity = -(inverse * x) * config.gaze_rate;
             let (mut body_velocity, mut preparing) = (Vector3::zeros(), false);
             // The part of the gaze velocity that a joint at its limit cannot follow.
@@ -281,57 +366,72 @@ impl WholeBody {
             });
             // Only before the target is fixated: once it is, the residual x still pushes a joint
             // that rests on its limit by a vanishing amount, which must not stop the climb.
-            if !fixated && saturated != Vector3::zeros() {
+            if !self.fixated && saturated != Vector3::zeros() {
                 // The body moves the fixating gaze towards the one the joints hold:
                 // q̇_body = −G_w·x with G_w = (∂q_gaze/∂q_body)ᵀ·S·G, S selecting the saturated
                 // joints.
-                body_velocity = -(self.gaze_per_body.transpose() * saturated);
-                body_turning_steps += 1;
+                body_velocity = -(body.gaze_per_body.transpose() * saturated);
+                self.body_turning_steps += 1;
             } else if x.norm() <= 4.0 * config.fixated_px {
                 // The map is read only here, where the preparation uses it.
                 let estimate = map.estimate(&gaze)?;
-                if fixated && r_first_fixated.is_none() {
-                    r_first_fixated = Some(estimate.r);
+                if self.fixated && self.r_first_fixated.is_none() {
+                    self.r_first_fixated = Some(estimate.r);
                 }
-                let (bound, _) = lower_bound(&estimate, climb.std_weight);
-                if bound > best_bound + config.min_gain {
-                    (best_bound, best_step) = (bound, steps);
+                let (bound, _) = lower_bound(&estimate, self.climb.std_weight);
+                if bound > self.best_bound + config.min_gain {
+                    (self.best_bound, self.best_step) = (bound, self.steps);
                 }
                 // It ends fixated, inside the map's box, with the bound no longer rising; once
                 // it has stopped rising the body holds still so that the gaze settles on the
                 // target.
-                let mut stalled = steps - best_step >= config.stall_steps;
-                if stalled && estimate.r < CLIMB_R_BELOW && climb.std_weight > 0.0 {
+                let mut stalled = self.steps - self.best_step >= config.stall_steps;
+                if stalled && estimate.r < CLIMB_R_BELOW && self.climb.std_weight > 0.0 {
                     // The bound has trapped the climb short of a good R: it goes on up R.
-                    climb.std_weight = 0.0;
-                    (best_bound, best_step, stalled) = (f64::NEG_INFINITY, steps, false);
+                    self.climb.std_weight = 0.0;
+                    (self.best_bound, self.best_step, stalled) = (f64::NEG_INFINITY, self.steps, false);
                 }
-                if fixated && estimate.inside && (bound >= config.r_max || stalled) {
+                if self.fixated && estimate.inside && (bound >= config.r_max || stalled) {
+                    self.finished = true;
                     break;
                 }
                 if !stalled || !estimate.inside {
-                    (_, body_velocity) = self.preparatory_motion(map, &gaze, &estimate, &climb);
+                    (_, body_velocity) = body.preparatory_motion(map, &gaze, &estimate, &self.climb);
                     preparing = true;
                 }
             }
             let body_velocity = limit_norm(body_velocity, config.max_body_speed);
-            let before = self.torso(&q);
+            let before = body.torso(&q);
             for k in 0..3 {
-                let v = self.torso[k];
-                q[v] = (q[v] + body_velocity[k] * dt).clamp(self.torso_lower[k], self.torso_upper[k]);
+                let v = body.torso[k];
+                q[v] = (q[v] + body_velocity[k] * dt).clamp(body.torso_lower[k], body.torso_upper[k]);
             }
             if preparing {
                 // Feed-forward of the gaze change the torso's actual motion causes (a torso at
                 // its limit causes none), so that the fixation keeps up.
-                let moved = Vector3::from(self.torso(&q)) - Vector3::from(before);
-                gaze_velocity += self.gaze_per_body * moved / dt;
+                let moved = Vector3::from(body.torso(&q)) - Vector3::from(before);
+                gaze_velocity += body.gaze_per_body * moved / dt;
             }
             let next_gaze = [0, 1, 2].map(|k| (gaze[k] + gaze_velocity[k] * dt).clamp(lower[k], upper[k]));
-            q = self.gaze.apply(&q, &next_gaze);
-            steps += 1;
+            q = body.gaze.apply(&q, &next_gaze);
+            self.steps += 1;
         }
-        let gaze = self.gaze.gaze_of(&q);
-        Ok(Prepared { r: map.r(&gaze)?, q, gaze, r_first_fixated, fixated, steps, body_turning_steps })
+        self.q = q;
+        Ok(self.finished)
+    }
+
+    /// Where it stands, as a [`Prepared`].
+    pub fn result(&self, body: &WholeBody, map: &ReachabilityMap) -> Result<Prepared, WholeBodyError> {
+        let gaze = body.gaze.gaze_of(&self.q);
+        Ok(Prepared {
+            r: map.r(&gaze)?,
+            q: self.q.clone(),
+            gaze,
+            r_first_fixated: self.r_first_fixated,
+            fixated: self.fixated,
+            steps: self.steps,
+            body_turning_steps: self.body_turning_steps,
+        })
     }
 }
 

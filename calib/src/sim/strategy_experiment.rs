@@ -387,10 +387,10 @@ impl<'a> StrategyExperiment<'a> {
             let q0 = self.fixating(self.rest(), &target);
             // A fresh selector: nothing carried over from the previous target.
             let mut selector = Selector::new(self.strategy);
-            let decision = selector.select(&views, &q0, &target, &[])?;
+            let decision = selector.select_settled(&views, &q0, &target, &[])?;
             let mut oracle_selector = Selector::new(self.strategy);
             let oracle_costs =
-                oracle_selector.costs(&views, &q0, &target, &mut AttemptOracle { arms: self.arms }, false)?;
+                oracle_selector.settled_costs(&views, &q0, &target, &mut AttemptOracle { arms: self.arms }, false)?;
             let oracle = cheapest(&oracle_costs, self.strategy.cost_band);
             let reachable_by: Vec<String> =
                 oracle_costs.iter().filter(|c| c.reachable).map(|c| c.name.clone()).collect();
@@ -545,7 +545,7 @@ impl<'a> StrategyExperiment<'a> {
             let q = self.fixating(self.rest(), &p);
             let mut selector = Selector::new(self.strategy);
             let mut predictor = crate::decide::strategy::MapPredictor { config: &self.strategy, offsets: &[] };
-            let costs = selector.costs(&views, &q, &p, &mut predictor, false)?;
+            let costs = selector.settled_costs(&views, &q, &p, &mut predictor, false)?;
             Ok(name_of(&costs, cheapest(&costs, self.strategy.cost_band)))
         };
         let first = choice_at(0.0)?;
@@ -597,10 +597,14 @@ impl<'a> StrategyExperiment<'a> {
             for (name, last, count) in
                 [(decision.name(), &mut last, &mut switches), (plain.name(), &mut last_without, &mut switches_without)]
             {
+                // Counted from the first strategy chosen: none until the first blob arrives
+                // is not a switch.
                 if last.as_deref().is_some_and(|l| l != name) {
                     *count += 1;
                 }
-                *last = Some(name.to_owned());
+                if last.is_some() || name != "none" {
+                    *last = Some(name.to_owned());
+                }
             }
             q = self.move_robot(&q, remembered.as_ref(), &decision);
         }

@@ -33,6 +33,10 @@ pub struct StrategyArgs {
     /// Duration of the boundary hold (s)
     #[arg(long, default_value_t = 60.0)]
     hold_s: f64,
+    /// The chosen strategy is replaced only by one cheaper by this much [default: the
+    /// selector's]
+    #[arg(long)]
+    switch_margin: Option<f64>,
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Write the figures, every target and the sweep as JSON
@@ -87,7 +91,14 @@ pub(super) fn run(args: StrategyArgs) -> Result<()> {
         seed: args.seed,
         ..StrategyExperimentConfig::default()
     };
-    let mut experiment = StrategyExperiment::new(&arms, config, StrategyConfig::default())?;
+    let mut strategy = StrategyConfig::default();
+    if let Some(margin) = args.switch_margin {
+        if !(margin.is_finite() && margin >= 0.0) {
+            anyhow::bail!("--switch-margin must be a non-negative number");
+        }
+        strategy.switch_margin = margin;
+    }
+    let mut experiment = StrategyExperiment::new(&arms, config, strategy)?;
     let report = experiment.run(|stage| eprintln!("reach strategy: {stage}"))?;
     print_report(&report);
     if let Some(dir) = &args.plots {
