@@ -173,7 +173,8 @@ impl InhibitionOfReturn {
 
     /// The next fixation [pan, tilt]: the centre of the lowest cell.
     pub fn next(&self) -> [f64; 2] {
-        let lowest = (0..self.values.len()).fold(0, |best, k| if self.values[k] < self.values[best] { k } else { best });
+        let lowest =
+            (0..self.values.len()).fold(0, |best, k| if self.values[k] < self.values[best] { k } else { best });
         self.centre(lowest)
     }
 }

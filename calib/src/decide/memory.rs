@@ -1,7 +1,9 @@
 //! The short-term memory of proto-objects of the ASIMO whole-body interaction paper: every
 //! observed blob (a 3-D centre, a principal axis and two spreads, time-stamped with the
 //! posture it was seen from) joins the proto-object whose prediction is nearest, each
-//! object's prediction is a low-pass filter of its blobs weighted by age and accuracy, old
+//! object's prediction is a low-pass filter of its blobs weighted by age and accuracy (first
+//! order in position, so that a moving object's prediction at the present time does not lag
+//! by the 150–210 ms of latency: a departure from the paper's plain average), old
 //! blobs are pruned, objects without blobs deleted, and a prediction from stale blobs only is
 //! labelled memorised.
 
@@ -47,6 +49,11 @@ pub struct MemoryConfig {
     /// A prediction whose newest blob is older than this is memorised (s): the latency's
     /// upper end (0.21 s) plus one frame period (0.08 s) and a margin.
     pub memorised_after_s: f64,
+    /// The prediction follows the blobs' weighted velocity at most this far past the newest
+    /// blob (s); 0 gives the plain weighted mean. 0.3 s covers the latency (up to 0.21 s)
+    /// and a frame; beyond it, in an occlusion, the object is held where the line ends
+    /// rather than carried on by a velocity that the noise makes uncertain.
+    pub max_extrapolation_s: f64,
 }
 
 impl Default for MemoryConfig {
@@ -58,6 +65,7 @@ impl Default for MemoryConfig {
             gate_m: 0.1,
             retain_s: 2.0,
             memorised_after_s: 0.35,
+            max_extrapolation_s: 0.3,
         }
     }
 }
@@ -155,21 +163,61 @@ impl ProtoObject {
     /// blobs; axes flipped onto the newest blob's before they are averaged.
     fn predict(&self, config: &MemoryConfig, now_s: f64) -> Option<Prediction> {
         let newest = self.blobs.back()?;
-        let (mut weight, mut position, mut axis, mut spread) = (0.0, Vector3::zeros(), Vector3::zeros(), [0.0; 2]);
-        for blob in &self.blobs {
-            // Relative to the newest blob's time, so the weights neither overflow nor vanish.
-            let age = newest.time_s - blob.time_s;
-            let w = (-age / config.time_constant_s).exp() * if blob.accurate { 1.0 } else { config.inaccurate_weight };
+        let mut weight = 0.0;
+        let (mut mean_t, mut mean_p, mut axis, mut spread) = (0.0, Vector3::zeros(), Vector3::zeros(), [0.0; 2]);
+        let weights: Vec<f64> = self
+            .blobs
+            .iter()
+            .map(|blob| {
+                // Relative to the newest blob's time, so the weights neither overflow nor vanish.
+                let age = newest.time_s - blob.time_s;
+                (-age / config.time_constant_s).exp() * if blob.accurate { 1.0 } else { config.inaccurate_weight }
+            })
+            .collect();
+        for (blob, &w) in self.blobs.iter().zip(&weights) {
             weight += w;
-            position += blob.position.coords * w;
+            mean_t += (blob.time_s - newest.time_s) * w;
+            mean_p += blob.position.coords * w;
             axis += if blob.axis.dot(&newest.axis) < 0.0 { -blob.axis } else { blob.axis } * w;
             spread[0] += blob.spread[0] * w;
             spread[1] += blob.spread[1] * w;
         }
+        let (mean_t, mean_p) = (mean_t / weight, mean_p / weight);
+        // The first-order part: the weighted least-squares velocity, so that the prediction
+        // at `now_s` does not lag a moving object by the latency and the filter's own delay.
+        let mut velocity = Vector3::zeros();
+        if config.max_extrapolation_s > 0.0 && self.blobs.len() >= 3 {
+            let (mut stt, mut stp, mut sww_tt) = (0.0, Vector3::zeros(), 0.0);
+            for (blob, &w) in self.blobs.iter().zip(&weights) {
+                let dt = blob.time_s - newest.time_s - mean_t;
+                stt += w * dt * dt;
+                sww_tt += w * w * dt * dt;
+                stp += (blob.position.coords - mean_p) * (w * dt);
+            }
+            if stt > 1e-6 * weight {
+                let fitted = stp / stt;
+                // Shrunk towards zero by the factor 1 − 9·Var(v̂)/|v̂|² (positive part; a
+                // James–Stein factor with three times the variance, because the stereo noise
+                // of successive frames is not quite independent), Var from the fit's
+                // residuals: a still object's velocity is mostly noise and is dropped, so that
+                // holding it through an occlusion does not carry it away; a moving one's is
+                // kept almost whole.
+                let mut residual = 0.0;
+                for (blob, &w) in self.blobs.iter().zip(&weights) {
+                    let dt = blob.time_s - newest.time_s - mean_t;
+                    residual += w * (blob.position.coords - mean_p - fitted * dt).norm_squared();
+                }
+                let per_axis = residual / weight / 3.0;
+                let variance = per_axis * sww_tt / (stt * stt);
+                let shrink = (1.0 - 9.0 * variance / fitted.norm_squared().max(1e-18)).max(0.0);
+                velocity = fitted * shrink;
+            }
+        }
+        let ahead = (now_s - newest.time_s).clamp(0.0, config.max_extrapolation_s.max(0.0));
         let axis = axis.try_normalize(1e-12).unwrap_or(newest.axis);
         Some(Prediction {
             id: self.id,
-            position: Point3::from(position / weight),
+            position: Point3::from(mean_p + velocity * (ahead - mean_t)),
             axis,
             spread: spread.map(|s| s / weight),
             last_seen_s: newest.time_s,
@@ -214,8 +262,8 @@ impl ShortTermMemory {
             .enumerate()
             .filter_map(|(k, object)| {
                 let p = object.predict(&self.config, blob.time_s)?;
-                let distance =
-                    (blob.position - p.position).norm() + self.config.metres_per_radian * axis_angle(&blob.axis, &p.axis);
+                let distance = (blob.position - p.position).norm()
+                    + self.config.metres_per_radian * axis_angle(&blob.axis, &p.axis);
                 Some((k, distance, p.axis))
             })
             .filter(|(_, distance, _)| *distance <= self.config.gate_m)

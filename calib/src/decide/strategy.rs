@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use crate::reach::attempt::{ReachConfig, ReachModel};
 use crate::reach::lwpr::LwprError;
 use crate::reach::map::ReachabilityMap;
-use crate::reach::wholebody::{PrepareConfig, Preparation, WholeBody, WholeBodyError};
+use crate::reach::wholebody::{Preparation, PrepareConfig, WholeBody, WholeBodyError};
 use bodyschema_model::ModelError;
 
 /// An error of a selection: the model, the gaze or the map failed.
@@ -425,7 +425,8 @@ impl Selector {
                 }
                 let laziness = if torso { config.laziness } else { 0.0 };
                 let time_to_target_s = travel / config.prepare.max_body_speed;
-                let cost = error + config.discomfort_weight * discomfort + laziness + config.time_weight * time_to_target_s;
+                let cost =
+                    error + config.discomfort_weight * discomfort + laziness + config.time_weight * time_to_target_s;
                 costs.push(StrategyCost {
                     name,
                     arm: a,
@@ -501,7 +502,8 @@ impl Selector {
         let candidates = |k: &usize| costs[*k].reachable && costs[*k].cost <= self.config.cost_band;
         let best = (0..costs.len()).filter(candidates).min_by(|a, b| costs[*a].cost.total_cmp(&costs[*b].cost));
         let current = self.chosen.filter(candidates);
-        let arrived = |k: usize| costs[k].time_to_target_s * self.config.prepare.max_body_speed <= self.config.arrived_rad;
+        let arrived =
+            |k: usize| costs[k].time_to_target_s * self.config.prepare.max_body_speed <= self.config.arrived_rad;
         let (chosen, committed) = match (current, best) {
             // Commit until done: a torso strategy on its way is kept while it stays reachable.
             (Some(c), _) if self.committed && costs[c].torso && !arrived(c) => (Some(c), true),

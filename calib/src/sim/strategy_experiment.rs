@@ -314,14 +314,17 @@ impl<'a> StrategyExperiment<'a> {
     }
 
     fn strategy_names(&self) -> Vec<String> {
-        self.arms
-            .iter()
-            .flat_map(|a| [a.setup.arm_name.clone(), format!("{}+torso", a.setup.arm_name)])
-            .collect()
+        self.arms.iter().flat_map(|a| [a.setup.arm_name.clone(), format!("{}+torso", a.setup.arm_name)]).collect()
     }
 
     /// Carries out strategy `k` of `costs` on the true model from `q`: R and whether it reached.
-    fn carry_out(&self, costs: &[StrategyCost], k: usize, q: &[f64], target: &Point3<f64>) -> Result<(f64, bool), ExperimentError> {
+    fn carry_out(
+        &self,
+        costs: &[StrategyCost],
+        k: usize,
+        q: &[f64],
+        target: &Point3<f64>,
+    ) -> Result<(f64, bool), ExperimentError> {
         let cost = &costs[k];
         if cost.source == Source::Unfixated {
             return Ok((0.0, false));
@@ -336,7 +339,11 @@ impl<'a> StrategyExperiment<'a> {
     /// A target drawn as `reach wholebody` draws them: fixated from a random torso posture
     /// where the map says R > 0.8 and an attempt reaches it, but the head alone, torso at
     /// rest, fixates it with R < 0.5 or not at all.
-    fn wholebody_target(&self, arm: &ExperimentArm, rng: &mut ChaCha8Rng) -> Result<Option<Point3<f64>>, ExperimentError> {
+    fn wholebody_target(
+        &self,
+        arm: &ExperimentArm,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Option<Point3<f64>>, ExperimentError> {
         let setup = &arm.setup;
         for _ in 0..20_000 {
             let g = setup.draw(rng);
@@ -353,7 +360,10 @@ impl<'a> StrategyExperiment<'a> {
             if head_alone.is_some_and(|r| r >= 0.5) || setup.gaze.stereo_error(&setup.start(), &target)?.is_none() {
                 continue;
             }
-            if attempt(&setup.arm, &setup.eyes, &q, &target, &ReachConfig::default()).map_err(StrategyError::from)?.reached {
+            if attempt(&setup.arm, &setup.eyes, &q, &target, &ReachConfig::default())
+                .map_err(StrategyError::from)?
+                .reached
+            {
                 return Ok(Some(target));
             }
         }
@@ -377,11 +387,7 @@ impl<'a> StrategyExperiment<'a> {
                     let g = arm.setup.draw(rng);
                     let q = arm.setup.gaze.apply(&arm.setup.rest, &g);
                     let Some(p) = arm.setup.gaze.fixation(&q)? else { continue };
-                    if kind == "far" {
-                        p + self.sight_direction(&q)? * rng.random_range(0.3..0.6)
-                    } else {
-                        p
-                    }
+                    if kind == "far" { p + self.sight_direction(&q)? * rng.random_range(0.3..0.6) } else { p }
                 }
             };
             let q0 = self.fixating(self.rest(), &target);

@@ -146,8 +146,9 @@ fn plot_sweep(report: &StrategyReport, dir: &Path) -> Result<()> {
     let mut oracle = Series { name: "oracle (true model)".into(), ..steps(&|r| r.oracle.as_str()) };
     // Offset a little so both lines show where they agree.
     oracle.points.iter_mut().for_each(|p| p.1 += 0.06);
-    let legend: Vec<String> =
-        std::iter::once("0 none".to_owned()).chain(report.strategies.iter().enumerate().map(|(k, s)| format!("{} {s}", k + 1))).collect();
+    let legend: Vec<String> = std::iter::once("0 none".to_owned())
+        .chain(report.strategies.iter().enumerate().map(|(k, s)| format!("{} {s}", k + 1)))
+        .collect();
     line_plot(
         &dir.join("sweep_strategy.png"),
         &format!("strategy over the sweep ({})", legend.join(", ")),
@@ -165,6 +166,12 @@ fn plot_sweep(report: &StrategyReport, dir: &Path) -> Result<()> {
             dot: None,
         })
         .collect();
-    line_plot(&dir.join("sweep_costs.png"), "strategy costs over the sweep (clipped at 2)", "time (s)", "cost", &costs)?;
+    line_plot(
+        &dir.join("sweep_costs.png"),
+        "strategy costs over the sweep (clipped at 2)",
+        "time (s)",
+        "cost",
+        &costs,
+    )?;
     Ok(())
 }
