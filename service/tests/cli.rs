@@ -659,3 +659,49 @@ fn profile_check_gathers_the_problems_of_many_keys_and_names_the_line_of_a_parse
     let report = all_output(&output);
     assert!(!output.status.success() && report.contains(&format!("line {line}, column 8: ")), "{report}");
 }
+
+#[test]
+fn reach_strategy_chooses_as_the_oracle_does_and_holds_a_boundary_target() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (json, plots) = (dir.path().join("strategy.json"), dir.path().join("plots"));
+    let output = bodyschema(&[
+        "reach",
+        "strategy",
+        "--targets",
+        "18",
+        "--searches",
+        "4",
+        "--hold-s",
+        "15",
+        "--seed",
+        "1",
+        "--json",
+        json.to_str().expect("utf-8"),
+        "--plots",
+        plots.to_str().expect("utf-8"),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
+    let figure = |key: &str| value[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {value}"));
+    assert_eq!(value["targets"], 18);
+    // Seed 1, 500 attempts per map (the 125-target benchmark gives 0.98, 0, 0.022, 0.95, 0
+    // and 125 switches without hysteresis over 60 s): the choice succeeds, matches the
+    // oracle along the sweep, and the boundary target does not chatter.
+    assert!(figure("success_rate") >= 0.9, "success {}", figure("success_rate"));
+    assert!(figure("wrong_none_rate") <= 0.06, "wrong none {}", figure("wrong_none_rate"));
+    assert!(figure("mean_abs_r_error") <= 0.04, "|ΔR| {}", figure("mean_abs_r_error"));
+    assert!(figure("oracle_agreement") >= 0.93, "agreement {}", figure("oracle_agreement"));
+    assert_eq!(figure("boundary_switches"), 0.0);
+    assert!(figure("boundary_switches_without_hysteresis") >= 5.0, "without hysteresis it chatters");
+    assert!(figure("occlusion_bridge_error_mm") <= 20.0, "occlusion {}", figure("occlusion_bridge_error_mm"));
+    assert!(figure("search_fixations_mean") <= 35.0);
+    assert!(figure("select_us") > 0.0);
+    // Both arms and their torso strategies are weighed and chosen somewhere along the sweep.
+    let chosen: std::collections::BTreeSet<&str> =
+        value["sweep"].as_array().expect("sweep").iter().filter_map(|r| r["chosen"].as_str()).collect();
+    assert!(chosen.contains("right") && chosen.contains("left") && chosen.contains("none"), "{chosen:?}");
+    for name in ["sweep_strategy.png", "sweep_costs.png"] {
+        let picture = bodyschema::recording::read_png(&plots.join(name)).expect("a PNG");
+        assert_eq!((picture.width, picture.height), (900, 540));
+    }
+}

@@ -62,6 +62,11 @@ impl ReachModel {
         Ok(ReachModel { chain, joints })
     }
 
+    /// The names of the arm's joints, in the model's joint order.
+    pub fn joint_names(&self) -> &[String] {
+        self.joints.names()
+    }
+
     /// The variable indices of the arm's joints, in the model's joint order.
     pub fn variables(&self) -> &[usize] {
         self.joints.variables()

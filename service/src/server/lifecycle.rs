@@ -79,7 +79,7 @@ pub(crate) fn robot_entry(args: &RobotArgs, store: &mut Store) -> Result<RobotEn
                     Some(map) => map,
                     None => ReachabilityMap::new(&arm.name, setup.lower, setup.upper)?,
                 };
-                Some(ArmReach { body, map: RwLock::new(map) })
+                Some(ArmReach { body, model: setup.arm.clone(), map: RwLock::new(map) })
             }
             Err(e) => {
                 tracing::warn!(arm = %arm.name, "Reachability is off for this arm: {e}");

@@ -10,6 +10,7 @@ mod filter_settings;
 mod hand_pose;
 mod kinematics;
 mod lifecycle;
+mod reach;
 mod reachability;
 mod renderer_cache;
 mod robot;
@@ -27,6 +28,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use bodyschema_proto::v1::calibration_server::CalibrationServer;
 use bodyschema_proto::v1::hand_pose_server::HandPoseServer;
+use bodyschema_proto::v1::reach_server::ReachServer;
 use bodyschema_proto::v1::reachability_server::ReachabilityServer;
 use bodyschema_proto::v1::robot_server::RobotServer;
 use bodyschema_proto::v1::servo_server::ServoServer;
@@ -239,6 +241,7 @@ pub fn run(args: ServeArgs) -> Result<()> {
         store: Mutex::new(store),
         renderers: Mutex::new(RendererCache::new(args.max_renderer_bytes)),
         sets,
+        deciders: Mutex::new(reach::Deciders::default()),
         shutdown: stopping,
     });
     let runtime =
@@ -265,6 +268,7 @@ async fn serve(
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<CalibrationServer<calibration::CalibrationService>>().await;
     health.set_serving::<ReachabilityServer<reachability::ReachabilityService>>().await;
+    health.set_serving::<ReachServer<reach::ReachService>>().await;
     health.set_serving::<RobotServer<robot::RobotService>>().await;
     health.set_serving::<HandPoseServer<hand_pose::HandPoseService>>().await;
     health.set_serving::<ServoServer<servo::ServoService>>().await;
@@ -300,6 +304,7 @@ async fn serve(
             ReachabilityServer::new(reachability::ReachabilityService { state: state.clone() })
                 .max_decoding_message_size(limit),
         )
+        .add_service(ReachServer::new(reach::ReachService { state: state.clone() }).max_decoding_message_size(limit))
         .add_service(RobotServer::new(robot::RobotService { state: state.clone() }).max_decoding_message_size(limit))
         .add_service(
             HandPoseServer::new(hand_pose::HandPoseService { state: state.clone() }).max_decoding_message_size(limit),

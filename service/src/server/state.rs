@@ -8,6 +8,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex, RwLock};
 
 use bodyschema_calib::estimation::Calibrator;
+use bodyschema_calib::reach::attempt::ReachModel;
 use bodyschema_calib::reach::map::ReachabilityMap;
 use bodyschema_calib::reach::wholebody::WholeBody;
 use bodyschema_model::{HandGeometry, JointOffsets};
@@ -62,6 +63,8 @@ pub(crate) struct ArmEntry {
 #[derive(Debug)]
 pub(crate) struct ArmReach {
     pub(crate) body: WholeBody,
+    /// The arm's reaching kinematics (the strategy selection's fast predictor and IK).
+    pub(crate) model: ReachModel,
     /// Taken only on blocking threads (a refit holds it for seconds).
     pub(crate) map: RwLock<ReachabilityMap>,
 }
@@ -117,6 +120,8 @@ pub(crate) struct ServerState {
     pub(crate) renderers: Mutex<RendererCache>,
     /// Where Replay may read recorded sets; `None`: Replay is off.
     pub(crate) sets: Option<SetFiles>,
+    /// The Reach service's named deciders ([`super::reach::Deciders`]).
+    pub(crate) deciders: Mutex<super::reach::Deciders>,
     /// Becomes true when the server starts shutting down.
     pub(crate) shutdown: tokio::sync::watch::Receiver<bool>,
 }
