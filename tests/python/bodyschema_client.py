@@ -16,7 +16,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(os.path.dirname(HERE))
 PROTO_ROOT = os.path.join(REPO, "proto")
 GENERATED = os.path.join(HERE, "generated")
-PROTOS = ["common", "robot", "calibration", "hand", "reachability"]
+PROTOS = ["common", "robot", "calibration", "hand", "reachability", "reach"]
 
 
 def generate():
@@ -41,8 +41,8 @@ sys.path.insert(0, GENERATED)
 
 import grpc  # noqa: E402
 from bodyschema.v1 import (  # noqa: E402
-    calibration_pb2, calibration_pb2_grpc, common_pb2, hand_pb2, hand_pb2_grpc, reachability_pb2,
-    reachability_pb2_grpc, robot_pb2, robot_pb2_grpc,
+    calibration_pb2, calibration_pb2_grpc, common_pb2, hand_pb2, hand_pb2_grpc, reach_pb2, reach_pb2_grpc,
+    reachability_pb2, reachability_pb2_grpc, robot_pb2, robot_pb2_grpc,
 )
 
 
@@ -69,7 +69,7 @@ def connect(address, token=None):
     """Stubs of every bodyschema service on one channel, and the message modules as `pb`."""
     ch = channel(address, token)
     pb = types.SimpleNamespace()
-    for module in [common_pb2, robot_pb2, calibration_pb2, hand_pb2, reachability_pb2]:
+    for module in [common_pb2, robot_pb2, calibration_pb2, hand_pb2, reachability_pb2, reach_pb2]:
         for name in dir(module):
             if not name.startswith("_"):
                 setattr(pb, name, getattr(module, name))
@@ -81,6 +81,7 @@ def connect(address, token=None):
         hand=hand_pb2_grpc.HandPoseStub(ch),
         servo=hand_pb2_grpc.ServoStub(ch),
         reachability=reachability_pb2_grpc.ReachabilityStub(ch),
+        reach=reach_pb2_grpc.ReachStub(ch),
     )
 
 

@@ -283,6 +283,47 @@ class GrpcTest(unittest.TestCase):
         self.assertEqual(reach.LoadMap(blob).attempts, 2 * len(grid))
         self.expect(grpc.StatusCode.NOT_FOUND, "map.arm", reach.DescribeMap, pb.MapRef(arm="middle"))
 
+    def test_reach_select_remembers_the_target_chooses_an_arm_and_steps_towards_it(self):
+        pb, reach = self.stubs.pb, self.stubs.reach
+
+        def seen(t, x=-0.30, y=0.12, z=0.27):
+            return pb.Observation(time_s=t, x_m=x, y_m=y, z_m=z, axis_x=1.0, sigma1_m=0.015, sigma2_m=0.013,
+                                  accurate=True)
+
+        # A target in front of the right shoulder, seen for a second at 12.5 frames/s: the
+        # decider tracks it and reaches with the right arm (alone or with the torso).
+        for k in range(13):
+            answer = reach.Select(pb.SelectRequest(decider="python", time_s=0.08 * k, observations=[seen(0.08 * k)]))
+        self.assertEqual(answer.behaviour, "track")
+        self.assertIn(answer.strategy, ["right", "right+torso"])
+        self.assertEqual(sorted(c.name for c in answer.costs), ["left", "left+torso", "right", "right+torso"])
+        self.assertAlmostEqual(answer.target.x_m, -0.30, delta=0.01)
+        self.assertFalse(answer.target.memorised)
+        # Hidden for half a second: remembered, still chosen for.
+        answer = reach.Select(pb.SelectRequest(decider="python", time_s=1.5))
+        self.assertTrue(answer.target.memorised)
+        self.assertIn(answer.strategy, ["right", "right+torso"])
+        # A decider that has seen nothing searches and reaches for nothing.
+        empty = reach.Select(pb.SelectRequest(decider="nothing", time_s=0.0))
+        self.assertEqual((empty.strategy, empty.behaviour), ("none", "search"))
+        self.assertTrue(empty.HasField("search_fixation"))
+        # Bad requests name their field and leave the decider as it was.
+        bad = seen(2.0)
+        bad.x_m = float("nan")
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "observations[0].x_m", reach.Select,
+                    pb.SelectRequest(decider="python", time_s=2.0, observations=[bad]))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "time_s", reach.Select,
+                    pb.SelectRequest(decider="python", time_s=0.5))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "decider", reach.Select, pb.SelectRequest(time_s=0.0))
+        # Step: a control loop on a stream; once an arm is chosen its joints get velocities.
+        requests = [pb.SelectRequest(time_s=0.08 * k, observations=[seen(0.08 * k)]) for k in range(13)]
+        answers = list(reach.Step(iter(requests)))
+        self.assertEqual(len(answers), 13)
+        last = answers[-1]
+        self.assertIn(last.decision.strategy, ["right", "right+torso"])
+        self.assertTrue(last.arm_velocity_deg_s, "the chosen arm moves")
+        self.assertEqual(len(last.torso_velocity_deg_s), 3)
+
     def test_robot_health_and_reflection(self):
         pb = self.stubs.pb
         description = self.stubs.robot.Describe(pb.DescribeRequest())
@@ -301,7 +342,7 @@ class GrpcTest(unittest.TestCase):
         reflection = reflection_pb2_grpc.ServerReflectionStub(self.stubs.channel)
         answers = reflection.ServerReflectionInfo(iter([reflection_pb2.ServerReflectionRequest(list_services="")]))
         services = {s.name for answer in answers for s in answer.list_services_response.service}
-        for name in ["bodyschema.v1.Calibration", "bodyschema.v1.Reachability", "bodyschema.v1.Robot",
+        for name in ["bodyschema.v1.Calibration", "bodyschema.v1.Reachability", "bodyschema.v1.Reach", "bodyschema.v1.Robot",
                      "bodyschema.v1.HandPose", "bodyschema.v1.Servo", "grpc.health.v1.Health"]:
             self.assertIn(name, services)
         # grpc.reflection.v1, what grpcurl asks first: its messages are v1alpha's on the wire.

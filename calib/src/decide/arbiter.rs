@@ -46,9 +46,12 @@ impl Arbiter {
         }
     }
 
-    /// The head's arbiter: track and search ([`TRACK`], [`SEARCH`]).
+    /// The head's arbiter: track and search ([`TRACK`], [`SEARCH`]), starting as a search
+    /// (nothing has been seen yet).
     pub fn head() -> Arbiter {
-        Arbiter::new(&["track", "search"], vec![vec![0.0, 0.0], vec![2.0, 0.0]], 0.1)
+        let mut arbiter = Arbiter::new(&["track", "search"], vec![vec![0.0, 0.0], vec![2.0, 0.0]], 0.1);
+        arbiter.activation[SEARCH] = 1.0;
+        arbiter
     }
 
     /// The behaviours' names.
