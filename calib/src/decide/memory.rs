@@ -130,6 +130,10 @@ impl ObjectCriteria {
     }
 }
 
+/// Blobs an object needs before its velocity is used: half a second of frames at 12.5/s. A
+/// line through fewer is mostly the stereo noise.
+const MIN_BLOBS_FOR_VELOCITY: usize = 6;
+
 /// One proto-object: its blobs, oldest first.
 #[derive(Debug, Clone)]
 struct ProtoObject {
@@ -186,7 +190,7 @@ impl ProtoObject {
         // The first-order part: the weighted least-squares velocity, so that the prediction
         // at `now_s` does not lag a moving object by the latency and the filter's own delay.
         let mut velocity = Vector3::zeros();
-        if config.max_extrapolation_s > 0.0 && self.blobs.len() >= 3 {
+        if config.max_extrapolation_s > 0.0 && self.blobs.len() >= MIN_BLOBS_FOR_VELOCITY {
             let (mut stt, mut stp, mut sww_tt) = (0.0, Vector3::zeros(), 0.0);
             for (blob, &w) in self.blobs.iter().zip(&weights) {
                 let dt = blob.time_s - newest.time_s - mean_t;

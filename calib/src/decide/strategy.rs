@@ -101,6 +101,13 @@ pub struct StrategyConfig {
     /// No strategy above this cost is chosen. 1.0: a reachable strategy costs at most about
     /// 0.55 + 0.2 + 0.15 + a second of travel.
     pub cost_band: f64,
+    /// The fast predictor checks the two cheapest strategies when their costs are closer
+    /// than this: 0.05, about twice the map's mean error in R (0.024 in the paper, 0.01–0.02
+    /// here), so where the map cannot tell them apart the kinematics decide.
+    pub tie_band: f64,
+    /// The fast predictor checks a strategy whose bound lies within this of the reached line
+    /// B = 0.5: 0.1, the band where the map's error can flip reached and not reached.
+    pub edge_band: f64,
     /// The predictor's task error that halves R (m): 0.1 m, the distance of the attempt
     /// labels' 80 px visual error scale at 0.3 m.
     pub predictor_error_scale_m: f64,
@@ -128,11 +135,13 @@ impl Default for StrategyConfig {
             predictor_above_std: 0.15,
             enter_error: 0.45,
             leave_error: 0.55,
-            switch_margin: 0.015,
+            switch_margin: 0.005,
             discomfort_weight: 0.2,
             laziness: 0.15,
             time_weight: 0.1,
             cost_band: 1.0,
+            tie_band: 0.05,
+            edge_band: 0.1,
             predictor_error_scale_m: 0.1,
             arrived_rad: 0.02,
             reuse_within_m: 0.01,
@@ -251,6 +260,18 @@ pub trait Reachability {
         gaze: &[f64; 3],
         target: &Point3<f64>,
     ) -> Result<(f64, f64, Source), StrategyError>;
+
+    /// A closer look where the decision hinges on it: (R, B, source) from a finer predictor,
+    /// or `None` when this one has none (its first answer stands).
+    fn check(
+        &mut self,
+        _index: usize,
+        _arm: &ArmView,
+        _q: &[f64],
+        _target: &Point3<f64>,
+    ) -> Result<Option<(f64, f64, Source)>, StrategyError> {
+        Ok(None)
+    }
 }
 
 /// The selector's predictor: the map where it is confident, the fast IK elsewhere.
@@ -276,6 +297,31 @@ impl Reachability for MapPredictor<'_> {
         if estimate.inside && estimate.std.is_finite() && estimate.std <= self.config.predictor_above_std {
             return Ok((estimate.r, estimate.r - self.config.std_weight * estimate.std, Source::Map));
         }
+        self.ik(index, arm, q, target)
+    }
+
+    fn check(
+        &mut self,
+        index: usize,
+        arm: &ArmView,
+        q: &[f64],
+        target: &Point3<f64>,
+    ) -> Result<Option<(f64, f64, Source)>, StrategyError> {
+        self.ik(index, arm, q, target).map(Some)
+    }
+}
+
+impl MapPredictor<'_> {
+    /// The fast predictor: IK from `q` with β̂ added to the arm's joints, clipped to the joint
+    /// box; its task error (from the ideal solution, the target itself) gives R by the labels
+    /// of the attempts.
+    fn ik(
+        &self,
+        index: usize,
+        arm: &ArmView,
+        q: &[f64],
+        target: &Point3<f64>,
+    ) -> Result<(f64, f64, Source), StrategyError> {
         let mut start = q.to_vec();
         if let Some(offsets) = self.offsets.get(index).filter(|o| !o.is_empty()) {
             if offsets.len() != arm.model.variables().len() {
@@ -400,6 +446,7 @@ impl Selector {
         }
         let config = self.config;
         let mut costs = Vec::with_capacity(slots);
+        let mut postures = Vec::with_capacity(slots);
         for (a, arm) in arms.iter().enumerate() {
             for torso in [false, true] {
                 let slot = 2 * a + torso as usize;
@@ -412,21 +459,9 @@ impl Selector {
                     }
                     None => (0.0, 0.0, Source::Unfixated, 0.0, 0.0, arm.body.gaze.gaze_of(q), arm.body.torso(q)),
                 };
-                let error = 1.0 - bound;
-                let reachable = if !hysteresis {
-                    source != Source::Unfixated && bound > 0.5
-                } else if self.reachable[slot] {
-                    source != Source::Unfixated && error <= config.leave_error
-                } else {
-                    source != Source::Unfixated && error <= config.enter_error
-                };
-                if hysteresis {
-                    self.reachable[slot] = reachable;
-                }
                 let laziness = if torso { config.laziness } else { 0.0 };
                 let time_to_target_s = travel / config.prepare.max_body_speed;
-                let cost =
-                    error + config.discomfort_weight * discomfort + laziness + config.time_weight * time_to_target_s;
+                let extra = config.discomfort_weight * discomfort + laziness + config.time_weight * time_to_target_s;
                 costs.push(StrategyCost {
                     name,
                     arm: a,
@@ -437,11 +472,47 @@ impl Selector {
                     discomfort,
                     laziness,
                     time_to_target_s,
-                    reachable,
-                    cost,
+                    reachable: false,
+                    cost: 1.0 - bound + extra,
                     gaze,
                     torso_joints,
                 });
+                postures.push(posture);
+            }
+        }
+        // Where the decision hinges on the map's few hundredths of error (the two cheapest
+        // strategies within `tie_band`, or a strategy's bound within `edge_band` of the
+        // reached line), the fast predictor checks those strategies instead.
+        let mut check = vec![false; slots];
+        let mut open: Vec<usize> = (0..slots).filter(|&k| postures[k].is_some()).collect();
+        open.sort_by(|&x, &y| costs[x].cost.total_cmp(&costs[y].cost));
+        if let [first, second, ..] = open[..]
+            && costs[second].cost - costs[first].cost < config.tie_band
+        {
+            (check[first], check[second]) = (true, true);
+        }
+        for &k in &open {
+            check[k] |= (costs[k].bound - 0.5).abs() < config.edge_band;
+        }
+        for k in 0..slots {
+            let (Some(p), true) = (&postures[k], check[k]) else { continue };
+            let c = &mut costs[k];
+            if let Some((r, bound, source)) = predictor.check(c.arm, &arms[c.arm], &p.q, target)? {
+                (c.cost, c.r, c.bound, c.source) = (c.cost + c.bound - bound, r, bound, source);
+            }
+        }
+        for (slot, c) in costs.iter_mut().enumerate() {
+            let error = 1.0 - c.bound;
+            let seen = c.source != Source::Unfixated;
+            c.reachable = if !hysteresis {
+                seen && c.bound > 0.5
+            } else if self.reachable[slot] {
+                seen && error <= config.leave_error
+            } else {
+                seen && error <= config.enter_error
+            };
+            if hysteresis {
+                self.reachable[slot] = c.reachable;
             }
         }
         Ok(costs)

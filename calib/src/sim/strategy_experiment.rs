@@ -197,6 +197,9 @@ pub struct StrategyReport {
     pub boundary_switches_without_hysteresis: usize,
     /// The boundary target (m).
     pub boundary_m: [f64; 3],
+    /// Standard deviation of the cost gap between the two cheapest strategies during the
+    /// boundary hold: the noise the switching margin must exceed.
+    pub boundary_cost_gap_std: f64,
     /// Largest error of the remembered target while it was hidden (mm).
     pub occlusion_bridge_error_mm: f64,
     /// Mean of that error over the hidden cycles (mm).
@@ -276,7 +279,8 @@ impl<'a> StrategyExperiment<'a> {
         progress("sweep");
         let sweep = self.sweep()?;
         progress("boundary hold");
-        let (boundary_m, boundary_switches, boundary_switches_without_hysteresis) = self.boundary_hold()?;
+        let (boundary_m, boundary_cost_gap_std, boundary_switches, boundary_switches_without_hysteresis) =
+            self.boundary_hold()?;
         progress("occlusions");
         let (occlusion_bridge_error_mm, occlusion_mean_error_mm) = self.occlusions()?;
         progress("search");
@@ -299,6 +303,7 @@ impl<'a> StrategyExperiment<'a> {
             boundary_switches,
             boundary_switches_without_hysteresis,
             boundary_m,
+            boundary_cost_gap_std,
             occlusion_bridge_error_mm,
             occlusion_mean_error_mm,
             search_fixations_mean: search_fixations.iter().sum::<usize>() as f64 / search_fixations.len().max(1) as f64,
@@ -571,7 +576,7 @@ impl<'a> StrategyExperiment<'a> {
     }
 
     /// Holds the target on the boundary with noise; switches with and without hysteresis.
-    fn boundary_hold(&mut self) -> Result<([f64; 3], usize, usize), ExperimentError> {
+    fn boundary_hold(&mut self) -> Result<([f64; 3], f64, usize, usize), ExperimentError> {
         let boundary = self.boundary()?;
         let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed ^ 0xb0de);
         let mut detector = StereoDetector::new(DetectorConfig::default(), self.config.seed ^ 0xde7e);
@@ -586,6 +591,7 @@ impl<'a> StrategyExperiment<'a> {
         let cycles = (self.config.hold_s / self.config.period_s).round() as usize;
         let frame = DetectorConfig::default().frame_period_s;
         let mut next_jitter = 0.0;
+        let mut gaps = Vec::with_capacity(cycles);
         for cycle in 0..=cycles {
             let t = cycle as f64 * self.config.period_s;
             if t >= next_jitter {
@@ -597,6 +603,11 @@ impl<'a> StrategyExperiment<'a> {
                 memory.observe(blob).map_err(|e| ExperimentError::Setup(e.to_string()))?;
             }
             let (remembered, decision) = self.select_timed(&mut with, &mut memory, &mut previous, &q, t)?;
+            let mut open: Vec<f64> = decision.costs.iter().filter(|c| c.reachable).map(|c| c.cost).collect();
+            open.sort_by(f64::total_cmp);
+            if let [first, second, ..] = open[..] {
+                gaps.push(second - first);
+            }
             let mut memory_copy = memory.clone();
             let (_, plain) = self.select_timed(&mut without, &mut memory_copy, &mut previous_without, &q, t)?;
             self.select_s.pop();
@@ -614,7 +625,9 @@ impl<'a> StrategyExperiment<'a> {
             }
             q = self.move_robot(&q, remembered.as_ref(), &decision);
         }
-        Ok(([boundary.x, boundary.y, boundary.z], switches, switches_without))
+        let mean = gaps.iter().sum::<f64>() / gaps.len().max(1) as f64;
+        let gap_std = (gaps.iter().map(|g| (g - mean).powi(2)).sum::<f64>() / gaps.len().max(1) as f64).sqrt();
+        Ok(([boundary.x, boundary.y, boundary.z], gap_std, switches, switches_without))
     }
 
     /// A still target at the first arm's reached centre, hidden for `occlusion_s` every 2 s
