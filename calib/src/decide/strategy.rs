@@ -14,7 +14,12 @@
 //!   is outside its box, the fast predictor decides instead: the project's IK on the
 //!   calibrated model (encoders + β̂), clipped to the joint box, whose task error (the
 //!   distance between the ideal solution, the target itself, and the clipped one) gives B
-//!   by the map's own labels.
+//!   by the map's own labels. The predictor also checks the strategies where the decision
+//!   hinges on the map's few hundredths of error: the two cheapest when their costs are
+//!   within `tie_band`, and any whose B lies within `edge_band` of the reached line.
+//!   The torso strategies' predictors run the whole-body preparation ahead of the robot, a
+//!   bounded number of steps per selection cycle (the paper's predictors run faster than
+//!   real time), so that one cycle stays within a few milliseconds.
 //! - D: discomfort of the joints the strategy moves besides the arm (torso and neck), the
 //!   normalised squared distance from their range centres (the arm's is inside R already).
 //! - λ: the laziness penalty on moving the body.
