@@ -299,6 +299,8 @@ class GrpcTest(unittest.TestCase):
         self.assertEqual(sorted(c.name for c in answer.costs), ["left", "left+torso", "right", "right+torso"])
         self.assertAlmostEqual(answer.target.x_m, -0.30, delta=0.01)
         self.assertFalse(answer.target.memorised)
+        self.assertTrue(answer.target.HasField("gaze"), "in gaze coordinates too")
+        self.assertGreater(answer.target.gaze.vergence_deg, 0.0)
         # Hidden for half a second: remembered, still chosen for.
         answer = reach.Select(pb.SelectRequest(decider="python", time_s=1.5))
         self.assertTrue(answer.target.memorised)

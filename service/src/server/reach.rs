@@ -221,6 +221,7 @@ fn cycle(
             memorised: t.memorised,
             last_seen_s: t.last_seen_s,
             observations: t.observations as u32,
+            gaze: body.gaze.fixate(&q, &t.position).ok().map(|g| gaze_deg(&g)),
         }),
         behaviour: if searching.is_some() { "search" } else { "track" }.to_owned(),
         search_fixation: searching.map(|[yaw, pitch]| gaze_deg(&[yaw, pitch, body.gaze.gaze_of(&q)[2]])),
