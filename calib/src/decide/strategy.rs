@@ -676,15 +676,15 @@ mod tests {
             selector.choose(costs).name().to_owned()
         };
         assert_eq!(decide(0.9, 0.8), "right");
-        // Left cheaper, but by less than the margin (0.015): the right arm stays.
-        assert_eq!(decide(0.9, 0.91), "right");
+        // Left cheaper, but by less than the margin (0.005): the right arm stays.
+        assert_eq!(decide(0.9, 0.903), "right");
         assert_eq!(decide(0.9, 0.95), "left");
         assert_eq!(decide(0.3, 0.3), "none");
         // Without hysteresis the same small difference switches at once.
         let mut plain = Selector::new(StrategyConfig::default().without_hysteresis());
         let costs = plain.costs(&views, &q, &target, &mut Fixed(vec![0.9, 0.8]), false).expect("costs");
         assert_eq!(plain.choose(costs).name(), "right");
-        let costs = plain.costs(&views, &q, &target, &mut Fixed(vec![0.9, 0.91]), false).expect("costs");
+        let costs = plain.costs(&views, &q, &target, &mut Fixed(vec![0.9, 0.903]), false).expect("costs");
         assert_eq!(plain.choose(costs).name(), "left");
     }
 
