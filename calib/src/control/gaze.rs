@@ -31,6 +31,10 @@ pub enum GazeError {
     },
 }
 
+/// Where a point projects in one eye: the pixel, the eye's intrinsics, and the point's depth
+/// along the optical axis (m).
+pub type SeenPixel = (Point2<f64>, Intrinsics, f64);
+
 /// The head's gaze joints and the eyes' chains from the root frame.
 #[derive(Debug, Clone)]
 pub struct GazeModel {
@@ -202,7 +206,7 @@ impl GazeModel {
         &self,
         q: &[f64],
         point: &Point3<f64>,
-    ) -> Result<Option<[(Point2<f64>, Intrinsics, f64); 2]>, GazeError> {
+    ) -> Result<Option<[SeenPixel; 2]>, GazeError> {
         let (l, r) = self.cameras(q)?;
         let project = |camera: &Camera, root_from_camera: &Isometry3<f64>| {
             let p = root_from_camera.inverse() * point;

@@ -628,8 +628,10 @@ mod tests {
         }
     }
 
+    type TestArm = (ReachSetup, WholeBody, ReachabilityMap);
+
     /// The bundled robot's two arms with empty maps, and a target both eyes fixate at rest.
-    fn arms() -> (Vec<(ReachSetup, WholeBody, ReachabilityMap)>, Vec<f64>, Point3<f64>) {
+    fn arms() -> (Vec<TestArm>, Vec<f64>, Point3<f64>) {
         let (robot, profile) = crate::bundled_for_tests();
         let arms: Vec<_> = ["right", "left"]
             .iter()
@@ -645,7 +647,7 @@ mod tests {
         (arms, q, target)
     }
 
-    fn views(arms: &[(ReachSetup, WholeBody, ReachabilityMap)]) -> Vec<ArmView<'_>> {
+    fn views(arms: &[TestArm]) -> Vec<ArmView<'_>> {
         arms.iter().map(|(s, b, m)| ArmView { name: &s.arm_name, model: &s.arm, body: b, map: m }).collect()
     }
 
