@@ -202,11 +202,7 @@ impl GazeModel {
     /// The pixels where `point` (root frame) projects in the left and the right image at `q`,
     /// with each camera's intrinsics and the point's depth along its optical axis (m);
     /// `None` when it lies behind either camera.
-    pub fn stereo_pixels(
-        &self,
-        q: &[f64],
-        point: &Point3<f64>,
-    ) -> Result<Option<[SeenPixel; 2]>, GazeError> {
+    pub fn stereo_pixels(&self, q: &[f64], point: &Point3<f64>) -> Result<Option<[SeenPixel; 2]>, GazeError> {
         let (l, r) = self.cameras(q)?;
         let project = |camera: &Camera, root_from_camera: &Isometry3<f64>| {
             let p = root_from_camera.inverse() * point;
