@@ -690,6 +690,27 @@ mod tests {
         assert_eq!(plain.choose(costs).name(), "left");
     }
 
+    #[test]
+    fn the_fast_predictor_adds_the_offsets_and_refuses_the_wrong_number() {
+        let (arms, q, target) = arms();
+        let views = views(&arms);
+        let config = StrategyConfig::default();
+        let gaze = views[0].body.gaze.gaze_of(&q);
+        let plain = MapPredictor { config: &config, offsets: &[] }.ik(0, &views[0], &q, &target).expect("ik");
+        // A shoulder pitch 40° off starts the IK elsewhere: a different answer.
+        let mut offsets = vec![0.0; views[0].model.variables().len()];
+        offsets[0] = 40f64.to_radians();
+        let offsets = vec![offsets];
+        let shifted = MapPredictor { config: &config, offsets: &offsets }.ik(0, &views[0], &q, &target).expect("ik");
+        assert_eq!((plain.2, shifted.2), (Source::Predictor, Source::Predictor));
+        assert!((plain.0 - shifted.0).abs() > 1e-6, "{plain:?} {shifted:?}");
+        let wrong = vec![vec![0.0; 2]];
+        let mut predictor = MapPredictor { config: &config, offsets: &wrong };
+        // An empty map has no active field: the predictor answers, and finds the length wrong.
+        let error = predictor.predict(0, &views[0], &q, &gaze, &target).expect_err("2 offsets for 7 joints");
+        assert!(error.to_string().contains("2 offsets for the right arm's 7 joints"), "{error}");
+    }
+
     fn cost(name: &str, arm: usize, torso: bool, cost: f64, travel_s: f64) -> StrategyCost {
         StrategyCost {
             name: name.into(),
