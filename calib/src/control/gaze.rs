@@ -188,15 +188,10 @@ impl GazeModel {
     /// x = [(u_L+u_R)/2, (v_L+v_R)/2, u_L−u_R] of `target` (root frame), pixels relative to
     /// each camera's principal point; `None` when a camera does not see it.
     pub fn stereo_error(&self, q: &[f64], target: &Point3<f64>) -> Result<Option<Vector3<f64>>, GazeError> {
-        let (l, r) = self.cameras(q)?;
-        let project = |camera: &Camera, root_from_camera: &Isometry3<f64>| {
-            let p = root_from_camera.inverse() * target;
-            camera.intrinsics.project(&p).map(|px| (px.x - camera.intrinsics.cx, px.y - camera.intrinsics.cy))
-        };
-        Ok(match (project(&self.left_camera, &l), project(&self.right_camera, &r)) {
-            (Some((ul, vl)), Some((ur, vr))) => Some(Vector3::new((ul + ur) / 2.0, (vl + vr) / 2.0, ul - ur)),
-            _ => None,
-        })
+        Ok(self.stereo_pixels(q, target)?.map(|[(l, li, _), (r, ri, _)]| {
+            let (ul, vl, ur, vr) = (l.x - li.cx, l.y - li.cy, r.x - ri.cx, r.y - ri.cy);
+            Vector3::new((ul + ur) / 2.0, (vl + vr) / 2.0, ul - ur)
+        }))
     }
 
     /// The pixels where `point` (root frame) projects in the left and the right image at `q`,

@@ -161,8 +161,14 @@ impl InhibitionOfReturn {
 
     /// The head fixates [pan, tilt]: its cell is incremented by 1.
     pub fn visit(&mut self, pan: f64, tilt: f64) {
+        self.dwell(pan, tilt, 1.0);
+    }
+
+    /// The head has spent `fraction` of a fixation's dwell at [pan, tilt]: its cell is
+    /// incremented by that much (a control loop that reports the gaze every cycle).
+    pub fn dwell(&mut self, pan: f64, tilt: f64, fraction: f64) {
         let k = self.cell(pan, tilt);
-        self.values[k] += 1.0;
+        self.values[k] += fraction.max(0.0);
     }
 
     /// Relaxes every cell towards 0 over `dt_s` and adds the noise.
@@ -220,6 +226,21 @@ mod tests {
             let [pan, tilt] = ior.centre(k);
             assert_eq!(ior.cell(pan, tilt), k);
         }
+    }
+
+    #[test]
+    fn dwelling_a_whole_fixation_in_parts_counts_as_one_visit() {
+        let (mut parts, mut whole) = (
+            InhibitionOfReturn::new([-1.0, 1.0], [-0.5, 0.5], 1),
+            InhibitionOfReturn::new([-1.0, 1.0], [-0.5, 0.5], 1),
+        );
+        for _ in 0..10 {
+            parts.dwell(0.3, 0.1, 0.1);
+        }
+        whole.visit(0.3, 0.1);
+        let k = whole.cell(0.3, 0.1);
+        assert!((parts.values()[k] - whole.values()[k]).abs() < 1e-12);
+        assert!((whole.values()[k] - 1.0).abs() < 1e-12);
     }
 
     #[test]

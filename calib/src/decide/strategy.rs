@@ -552,10 +552,7 @@ impl Selector {
         target: &Point3<f64>,
         offsets: &[Vec<f64>],
     ) -> Result<Decision, StrategyError> {
-        let config = self.config;
-        let mut predictor = MapPredictor { config: &config, offsets };
-        let costs = self.settled_costs(arms, q, target, &mut predictor, true)?;
-        Ok(self.choose(costs))
+        self.select_on_map(arms, q, target, offsets, true)
     }
 
     /// One selection cycle: the costs (B from the map and the fast predictor with β̂
@@ -567,9 +564,26 @@ impl Selector {
         target: &Point3<f64>,
         offsets: &[Vec<f64>],
     ) -> Result<Decision, StrategyError> {
+        self.select_on_map(arms, q, target, offsets, false)
+    }
+
+    /// The choice with B from the map and the fast predictor; the costs settled first when
+    /// `settle`.
+    fn select_on_map(
+        &mut self,
+        arms: &[ArmView],
+        q: &[f64],
+        target: &Point3<f64>,
+        offsets: &[Vec<f64>],
+        settle: bool,
+    ) -> Result<Decision, StrategyError> {
         let config = self.config;
         let mut predictor = MapPredictor { config: &config, offsets };
-        let costs = self.costs(arms, q, target, &mut predictor, true)?;
+        let costs = if settle {
+            self.settled_costs(arms, q, target, &mut predictor, true)?
+        } else {
+            self.costs(arms, q, target, &mut predictor, true)?
+        };
         Ok(self.choose(costs))
     }
 

@@ -3,6 +3,7 @@
 //! of gaze configurations the map covers, and the torso that carries the head.
 
 use bodyschema_model::{ModelError, Robot, RobotProfile};
+use nalgebra::Point3;
 use rand::Rng;
 
 use super::attempt::{ReachConfig, ReachModel, StereoEyes, attempt};
@@ -136,6 +137,44 @@ impl ReachSetup {
             after_each(&map, start.elapsed())?;
         }
         Ok(map)
+    }
+
+    /// A target some torso posture makes comfortably reachable but the head alone, torso at
+    /// rest, fixates with R < 0.5 or not at all (the targets of `reach wholebody`): fixated
+    /// from a random torso posture where `map` says R > 0.8 and an attempt reaches it.
+    /// `None` after `tries` draws.
+    pub fn draw_torso_target(
+        &self,
+        map: &ReachabilityMap,
+        rng: &mut impl Rng,
+        tries: usize,
+    ) -> Result<Option<Point3<f64>>, ReachSetupError> {
+        let start = self.start();
+        let torso: Vec<usize> =
+            self.torso.iter().map(|name| self.robot.variable_index(name)).collect::<Result<_, _>>()?;
+        for _ in 0..tries {
+            let g = self.draw(rng);
+            if map.r(&g)? < 0.8 {
+                continue;
+            }
+            let mut q = self.gaze.apply(&self.rest, &g);
+            let posture = [rng.random_range(-0.6..0.6), rng.random_range(-0.1..0.5), rng.random_range(-0.2..0.2)];
+            for (&v, value) in torso.iter().zip(posture) {
+                q[v] = value;
+            }
+            let Some(target) = self.gaze.fixation(&q)? else { continue };
+            let head_alone = match self.gaze.fixate(&self.rest, &target) {
+                Ok(g0) => Some(map.r(&g0)?),
+                Err(_) => None,
+            };
+            if head_alone.is_some_and(|r| r >= 0.5) || self.gaze.stereo_error(&start, &target)?.is_none() {
+                continue;
+            }
+            if attempt(&self.arm, &self.eyes, &q, &target, &ReachConfig::default())?.reached {
+                return Ok(Some(target));
+            }
+        }
+        Ok(None)
     }
 
     /// The torso carrying the gaze, K_bh taken at the rest posture fixating the box's centre.

@@ -42,6 +42,9 @@ pub enum ExperimentError {
     /// The gaze failed.
     #[error(transparent)]
     Gaze(#[from] GazeError),
+    /// An arm's reach setup failed (drawing a target).
+    #[error(transparent)]
+    Reach(#[from] crate::reach::ReachSetupError),
     /// The setup cannot run the experiment; the message says why.
     #[error("{0}")]
     Setup(String),
@@ -341,40 +344,6 @@ impl<'a> StrategyExperiment<'a> {
         Ok((outcome.r, outcome.reached))
     }
 
-    /// A target drawn as `reach wholebody` draws them: fixated from a random torso posture
-    /// where the map says R > 0.8 and an attempt reaches it, but the head alone, torso at
-    /// rest, fixates it with R < 0.5 or not at all.
-    fn wholebody_target(
-        &self,
-        arm: &ExperimentArm,
-        rng: &mut ChaCha8Rng,
-    ) -> Result<Option<Point3<f64>>, ExperimentError> {
-        let setup = &arm.setup;
-        for _ in 0..20_000 {
-            let g = setup.draw(rng);
-            if arm.map.r(&g).map_err(StrategyError::from)? < 0.8 {
-                continue;
-            }
-            let torso = [rng.random_range(-0.6..0.6), rng.random_range(-0.1..0.5), rng.random_range(-0.2..0.2)];
-            let q = arm.body.with_torso(&setup.gaze.apply(&setup.rest, &g), &torso);
-            let Some(target) = setup.gaze.fixation(&q)? else { continue };
-            let head_alone = match setup.gaze.fixate(&setup.rest, &target) {
-                Ok(g0) => Some(arm.map.r(&g0).map_err(StrategyError::from)?),
-                Err(_) => None,
-            };
-            if head_alone.is_some_and(|r| r >= 0.5) || setup.gaze.stereo_error(&setup.start(), &target)?.is_none() {
-                continue;
-            }
-            if attempt(&setup.arm, &setup.eyes, &q, &target, &ReachConfig::default())
-                .map_err(StrategyError::from)?
-                .reached
-            {
-                return Ok(Some(target));
-            }
-        }
-        Ok(None)
-    }
-
     /// The single-decision targets: a third each drawn as `reach wholebody` does, fixated
     /// from rest in an arm's gaze box, and pushed 0.3–0.6 m farther along the line of sight.
     fn targets(&mut self, rng: &mut ChaCha8Rng) -> Result<Vec<TargetRow>, ExperimentError> {
@@ -384,7 +353,7 @@ impl<'a> StrategyExperiment<'a> {
             let arm = &self.arms[rng.random_range(0..self.arms.len())];
             let kind = ["wholebody", "free", "far"][rows.len() % 3];
             let target = match kind {
-                "wholebody" => match self.wholebody_target(arm, rng)? {
+                "wholebody" => match arm.setup.draw_torso_target(&arm.map, rng, 20_000)? {
                     Some(t) => t,
                     None => continue,
                 },
@@ -472,7 +441,26 @@ impl<'a> StrategyExperiment<'a> {
         })
     }
 
-    /// One timed selection cycle.
+    /// One selection cycle: the memory's target at `now_s`, then the decision for it.
+    fn select_cycle(
+        &self,
+        selector: &mut Selector,
+        memory: &mut ShortTermMemory,
+        previous: &mut Option<u64>,
+        q: &[f64],
+        now_s: f64,
+    ) -> Result<(Option<Point3<f64>>, Decision), ExperimentError> {
+        memory.prune(now_s);
+        let target = memory.target(*previous, &ObjectCriteria::default(), now_s);
+        *previous = target.map(|t| t.id);
+        let decision = match target {
+            Some(t) => selector.select(&self.views(), q, &t.position, &[])?,
+            None => selector.choose(Vec::new()),
+        };
+        Ok((target.map(|t| t.position), decision))
+    }
+
+    /// [`Self::select_cycle`], its time added to `select_us`.
     fn select_timed(
         &mut self,
         selector: &mut Selector,
@@ -481,17 +469,10 @@ impl<'a> StrategyExperiment<'a> {
         q: &[f64],
         now_s: f64,
     ) -> Result<(Option<Point3<f64>>, Decision), ExperimentError> {
-        let views = self.views();
         let start = Instant::now();
-        memory.prune(now_s);
-        let target = memory.target(*previous, &ObjectCriteria::default(), now_s);
-        *previous = target.map(|t| t.id);
-        let decision = match target {
-            Some(t) => selector.select(&views, q, &t.position, &[])?,
-            None => selector.choose(Vec::new()),
-        };
+        let answer = self.select_cycle(selector, memory, previous, q, now_s)?;
         self.select_s.push(start.elapsed().as_secs_f64());
-        Ok((target.map(|t| t.position), decision))
+        Ok(answer)
     }
 
     /// The robot's motion for one cycle: the head fixates `target`, and the torso moves
@@ -609,8 +590,7 @@ impl<'a> StrategyExperiment<'a> {
                 gaps.push(second - first);
             }
             let mut memory_copy = memory.clone();
-            let (_, plain) = self.select_timed(&mut without, &mut memory_copy, &mut previous_without, &q, t)?;
-            self.select_s.pop();
+            let (_, plain) = self.select_cycle(&mut without, &mut memory_copy, &mut previous_without, &q, t)?;
             for (name, last, count) in
                 [(decision.name(), &mut last, &mut switches), (plain.name(), &mut last_without, &mut switches_without)]
             {

@@ -17,8 +17,7 @@ use anyhow::{Context, Result, bail};
 use bodyschema_calib::reach::attempt::{ReachConfig, attempt};
 use bodyschema_calib::reach::map::{Attempt, ReachabilityMap};
 use bodyschema_calib::reach::wholebody::PrepareConfig;
-use nalgebra::Point3;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use serde_json::json;
 
 use bodyschema_calib::reach::ReachSetup;
@@ -245,36 +244,6 @@ struct WholebodyRow {
     body_turning_steps: usize,
 }
 
-/// Draws a target that some torso posture makes comfortably reachable (the map says R > 0.8
-/// there and an attempt from that posture reaches it) but that the head alone, torso at
-/// rest, fixates with R < 0.5 or not at all.
-fn draw_hard_target(bench: &ReachSetup, map: &ReachabilityMap, rng: &mut impl Rng) -> Result<Point3<f64>> {
-    let start = bench.start();
-    for _ in 0..100_000 {
-        let g = bench.draw(rng);
-        if map.r(&g)? < 0.8 {
-            continue;
-        }
-        let mut q = bench.gaze.apply(&bench.rest, &g);
-        let torso = [rng.random_range(-0.6..0.6), rng.random_range(-0.1..0.5), rng.random_range(-0.2..0.2)];
-        for (name, value) in bench.torso.iter().zip(torso) {
-            q[bench.robot.variable_index(name)?] = value;
-        }
-        let Some(target) = bench.gaze.fixation(&q)? else { continue };
-        let head_alone = match bench.gaze.fixate(&bench.rest, &target) {
-            Ok(g0) => Some(map.r(&g0)?),
-            Err(_) => None,
-        };
-        if head_alone.is_some_and(|r| r >= 0.5) || bench.gaze.stereo_error(&start, &target)?.is_none() {
-            continue;
-        }
-        if attempt(&bench.arm, &bench.eyes, &q, &target, &ReachConfig::default())?.reached {
-            return Ok(target);
-        }
-    }
-    bail!("found no target that the body makes reachable in 100 000 draws: is the map learnt?")
-}
-
 fn wholebody(args: WholebodyArgs) -> Result<()> {
     let bench = args.arm.setup()?;
     let map = match &args.map {
@@ -291,7 +260,9 @@ fn wholebody(args: WholebodyArgs) -> Result<()> {
     let mut rows = Vec::with_capacity(args.targets);
     let progress = crate::progress::Progress::new(args.targets as u64, "targets", "whole-body reaching");
     for _ in 0..args.targets {
-        let target = draw_hard_target(&bench, &map, &mut rng)?;
+        let target = bench.draw_torso_target(&map, &mut rng, 100_000)?.ok_or_else(|| {
+            anyhow::anyhow!("found no target that the body makes reachable in 100 000 draws: is the map learnt?")
+        })?;
         let prepared = body.prepare(&map, &start, &target, &config)?;
         let outcome = attempt(&bench.arm, &bench.eyes, &prepared.q, &target, &ReachConfig::default())?;
         let r_head_alone = bench.gaze.fixate(&bench.rest, &target).ok().map(|g| map.r(&g)).transpose()?;

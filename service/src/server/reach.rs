@@ -166,9 +166,7 @@ fn cycle(
     let searching = (behaviour == SEARCH).then(|| {
         let gaze = body.gaze.gaze_of(&q);
         // The cell the head is in gathers one visit per dwell spent there.
-        for _ in 0..((dt / SEARCH_DWELL_S * 1000.0).round() as usize).min(1000) {
-            decider.search.visit(gaze[0], gaze[1]);
-        }
+        decider.search.dwell(gaze[0], gaze[1], dt / SEARCH_DWELL_S);
         decider.search.next()
     });
     // The maps are read for the whole cycle: a ReportOutcome waits for it (milliseconds).
