@@ -134,6 +134,14 @@ impl ObjectCriteria {
 /// line through fewer is mostly the stereo noise.
 const MIN_BLOBS_FOR_VELOCITY: usize = 6;
 
+/// Most blobs one object holds (the oldest go first): 8 s of frames at 12.5/s, far more than
+/// `retain_s` keeps at that rate, so that only a client sending many blobs with the same
+/// times meets it.
+const MAX_BLOBS_PER_OBJECT: usize = 100;
+
+/// Most objects the memory holds; a new one replaces the one seen longest ago.
+const MAX_OBJECTS: usize = 64;
+
 /// One proto-object: its blobs, oldest first.
 #[derive(Debug, Clone)]
 struct ProtoObject {
@@ -281,9 +289,20 @@ impl ShortTermMemory {
                 // Blobs arrive in order of their images' time, except across a latency jump.
                 let at = blobs.iter().rposition(|b| b.time_s <= blob.time_s).map_or(0, |i| i + 1);
                 blobs.insert(at, blob);
+                if blobs.len() > MAX_BLOBS_PER_OBJECT {
+                    blobs.pop_front();
+                }
                 Ok(self.objects[k].id)
             }
             None => {
+                if self.objects.len() >= MAX_OBJECTS {
+                    let newest = |o: &ProtoObject| o.blobs.back().map_or(f64::NEG_INFINITY, |b| b.time_s);
+                    let stalest = (0..self.objects.len())
+                        .min_by(|&a, &b| newest(&self.objects[a]).total_cmp(&newest(&self.objects[b])));
+                    if let Some(k) = stalest {
+                        self.objects.remove(k);
+                    }
+                }
                 let id = self.next_id;
                 self.next_id += 1;
                 self.objects.push(ProtoObject { id, blobs: VecDeque::from([blob]) });
@@ -372,6 +391,21 @@ mod tests {
         let bad = Blob { position: Point3::new(f64::NAN, 0.0, 0.0), ..blob(0.0, 0.3, Vector3::x()) };
         assert!(memory.observe(bad).is_err());
         assert!(memory.observe(Blob { axis: Vector3::zeros(), ..blob(0.0, 0.3, Vector3::x()) }).is_err());
+    }
+
+    #[test]
+    fn a_flood_of_blobs_is_held_within_the_memory_s_bounds() {
+        let mut memory = ShortTermMemory::new(MemoryConfig::default());
+        // Blobs at one time never age out: the counts bound them.
+        for k in 0..1000 {
+            memory.observe(blob(0.0, 0.3 + 1e-6 * k as f64, Vector3::x())).expect("blob");
+        }
+        for k in 0..200 {
+            memory.observe(blob(0.0, 1.0 + 0.5 * k as f64, Vector3::x())).expect("blob");
+        }
+        let predictions = memory.predictions(0.0);
+        assert_eq!(predictions.len(), MAX_OBJECTS);
+        assert!(predictions.iter().all(|p| p.observations <= MAX_BLOBS_PER_OBJECT));
     }
 
     #[test]
