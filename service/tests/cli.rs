@@ -684,19 +684,19 @@ fn reach_strategy_chooses_as_the_oracle_does_and_holds_a_boundary_target() {
     let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
     let figure = |key: &str| value[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {value}"));
     assert_eq!(value["targets"], 18);
-    // Seed 1, 500 attempts per map (the 125-target benchmark gives success 0.98, wrong none
-    // 0, |ΔR| 0.015, agreement 0.957, 1 switch over 60 s and 123 without hysteresis): the
-    // choice succeeds, matches the oracle along the sweep, and the boundary target does not
-    // chatter.
+    // Seed 1, 500 attempts per map (this run gives success 1, wrong none 0, |ΔR| 0.025,
+    // agreement 0.967, 0 switches in 15 s and 19 without hysteresis, occlusions within
+    // 7.3 mm; the 125-target benchmark's figures are in docs/RESULTS.md#strategy-selection):
+    // the choice succeeds, matches the oracle along the sweep, the boundary target does not
+    // chatter, and the memory bridges the occlusions.
     assert!(figure("success_rate") >= 0.9, "success {}", figure("success_rate"));
     assert!(figure("wrong_none_rate") <= 0.06, "wrong none {}", figure("wrong_none_rate"));
     assert!(figure("mean_abs_r_error") <= 0.04, "|ΔR| {}", figure("mean_abs_r_error"));
-    assert!(figure("oracle_agreement") >= 0.93, "agreement {}", figure("oracle_agreement"));
-    // Seed 1 switches once while the memory settles on the new target (docs/RESULTS.md#strategy-selection);
-    // without hysteresis the same hold chatters.
+    assert!(figure("oracle_agreement") >= 0.95, "agreement {}", figure("oracle_agreement"));
+    // Without hysteresis the same hold chatters.
     let (with, without) = (figure("boundary_switches"), figure("boundary_switches_without_hysteresis"));
-    assert!(with <= 1.0 && without >= 10.0, "{with} switches with hysteresis, {without} without");
-    assert!(figure("occlusion_bridge_error_mm") <= 20.0, "occlusion {}", figure("occlusion_bridge_error_mm"));
+    assert!(with == 0.0 && without >= 10.0, "{with} switches with hysteresis, {without} without");
+    assert!(figure("occlusion_bridge_error_mm") <= 10.0, "occlusion {}", figure("occlusion_bridge_error_mm"));
     assert!(figure("search_fixations_mean") <= 35.0);
     assert!(figure("select_us") > 0.0);
     // Both arms and their torso strategies are weighed and chosen somewhere along the sweep.

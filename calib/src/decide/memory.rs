@@ -9,7 +9,7 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Matrix3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// One observation of an object, in the robot's base frame.
@@ -31,9 +31,13 @@ pub struct Blob {
 /// latency); the values are ours, the paper gives none.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MemoryConfig {
-    /// τ of the weights exp(−age/τ) of the low-pass prediction (s). 0.4 s averages about five
-    /// frames: a still target's 1 px stereo noise (≈ 7 mm in depth at 0.3 m) falls to about
-    /// 3 mm, and a target moving at 5 cm/s lags by about 2 cm.
+    /// τ of the weights exp(−age/τ) of the low-pass prediction and of its velocity's fit (s).
+    /// 1 s averages about twelve frames: a still target's 1 px stereo noise (≈ 7 mm in depth at
+    /// 0.3 m) falls to about 2 mm, and the fitted velocity's noise, which an occlusion carries
+    /// on, falls as τ^−1.5. The first-order part removes the lag of a target moving steadily;
+    /// one that turns or stops is followed with a lag of about τ in its velocity. (0.4 s, with
+    /// its noisier velocity, bridged occlusions with up to 12 mm error and switched strategy
+    /// once in a minute at the boundary; `docs/RESULTS.md` has the comparison.)
     pub time_constant_s: f64,
     /// Weight of a blob labelled inaccurate (cut by the image border) relative to one that is
     /// not: it still says where the object is, but its centre is biased inwards.
@@ -59,7 +63,7 @@ pub struct MemoryConfig {
 impl Default for MemoryConfig {
     fn default() -> Self {
         MemoryConfig {
-            time_constant_s: 0.4,
+            time_constant_s: 1.0,
             inaccurate_weight: 0.25,
             metres_per_radian: 0.05,
             gate_m: 0.1,
@@ -134,6 +138,13 @@ impl ObjectCriteria {
 /// line through fewer is mostly the stereo noise.
 const MIN_BLOBS_FOR_VELOCITY: usize = 6;
 
+/// The velocity is shrunk by 1 − k/m², m its Mahalanobis distance from zero. 25: a still
+/// object's m² would be χ² with three degrees of freedom, but the covariance is estimated from
+/// a dozen effective blobs, and 9 (three standard deviations) let a still target drift by
+/// 1 cm in an occlusion; a target moving across the line of sight at a few cm/s, where the
+/// stereo noise is small, is far beyond m = 5 and keeps nearly all of its velocity.
+const VELOCITY_SHRINK: f64 = 25.0;
+
 /// Most blobs one object holds (the oldest go first): 8 s of frames at 12.5/s, far more than
 /// `retain_s` keeps at that rate, so that only a client sending many blobs with the same
 /// times meets it.
@@ -195,36 +206,11 @@ impl ProtoObject {
             spread[1] += blob.spread[1] * w;
         }
         let (mean_t, mean_p) = (mean_t / weight, mean_p / weight);
-        // The first-order part: the weighted least-squares velocity, so that the prediction
-        // at `now_s` does not lag a moving object by the latency and the filter's own delay.
-        let mut velocity = Vector3::zeros();
-        if config.max_extrapolation_s > 0.0 && self.blobs.len() >= MIN_BLOBS_FOR_VELOCITY {
-            let (mut stt, mut stp, mut sww_tt) = (0.0, Vector3::zeros(), 0.0);
-            for (blob, &w) in self.blobs.iter().zip(&weights) {
-                let dt = blob.time_s - newest.time_s - mean_t;
-                stt += w * dt * dt;
-                sww_tt += w * w * dt * dt;
-                stp += (blob.position.coords - mean_p) * (w * dt);
-            }
-            if stt > 1e-6 * weight {
-                let fitted = stp / stt;
-                // Shrunk towards zero by the factor 1 − 9·Var(v̂)/|v̂|² (positive part; a
-                // James–Stein factor with three times the variance, because the stereo noise
-                // of successive frames is not quite independent), Var from the fit's
-                // residuals: a still object's velocity is mostly noise and is dropped, so that
-                // holding it through an occlusion does not carry it away; a moving one's is
-                // kept almost whole.
-                let mut residual = 0.0;
-                for (blob, &w) in self.blobs.iter().zip(&weights) {
-                    let dt = blob.time_s - newest.time_s - mean_t;
-                    residual += w * (blob.position.coords - mean_p - fitted * dt).norm_squared();
-                }
-                let per_axis = residual / weight / 3.0;
-                let variance = per_axis * sww_tt / (stt * stt);
-                let shrink = (1.0 - 9.0 * variance / fitted.norm_squared().max(1e-18)).max(0.0);
-                velocity = fitted * shrink;
-            }
-        }
+        let velocity = if config.max_extrapolation_s > 0.0 && self.blobs.len() >= MIN_BLOBS_FOR_VELOCITY {
+            self.velocity(&weights, mean_t, &mean_p)
+        } else {
+            Vector3::zeros()
+        };
         let ahead = (now_s - newest.time_s).clamp(0.0, config.max_extrapolation_s.max(0.0));
         let axis = axis.try_normalize(1e-12).unwrap_or(newest.axis);
         Some(Prediction {
@@ -236,6 +222,44 @@ impl ProtoObject {
             memorised: now_s - newest.time_s > config.memorised_after_s,
             observations: self.blobs.len(),
         })
+    }
+
+    /// The first-order part of the prediction: the blobs' weighted least-squares velocity,
+    /// so that the prediction at the present time does not lag a moving object by the
+    /// latency and the filter's own delay. Shrunk towards zero by the factor 1 − k/m²
+    /// (positive part, a James–Stein-like factor; m the Mahalanobis distance of the fitted
+    /// velocity from zero under the covariance the fit's residuals give): a still object's
+    /// velocity is mostly noise and is dropped, so that holding it through an occlusion does
+    /// not carry it away; a moving one's is kept almost whole.
+    ///
+    /// `weights` are the blobs' and `mean_t`, `mean_p` their weighted mean time (relative to
+    /// the newest blob) and position.
+    fn velocity(&self, weights: &[f64], mean_t: f64, mean_p: &Vector3<f64>) -> Vector3<f64> {
+        let Some(newest) = self.blobs.back() else { return Vector3::zeros() };
+        let weight: f64 = weights.iter().sum();
+        let (mut stt, mut stp, mut sww_tt) = (0.0, Vector3::zeros(), 0.0);
+        for (blob, &w) in self.blobs.iter().zip(weights) {
+            let dt = blob.time_s - newest.time_s - mean_t;
+            stt += w * dt * dt;
+            sww_tt += w * w * dt * dt;
+            stp += (blob.position.coords - mean_p) * (w * dt);
+        }
+        if stt <= 1e-6 * weight {
+            return Vector3::zeros();
+        }
+        let fitted = stp / stt;
+        let mut residual = Matrix3::zeros();
+        for (blob, &w) in self.blobs.iter().zip(weights) {
+            let dt = blob.time_s - newest.time_s - mean_t;
+            let r = blob.position.coords - mean_p - fitted * dt;
+            residual += r * r.transpose() * w;
+        }
+        // The slope's covariance; the stereo noise is mostly in depth, so the test is by
+        // Mahalanobis distance, not by the mean variance of the three axes.
+        let covariance = residual / weight * (sww_tt / (stt * stt)) + Matrix3::identity() * 1e-12;
+        let Some(information) = covariance.try_inverse() else { return Vector3::zeros() };
+        let distance_squared = (fitted.transpose() * information * fitted)[0];
+        fitted * (1.0 - VELOCITY_SHRINK / distance_squared.max(1e-18)).max(0.0)
     }
 }
 
@@ -346,10 +370,57 @@ impl ShortTermMemory {
 
 #[cfg(test)]
 mod tests {
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
     use super::*;
+    use crate::random::standard_normal;
 
     fn blob(t: f64, x: f64, axis: Vector3<f64>) -> Blob {
         Blob { time_s: t, position: Point3::new(x, 0.1, 0.2), axis, spread: [0.02, 0.015], accurate: true }
+    }
+
+    /// Blobs at 12.5 frames/s for 2 s of an object at `start` moving at `velocity`, with the
+    /// stereo noise of the simulated vision: 7 mm in depth (x), 1 mm across.
+    fn noisy_track(rng: &mut ChaCha8Rng, start: Point3<f64>, velocity: Vector3<f64>) -> Vec<Blob> {
+        (0..25)
+            .map(|k| {
+                let t = k as f64 * 0.08;
+                let noise =
+                    Vector3::new(0.007, 0.001, 0.001).component_mul(&Vector3::from_fn(|_, _| standard_normal(rng)));
+                Blob { position: start + velocity * t + noise, ..blob(t, 0.0, Vector3::x()) }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_moving_object_is_predicted_without_lag_and_a_still_one_is_held_through_an_occlusion() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let start = Point3::new(0.3, 0.0, 0.1);
+        let (mut moving_error, mut plain_error, mut still_error) = (0.0_f64, 0.0_f64, 0.0_f64);
+        for _ in 0..50 {
+            // Across the line of sight at 3 cm/s, predicted 0.2 s after the newest blob (the
+            // latency): the first-order prediction is on it, the plain mean lags.
+            let velocity = Vector3::new(0.0, 0.03, 0.0);
+            let truth = start + velocity * (1.92 + 0.2);
+            let mut memory = ShortTermMemory::new(MemoryConfig::default());
+            let mut plain = ShortTermMemory::new(MemoryConfig { max_extrapolation_s: 0.0, ..MemoryConfig::default() });
+            for b in noisy_track(&mut rng, start, velocity) {
+                memory.observe(b).unwrap();
+                plain.observe(b).unwrap();
+            }
+            moving_error = moving_error.max((memory.predictions(2.12)[0].position - truth).norm());
+            plain_error = plain_error.max((plain.predictions(2.12)[0].position - truth).norm());
+            // Still, hidden for 0.5 s after the newest blob: the noise's velocity is dropped.
+            let mut memory = ShortTermMemory::new(MemoryConfig::default());
+            for b in noisy_track(&mut rng, start, Vector3::zeros()) {
+                memory.observe(b).unwrap();
+            }
+            still_error = still_error.max((memory.predictions(2.42)[0].position - start).norm());
+        }
+        assert!(moving_error < 0.01, "the moving object's prediction is {moving_error} m off");
+        assert!(plain_error > 0.02, "the plain mean lags by only {plain_error} m");
+        assert!(still_error < 0.008, "the still object drifted {still_error} m in the occlusion");
     }
 
     #[test]

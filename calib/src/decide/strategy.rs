@@ -89,10 +89,12 @@ pub struct StrategyConfig {
     /// the reached line, so that noise of ±0.05 in B (a few millimetres of target noise near
     /// the edge of the reachable space) does not flip it.
     pub leave_error: f64,
-    /// The chosen strategy is replaced only by one cheaper by this much. 0.015: several
-    /// times the spread of the cost difference of two strategies for a target held still with
-    /// 5 mm noise (`reach strategy` reports it), yet small enough that a target moving at a
-    /// few cm/s changes arm within about a second of where the oracle does.
+    /// The chosen strategy is replaced only by one cheaper by this much. 0.005: about five
+    /// times the spread (σ ≈ 0.001) of the cost difference of two strategies for a target held
+    /// still on their boundary with 5 mm noise (`reach strategy` reports it; its largest
+    /// excursion over a minute is about 0.0035), yet small enough that a target crossing the
+    /// boundary at 3 cm/s (the gap grows by about 0.011/s) changes arm within half a second
+    /// of where the oracle does.
     pub switch_margin: f64,
     /// w_d. 0.2: a torso and neck at their limits (D = 1) cost as much as 0.2 of R, a
     /// strongly bent arm.
