@@ -406,15 +406,15 @@ mod tests {
             let mut memory = ShortTermMemory::new(MemoryConfig::default());
             let mut plain = ShortTermMemory::new(MemoryConfig { max_extrapolation_s: 0.0, ..MemoryConfig::default() });
             for b in noisy_track(&mut rng, start, velocity) {
-                memory.observe(b).unwrap();
-                plain.observe(b).unwrap();
+                memory.observe(b).expect("a valid blob");
+                plain.observe(b).expect("a valid blob");
             }
             moving_error = moving_error.max((memory.predictions(2.12)[0].position - truth).norm());
             plain_error = plain_error.max((plain.predictions(2.12)[0].position - truth).norm());
             // Still, hidden for 0.5 s after the newest blob: the noise's velocity is dropped.
             let mut memory = ShortTermMemory::new(MemoryConfig::default());
             for b in noisy_track(&mut rng, start, Vector3::zeros()) {
-                memory.observe(b).unwrap();
+                memory.observe(b).expect("a valid blob");
             }
             still_error = still_error.max((memory.predictions(2.42)[0].position - start).norm());
         }
