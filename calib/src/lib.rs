@@ -4,6 +4,7 @@
 pub mod control;
 pub mod decide;
 pub mod estimation;
+pub mod learn;
 pub mod random;
 pub mod reach;
 mod settings;

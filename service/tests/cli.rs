@@ -512,7 +512,7 @@ fn profile_init_drafts_the_bundled_robots_arms_gaze_and_cameras_and_the_draft_ch
         assert_eq!(entries(&drafted, "arms", &arm_keys), entries(&expected, "arms", &arm_keys));
         let camera_keys = ["name", "link", "xyz", "rpy_deg", "width", "height", "fx", "fy", "cx", "cy"];
         assert_eq!(entries(&drafted, "cameras", &camera_keys), entries(&expected, "cameras", &camera_keys));
-        for key in ["neck_yaw", "neck_pitch", "left_eye_pan", "right_eye_pan", "port"] {
+        for key in ["neck_yaw", "neck_pitch", "left_eye_pan", "right_eye_pan", "eyes_tilt", "port"] {
             assert_eq!(drafted["gaze"].get(key), expected["gaze"].get(key), "gaze.{key}");
         }
         for key in ["base", "torso"] {
@@ -658,6 +658,45 @@ fn profile_check_gathers_the_problems_of_many_keys_and_names_the_line_of_a_parse
     let output = profile_check(&bundled("robot.urdf"), &profile);
     let report = all_output(&output);
     assert!(!output.status.success() && report.contains(&format!("line {line}, column 8: ")), "{report}");
+}
+
+#[test]
+fn reach_learn_arm_learns_the_forward_map_and_reaches_better_than_the_uncalibrated_model() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (json, plots) = (dir.path().join("learn-arm.json"), dir.path().join("plots"));
+    let output = bodyschema(&[
+        "reach",
+        "learn-arm",
+        "--train",
+        "800",
+        "--reaches",
+        "8",
+        "--seed",
+        "1",
+        "--json",
+        json.to_str().expect("utf-8"),
+        "--plots",
+        plots.to_str().expect("utf-8"),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
+    let figure = |key: &str| value[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {value}"));
+    // Seed 1 with the paper's 2 168 samples and 50 reaches gives MSE 0.59 deg², every reach
+    // within 1 px and 5 mm, open loop 7.5 mm against 43 mm for the uncalibrated model, path
+    // ratio 1.05 (docs/RESULTS.md#learned-reaching); 800 samples and 8 reaches give 1.39 deg²,
+    // 8 of 8, 13 mm against 40 mm, 1.04.
+    assert_eq!(value["train_samples"], 800);
+    assert!(figure("forward_map_mse_deg2") <= 5.7, "forward MSE {}", figure("forward_map_mse_deg2"));
+    assert!(figure("reached_fraction") >= 0.85, "reached {}", figure("reached_fraction"));
+    assert!(figure("open_loop_median_error_mm") <= 30.0, "open loop {}", figure("open_loop_median_error_mm"));
+    assert!(
+        figure("open_loop_median_error_mm") < figure("uncalibrated_median_error_mm") / 2.0,
+        "the learnt map absorbs the offsets the nominal model does not know"
+    );
+    assert!(figure("path_ratio_median") <= 1.15, "path ratio {}", figure("path_ratio_median"));
+    for name in ["learning_curve.png", "reach_image_path.png"] {
+        bodyschema::recording::read_png(&plots.join(name)).expect("a PNG");
+    }
 }
 
 #[test]

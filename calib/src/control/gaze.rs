@@ -7,6 +7,7 @@
 //! version − vergence/2, so positive vergence turns the optical axes towards each other.
 
 use nalgebra::{Isometry3, Matrix3, Point2, Point3, Vector3};
+use serde::{Deserialize, Serialize};
 
 use bodyschema_model::{Camera, Chain, Intrinsics, ModelError, Robot, RobotProfile};
 
@@ -47,9 +48,13 @@ pub struct GazeModel {
     neck_pitch: usize,
     left_pan: usize,
     right_pan: usize,
+    /// Variable index of the eyes' tilt, where the head has one.
+    eyes_tilt: Option<usize>,
     /// Limits of q_gaze = [yaw, pitch, vergence] (radians).
     lower: [f64; 3],
     upper: [f64; 3],
+    /// Position limits of neck yaw, neck pitch, left pan, right pan and (if any) tilt.
+    joint_limits: Vec<(usize, f64, f64)>,
 }
 
 /// Closest points of two lines p + s·d; `None` when they are (nearly) parallel.
@@ -70,7 +75,11 @@ impl GazeModel {
         let gaze = profile.gaze()?;
         let (left, right) = (profile.camera(&gaze.left_camera)?, profile.camera(&gaze.right_camera)?);
         let [yaw, pitch, left_pan, right_pan] = &gaze.joints;
-        GazeModel::new(robot, &profile.base, left, right, [yaw, pitch, left_pan, right_pan])
+        let model = GazeModel::new(robot, &profile.base, left, right, [yaw, pitch, left_pan, right_pan])?;
+        match &gaze.eyes_tilt {
+            Some(tilt) => model.with_eyes_tilt(robot, tilt),
+            None => Ok(model),
+        }
     }
 
     /// The gaze of `robot` seen through its `left` and `right` cameras, moved by the named
@@ -98,9 +107,28 @@ impl GazeModel {
             neck_pitch,
             left_pan,
             right_pan,
+            eyes_tilt: None,
             lower: [limits(neck_yaw).lower, limits(neck_pitch).lower, vergence_lower],
             upper: [limits(neck_yaw).upper, limits(neck_pitch).upper, vergence_upper],
+            joint_limits: [neck_yaw, neck_pitch, left_pan, right_pan]
+                .map(|v| (v, limits(v).lower, limits(v).upper))
+                .to_vec(),
         })
+    }
+
+    /// The same gaze with the eyes' tilt joint `tilt`, which [`GazeModel::track`] moves.
+    pub fn with_eyes_tilt(mut self, robot: &Robot, tilt: &str) -> Result<GazeModel, GazeError> {
+        let v = robot.variable_index(tilt)?;
+        let limits = robot.variable_joint(v).limits;
+        self.eyes_tilt = Some(v);
+        self.joint_limits.push((v, limits.lower, limits.upper));
+        Ok(self)
+    }
+
+    /// The left camera's horizontal focal length (px): a pixel of image error is about
+    /// 1/this radians of gaze.
+    pub fn focal_px(&self) -> f64 {
+        self.left_camera.intrinsics.fx
     }
 
     /// The limits of q_gaze = [yaw, pitch, vergence] (radians).
@@ -293,6 +321,94 @@ impl GazeController {
     }
 }
 
+/// The gaze controller of the James paper, on pixels alone: each eye pans to centre the target
+/// in its image (so vergence follows from u_L − u_R), the eyes' tilt centres it vertically in
+/// the left image, and the neck follows the eyes — its yaw turns towards the eyes' version,
+/// its pitch towards their tilt — while the neck roll and every other joint are held. At rest
+/// the eyes look straight ahead in the head (version and tilt zero), so the neck and the
+/// vergence hold the geometric gaze code [`GazeModel::fixate`] gives. Without a tilt joint the
+/// neck pitch centres the target vertically itself.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HeadTracker {
+    /// Rate of the eyes' tracking (1/s): 10, the eyes settle in about 0.3 s.
+    pub eye_rate: f64,
+    /// Rate at which the neck takes over the eyes' version and tilt (1/s): 2, five times
+    /// slower than the eyes, so the target stays centred while the neck turns.
+    pub neck_rate: f64,
+    /// Speed limit of every joint it moves (rad/s): 2, about iCub's eye and neck limits.
+    pub max_speed: f64,
+}
+
+impl Default for HeadTracker {
+    fn default() -> Self {
+        HeadTracker { eye_rate: 10.0, neck_rate: 2.0, max_speed: 2.0 }
+    }
+}
+
+impl GazeModel {
+    /// How the pixels of a far point on each camera's optical axis move per radian of
+    /// variable `v` at `q` (left, right; forward differences). The tracker's signs and gains
+    /// come from these, so it needs no target position.
+    fn axis_pixel_rates(&self, q: &[f64], v: usize) -> Result<[Vector3<f64>; 2], GazeError> {
+        let h = 1e-6;
+        let (l, r) = self.cameras(q)?;
+        let mut moved = q.to_vec();
+        moved[v] += h;
+        let (lm, rm) = self.cameras(&moved)?;
+        let rate = |camera: &Camera, at: &Isometry3<f64>, now: &Isometry3<f64>| {
+            let far = at * Point3::new(0.0, 0.0, 1.0);
+            let (before, after) =
+                (camera.intrinsics.project(&(at.inverse() * far)), camera.intrinsics.project(&(now.inverse() * far)));
+            match (before, after) {
+                (Some(b), Some(a)) => Vector3::new((a.x - b.x) / h, (a.y - b.y) / h, 0.0),
+                _ => Vector3::zeros(),
+            }
+        };
+        Ok([rate(&self.left_camera, &l, &lm), rate(&self.right_camera, &r, &rm)])
+    }
+
+    /// One step of `dt_s` of the [`HeadTracker`] at `q`, the target seen at `left` and `right`
+    /// pixels: `q` with the eyes and the neck moved, within their limits and speeds.
+    pub fn track(
+        &self,
+        q: &[f64],
+        left: &Point2<f64>,
+        right: &Point2<f64>,
+        tracker: &HeadTracker,
+        dt_s: f64,
+    ) -> Result<Vec<f64>, GazeError> {
+        let (li, ri) = (&self.left_camera.intrinsics, &self.right_camera.intrinsics);
+        let (ul, vl, ur) = (left.x - li.cx, left.y - li.cy, right.x - ri.cx);
+        let rates = |v: usize| self.axis_pixel_rates(q, v);
+        let ratio = |a: f64, b: f64| if b.abs() > 1e-9 { a / b } else { 0.0 };
+        let [lp, _] = rates(self.left_pan)?;
+        let [_, rp] = rates(self.right_pan)?;
+        let [yaw, _] = rates(self.neck_yaw)?;
+        let [pitch, _] = rates(self.neck_pitch)?;
+        let mut velocity = vec![0.0; q.len()];
+        // Each eye centres the target horizontally in its own image.
+        velocity[self.left_pan] = -tracker.eye_rate * ratio(ul, lp.x);
+        velocity[self.right_pan] = -tracker.eye_rate * ratio(ur, rp.x);
+        // The neck turns as far as the eyes' version, measured in its own radians.
+        let version = (q[self.left_pan] + q[self.right_pan]) / 2.0;
+        velocity[self.neck_yaw] = tracker.neck_rate * version * ratio(lp.x, yaw.x);
+        match self.eyes_tilt {
+            Some(tilt) => {
+                let [t, _] = rates(tilt)?;
+                velocity[tilt] = -tracker.eye_rate * ratio(vl, t.y);
+                velocity[self.neck_pitch] = tracker.neck_rate * q[tilt] * ratio(t.y, pitch.y);
+            }
+            None => velocity[self.neck_pitch] = -tracker.eye_rate * ratio(vl, pitch.y),
+        }
+        let mut next = q.to_vec();
+        for &(v, lower, upper) in &self.joint_limits {
+            let step = velocity[v].clamp(-tracker.max_speed, tracker.max_speed) * dt_s;
+            next[v] = (q[v] + step).clamp(lower, upper);
+        }
+        Ok(next)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -314,6 +430,42 @@ mod tests {
             let p = gaze.fixation(&gaze.apply(&q, &g)).expect("fk").expect("the axes meet");
             assert!((p - target).norm() < 1e-4, "fixation {p} vs target {target}");
             assert!(g[2] > 0.0, "the eyes converge");
+        }
+    }
+
+    /// Runs the head tracker on the target's projections for `seconds` from `q`.
+    fn tracked(gaze: &GazeModel, mut q: Vec<f64>, target: &Point3<f64>, seconds: f64) -> Vec<f64> {
+        let tracker = HeadTracker::default();
+        for _ in 0..(seconds / 0.01) as usize {
+            let [(l, _, _), (r, _, _)] = gaze.stereo_pixels(&q, target).expect("fk").expect("seen");
+            q = gaze.track(&q, &l, &r, &tracker, 0.01).expect("step");
+        }
+        q
+    }
+
+    #[test]
+    fn the_head_tracker_on_pixels_ends_at_the_geometric_gaze_code() {
+        let (robot, plain) = model();
+        let with_tilt = plain.clone().with_eyes_tilt(&robot, "eyes_tilt").expect("tilt");
+        let tilt = robot.variable_index("eyes_tilt").expect("tilt");
+        let home = robot.home_positions();
+        for target in [Point3::new(-0.35, 0.05, 0.35), Point3::new(-0.3, 0.15, 0.2), Point3::new(-0.4, -0.1, 0.3)] {
+            let geometric = plain.fixate(&home, &target).expect("fixate");
+            for gaze in [&plain, &with_tilt] {
+                let q = tracked(gaze, home.clone(), &target, 6.0);
+                let code = gaze.gaze_of(&q);
+                for k in 0..3 {
+                    assert!(
+                        (code[k] - geometric[k]).abs().to_degrees() < 0.1,
+                        "{target}: tracked {code:?}, geometric {geometric:?}"
+                    );
+                }
+                let version = (q[gaze.left_pan] + q[gaze.right_pan]) / 2.0;
+                assert!(
+                    version.abs().to_degrees() < 0.1 && q[tilt].abs().to_degrees() < 0.1,
+                    "eyes centred in the head"
+                );
+            }
         }
     }
 

@@ -6,6 +6,7 @@
 mod cameras;
 pub mod detections;
 mod images;
+pub mod learn_arm;
 mod reach_pose;
 mod recorded_set;
 pub mod servo_experiment;

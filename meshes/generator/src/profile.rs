@@ -106,6 +106,7 @@ fn write_gaze(out: &mut String) -> std::fmt::Result {
         ("neck_pitch", "neck_pitch"),
         ("left_eye_pan", "l_eye_pan"),
         ("right_eye_pan", "r_eye_pan"),
+        ("eyes_tilt", "eyes_tilt"),
     ] {
         writeln!(out, "{key} = {}", quoted(joint))?;
     }

@@ -21,6 +21,9 @@ pub struct GazeSpec {
     pub left_eye_pan: String,
     /// The right eye's pan joint.
     pub right_eye_pan: String,
+    /// The eyes' common tilt joint, if the head has one: the gaze controller of the learned
+    /// reaching tracks vertically with it and the neck pitch follows.
+    pub eyes_tilt: Option<String>,
     /// The cameras that fixate (profile camera names; "left" and "right" when omitted).
     #[serde(default = "left")]
     pub left_camera: String,
@@ -59,6 +62,8 @@ pub struct GazeBoxSpec {
 pub struct GazeProfile {
     /// Neck yaw, neck pitch, left eye pan, right eye pan.
     pub joints: [String; 4],
+    /// The eyes' tilt joint, if any.
+    pub eyes_tilt: Option<String>,
     /// The fixating cameras' names.
     pub left_camera: String,
     /// The right fixating camera's name.
@@ -76,6 +81,9 @@ impl GazeProfile {
             ["gaze.neck_yaw", "gaze.neck_pitch", "gaze.left_eye_pan", "gaze.right_eye_pan"].iter().zip(joints)
         {
             robot.variable_index(joint).map_err(at(key))?;
+        }
+        if let Some(tilt) = &spec.eyes_tilt {
+            robot.variable_index(tilt).map_err(at("gaze.eyes_tilt"))?;
         }
         if let Some(port) = &spec.port {
             encoders.port_values(port).map_err(at("gaze.port"))?;
@@ -98,6 +106,7 @@ impl GazeProfile {
         }
         Ok(GazeProfile {
             joints: joints.map(|j| j.clone()),
+            eyes_tilt: spec.eyes_tilt.clone(),
             left_camera: spec.left_camera.clone(),
             right_camera: spec.right_camera.clone(),
             port: spec.port.clone(),

@@ -8,6 +8,7 @@ mod evaluate;
 mod model;
 mod profile;
 mod reach;
+mod reach_learn_arm;
 mod reach_strategy;
 mod recorded_set;
 mod render;

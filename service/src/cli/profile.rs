@@ -412,6 +412,10 @@ fn draft_gaze(draft: &Draft) -> String {
             None => out += &format!("# {key} = \"\"  # TODO: {missing}\n"),
         }
     }
+    // Optional: the learned reaching's head tracker tilts the eyes with it.
+    if let Some(tilt) = &draft.eyes_tilt {
+        out += &format!("{prefix}eyes_tilt = {}\n", quoted(tilt));
+    }
     for name in ["left", "right"].into_iter().filter(|n| !has_camera(n)) {
         out += &format!("# TODO: no {name} camera for the gaze's {name}_camera (see [[cameras]])\n");
     }
@@ -685,6 +689,9 @@ fn check_names(spec: &ProfileSpec, robot: &Robot, report: &mut Report) {
             ("right_eye_pan", &gaze.right_eye_pan),
         ] {
             joints.push((format!("gaze.{key}"), joint));
+        }
+        if let Some(tilt) = &gaze.eyes_tilt {
+            joints.push(("gaze.eyes_tilt".into(), tilt));
         }
     }
     joints.extend(spec.torso.iter().enumerate().map(|(k, j)| (format!("torso[{k}]"), j.as_str())));

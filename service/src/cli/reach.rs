@@ -9,6 +9,7 @@
 //!   reachable by moving torso and gaze up the map, then reached for.
 //! - `slice`: a picture of the map at one neck pitch.
 //! - `strategy`: which arm, with or without the torso, or none (`reach_strategy.rs`).
+//! - `learn-arm`: reaching learnt in gaze coordinates, no kinematic model (`reach_learn_arm.rs`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -38,19 +39,22 @@ pub enum ReachCommand {
     /// Choose how to reach (which arm, with or without the torso, or not at all) for
     /// simulated targets, against an oracle on the true model
     Strategy(super::reach_strategy::StrategyArgs),
+    /// Learn to reach in gaze coordinates without the kinematic model (the James protocol):
+    /// the eye–arm forward map, the learned Jacobian, then reaches
+    LearnArm(super::reach_learn_arm::LearnArmArgs),
 }
 
 #[derive(Debug, clap::Args)]
-struct ArmArgs {
+pub(super) struct ArmArgs {
     #[command(flatten)]
-    robot: RobotArgs,
+    pub(super) robot: RobotArgs,
     /// The arm that reaches (a profile arm) [default: the profile's first]
     #[arg(long, default_value = "")]
-    arm: String,
+    pub(super) arm: String,
 }
 
 impl ArmArgs {
-    fn setup(&self) -> Result<ReachSetup> {
+    pub(super) fn setup(&self) -> Result<ReachSetup> {
         let loaded = self.robot.load(false)?;
         ReachSetup::new(&loaded.robot, &loaded.profile, &self.arm).context("--arm")
     }
@@ -116,6 +120,7 @@ pub(super) fn run(command: ReachCommand) -> Result<()> {
         ReachCommand::Wholebody(args) => wholebody(args),
         ReachCommand::Slice(args) => slice(args),
         ReachCommand::Strategy(args) => super::reach_strategy::run(args),
+        ReachCommand::LearnArm(args) => super::reach_learn_arm::run(args),
     }
 }
 

@@ -1,0 +1,130 @@
+//! `bodyschema reach learn-arm`: the James protocol on the simulated robot, whose arm carries
+//! the profile's simulation offsets (the learnt maps must absorb them): the eye–arm forward
+//! map from babbling, the learned inverse Jacobian from perturbations, then reaches (open
+//! loop on the inverted map, closed loop on the hand's stereo projections), beside the
+//! model-based reach with the nominal and the true kinematics
+//! ([`bodyschema_calib::sim::learn_arm`]).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use bodyschema_calib::sim::learn_arm::{self, LearnArmConfig, LearnArmReport};
+use bodyschema_model::REFERENCE_OFFSETS_DEG;
+use serde_json::json;
+
+use crate::plots::{Series, line_plot};
+
+#[derive(Debug, clap::Args)]
+pub struct LearnArmArgs {
+    #[command(flatten)]
+    arm: super::reach::ArmArgs,
+    /// Babbling samples the forward map learns from
+    #[arg(long, default_value_t = 2168)]
+    train: usize,
+    /// Reaches to measure
+    #[arg(long, default_value_t = 50)]
+    reaches: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Write the figures and every reach as JSON
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Write the learning curve and one reach's image path into this folder
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
+}
+
+/// The acceptance's targets, printed beside the measured figures.
+const TARGETS: [(&str, &str); 5] = [
+    ("forward_map_mse_deg2", "≤ 5.7"),
+    ("jacobian_mse", "≤ 2"),
+    ("reached_fraction", "≥ 0.95"),
+    ("open_loop_median_error_mm", "≤ 30"),
+    ("path_ratio_median", "≤ 1.15"),
+];
+
+pub(super) fn run(args: LearnArmArgs) -> Result<()> {
+    if args.train < 10 || args.reaches == 0 {
+        bail!("--train must be at least 10 and --reaches at least 1");
+    }
+    let setup = args.arm.setup()?;
+    let loaded = args.arm.robot.load(false)?;
+    let spec = loaded.profile.arm(&setup.arm_name)?;
+    let offsets_deg = spec
+        .simulation
+        .as_ref()
+        .map(|s| s.offsets_deg.clone())
+        .filter(|o| o.len() == spec.joints.len())
+        .unwrap_or_else(|| REFERENCE_OFFSETS_DEG.iter().copied().take(spec.joints.len()).collect());
+    let config = LearnArmConfig {
+        train_samples: args.train,
+        reaches: args.reaches,
+        ..LearnArmConfig::new(args.seed, offsets_deg.iter().map(|d| d.to_radians()).collect())
+    };
+    let report = learn_arm::run(&setup, &config, |stage| eprintln!("reach learn-arm: {stage}"))
+        .with_context(|| format!("the {} arm", setup.arm_name))?;
+    print_report(&report, &setup.arm_name);
+    if let Some(dir) = &args.plots {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        plot(&report, dir)?;
+    }
+    if let Some(path) = &args.json {
+        let mut value = serde_json::to_value(&report)?;
+        value["benchmark"] = json!("reach-learn-arm");
+        value["seed"] = json!(args.seed);
+        value["arm"] = json!(setup.arm_name);
+        value["offsets_deg"] = json!(offsets_deg);
+        value["machine"] = json!(super::bench::machine());
+        crate::results::write_json(path, &value)?;
+    }
+    Ok(())
+}
+
+fn print_report(report: &LearnArmReport, arm: &str) {
+    let value = serde_json::to_value(report).unwrap_or_default();
+    println!("{:<32} {:>12} {:>10}", "figure", "measured", "target");
+    for (name, target) in TARGETS {
+        let measured = value.get(name).and_then(|v| v.as_f64()).map_or("—".to_owned(), |v| format!("{v:.4}"));
+        println!("{name:<32} {measured:>12} {target:>10}");
+    }
+    println!(
+        "{arm} arm, median hand error: learnt {:.1} mm open loop, {:.2} mm closed loop; model-based open loop {:.1} mm \
+         uncalibrated, {:.2} mm calibrated",
+        report.open_loop_median_error_mm,
+        report.final_median_error_mm,
+        report.uncalibrated_median_error_mm,
+        report.calibrated_median_error_mm
+    );
+}
+
+/// The forward map's test MSE over the training samples, and the first reach's hand path in
+/// the left image with its target.
+fn plot(report: &LearnArmReport, dir: &std::path::Path) -> Result<()> {
+    let curve = Series {
+        name: "f_arm test MSE".into(),
+        points: report.learning_curve.iter().map(|&(n, m)| (n as f64, m)).collect(),
+        dot: None,
+    };
+    line_plot(
+        &dir.join("learning_curve.png"),
+        "forward map: test MSE (mean of yaw, pitch, vergence)",
+        "training samples",
+        "MSE (deg²)",
+        &[curve],
+    )?;
+    if let Some(reach) = report.reaches.first() {
+        let path = Series {
+            name: "hand (left image)".into(),
+            points: reach.left_path_px.iter().map(|p| (p[0], -p[1])).collect(),
+            dot: reach.left_path_px.last().map(|p| (p[0], -p[1])),
+        };
+        line_plot(
+            &dir.join("reach_image_path.png"),
+            "one closed-loop reach: the hand's path in the left image (v up)",
+            "u (px)",
+            "−v (px)",
+            &[path],
+        )?;
+    }
+    Ok(())
+}
