@@ -700,6 +700,45 @@ fn reach_learn_arm_learns_the_forward_map_and_reaches_better_than_the_uncalibrat
 }
 
 #[test]
+fn reach_occlusion_learns_the_som_online_and_bridges_occlusions() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (json, plots) = (dir.path().join("occlusion.json"), dir.path().join("plots"));
+    let output = bodyschema(&[
+        "reach",
+        "occlusion",
+        "--train",
+        "800",
+        "--learn-s",
+        "30",
+        "--reaches",
+        "6",
+        "--seed",
+        "1",
+        "--json",
+        json.to_str().expect("utf-8"),
+        "--plots",
+        plots.to_str().expect("utf-8"),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
+    let figure = |key: &str| value[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {value}"));
+    // Seed 1 with 30 s of online learning and 6 targets gives coverage 1.0 (0.13 before),
+    // hand occluded 7.6 mm (forward map) and 38 mm (SOM), hand and eye 19 mm, blend 0.22;
+    // 120 s and 30 targets: docs/RESULTS.md#learned-reaching.
+    assert!(figure("som_coverage") >= 0.9, "coverage {}", figure("som_coverage"));
+    let curve = value["coverage_curve"].as_array().expect("curve");
+    assert!(curve[0][1].as_f64().expect("share") < 0.5, "the SOM starts without the hand in view: {curve:?}");
+    let hidden = &value["hand_occluded_median_error_mm"];
+    let (lwpr, som) = (hidden["lwpr"].as_f64().expect("lwpr"), hidden["som"].as_f64().expect("som"));
+    assert!(lwpr <= 30.0 && som <= 50.0, "hand occluded: {lwpr} mm (forward map), {som} mm (SOM)");
+    let eye = figure("hand_and_eye_occluded_median_error_mm");
+    assert!(eye <= 60.0, "hand and eye occluded: {eye} mm");
+    assert!(figure("all_visible_median_error_mm") <= 5.0, "all visible {}", figure("all_visible_median_error_mm"));
+    assert!(figure("blend_peak_accel_ratio") <= 0.5, "blend {}", figure("blend_peak_accel_ratio"));
+    bodyschema::recording::read_png(&plots.join("som_coverage.png")).expect("a PNG");
+}
+
+#[test]
 fn reach_strategy_chooses_as_the_oracle_does_and_holds_a_boundary_target() {
     let dir = tempfile::tempdir().expect("tempdir");
     let (json, plots) = (dir.path().join("strategy.json"), dir.path().join("plots"));

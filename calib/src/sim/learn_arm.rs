@@ -27,7 +27,7 @@ pub const LEARNT_JOINTS: usize = 4;
 
 /// Draws allowed per Jacobian configuration or reach target before the experiment gives up
 /// (a robot whose hand the head cannot fixate from rest).
-const MAX_DRAWS_PER_ITEM: usize = 100;
+pub(crate) const MAX_DRAWS_PER_ITEM: usize = 100;
 
 /// Settings of the experiment; sample counts are the paper's.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -161,11 +161,11 @@ pub enum LearnArmError {
     Reach(#[from] ReachSetupError),
 }
 
-fn setup_error(e: impl std::fmt::Display) -> LearnArmError {
+pub(crate) fn setup_error(e: impl std::fmt::Display) -> LearnArmError {
     LearnArmError::Setup(e.to_string())
 }
 
-fn median(mut values: Vec<f64>) -> f64 {
+pub(crate) fn median(mut values: Vec<f64>) -> f64 {
     if values.is_empty() {
         return f64::NAN;
     }
@@ -175,7 +175,7 @@ fn median(mut values: Vec<f64>) -> f64 {
 
 /// The simulated arm and head.
 pub(crate) struct Arm<'a> {
-    setup: &'a ReachSetup,
+    pub(crate) setup: &'a ReachSetup,
     variables: Vec<usize>,
     config: &'a LearnArmConfig,
     lower: Vec<f64>,
@@ -185,7 +185,7 @@ pub(crate) struct Arm<'a> {
 impl Arm<'_> {
     /// The robot's variables with the learnt joints at encoder values `q_arm`, the rest of
     /// the arm at rest, and the head at `head` (the rest when `None`).
-    fn posture(&self, q_arm: &[f64], head: Option<&[f64]>) -> Vec<f64> {
+    pub(crate) fn posture(&self, q_arm: &[f64], head: Option<&[f64]>) -> Vec<f64> {
         let mut q = head.map_or_else(|| self.setup.rest.clone(), <[f64]>::to_vec);
         for (k, v) in q_arm.iter().enumerate() {
             q[self.variables[k]] = *v;
@@ -194,7 +194,7 @@ impl Arm<'_> {
     }
 
     /// Where the true hand is for encoder values `q` (every arm joint's offset added).
-    fn true_hand(&self, q: &[f64]) -> Result<Point3<f64>, LearnArmError> {
+    pub(crate) fn true_hand(&self, q: &[f64]) -> Result<Point3<f64>, LearnArmError> {
         let mut q = q.to_vec();
         for (&v, offset) in self.setup.arm.variables().iter().zip(&self.config.offsets) {
             q[v] += offset;
@@ -203,18 +203,18 @@ impl Arm<'_> {
     }
 
     /// [u_R, u_L, v_L] of `point` at posture `q` (px), noise free; `None` unless both see it.
-    fn stereo(&self, q: &[f64], point: &Point3<f64>) -> Result<Option<[f64; 3]>, LearnArmError> {
+    pub(crate) fn stereo(&self, q: &[f64], point: &Point3<f64>) -> Result<Option<[f64; 3]>, LearnArmError> {
         let seen = self.setup.gaze.stereo_pixels(q, point).map_err(setup_error)?;
         Ok(seen.filter(|px| px.iter().all(|(p, i, _)| i.contains(p))).map(|[(l, _, _), (r, _, _)]| [r.x, l.x, l.y]))
     }
 
-    fn noisy(&self, u: [f64; 3], rng: &mut ChaCha8Rng) -> [f64; 3] {
+    pub(crate) fn noisy(&self, u: [f64; 3], rng: &mut ChaCha8Rng) -> [f64; 3] {
         u.map(|v| v + standard_normal(rng) * self.config.pixel_noise_px)
     }
 
     /// A babbling posture (encoders) whose true hand the head fixates inside the arm's gaze
     /// box, with the gaze code the tracker ends at.
-    fn babble(&self, rng: &mut ChaCha8Rng) -> Result<(Vec<f64>, [f64; 3]), LearnArmError> {
+    pub(crate) fn babble(&self, rng: &mut ChaCha8Rng) -> Result<(Vec<f64>, [f64; 3]), LearnArmError> {
         let gaze_noise = self.config.pixel_noise_px / self.setup.gaze.focal_px();
         for _ in 0..10_000 {
             let q_arm: Vec<f64> = (0..LEARNT_JOINTS).map(|k| rng.random_range(self.lower[k]..self.upper[k])).collect();
@@ -408,7 +408,7 @@ pub fn run(
         let head = setup.gaze.apply(&setup.rest, &gaze);
         let Some(target_px) = arm.stereo(&head, &target)? else { continue };
         // Open loop: the inverted map's posture for the fixating gaze code.
-        let found = forward.invert(&gaze, &rest, &redundancy).map_err(setup_error)?;
+        let found = forward.invert(&gaze, rest, &redundancy).map_err(setup_error)?;
         let mut q_arm = found.q.clone();
         let open_loop_error_mm = (arm.true_hand(&arm.posture(&q_arm, Some(&head)))? - target).norm() * 1e3;
         // Closed loop on the hand's stereo projections.

@@ -7,6 +7,7 @@ mod cameras;
 pub mod detections;
 mod images;
 pub mod learn_arm;
+pub mod occlusion_experiment;
 mod reach_pose;
 mod recorded_set;
 pub mod servo_experiment;

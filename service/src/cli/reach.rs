@@ -42,6 +42,9 @@ pub enum ReachCommand {
     /// Learn to reach in gaze coordinates without the kinematic model (the James protocol):
     /// the eye–arm forward map, the learned Jacobian, then reaches
     LearnArm(super::reach_learn_arm::LearnArmArgs),
+    /// Online SOM motor map and open/closed-loop blending with the hand, or the hand and one
+    /// eye, occluded (Gaskett and Cheng)
+    Occlusion(super::reach_learn_arm::OcclusionArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -121,6 +124,7 @@ pub(super) fn run(command: ReachCommand) -> Result<()> {
         ReachCommand::Slice(args) => slice(args),
         ReachCommand::Strategy(args) => super::reach_strategy::run(args),
         ReachCommand::LearnArm(args) => super::reach_learn_arm::run(args),
+        ReachCommand::Occlusion(args) => super::reach_learn_arm::run_occlusion(args),
     }
 }
 

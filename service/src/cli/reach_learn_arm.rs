@@ -4,11 +4,16 @@
 //! loop on the inverted map, closed loop on the hand's stereo projections), beside the
 //! model-based reach with the nominal and the true kinematics
 //! ([`bodyschema_calib::sim::learn_arm`]).
+//!
+//! `bodyschema reach occlusion`: after the same learning, two minutes of online SOM learning
+//! and the reaches with the hand, or the hand and one eye, occluded
+//! ([`bodyschema_calib::sim::occlusion_experiment`]).
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use bodyschema_calib::sim::learn_arm::{self, LearnArmConfig, LearnArmReport};
+use bodyschema_calib::sim::occlusion_experiment::{self, OcclusionConfig, OcclusionReport};
 use bodyschema_model::REFERENCE_OFFSETS_DEG;
 use serde_json::json;
 
@@ -47,15 +52,7 @@ pub(super) fn run(args: LearnArmArgs) -> Result<()> {
     if args.train < 10 || args.reaches == 0 {
         bail!("--train must be at least 10 and --reaches at least 1");
     }
-    let setup = args.arm.setup()?;
-    let loaded = args.arm.robot.load(false)?;
-    let spec = loaded.profile.arm(&setup.arm_name)?;
-    let offsets_deg = spec
-        .simulation
-        .as_ref()
-        .map(|s| s.offsets_deg.clone())
-        .filter(|o| o.len() == spec.joints.len())
-        .unwrap_or_else(|| REFERENCE_OFFSETS_DEG.iter().copied().take(spec.joints.len()).collect());
+    let (setup, offsets_deg) = arm_with_offsets(&args.arm)?;
     let config = LearnArmConfig {
         train_samples: args.train,
         reaches: args.reaches,
@@ -78,6 +75,102 @@ pub(super) fn run(args: LearnArmArgs) -> Result<()> {
         crate::results::write_json(path, &value)?;
     }
     Ok(())
+}
+
+/// The arm's setup and its true offsets: the profile's simulation offsets, else the
+/// calibration benchmark's reference offsets (degrees).
+fn arm_with_offsets(arm: &super::reach::ArmArgs) -> Result<(bodyschema_calib::reach::ReachSetup, Vec<f64>)> {
+    let setup = arm.setup()?;
+    let loaded = arm.robot.load(false)?;
+    let spec = loaded.profile.arm(&setup.arm_name)?;
+    let offsets_deg = spec
+        .simulation
+        .as_ref()
+        .map(|s| s.offsets_deg.clone())
+        .filter(|o| o.len() == spec.joints.len())
+        .unwrap_or_else(|| REFERENCE_OFFSETS_DEG.iter().copied().take(spec.joints.len()).collect());
+    Ok((setup, offsets_deg))
+}
+
+#[derive(Debug, clap::Args)]
+pub struct OcclusionArgs {
+    #[command(flatten)]
+    arm: super::reach::ArmArgs,
+    /// Seconds of online SOM learning
+    #[arg(long, default_value_t = 120.0)]
+    learn_s: f64,
+    /// Targets of the occlusion reaches
+    #[arg(long, default_value_t = 30)]
+    reaches: usize,
+    /// Babbling samples the forward map learns from first
+    #[arg(long, default_value_t = 2168)]
+    train: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Write the figures as JSON
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Write the SOM's coverage over the online learning into this folder
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
+}
+
+const OCCLUSION_TARGETS: [(&str, &str); 4] = [
+    ("som_coverage", "≥ 0.9"),
+    ("hand_and_eye_occluded_median_error_mm", "≤ 60"),
+    ("blend_peak_accel_ratio", "≤ 0.5"),
+    ("all_visible_median_error_mm", "—"),
+];
+
+pub(super) fn run_occlusion(args: OcclusionArgs) -> Result<()> {
+    if !(args.learn_s.is_finite() && args.learn_s > 0.0) || args.reaches == 0 || args.train < 10 {
+        bail!("--learn-s must be positive, --reaches at least 1 and --train at least 10");
+    }
+    let (setup, offsets_deg) = arm_with_offsets(&args.arm)?;
+    let protocol = LearnArmConfig {
+        train_samples: args.train,
+        ..LearnArmConfig::new(args.seed, offsets_deg.iter().map(|d| d.to_radians()).collect())
+    };
+    let config = OcclusionConfig { learn_s: args.learn_s, reaches: args.reaches, ..OcclusionConfig::default() };
+    let report = occlusion_experiment::run(&setup, &protocol, &config, |stage| eprintln!("reach occlusion: {stage}"))
+        .with_context(|| format!("the {} arm", setup.arm_name))?;
+    print_occlusion(&report);
+    if let Some(dir) = &args.plots {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let curve = Series { name: "SOM coverage".into(), points: report.coverage_curve.clone(), dot: None };
+        line_plot(
+            &dir.join("som_coverage.png"),
+            "SOM: share of the 400 units whose posture puts the hand in both images",
+            "online learning (s)",
+            "coverage",
+            &[curve],
+        )?;
+    }
+    if let Some(path) = &args.json {
+        let mut value = serde_json::to_value(&report)?;
+        value["benchmark"] = json!("reach-occlusion");
+        value["seed"] = json!(args.seed);
+        value["arm"] = json!(setup.arm_name);
+        value["offsets_deg"] = json!(offsets_deg);
+        value["machine"] = json!(super::bench::machine());
+        crate::results::write_json(path, &value)?;
+    }
+    Ok(())
+}
+
+fn print_occlusion(report: &OcclusionReport) {
+    let value = serde_json::to_value(report).unwrap_or_default();
+    println!("{:<40} {:>12} {:>10}", "figure", "measured", "target");
+    for (name, target) in OCCLUSION_TARGETS {
+        let measured = value.get(name).and_then(|v| v.as_f64()).map_or("—".to_owned(), |v| format!("{v:.4}"));
+        println!("{name:<40} {measured:>12} {target:>10}");
+    }
+    let hidden = report.hand_occluded_median_error_mm;
+    println!(
+        "hand occluded, median: {:.1} mm with the forward map (≤ 30), {:.1} mm with the SOM alone (≤ 50); \
+         hand and eye occluded with the SOM: {:.1} mm; {} SOM samples",
+        hidden.lwpr, hidden.som, report.hand_and_eye_occluded_som_median_error_mm, report.som_samples
+    );
 }
 
 fn print_report(report: &LearnArmReport, arm: &str) {
