@@ -270,6 +270,36 @@ pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// Prints an experiment's figures beside the acceptance's targets: one row per (field of
+/// `report`, target text), the field's value read from its JSON.
+pub fn print_figures(report: &impl Serialize, targets: &[(&str, &str)]) {
+    let value = serde_json::to_value(report).unwrap_or_default();
+    let width = targets.iter().map(|(name, _)| name.len()).max().unwrap_or(6).max(6) + 2;
+    println!("{:<width$} {:>12} {:>10}", "figure", "measured", "target");
+    for (name, target) in targets {
+        let measured = value.get(*name).and_then(|v| v.as_f64()).map_or("—".to_owned(), |v| format!("{v:.4}"));
+        println!("{name:<width$} {measured:>12} {target:>10}");
+    }
+}
+
+/// Writes an experiment's `report` as JSON to `path` with the fields every benchmark file
+/// carries: `benchmark` (its name), `machine`, and `extra`'s fields (the seed, the arm, …).
+pub fn write_benchmark(
+    path: &Path,
+    report: &impl Serialize,
+    benchmark: &str,
+    machine: &str,
+    extra: serde_json::Value,
+) -> Result<()> {
+    let mut value = serde_json::to_value(report)?;
+    value["benchmark"] = serde_json::json!(benchmark);
+    value["machine"] = serde_json::json!(machine);
+    if let (Some(fields), Some(extra)) = (value.as_object_mut(), extra.as_object()) {
+        fields.extend(extra.clone());
+    }
+    write_json(path, &value)
+}
+
 /// Reads a result file, checking its format and version.
 pub fn read<T: ResultFile>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;

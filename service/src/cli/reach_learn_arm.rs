@@ -66,13 +66,8 @@ pub(super) fn run(args: LearnArmArgs) -> Result<()> {
         plot(&report, dir)?;
     }
     if let Some(path) = &args.json {
-        let mut value = serde_json::to_value(&report)?;
-        value["benchmark"] = json!("reach-learn-arm");
-        value["seed"] = json!(args.seed);
-        value["arm"] = json!(setup.arm_name);
-        value["offsets_deg"] = json!(offsets_deg);
-        value["machine"] = json!(super::bench::machine());
-        crate::results::write_json(path, &value)?;
+        let extra = json!({ "seed": args.seed, "arm": setup.arm_name, "offsets_deg": offsets_deg });
+        crate::results::write_benchmark(path, &report, "reach-learn-arm", &super::bench::machine(), extra)?;
     }
     Ok(())
 }
@@ -147,24 +142,14 @@ pub(super) fn run_occlusion(args: OcclusionArgs) -> Result<()> {
         )?;
     }
     if let Some(path) = &args.json {
-        let mut value = serde_json::to_value(&report)?;
-        value["benchmark"] = json!("reach-occlusion");
-        value["seed"] = json!(args.seed);
-        value["arm"] = json!(setup.arm_name);
-        value["offsets_deg"] = json!(offsets_deg);
-        value["machine"] = json!(super::bench::machine());
-        crate::results::write_json(path, &value)?;
+        let extra = json!({ "seed": args.seed, "arm": setup.arm_name, "offsets_deg": offsets_deg });
+        crate::results::write_benchmark(path, &report, "reach-occlusion", &super::bench::machine(), extra)?;
     }
     Ok(())
 }
 
 fn print_occlusion(report: &OcclusionReport) {
-    let value = serde_json::to_value(report).unwrap_or_default();
-    println!("{:<40} {:>12} {:>10}", "figure", "measured", "target");
-    for (name, target) in OCCLUSION_TARGETS {
-        let measured = value.get(name).and_then(|v| v.as_f64()).map_or("—".to_owned(), |v| format!("{v:.4}"));
-        println!("{name:<40} {measured:>12} {target:>10}");
-    }
+    crate::results::print_figures(report, &OCCLUSION_TARGETS);
     let hidden = report.hand_occluded_median_error_mm;
     println!(
         "hand occluded, median: {:.1} mm with the forward map (≤ 30), {:.1} mm with the SOM alone (≤ 50); \
@@ -174,12 +159,7 @@ fn print_occlusion(report: &OcclusionReport) {
 }
 
 fn print_report(report: &LearnArmReport, arm: &str) {
-    let value = serde_json::to_value(report).unwrap_or_default();
-    println!("{:<32} {:>12} {:>10}", "figure", "measured", "target");
-    for (name, target) in TARGETS {
-        let measured = value.get(name).and_then(|v| v.as_f64()).map_or("—".to_owned(), |v| format!("{v:.4}"));
-        println!("{name:<32} {measured:>12} {target:>10}");
-    }
+    crate::results::print_figures(report, &TARGETS);
     println!(
         "{arm} arm, median hand error: learnt {:.1} mm open loop, {:.2} mm closed loop; model-based open loop {:.1} mm \
          uncalibrated, {:.2} mm calibrated",

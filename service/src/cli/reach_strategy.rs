@@ -106,23 +106,14 @@ pub(super) fn run(args: StrategyArgs) -> Result<()> {
         plot_sweep(&report, dir)?;
     }
     if let Some(path) = &args.json {
-        let mut value = serde_json::to_value(&report)?;
-        value["benchmark"] = json!("reach-strategy");
-        value["seed"] = json!(args.seed);
-        value["map_attempts"] = json!(args.trials);
-        value["machine"] = json!(super::bench::machine());
-        crate::results::write_json(path, &value)?;
+        let extra = json!({ "seed": args.seed, "map_attempts": args.trials });
+        crate::results::write_benchmark(path, &report, "reach-strategy", &super::bench::machine(), extra)?;
     }
     Ok(())
 }
 
 fn print_report(report: &StrategyReport) {
-    let value = serde_json::to_value(report).unwrap_or_default();
-    println!("{:<38} {:>12} {:>10}", "figure", "measured", "target");
-    for (name, target) in TARGETS {
-        let measured = value.get(name).and_then(|v| v.as_f64()).map_or("—".to_owned(), |v| format!("{v:.4}"));
-        println!("{name:<38} {measured:>12} {target:>10}");
-    }
+    crate::results::print_figures(report, &TARGETS);
     println!(
         "{:<38} {:>12} {:>10}",
         "boundary_switches_without_hysteresis", report.boundary_switches_without_hysteresis, "(reported)"
