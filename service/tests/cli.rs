@@ -697,6 +697,16 @@ fn reach_learn_arm_learns_the_forward_map_and_reaches_better_than_the_uncalibrat
     for name in ["learning_curve.png", "reach_image_path.png"] {
         bodyschema::recording::read_png(&plots.join(name)).expect("a PNG");
     }
+    // The RFWR mode (full local regressions) learns the same map (seed 1, 800 samples: 2.5 deg²).
+    let rfwr = dir.path().join("rfwr.json");
+    let args =
+        ["reach", "learn-arm", "--rfwr", "--train", "800", "--reaches", "4", "--json", rfwr.to_str().expect("utf-8")];
+    let output = bodyschema(&args);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&rfwr).expect("json")).expect("JSON");
+    assert_eq!(value["config"]["forward"]["rfwr"], true);
+    let mse = value["forward_map_mse_deg2"].as_f64().expect("mse");
+    assert!(mse <= 5.7, "RFWR forward MSE {mse}");
 }
 
 #[test]

@@ -19,11 +19,14 @@ pub struct ForwardMapConfig {
     pub init_d: f64,
     /// LWPR's learning rate of the distance metric.
     pub init_alpha: f64,
+    /// The RFWR mode: each field a full local linear regression (no projection), the
+    /// James paper's learner.
+    pub rfwr: bool,
 }
 
 impl Default for ForwardMapConfig {
     fn default() -> Self {
-        ForwardMapConfig { init_d: 16.0, init_alpha: 100.0 }
+        ForwardMapConfig { init_d: 16.0, init_alpha: 100.0, rfwr: false }
     }
 }
 
@@ -79,6 +82,7 @@ impl ForwardMap {
                     init_alpha: config.init_alpha,
                     norm_in: norm_in.clone(),
                     norm_out,
+                    full_rank: config.rfwr,
                     ..LwprConfig::new(lower.len())
                 })
             })

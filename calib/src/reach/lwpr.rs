@@ -51,6 +51,11 @@ pub struct LwprConfig {
     pub norm_in: Vec<f64>,
     /// The output's scale.
     pub norm_out: f64,
+    /// RFWR mode (Schaal & Atkeson's receptive-field weighted regression, which LWPR grew
+    /// from): every field regresses on all inputs from its start, as many projections as
+    /// inputs and none added, i.e. LWPR without its dimensionality reduction.
+    #[serde(default)]
+    pub full_rank: bool,
 }
 
 /// The reference's meta_rate.
@@ -90,6 +95,7 @@ impl LwprConfig {
             meta_rate: DEFAULT_META_RATE,
             norm_in: vec![1.0; inputs],
             norm_out: 1.0,
+            full_rank: false,
         }
     }
 
@@ -244,7 +250,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 impl Field {
     fn new(config: &LwprConfig, x: &[f64], y: f64, template: Option<&Field>) -> Field {
         let n = x.len();
-        let projections = if n > 1 { 2 } else { 1 };
+        let projections = if config.full_rank { n } else { n.min(2) };
         let (m, alpha) = match template {
             Some(t) => (t.m.clone(), t.alpha.clone()),
             None => (vec![config.init_d.sqrt(); n], vec![config.init_alpha; n]),
@@ -839,5 +845,20 @@ mod tests {
         let outside = model.predict(&[0.8]).expect("p");
         assert!(outside.max_activation < inside.max_activation);
         assert!(outside.std > inside.std || outside.std.is_infinite());
+    }
+
+    #[test]
+    fn the_rfwr_mode_regresses_on_every_input_from_the_start() {
+        let mut model = Lwpr::new(LwprConfig { full_rank: true, ..LwprConfig::new(3) }).expect("model");
+        // A plane in three inputs: a full local regression fits it within a few samples.
+        let plane = |x: &[f64]| 0.3 * x[0] - 0.2 * x[1] + 0.5 * x[2];
+        for k in 0..400 {
+            let x = [0.01 * (k % 7) as f64, 0.01 * (k % 5) as f64, 0.01 * (k % 3) as f64];
+            model.update(&x, plane(&x)).expect("update");
+        }
+        assert!(model.fields.iter().all(|f| f.projections() == 3), "three projections in every field");
+        let x = [0.03, 0.02, 0.01];
+        let predicted = model.predict(&x).expect("predict").value;
+        assert!((predicted - plane(&x)).abs() < 1e-3, "{predicted} vs {}", plane(&x));
     }
 }

@@ -64,6 +64,8 @@ pub struct LearnArmConfig {
     pub max_closed_loop_s: f64,
     /// The true offsets of the arm's joints (rad; the encoders read true − offset).
     pub offsets: Vec<f64>,
+    /// The forward map's learner.
+    pub forward: ForwardMapConfig,
 }
 
 impl LearnArmConfig {
@@ -85,6 +87,7 @@ impl LearnArmConfig {
             period_s: 0.02,
             max_closed_loop_s: 4.0,
             offsets,
+            forward: ForwardMapConfig::default(),
         }
     }
 }
@@ -287,7 +290,7 @@ pub(crate) fn learn<'a>(
         (0..config.train_samples + config.test_samples).map(|_| arm.babble(&mut rng)).collect::<Result<Vec<_>, _>>()?;
     let (train, test) = samples.split_at(config.train_samples);
     let scale = [0, 1, 2].map(|k| setup.upper[k] - setup.lower[k]);
-    let mut forward = ForwardMap::new(&lower, &upper, scale, &ForwardMapConfig::default()).map_err(setup_error)?;
+    let mut forward = ForwardMap::new(&lower, &upper, scale, &config.forward).map_err(setup_error)?;
     let test_mse = |map: &ForwardMap| -> Result<[f64; 3], LearnArmError> {
         let mut mse = [0.0; 3];
         for (q, gaze) in test {

@@ -29,6 +29,9 @@ pub struct LearnArmArgs {
     /// Reaches to measure
     #[arg(long, default_value_t = 50)]
     reaches: usize,
+    /// Learn the forward map in RFWR mode (full local regressions, no projection)
+    #[arg(long)]
+    rfwr: bool,
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Write the figures and every reach as JSON
@@ -53,11 +56,12 @@ pub(super) fn run(args: LearnArmArgs) -> Result<()> {
         bail!("--train must be at least 10 and --reaches at least 1");
     }
     let (setup, offsets_deg) = arm_with_offsets(&args.arm)?;
-    let config = LearnArmConfig {
+    let mut config = LearnArmConfig {
         train_samples: args.train,
         reaches: args.reaches,
         ..LearnArmConfig::new(args.seed, offsets_deg.iter().map(|d| d.to_radians()).collect())
     };
+    config.forward.rfwr = args.rfwr;
     let report = learn_arm::run(&setup, &config, |stage| eprintln!("reach learn-arm: {stage}"))
         .with_context(|| format!("the {} arm", setup.arm_name))?;
     print_report(&report, &setup.arm_name);
