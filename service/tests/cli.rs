@@ -681,13 +681,14 @@ fn reach_learn_arm_learns_the_forward_map_and_reaches_better_than_the_uncalibrat
     assert!(output.status.success(), "{}", stderr(&output));
     let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
     let figure = |key: &str| value[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {value}"));
-    // Seed 1 with the paper's 2 168 samples and 50 reaches gives MSE 0.59 deg², every reach
-    // within 1 px and 5 mm, open loop 7.5 mm against 43 mm for the uncalibrated model, path
-    // ratio 1.05 (docs/RESULTS.md#learned-reaching); 800 samples and 8 reaches give 1.39 deg²,
-    // 8 of 8, 13 mm against 40 mm, 1.04.
+    // Seed 1 with the paper's 2 168 samples and 50 reaches gives MSE 0.59 deg², J⁺ MSE 2.7,
+    // every reach within 1 px and 5 mm, open loop 6.8 mm against 43 mm for the uncalibrated
+    // model, path ratio 1.09 (docs/RESULTS.md#learned-reaching); 800 samples and 8 reaches
+    // give 1.39 deg², 1.78, 8 of 8, 17 mm against 40 mm, 1.03.
     assert_eq!(value["train_samples"], 800);
     assert!(figure("forward_map_mse_deg2") <= 5.7, "forward MSE {}", figure("forward_map_mse_deg2"));
-    assert!(figure("reached_fraction") >= 0.85, "reached {}", figure("reached_fraction"));
+    assert!(figure("jacobian_mse") <= 4.0, "J⁺ MSE {}", figure("jacobian_mse"));
+    assert!(figure("reached_fraction") >= 0.95, "reached {}", figure("reached_fraction"));
     assert!(figure("open_loop_median_error_mm") <= 30.0, "open loop {}", figure("open_loop_median_error_mm"));
     assert!(
         figure("open_loop_median_error_mm") < figure("uncalibrated_median_error_mm") / 2.0,
@@ -697,16 +698,20 @@ fn reach_learn_arm_learns_the_forward_map_and_reaches_better_than_the_uncalibrat
     for name in ["learning_curve.png", "reach_image_path.png"] {
         bodyschema::recording::read_png(&plots.join(name)).expect("a PNG");
     }
-    // The RFWR mode (full local regressions) learns the same map (seed 1, 800 samples: 2.5 deg²).
-    let rfwr = dir.path().join("rfwr.json");
-    let args =
-        ["reach", "learn-arm", "--rfwr", "--train", "800", "--reaches", "4", "--json", rfwr.to_str().expect("utf-8")];
+    // The RFWR mode (full local regressions) learns the same map, and the closed loop on the
+    // inverted model of J reaches as well (seed 1, 800 samples: 2.5 deg², 4 of 4, path 1.02).
+    let other = dir.path().join("rfwr.json");
+    let path = other.to_str().expect("utf-8");
+    let args = ["reach", "learn-arm", "--rfwr", "--learn-jacobian", "--train", "800", "--reaches", "4", "--json", path];
     let output = bodyschema(&args);
     assert!(output.status.success(), "{}", stderr(&output));
-    let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&rfwr).expect("json")).expect("JSON");
+    let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&other).expect("json")).expect("JSON");
     assert_eq!(value["config"]["forward"]["rfwr"], true);
+    assert_eq!(value["config"]["jacobian_learns"], "Jacobian");
     let mse = value["forward_map_mse_deg2"].as_f64().expect("mse");
     assert!(mse <= 5.7, "RFWR forward MSE {mse}");
+    let reached = value["reached_fraction"].as_f64().expect("reached");
+    assert!(reached >= 0.75, "reached {reached} with Ĵ⁺ = pinv(Ĵ)");
 }
 
 #[test]

@@ -54,7 +54,7 @@ pub struct Inversion {
 }
 
 /// The learnt forward map.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ForwardMap {
     models: Vec<Lwpr>,
     lower: Vec<f64>,
@@ -88,6 +88,21 @@ impl ForwardMap {
             })
             .collect::<Result<_, _>>()?;
         Ok(ForwardMap { models, lower: lower.to_vec(), upper: upper.to_vec() })
+    }
+
+    /// The map if its parts are consistent (three models over the joint box's inputs, a box
+    /// that is not empty, every model checked): a map read from a file goes through this.
+    pub fn checked(self) -> Result<ForwardMap, LwprError> {
+        let n = self.lower.len();
+        let box_ok = n == self.upper.len()
+            && self.lower.iter().zip(&self.upper).all(|(l, u)| l.is_finite() && u.is_finite() && l < u);
+        if !box_ok || self.models.len() != 3 || self.models.iter().any(|m| m.inputs() != n) {
+            return Err(LwprError::Format(format!(
+                "the forward map needs three models over a joint box of {n} joints with lower < upper"
+            )));
+        }
+        let models = self.models.into_iter().map(Lwpr::checked).collect::<Result<_, _>>()?;
+        Ok(ForwardMap { models, ..self })
     }
 
     /// The joint box (rad).

@@ -5,6 +5,7 @@
 //! no kinematic model.
 
 use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
 
 use crate::reach::lwpr::{Lwpr, LwprConfig, LwprError};
 
@@ -31,44 +32,96 @@ pub fn pseudo_inverse(jacobian: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     jacobian.clone().pseudo_inverse(1e-9).ok()
 }
 
-/// A model of J⁺'s coefficients over the arm's configurations: one LWPR per coefficient.
-#[derive(Debug, Clone)]
+/// What the models of an [`InverseJacobianMap`] learn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Learns {
+    /// J⁺'s coefficients, the paper's choice.
+    PseudoInverse,
+    /// J's coefficients, Ĵ⁺ = pinv(Ĵ): J is smooth in the posture where J⁺ is not (its
+    /// coefficients grow as 1/σ_min where depth is poorly seen).
+    Jacobian,
+}
+
+/// A model of J⁺ over the arm's configurations: one LWPR per coefficient of J⁺, or of J.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct InverseJacobianMap {
     joints: usize,
+    learns: Learns,
     models: Vec<Lwpr>,
 }
 
 impl InverseJacobianMap {
     /// An empty map for `lower`..`upper` (rad) of the arm's joints; `scale` is the typical
-    /// size of a coefficient (rad per pixel), LWPR's output normalisation. The fields are
-    /// wide (init_d 4, half the joint box): J⁺ changes slowly with the posture, and a few
-    /// hundred configurations cover a four-joint box only sparsely.
-    pub fn new(lower: &[f64], upper: &[f64], scale: f64) -> Result<InverseJacobianMap, LwprError> {
+    /// size of a learnt coefficient (rad per pixel for J⁺, pixels per rad for J), LWPR's
+    /// output normalisation. The fields are wide (init_d 4, half the joint box): J changes
+    /// slowly with the posture, and a few hundred configurations cover a four-joint box only
+    /// sparsely.
+    pub fn new(lower: &[f64], upper: &[f64], scale: f64, learns: Learns) -> Result<InverseJacobianMap, LwprError> {
         let norm_in: Vec<f64> = lower.iter().zip(upper).map(|(l, u)| u - l).collect();
         let config =
             LwprConfig { init_d: 4.0, init_alpha: 10.0, norm_in, norm_out: scale, ..LwprConfig::new(lower.len()) };
         let models = (0..3 * lower.len()).map(|_| Lwpr::new(config.clone())).collect::<Result<_, _>>()?;
-        Ok(InverseJacobianMap { joints: lower.len(), models })
+        Ok(InverseJacobianMap { joints: lower.len(), learns, models })
     }
 
-    /// Learns J⁺ (n × 3) at configuration `q`.
-    pub fn update(&mut self, q: &[f64], inverse: &DMatrix<f64>) -> Result<(), LwprError> {
-        if inverse.shape() != (self.joints, 3) {
-            return Err(LwprError::Input(format!("J⁺ must be {} × 3, got {:?}", self.joints, inverse.shape())));
+    /// The map if it has one model over the joints per coefficient, every model checked.
+    pub fn checked(self) -> Result<InverseJacobianMap, LwprError> {
+        if self.models.len() != 3 * self.joints || self.models.iter().any(|m| m.inputs() != self.joints) {
+            return Err(LwprError::Format(format!(
+                "the J⁺ map needs {} models over {} joints",
+                3 * self.joints,
+                self.joints
+            )));
         }
+        let models = self.models.into_iter().map(Lwpr::checked).collect::<Result<_, _>>()?;
+        Ok(InverseJacobianMap { models, ..self })
+    }
+
+    /// Joints the map is over.
+    pub fn joints(&self) -> usize {
+        self.joints
+    }
+
+    /// What the models learn.
+    pub fn learns(&self) -> Learns {
+        self.learns
+    }
+
+    /// Configurations learnt (updates of each coefficient's model).
+    pub fn updates(&self) -> u64 {
+        self.models.first().map_or(0, Lwpr::updates)
+    }
+
+    /// Learns the Jacobian J (3 × n) measured at configuration `q`.
+    pub fn update(&mut self, q: &[f64], jacobian: &DMatrix<f64>) -> Result<(), LwprError> {
+        if jacobian.shape() != (3, self.joints) {
+            return Err(LwprError::Input(format!("J must be 3 × {}, got {:?}", self.joints, jacobian.shape())));
+        }
+        let learnt = match self.learns {
+            Learns::PseudoInverse => {
+                pseudo_inverse(jacobian).ok_or_else(|| LwprError::Input("J has no pseudo-inverse".into()))?.transpose()
+            }
+            Learns::Jacobian => jacobian.clone(),
+        };
+        // Both as 3 × n, coefficient k at (k % 3, k / 3).
         for (k, model) in self.models.iter_mut().enumerate() {
-            model.update(q, inverse[(k / 3, k % 3)])?;
+            model.update(q, learnt[(k % 3, k / 3)])?;
         }
         Ok(())
     }
 
     /// Ĵ⁺(q) (n × 3).
     pub fn predict(&self, q: &[f64]) -> Result<DMatrix<f64>, LwprError> {
-        let mut inverse = DMatrix::zeros(self.joints, 3);
+        let mut learnt = DMatrix::zeros(3, self.joints);
         for (k, model) in self.models.iter().enumerate() {
-            inverse[(k / 3, k % 3)] = model.predict(q)?.value;
+            learnt[(k % 3, k / 3)] = model.predict(q)?.value;
         }
-        Ok(inverse)
+        match self.learns {
+            Learns::PseudoInverse => Ok(learnt.transpose()),
+            Learns::Jacobian => {
+                pseudo_inverse(&learnt).ok_or_else(|| LwprError::Input("Ĵ has no pseudo-inverse".into()))
+            }
+        }
     }
 
     /// The closed-loop joint velocity q̇ = −gain·Ĵ⁺(q)·u for the hand's image error `u`

@@ -4,5 +4,6 @@
 
 pub mod forward;
 pub mod jacobian;
+pub mod maps;
 pub mod simplex;
 pub mod som;

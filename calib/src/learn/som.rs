@@ -101,6 +101,43 @@ impl MotorMap {
         Ok(MotorMap { config, arm_joints: rest.len(), units, samples: 0, scale })
     }
 
+    /// The map if its lattice, postures and settings are consistent and finite: a map read
+    /// from a file goes through this.
+    pub fn checked(self) -> Result<MotorMap, SomError> {
+        let c = &self.config;
+        let units = c.shape.iter().try_fold(1_usize, |n, &k| n.checked_mul(k));
+        let settings_ok = c.shape.iter().all(|&k| k >= 1)
+            && c.arm_weight.is_finite()
+            && c.arm_weight >= 0.0
+            && c.rate.iter().all(|r| r.is_finite() && *r > 0.0 && *r <= 1.0)
+            && c.sigma.iter().all(|s| s.is_finite() && *s > 0.0)
+            && c.centre_scale_px.is_finite()
+            && c.centre_scale_px > 0.0;
+        if !settings_ok {
+            return Err(SomError::Input(
+                "the SOM's settings are out of range (lattice ≥ 1 per axis, rates in (0, 1], σ and centre scale > 0)"
+                    .into(),
+            ));
+        }
+        let dims = 3 + self.arm_joints;
+        if units != Some(self.units.len())
+            || self.scale.len() != dims
+            || self.scale.iter().any(|s| !(s.is_finite() && *s > 0.0))
+            || self.units.iter().any(|u| u.len() != dims || u.iter().any(|v| !v.is_finite()))
+        {
+            return Err(SomError::Input(format!(
+                "the SOM needs {} units of {dims} finite values and {dims} positive scales",
+                units.map_or_else(|| "?".into(), |n| n.to_string())
+            )));
+        }
+        Ok(self)
+    }
+
+    /// Arm joints in a unit's posture.
+    pub fn arm_joints(&self) -> usize {
+        self.arm_joints
+    }
+
     /// The units' postures, lattice order (vergence fastest, then pitch, then yaw).
     pub fn units(&self) -> &[Vec<f64>] {
         &self.units
@@ -200,6 +237,12 @@ impl Default for Confidence {
 }
 
 impl Confidence {
+    /// The confidence of an object seen for the last `seen_for_s` without a break (0: not
+    /// seen now): the ramp's value after that long.
+    pub fn after(seen_for_s: f64, ramp_s: f64) -> f64 {
+        if seen_for_s.is_finite() && seen_for_s > 0.0 { (seen_for_s / ramp_s.max(1e-9)).min(1.0) } else { 0.0 }
+    }
+
     /// The confidence after `dt_s` in which the object was `seen` or not.
     pub fn step(&mut self, seen: bool, dt_s: f64) -> f64 {
         self.value = if seen { (self.value + dt_s.max(0.0) / self.ramp_s.max(1e-9)).min(1.0) } else { 0.0 };
@@ -211,6 +254,24 @@ impl Confidence {
 pub fn blend(confidence: f64, closed: &[f64], open: &[f64]) -> Vec<f64> {
     let c = confidence.clamp(0.0, 1.0);
     closed.iter().zip(open).map(|(a, b)| c * a + (1.0 - c) * b).collect()
+}
+
+/// The gains of the blended command.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepGains {
+    /// k of the closed loop q̇ = −k·Ĵ⁺·u (1/s).
+    pub closed: f64,
+    /// k_o of the open loop q̇ = k_o·(q_open − q) (1/s).
+    pub open: f64,
+    /// Each joint's speed limit (rad/s).
+    pub max_speed: f64,
+}
+
+/// One cycle's joint velocity: the closed loop's `closed` and the open loop towards `goal`
+/// from `q`, blended by `confidence`, each joint clamped to the speed limit.
+pub fn blended_velocity(confidence: f64, closed: &[f64], goal: &[f64], q: &[f64], gains: &StepGains) -> Vec<f64> {
+    let open: Vec<f64> = goal.iter().zip(q).map(|(g, q)| gains.open * (g - q)).collect();
+    blend(confidence, closed, &open).into_iter().map(|v| v.clamp(-gains.max_speed, gains.max_speed)).collect()
 }
 
 #[cfg(test)]

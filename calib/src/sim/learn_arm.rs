@@ -17,13 +17,13 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::learn::forward::{ForwardMap, ForwardMapConfig, Redundancy};
-use crate::learn::jacobian::{InverseJacobianMap, fit_jacobian, pseudo_inverse};
+use crate::learn::jacobian::{InverseJacobianMap, Learns, fit_jacobian, pseudo_inverse};
+use crate::learn::maps::{BABBLE_RAD, babbling_box};
 use crate::random::standard_normal;
 use crate::reach::attempt::ReachConfig;
 use crate::reach::setup::{ReachSetup, ReachSetupError};
 
-/// Joints the learnt maps drive: the shoulder's three and the elbow, as in the paper.
-pub const LEARNT_JOINTS: usize = 4;
+pub use crate::learn::maps::LEARNT_JOINTS;
 
 /// Draws allowed per Jacobian configuration or reach target before the experiment gives up
 /// (a robot whose hand the head cannot fixate from rest).
@@ -45,8 +45,13 @@ pub struct LearnArmConfig {
     pub jacobian_train: usize,
     /// Perturbations per configuration (the paper: 10).
     pub perturbations: usize,
-    /// Their size, uniform in ± this per joint (rad): 0.03, a few pixels of hand motion,
-    /// well above the pixel noise and small enough that J is linear over it.
+    /// Their size, uniform in ± this per joint (rad): 0.1. J's least singular value, the
+    /// direction in which the eyes see depth, is 0.3–1 px/° on the bundled robot
+    /// (`Reaching.ReportPerturbations` returns them); a perturbation must move the hand along
+    /// it several times the noise of a pixel difference (√2·0.3 px): 0.1 rad (5.7°) moves it
+    /// 1.7–5.7 px, 0.03 rad only 0.5–1.7 px, whose J⁺ labels were mostly noise (MSE 2.3–7.6
+    /// against 1.4–4.2, and 2 of 5 seeds failing reaches). J stays linear enough over it:
+    /// the quadratic term averages out over symmetric perturbations.
     pub perturbation_rad: f64,
     /// Passes over the J⁺ samples (few configurations in a four-joint box).
     pub jacobian_passes: usize,
@@ -66,6 +71,8 @@ pub struct LearnArmConfig {
     pub offsets: Vec<f64>,
     /// The forward map's learner.
     pub forward: ForwardMapConfig,
+    /// What the model of J⁺ learns.
+    pub jacobian_learns: Learns,
 }
 
 impl LearnArmConfig {
@@ -78,16 +85,17 @@ impl LearnArmConfig {
             jacobian_positions: 210,
             jacobian_train: 158,
             perturbations: 10,
-            perturbation_rad: 0.03,
+            perturbation_rad: 0.1,
             jacobian_passes: 20,
             reaches: 50,
-            babble_rad: 0.6,
+            babble_rad: BABBLE_RAD,
             pixel_noise_px: 0.3,
             gain: 5.0,
             period_s: 0.02,
             max_closed_loop_s: 4.0,
             offsets,
             forward: ForwardMapConfig::default(),
+            jacobian_learns: Learns::PseudoInverse,
         }
     }
 }
@@ -279,8 +287,7 @@ pub(crate) fn learn<'a>(
             (l.lower, l.upper)
         })
         .collect();
-    let lower: Vec<f64> = rest.iter().zip(&limits).map(|(r, (lo, _))| (r - config.babble_rad).max(*lo)).collect();
-    let upper: Vec<f64> = rest.iter().zip(&limits).map(|(r, (_, hi))| (r + config.babble_rad).min(*hi)).collect();
+    let (lower, upper) = babbling_box(&rest, &limits, config.babble_rad);
     let arm = Arm { setup, variables: variables.clone(), config, lower: lower.clone(), upper: upper.clone() };
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
 
@@ -336,9 +343,9 @@ pub(crate) fn learn<'a>(
             noise_free.push((dq.clone(), [0, 1, 2].map(|k| after[k] - before[k])));
             perturbations.push((dq, [a[0] - b[0], a[1] - b[1], a[2] - b[2]]));
         }
-        let inverse = |p: &[(Vec<f64>, [f64; 3])]| fit_jacobian(p).and_then(|j| pseudo_inverse(&j));
-        if let (Some(seen), Some(exact)) = (inverse(&perturbations), inverse(&noise_free)) {
-            measured.push((q_arm, seen, exact));
+        let fit = |p: &[(Vec<f64>, [f64; 3])]| fit_jacobian(p).and_then(|j| Some((pseudo_inverse(&j)?, j)));
+        if let (Some((seen, jacobian)), Some((exact, _))) = (fit(&perturbations), fit(&noise_free)) {
+            measured.push((q_arm, jacobian, seen, exact));
         }
     }
     if measured.len() < config.jacobian_positions {
@@ -349,16 +356,24 @@ pub(crate) fn learn<'a>(
         )));
     }
     let (j_train, j_test) = measured.split_at(config.jacobian_train.min(measured.len()));
-    let coefficient_scale =
-        j_train.iter().flat_map(|(_, m, _)| m.iter().map(|v| v.abs())).fold(0.0, f64::max).max(1e-9);
-    let mut inverse_map = InverseJacobianMap::new(&lower, &upper, coefficient_scale).map_err(setup_error)?;
+    // LWPR's output scale: the largest learnt coefficient.
+    let coefficient_scale = j_train
+        .iter()
+        .flat_map(|(_, j, inverse, _)| match config.jacobian_learns {
+            Learns::PseudoInverse => inverse.iter(),
+            Learns::Jacobian => j.iter(),
+        })
+        .fold(0.0_f64, |m, v| m.max(v.abs()))
+        .max(1e-9);
+    let mut inverse_map =
+        InverseJacobianMap::new(&lower, &upper, coefficient_scale, config.jacobian_learns).map_err(setup_error)?;
     for _ in 0..config.jacobian_passes.max(1) {
-        for (q, inverse, _) in j_train {
-            inverse_map.update(q, inverse).map_err(setup_error)?;
+        for (q, jacobian, _, _) in j_train {
+            inverse_map.update(q, jacobian).map_err(setup_error)?;
         }
     }
     let (mut squared, mut squared_exact, mut values) = (Vec::new(), Vec::new(), Vec::new());
-    for (q, inverse, exact) in j_test {
+    for (q, _, inverse, exact) in j_test {
         let predicted = inverse_map.predict(q).map_err(setup_error)?;
         for ((p, t), e) in predicted.iter().zip(inverse.iter()).zip(exact.iter()) {
             squared.push((p - t).to_degrees().powi(2));

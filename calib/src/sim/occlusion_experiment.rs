@@ -20,7 +20,7 @@ use nalgebra::Point3;
 use serde::Serialize;
 
 use crate::learn::forward::Redundancy;
-use crate::learn::som::{Confidence, MotorMap, SomConfig, blend};
+use crate::learn::som::{Confidence, MotorMap, SomConfig, StepGains, blended_velocity};
 use crate::reach::setup::ReachSetup;
 use crate::sim::learn_arm::{
     LEARNT_JOINTS, LearnArmConfig, LearnArmError, Learnt, MAX_DRAWS_PER_ITEM, learn, median, setup_error,
@@ -147,6 +147,10 @@ struct Experiment<'a> {
 }
 
 impl Experiment<'_> {
+    fn gains(&self) -> StepGains {
+        StepGains { closed: self.gain, open: self.config.open_gain, max_speed: self.config.max_speed }
+    }
+
     fn setup(&self) -> &ReachSetup {
         self.learnt.arm.setup
     }
@@ -219,12 +223,7 @@ impl Experiment<'_> {
                 OpenLoop::Posture(q) => q.clone(),
                 OpenLoop::Som(map) => map.open_loop(&reach.gaze, &q_arm).map_err(setup_error)?.to_vec(),
             };
-            let open_velocity: Vec<f64> =
-                goal.iter().zip(&q_arm).map(|(g, q)| self.config.open_gain * (g - q)).collect();
-            let velocity: Vec<f64> = blend(c, &closed, &open_velocity)
-                .into_iter()
-                .map(|v| v.clamp(-self.config.max_speed, self.config.max_speed))
-                .collect();
+            let velocity = blended_velocity(c, &closed, &goal, &q_arm, &self.gains());
             // From the cycle the hand is first seen on, the switch's own step included.
             seen_once |= hand_px.is_some();
             if seen_once {

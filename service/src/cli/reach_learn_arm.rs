@@ -12,6 +12,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
+use bodyschema_calib::learn::jacobian::Learns;
 use bodyschema_calib::sim::learn_arm::{self, LearnArmConfig, LearnArmReport};
 use bodyschema_calib::sim::occlusion_experiment::{self, OcclusionConfig, OcclusionReport};
 use bodyschema_model::REFERENCE_OFFSETS_DEG;
@@ -32,6 +33,10 @@ pub struct LearnArmArgs {
     /// Learn the forward map in RFWR mode (full local regressions, no projection)
     #[arg(long)]
     rfwr: bool,
+    /// Learn J's coefficients over the postures and invert the prediction (Ĵ⁺ = pinv(Ĵ)),
+    /// instead of J⁺'s coefficients (the paper's)
+    #[arg(long)]
+    learn_jacobian: bool,
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Write the figures and every reach as JSON
@@ -62,6 +67,9 @@ pub(super) fn run(args: LearnArmArgs) -> Result<()> {
         ..LearnArmConfig::new(args.seed, offsets_deg.iter().map(|d| d.to_radians()).collect())
     };
     config.forward.rfwr = args.rfwr;
+    if args.learn_jacobian {
+        config.jacobian_learns = Learns::Jacobian;
+    }
     let report = learn_arm::run(&setup, &config, |stage| eprintln!("reach learn-arm: {stage}"))
         .with_context(|| format!("the {} arm", setup.arm_name))?;
     print_report(&report, &setup.arm_name);
