@@ -9,6 +9,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "bodyschema/v1/hand.proto",
         "bodyschema/v1/reachability.proto",
         "bodyschema/v1/reach.proto",
+        "bodyschema/v1/reaching.proto",
     ];
     for proto in protos {
         println!("cargo:rerun-if-changed={proto}");

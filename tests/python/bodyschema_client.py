@@ -16,7 +16,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(os.path.dirname(HERE))
 PROTO_ROOT = os.path.join(REPO, "proto")
 GENERATED = os.path.join(HERE, "generated")
-PROTOS = ["common", "robot", "calibration", "hand", "reachability", "reach"]
+PROTOS = ["common", "robot", "calibration", "hand", "reachability", "reach", "reaching"]
 
 
 def generate():
@@ -42,7 +42,7 @@ sys.path.insert(0, GENERATED)
 import grpc  # noqa: E402
 from bodyschema.v1 import (  # noqa: E402
     calibration_pb2, calibration_pb2_grpc, common_pb2, hand_pb2, hand_pb2_grpc, reach_pb2, reach_pb2_grpc,
-    reachability_pb2, reachability_pb2_grpc, robot_pb2, robot_pb2_grpc,
+    reachability_pb2, reachability_pb2_grpc, reaching_pb2, reaching_pb2_grpc, robot_pb2, robot_pb2_grpc,
 )
 
 
@@ -69,7 +69,7 @@ def connect(address, token=None):
     """Stubs of every bodyschema service on one channel, and the message modules as `pb`."""
     ch = channel(address, token)
     pb = types.SimpleNamespace()
-    for module in [common_pb2, robot_pb2, calibration_pb2, hand_pb2, reachability_pb2, reach_pb2]:
+    for module in [common_pb2, robot_pb2, calibration_pb2, hand_pb2, reachability_pb2, reach_pb2, reaching_pb2]:
         for name in dir(module):
             if not name.startswith("_"):
                 setattr(pb, name, getattr(module, name))
@@ -82,6 +82,7 @@ def connect(address, token=None):
         servo=hand_pb2_grpc.ServoStub(ch),
         reachability=reachability_pb2_grpc.ReachabilityStub(ch),
         reach=reach_pb2_grpc.ReachStub(ch),
+        reaching=reaching_pb2_grpc.ReachingStub(ch),
     )
 
 

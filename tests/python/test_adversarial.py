@@ -215,6 +215,35 @@ class AdversarialTest(unittest.TestCase):
         # Finite, reasonable input still works.
         self.assertTrue(stubs.hand.Get(pb.HandPoseRequest(), timeout=60).raw.z_m != 0.0)
 
+    def test_crash_learned_maps_with_absurd_values_and_absurd_joints_are_refused(self):
+        pb, reaching = self.pb, self.server.stubs.reaching
+        right = pb.MapRef(arm="right")
+        rest = list(reaching.DescribeMaps(right, timeout=60).rest_deg)
+        gaze = pb.Gaze(yaw_deg=-10.0, pitch_deg=-15.0, vergence_deg=12.0)
+        for k in range(3):
+            reaching.ReportObservation(pb.ReportObservationRequest(
+                map=right, arm_deg=[r + k for r in rest], gaze=gaze, hand_offset_px=pb.StereoPixels()), timeout=60)
+        saved = json.loads(reaching.SaveMaps(right, timeout=60).json)
+        self.assertTrue(saved["forward"]["models"][0]["fields"], "the forward map has receptive fields")
+        for path, value in [(("forward", "models", 0, "fields", 0, "lambda"), 2.0),
+                            (("som", "units", 3, 4), 1e300), (("som", "scale", 0), -1.0), (("rest",), [0.0])]:
+            absurd = json.loads(json.dumps(saved))
+            node = absurd
+            for key in path[:-1]:
+                node = node[key]
+            node[path[-1]] = value
+            self.expect(grpc.StatusCode.INVALID_ARGUMENT, "json", reaching.LoadMaps,
+                        pb.LearnedMapsBlob(map=right, json=json.dumps(absurd).encode()), timeout=60)
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "arm_deg", reaching.OpenLoopPosture,
+                    pb.OpenLoopPostureRequest(map=right, target=gaze, arm_deg=[1e300, 0.0, 0.0, 0.0]), timeout=60)
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "perturbations", reaching.ReportPerturbations,
+                    pb.ReportPerturbationsRequest(map=right, arm_deg=rest, perturbations=[
+                        pb.Perturbation(delta_arm_deg=[1.0, 0.0, 0.0, 0.0])] * 1001), timeout=60)
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "max_speed_deg_s", reaching.BlendedStep,
+                    pb.BlendedStepRequest(map=right, arm_deg=rest, target=gaze, max_speed_deg_s=-1.0), timeout=60)
+        # The maps are as they were.
+        self.assertEqual(reaching.DescribeMaps(right, timeout=60).forward_map_samples, 3)
+
     def test_crash_maps_with_absurd_values_and_bad_outcomes_are_refused(self):
         pb, reach = self.pb, self.server.stubs.reachability
         right = pb.MapRef(arm="right")

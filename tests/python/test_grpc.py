@@ -10,6 +10,7 @@ import argparse
 import json
 import math
 import os
+import random
 import subprocess
 import sys
 import tempfile
@@ -326,6 +327,103 @@ class GrpcTest(unittest.TestCase):
         self.assertTrue(last.arm_velocity_deg_s, "the chosen arm moves")
         self.assertEqual(len(last.torso_velocity_deg_s), 3)
 
+    def test_learned_reaching_learns_from_reports_and_blends_its_command(self):
+        pb, reaching = self.stubs.pb, self.stubs.reaching
+        right = pb.MapRef(arm="right")
+        info = reaching.DescribeMaps(right)
+        self.assertEqual((len(info.joints), info.som_units, info.forward_map_samples), (4, 400, 0))
+        rest, lower, upper = list(info.rest_deg), list(info.lower_deg), list(info.upper_deg)
+        target = pb.Gaze(yaw_deg=-10.0, pitch_deg=-15.0, vergence_deg=12.0)
+        self.expect(grpc.StatusCode.FAILED_PRECONDITION, "report", reaching.OpenLoopPosture,
+                    pb.OpenLoopPostureRequest(map=right, target=target))
+
+        def gaze_of(q):
+            """A smooth stand-in for the gaze code that fixates the hand at arm posture q (degrees)."""
+            d = [q[k] - rest[k] for k in range(4)]
+            return pb.Gaze(yaw_deg=-10.0 + 0.5 * d[0] - 0.2 * d[2] + 3.0 * math.sin(math.radians(2.0 * d[1])),
+                           pitch_deg=-15.0 + 0.4 * d[1] + 0.1 * d[3], vergence_deg=12.0 + 0.08 * d[3] - 0.03 * d[0])
+
+        rng = random.Random(4)
+        draw = lambda: [rng.uniform(lower[k], upper[k]) for k in range(4)]  # noqa: E731
+        for _ in range(800):
+            q = draw()
+            answer = reaching.ReportObservation(pb.ReportObservationRequest(
+                map=right, arm_deg=q, gaze=gaze_of(q), hand_offset_px=pb.StereoPixels(u_right=0.4, u_left=-0.3)))
+        self.assertTrue(answer.forward_map_learnt)
+        self.assertGreater(answer.som_rate, 0.0)
+        self.assertEqual(answer.maps.forward_map_samples, 800)
+        # A hand far from the centres teaches the SOM only; an unseen one nothing.
+        far = reaching.ReportObservation(pb.ReportObservationRequest(
+            map=right, arm_deg=q, gaze=gaze_of(q), hand_offset_px=pb.StereoPixels(u_right=40.0, u_left=30.0)))
+        self.assertFalse(far.forward_map_learnt)
+        unseen = reaching.ReportObservation(pb.ReportObservationRequest(map=right, arm_deg=q, gaze=gaze_of(q)))
+        self.assertEqual((unseen.forward_map_learnt, unseen.som_rate), (False, 0.0))
+        # The open loop: postures whose gaze code is the held-out target's.
+        errors = []
+        for _ in range(10):
+            goal = gaze_of(draw())
+            posture = reaching.OpenLoopPosture(pb.OpenLoopPostureRequest(map=right, target=goal))
+            self.assertEqual(posture.source, pb.OPEN_LOOP_SOURCE_FORWARD_MAP)
+            reached = gaze_of(list(posture.arm_deg))
+            errors.append(math.dist([reached.yaw_deg, reached.pitch_deg, reached.vergence_deg],
+                                    [goal.yaw_deg, goal.pitch_deg, goal.vergence_deg]))
+        self.assertLess(sorted(errors)[5], 1.5, f"open-loop gaze errors {errors} (degrees)")
+        som = reaching.OpenLoopPosture(pb.OpenLoopPostureRequest(map=right, target=target,
+                                                                 source=pb.OPEN_LOOP_SOURCE_SOM, arm_deg=rest))
+        self.assertEqual(som.source, pb.OPEN_LOOP_SOURCE_SOM)
+        # J (px per degree) the same over the box: perturbations teach J⁺.
+        jacobian = [[4.0, -1.0, 0.5, 1.0], [3.8, 0.4, -0.8, 0.1], [0.0, 3.0, 1.0, -1.5]]
+        times = lambda dq: [sum(jacobian[i][k] * dq[k] for k in range(4)) for i in range(3)]  # noqa: E731
+        for _ in range(20):
+            perturbations = []
+            for _ in range(10):
+                dq = [rng.uniform(-3.0, 3.0) for _ in range(4)]
+                du = times(dq)
+                perturbations.append(pb.Perturbation(delta_arm_deg=dq, delta_px=pb.StereoPixels(
+                    u_right=du[0], u_left=du[1], v_left=du[2])))
+            learnt = reaching.ReportPerturbations(pb.ReportPerturbationsRequest(
+                map=right, arm_deg=draw(), perturbations=perturbations))
+        self.assertEqual(learnt.maps.jacobian_postures, 20)
+        self.assertEqual(len(learnt.jacobian_singular_values_px_per_deg), 3)
+        error = pb.StereoPixels(u_right=10.0, u_left=8.0, v_left=-3.0)
+
+        def step(seen_for, hand=error):
+            return reaching.BlendedStep(pb.BlendedStepRequest(map=right, arm_deg=rest, target=target,
+                                                              hand_error_px=hand, hand_seen_for_s=seen_for))
+
+        full, half = step(2.0), step(0.25)
+        hidden = reaching.BlendedStep(pb.BlendedStepRequest(map=right, arm_deg=rest, target=target))
+        self.assertEqual((full.confidence, half.confidence, hidden.confidence), (1.0, 0.5, 0.0))
+        # J·q̇_closed = −k·u: the closed loop drives the image error to zero (k = 5 /s).
+        for got, want in zip(times(list(full.closed_deg_s)), [-50.0, -40.0, 15.0]):
+            self.assertAlmostEqual(got, want, delta=1.0)
+        for k in range(4):
+            opened = 4.0 * (hidden.open.arm_deg[k] - rest[k])
+            self.assertAlmostEqual(hidden.velocity_deg_s[k], max(-1.5 * 180 / math.pi, min(1.5 * 180 / math.pi, opened)),
+                                   places=6)
+            self.assertAlmostEqual(half.velocity_deg_s[k], max(-85.95, min(85.95, 0.5 * full.closed_deg_s[k] + 0.5 * opened)),
+                                   delta=0.01)
+        # Bad requests name their field; the maps go on.
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "arm_deg", reaching.BlendedStep,
+                    pb.BlendedStepRequest(map=right, arm_deg=rest[:3], target=target))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "hand_offset_px.u_left", reaching.ReportObservation,
+                    pb.ReportObservationRequest(map=right, arm_deg=rest, gaze=target,
+                                                hand_offset_px=pb.StereoPixels(u_left=float("nan"))))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "do not span", reaching.ReportPerturbations,
+                    pb.ReportPerturbationsRequest(map=right, arm_deg=rest, perturbations=[pb.Perturbation(
+                        delta_arm_deg=[1.0, 0.0, 0.0, 0.0], delta_px=pb.StereoPixels(u_right=1.0))]))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "source", reaching.OpenLoopPosture,
+                    pb.OpenLoopPostureRequest(map=right, target=target, source=7))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "hand_seen_for_s", step, -1.0)
+        blob = reaching.SaveMaps(right)
+        self.assertEqual(json.loads(blob.json)["arm"], "right")
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "not the left arm", reaching.LoadMaps,
+                    pb.LearnedMapsBlob(map=pb.MapRef(arm="left"), json=blob.json))
+        self.expect(grpc.StatusCode.INVALID_ARGUMENT, "json", reaching.LoadMaps,
+                    pb.LearnedMapsBlob(map=right, json=blob.json.replace(b'"version":1', b'"version":9')))
+        loaded = reaching.LoadMaps(blob)
+        self.assertEqual((loaded.forward_map_samples, loaded.jacobian_postures), (800, 20))
+
     def test_robot_health_and_reflection(self):
         pb = self.stubs.pb
         description = self.stubs.robot.Describe(pb.DescribeRequest())
@@ -344,8 +442,9 @@ class GrpcTest(unittest.TestCase):
         reflection = reflection_pb2_grpc.ServerReflectionStub(self.stubs.channel)
         answers = reflection.ServerReflectionInfo(iter([reflection_pb2.ServerReflectionRequest(list_services="")]))
         services = {s.name for answer in answers for s in answer.list_services_response.service}
-        for name in ["bodyschema.v1.Calibration", "bodyschema.v1.Reachability", "bodyschema.v1.Reach", "bodyschema.v1.Robot",
-                     "bodyschema.v1.HandPose", "bodyschema.v1.Servo", "grpc.health.v1.Health"]:
+        for name in ["bodyschema.v1.Calibration", "bodyschema.v1.Reachability", "bodyschema.v1.Reach",
+                     "bodyschema.v1.Reaching", "bodyschema.v1.Robot", "bodyschema.v1.HandPose", "bodyschema.v1.Servo",
+                     "grpc.health.v1.Health"]:
             self.assertIn(name, services)
         # grpc.reflection.v1, what grpcurl asks first: its messages are v1alpha's on the wire.
         v1 = self.stubs.channel.stream_stream(
@@ -381,6 +480,13 @@ class GrpcTest(unittest.TestCase):
             r_before = stubs.reachability.Query(pb.QueryRequest(map=right, gaze=[
                 pb.Gaze(yaw_deg=-8.0, pitch_deg=-15.0, vergence_deg=12.0)])).results[0].r
             history = stubs.calibration.History(pb.HistoryRequest()).entries
+            # Perturbations are stored at once; observations at most every 5 s, and at a stop.
+            rest = list(stubs.reaching.DescribeMaps(right).rest_deg)
+            perturbations = [pb.Perturbation(delta_arm_deg=[2.0 if j == k else 0.5 for j in range(4)],
+                                             delta_px=pb.StereoPixels(u_right=k + 1.0, u_left=2.0 - k, v_left=k * k))
+                             for k in range(5)]
+            stubs.reaching.ReportPerturbations(pb.ReportPerturbationsRequest(
+                map=right, arm_deg=rest, perturbations=perturbations))
             stubs.channel.close()
             for how in ["SIGKILL", "SIGTERM"]:
                 if how == "SIGKILL":
@@ -397,7 +503,21 @@ class GrpcTest(unittest.TestCase):
                 r_after = stubs.reachability.Query(pb.QueryRequest(map=right, gaze=[
                     pb.Gaze(yaw_deg=-8.0, pitch_deg=-15.0, vergence_deg=12.0)])).results[0].r
                 self.assertEqual(r_after, r_before, how)
+                self.assertEqual(stubs.reaching.DescribeMaps(right).jacobian_postures, 1, how)
                 stubs.channel.close()
+            stubs = client.connect(address)
+            for k in range(3):
+                stubs.reaching.ReportObservation(pb.ReportObservationRequest(
+                    map=right, arm_deg=rest, gaze=pb.Gaze(yaw_deg=-10.0 + k, pitch_deg=-15.0, vergence_deg=12.0),
+                    hand_offset_px=pb.StereoPixels()))
+            learnt = stubs.reaching.SaveMaps(right).json
+            stubs.channel.close()
+            stop_server(process)
+            process, address = start_server(data)
+            stubs = client.connect(address)
+            self.assertEqual(stubs.reaching.DescribeMaps(right).forward_map_samples, 3)
+            self.assertEqual(stubs.reaching.SaveMaps(right).json, learnt, "stored when the server stopped")
+            stubs.channel.close()
             # The resumed session goes on taking frames.
             stubs = client.connect(address)
             more = list(stubs.calibration.Stream(iter(frames[3:4])))

@@ -13,6 +13,9 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The largest angle a unit's posture or a scale may hold when read back (rad, 720°).
+const MAX_ANGLE: f64 = 4.0 * std::f64::consts::PI;
+
 /// Settings of the map.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SomConfig {
@@ -122,11 +125,11 @@ impl MotorMap {
         let dims = 3 + self.arm_joints;
         if units != Some(self.units.len())
             || self.scale.len() != dims
-            || self.scale.iter().any(|s| !(s.is_finite() && *s > 0.0))
-            || self.units.iter().any(|u| u.len() != dims || u.iter().any(|v| !v.is_finite()))
+            || self.scale.iter().any(|s| !(*s > 0.0 && *s <= MAX_ANGLE))
+            || self.units.iter().any(|u| u.len() != dims || u.iter().any(|v| !(v.abs() <= MAX_ANGLE)))
         {
             return Err(SomError::Input(format!(
-                "the SOM needs {} units of {dims} finite values and {dims} positive scales",
+                "the SOM needs {} units of {dims} angles within ±720° and {dims} scales in (0, 720°]",
                 units.map_or_else(|| "?".into(), |n| n.to_string())
             )));
         }

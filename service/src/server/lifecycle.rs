@@ -8,12 +8,14 @@ use std::sync::{Arc, RwLock};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
+use bodyschema_calib::learn::maps::LearnedMaps;
 use bodyschema_calib::reach::ReachSetup;
 use bodyschema_calib::reach::map::ReachabilityMap;
 use bodyschema_model::HandGeometry;
 use bodyschema_proto::v1 as pb;
 use prost::Message;
 
+use super::reaching::ArmLearning;
 use super::state::{ArmEntry, ArmReach, RobotEntry, ServerState, lock};
 use super::store::{Store, StoredSession};
 use crate::robot_args::RobotArgs;
@@ -62,6 +64,40 @@ fn stored_map(store: &mut Store, robot: &str, arm: &str) -> Result<Option<Reacha
     Ok(None)
 }
 
+/// The stored learnt reaching maps of an arm when they load and fit the arm's learnt joints,
+/// else (moved to the quarantine table, logged) none.
+fn stored_learned_maps(store: &mut Store, robot: &str, arm: &str, joints: usize) -> Result<Option<LearnedMaps>> {
+    let Some((json, revision)) = store.learned_maps(robot, arm)? else { return Ok(None) };
+    let problem = match LearnedMaps::from_json(&json) {
+        Ok(maps) if maps.arm != arm => format!("the maps are for the {} arm", maps.arm),
+        Ok(maps) if maps.joints() != joints => {
+            format!("the maps have {} joints, the arm's learnt joints are {joints}", maps.joints())
+        }
+        Ok(maps) => {
+            tracing::info!(arm, revision, fixations = maps.forward_map().updates(), "learnt reaching maps restored");
+            return Ok(Some(maps));
+        }
+        Err(e) => e.to_string(),
+    };
+    tracing::error!(arm, revision, "the stored learnt maps do not load, moved to the quarantine table: {problem}");
+    store.quarantine_learned_maps(robot, arm, &problem)?;
+    Ok(None)
+}
+
+/// The arm's learnt reaching maps: the stored ones when they load, else empty ones; none
+/// (logged) for an arm with too few joints.
+fn arm_learning(store: &mut Store, robot: &str, setup: &ReachSetup) -> Result<Option<ArmLearning>> {
+    let (fresh, joints) = match LearnedMaps::for_arm(setup) {
+        Ok(made) => made,
+        Err(e) => {
+            tracing::warn!(arm = %setup.arm_name, "Reaching is off for this arm: {e}");
+            return Ok(None);
+        }
+    };
+    let maps = stored_learned_maps(store, robot, &setup.arm_name, joints.len())?.unwrap_or(fresh);
+    Ok(Some(ArmLearning::new(joints, maps)))
+}
+
 /// The robot and its arms' maps: the stored map of an arm when it loads, else an empty map
 /// over the arm's gaze box.
 pub(crate) fn robot_entry(args: &RobotArgs, store: &mut Store) -> Result<RobotEntry> {
@@ -79,7 +115,8 @@ pub(crate) fn robot_entry(args: &RobotArgs, store: &mut Store) -> Result<RobotEn
                     Some(map) => map,
                     None => ReachabilityMap::new(&arm.name, setup.lower, setup.upper)?,
                 };
-                Some(ArmReach { body, model: setup.arm.clone(), map: RwLock::new(map) })
+                let learned = arm_learning(store, &loaded.profile.name, &setup)?;
+                Some(ArmReach { body, model: setup.arm.clone(), map: RwLock::new(map), learned })
             }
             Err(e) => {
                 tracing::warn!(arm = %arm.name, "Reachability is off for this arm: {e}");

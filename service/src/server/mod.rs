@@ -12,6 +12,7 @@ mod kinematics;
 mod lifecycle;
 mod reach;
 mod reachability;
+mod reaching;
 mod renderer_cache;
 mod robot;
 mod servo;
@@ -30,6 +31,7 @@ use bodyschema_proto::v1::calibration_server::CalibrationServer;
 use bodyschema_proto::v1::hand_pose_server::HandPoseServer;
 use bodyschema_proto::v1::reach_server::ReachServer;
 use bodyschema_proto::v1::reachability_server::ReachabilityServer;
+use bodyschema_proto::v1::reaching_server::ReachingServer;
 use bodyschema_proto::v1::robot_server::RobotServer;
 use bodyschema_proto::v1::servo_server::ServoServer;
 use bodyschema_renderer::{AdapterChoice, Gpu};
@@ -248,11 +250,13 @@ pub fn run(args: ServeArgs) -> Result<()> {
         tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start the runtime")?;
     let served = runtime.block_on(async {
         lifecycle::resume_sessions(&state).await?;
-        serve(&args, tls, token, state, stop).await
+        serve(&args, tls, token, state.clone(), stop).await
     });
     // Work still running on blocking threads (a frame on the GPU) is left behind: each save is
     // one transaction, so at most that frame is lost.
     runtime.shutdown_timeout(Duration::from_millis(500));
+    // The learnt maps' observations since their last write (they are written every few s).
+    reaching::store_changed(&state);
     tracing::info!("stopped");
     served
 }
@@ -269,6 +273,7 @@ async fn serve(
     health.set_serving::<CalibrationServer<calibration::CalibrationService>>().await;
     health.set_serving::<ReachabilityServer<reachability::ReachabilityService>>().await;
     health.set_serving::<ReachServer<reach::ReachService>>().await;
+    health.set_serving::<ReachingServer<reaching::ReachingService>>().await;
     health.set_serving::<RobotServer<robot::RobotService>>().await;
     health.set_serving::<HandPoseServer<hand_pose::HandPoseService>>().await;
     health.set_serving::<ServoServer<servo::ServoService>>().await;
@@ -305,6 +310,9 @@ async fn serve(
                 .max_decoding_message_size(limit),
         )
         .add_service(ReachServer::new(reach::ReachService { state: state.clone() }).max_decoding_message_size(limit))
+        .add_service(
+            ReachingServer::new(reaching::ReachingService { state: state.clone() }).max_decoding_message_size(limit),
+        )
         .add_service(RobotServer::new(robot::RobotService { state: state.clone() }).max_decoding_message_size(limit))
         .add_service(
             HandPoseServer::new(hand_pose::HandPoseService { state: state.clone() }).max_decoding_message_size(limit),

@@ -67,6 +67,8 @@ pub(crate) struct ArmReach {
     pub(crate) model: ReachModel,
     /// Taken only on blocking threads (a refit holds it for seconds).
     pub(crate) map: RwLock<ReachabilityMap>,
+    /// The learnt reaching maps (the `Reaching` service); `None` for an arm with too few joints.
+    pub(crate) learned: Option<super::reaching::ArmLearning>,
 }
 
 /// What a calibration session works on: taken (asynchronously) for a whole frame.

@@ -1,7 +1,7 @@
 //! The server's state that survives a restart, in an embedded SQLite database
 //! (`DATA_DIR/bodyschema.sqlite`, WAL mode): the robots served, every published calibration
 //! estimate (the history users plot to see drift), the live sessions with their particle
-//! clouds, and the reachability maps. Each write is one transaction, so a kill at any moment
+//! clouds, the reachability maps and the learnt reaching maps. Each write is one transaction, so a kill at any moment
 //! loses at most the update in flight. The schema is versioned and migrated on open.
 
 use std::path::Path;
@@ -11,7 +11,7 @@ use anyhow::{Context, Result, bail};
 use rusqlite::{Connection, OptionalExtension, params};
 
 /// Migrations in order: the database is at version N when the first N have run.
-const MIGRATIONS: [&str; 2] = [
+const MIGRATIONS: [&str; 3] = [
     "
     CREATE TABLE robots (
         name TEXT PRIMARY KEY,
@@ -51,12 +51,22 @@ const MIGRATIONS: [&str; 2] = [
     "
     CREATE TABLE quarantine (
         id INTEGER PRIMARY KEY,
-        kind TEXT NOT NULL,                 -- 'session' or 'map'
+        kind TEXT NOT NULL,                 -- 'session', 'map' or (since version 3) 'learned_maps'
         key TEXT NOT NULL,                  -- the session id, or robot/arm
         reason TEXT NOT NULL,               -- why it did not load
         data BLOB NOT NULL,                 -- the row as it was: the request, or the map's JSON
         extra TEXT,                         -- a session's filter snapshot
         quarantined_s REAL NOT NULL
+    );
+",
+    "
+    CREATE TABLE learned_maps (
+        robot TEXT NOT NULL,
+        arm TEXT NOT NULL,
+        revision INTEGER NOT NULL,          -- +1 per write
+        maps TEXT NOT NULL,                 -- the Reaching service's SaveMaps JSON
+        updated_s REAL NOT NULL,
+        PRIMARY KEY (robot, arm)
     );
 ",
 ];
@@ -219,6 +229,40 @@ impl Store {
         Ok(())
     }
 
+    pub(crate) fn put_learned_maps(&self, robot: &str, arm: &str, maps: &str) -> Result<()> {
+        self.connection.execute(
+            "INSERT INTO learned_maps (robot, arm, revision, maps, updated_s) VALUES (?1, ?2, 1, ?3, ?4)
+             ON CONFLICT (robot, arm) DO UPDATE SET revision = revision + 1, maps = ?3, updated_s = ?4",
+            params![robot, arm, maps, now_s()],
+        )?;
+        Ok(())
+    }
+
+    /// The stored learnt reaching maps of `robot`'s `arm` and their revision.
+    pub(crate) fn learned_maps(&self, robot: &str, arm: &str) -> Result<Option<(String, i64)>> {
+        Ok(self
+            .connection
+            .query_row(
+                "SELECT maps, revision FROM learned_maps WHERE robot = ?1 AND arm = ?2",
+                params![robot, arm],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .optional()?)
+    }
+
+    /// Moves the stored learnt maps of `robot`'s `arm` that do not load into the quarantine table.
+    pub(crate) fn quarantine_learned_maps(&mut self, robot: &str, arm: &str, reason: &str) -> Result<()> {
+        let transaction = self.connection.transaction()?;
+        transaction.execute(
+            "INSERT INTO quarantine (kind, key, reason, data, quarantined_s)
+             SELECT 'learned_maps', robot || '/' || arm, ?3, maps, ?4 FROM learned_maps WHERE robot = ?1 AND arm = ?2",
+            params![robot, arm, reason, now_s()],
+        )?;
+        transaction.execute("DELETE FROM learned_maps WHERE robot = ?1 AND arm = ?2", params![robot, arm])?;
+        transaction.commit()?;
+        Ok(())
+    }
+
     /// Moves a stored session that does not load into the quarantine table, with `reason`.
     pub(crate) fn quarantine_session(&mut self, id: &str, reason: &str) -> Result<()> {
         let transaction = self.connection.transaction()?;
@@ -305,6 +349,12 @@ mod tests {
         let moved = store.quarantined().expect("quarantined");
         assert_eq!(moved[0], ("session".into(), "s2".into(), "does not decode".into()));
         assert_eq!(moved[1], ("map".into(), "icub-like/right".into(), "not finite".into()));
+        store.put_learned_maps("icub-like", "right", "{\"maps\":1}").expect("learned");
+        store.put_learned_maps("icub-like", "right", "{\"maps\":2}").expect("learned again");
+        assert_eq!(store.learned_maps("icub-like", "right").expect("learned"), Some(("{\"maps\":2}".into(), 2)));
+        store.quarantine_learned_maps("icub-like", "right", "version 9").expect("quarantine");
+        assert_eq!(store.learned_maps("icub-like", "right").expect("learned"), None);
+        assert_eq!(store.quarantined().expect("quarantined")[2].0, "learned_maps");
         store.delete_session("s1").expect("delete");
         assert!(store.sessions().expect("sessions").is_empty());
         // A database from a newer bodyschema is refused, not damaged.
