@@ -469,7 +469,8 @@ mod tests {
     fn the_step_blends_the_closed_loop_in_over_half_a_second_of_seeing_the_hand() {
         let rest = [0.0, 0.3, 0.0, 0.8];
         let limits = [(-1.5, 1.5); 4];
-        let mut maps = LearnedMaps::new("right", &rest, &limits, 0.6, [-0.5, -0.5, 0.1], [0.5, 0.5, 0.6]).expect("maps");
+        let mut maps =
+            LearnedMaps::new("right", &rest, &limits, 0.6, [-0.5, -0.5, 0.1], [0.5, 0.5, 0.6]).expect("maps");
         let (mut rng, q) = (ChaCha8Rng::seed_from_u64(1), [0.1, 0.2, -0.1, 0.9]);
         // Without Ĵ⁺ the loop cannot close: the open loop alone, whatever the hand.
         for _ in 0..200 {
@@ -482,7 +483,11 @@ mod tests {
         let open_only = maps.step(&q, &target, Some([10.0, 8.0, -3.0]), 1.0, None, &gains).expect("step");
         assert_eq!(open_only.confidence, 0.0);
         // A constant J over the box: J⁺ is learnt exactly.
-        let jacobian = DMatrix::from_row_slice(3, 4, &[400.0, -50.0, 10.0, 30.0, 380.0, 20.0, -40.0, 5.0, 0.0, 300.0, 60.0, -90.0]);
+        let jacobian = DMatrix::from_row_slice(
+            3,
+            4,
+            &[400.0, -50.0, 10.0, 30.0, 380.0, 20.0, -40.0, 5.0, 0.0, 300.0, 60.0, -90.0],
+        );
         for _ in 0..30 {
             let at: Vec<f64> = (0..4).map(|k| rest[k] + rng.random_range(-0.5..0.5)).collect();
             let perturbations: Vec<(Vec<f64>, [f64; 3])> = (0..10)
@@ -498,7 +503,8 @@ mod tests {
         let error = [10.0, 8.0, -3.0];
         let exact = jacobian.clone().pseudo_inverse(1e-12).expect("pinv") * DVector::from_row_slice(&error) * -5.0;
         let seen = |for_s: f64| maps.step(&q, &target, Some(error), for_s, None, &gains).expect("step");
-        let (half, full, hidden) = (seen(0.25), seen(2.0), maps.step(&q, &target, None, 2.0, None, &gains).expect("step"));
+        let (half, full, hidden) =
+            (seen(0.25), seen(2.0), maps.step(&q, &target, None, 2.0, None, &gains).expect("step"));
         assert_eq!((half.confidence, full.confidence, hidden.confidence), (0.5, 1.0, 0.0));
         for k in 0..4 {
             assert!((full.closed[k] - exact[k]).abs() < 1e-3 * exact.amax(), "closed {:?} vs {exact:?}", full.closed);
