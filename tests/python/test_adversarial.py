@@ -560,6 +560,9 @@ class AdversarialTest(unittest.TestCase):
         database = sqlite3.connect(os.path.join(data, "bodyschema.sqlite"))
         database.execute("UPDATE sessions SET request = x'00ff00ff' WHERE id = ?", (session.session_id,))
         database.execute("UPDATE maps SET map = '{\"version\": 2, \"arm\": \"right\", \"lower\": [null]}'")
+        (robot,) = database.execute("SELECT robot FROM maps LIMIT 1").fetchone()
+        database.execute("INSERT OR REPLACE INTO learned_maps (robot, arm, revision, maps, updated_s) "
+                         "VALUES (?, 'right', 1, '{\"version\": 9}', 0)", (robot,))
         database.commit()
         database.close()
         server = Server(data)
@@ -567,13 +570,14 @@ class AdversarialTest(unittest.TestCase):
             pb = server.pb
             self.assertEqual(len(server.stubs.calibration.ListSessions(pb.ListSessionsRequest()).sessions), 0)
             self.assertEqual(server.stubs.reachability.DescribeMap(pb.MapRef(arm="right"), timeout=60).attempts, 0)
+            self.assertEqual(server.stubs.reaching.DescribeMaps(pb.MapRef(arm="right"), timeout=60).forward_map_samples, 0)
             self.assertIn("quarantine", server.logged())
         finally:
             server.stop()
         database = sqlite3.connect(os.path.join(data, "bodyschema.sqlite"))
         kinds = sorted(k for (k,) in database.execute("SELECT kind FROM quarantine"))
         database.close()
-        self.assertEqual(kinds, ["map", "session"])
+        self.assertEqual(kinds, ["learned_maps", "map", "session"])
 
 
 if __name__ == "__main__":
