@@ -240,6 +240,18 @@ impl Experiment<'_> {
         Ok(Ended { error_mm: (hand - reach.target).norm() * 1e3, q_arm, peak_accel_after_seen: peak })
     }
 
+    /// A reach from rest for the configured time, learning nothing (the occlusion tests).
+    fn test_reach(
+        &mut self,
+        reach: &Reach,
+        open: &OpenLoop,
+        weighting: Weighting,
+        hand_visible: impl Fn(f64) -> bool,
+    ) -> Result<Ended, LearnArmError> {
+        let rest = self.learnt.rest.clone();
+        self.reach(reach, rest, open, weighting, hand_visible, self.config.reach_s, &mut |_: &[f64], _: f64| Ok(()))
+    }
+
     /// The share of the SOM's units whose posture puts the true hand inside both images.
     fn coverage(&self, map: &MotorMap) -> Result<f64, LearnArmError> {
         let arm = &self.learnt.arm;
@@ -334,11 +346,10 @@ pub fn run(
 
     // The occlusion reaches, each from rest.
     progress("occlusion reaches");
-    let mut no_learning = |_: &[f64], _: f64| Ok(());
-    let rest = experiment.learnt.rest.clone();
     let (mut visible, mut lwpr, mut som_only, mut eye_lwpr, mut eye_som, mut ratios) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut last: Option<[f64; 3]> = None;
+    let som_loop = OpenLoop::Som(&som);
     for _ in 0..MAX_DRAWS_PER_ITEM * config.reaches {
         if visible.len() == config.reaches {
             break;
@@ -346,49 +357,15 @@ pub fn run(
         let Some(drawn) = experiment.draw_target()? else { continue };
         let (target, gaze) = (drawn.position, drawn.gaze);
         let reach = Reach { head: &drawn.head, gaze, target };
-        let seconds = config.reach_s;
-        let all = experiment.reach(
-            &reach,
-            rest.clone(),
-            &OpenLoop::Som(&som),
-            Weighting::Ramp,
-            |_| true,
-            seconds,
-            &mut no_learning,
-        )?;
         let posture = OpenLoop::Posture(experiment.inverted(&gaze)?);
-        let hidden =
-            experiment.reach(&reach, rest.clone(), &posture, Weighting::Ramp, |_| false, seconds, &mut no_learning)?;
-        let hidden_som = experiment.reach(
-            &reach,
-            rest.clone(),
-            &OpenLoop::Som(&som),
-            Weighting::Ramp,
-            |_| false,
-            seconds,
-            &mut no_learning,
-        )?;
+        visible.push(experiment.test_reach(&reach, &som_loop, Weighting::Ramp, |_| true)?.error_mm);
+        lwpr.push(experiment.test_reach(&reach, &posture, Weighting::Ramp, |_| false)?.error_mm);
+        som_only.push(experiment.test_reach(&reach, &som_loop, Weighting::Ramp, |_| false)?.error_mm);
         // The hand appears after `appear_s`: the ramp against a hard switch.
         let appear = config.appear_s;
         experiment.pixel_noise = false;
-        let ramp = experiment.reach(
-            &reach,
-            rest.clone(),
-            &posture,
-            Weighting::Ramp,
-            |t| t >= appear,
-            seconds,
-            &mut no_learning,
-        )?;
-        let hard = experiment.reach(
-            &reach,
-            rest.clone(),
-            &posture,
-            Weighting::Hard,
-            |t| t >= appear,
-            seconds,
-            &mut no_learning,
-        )?;
+        let ramp = experiment.test_reach(&reach, &posture, Weighting::Ramp, |t| t >= appear)?;
+        let hard = experiment.test_reach(&reach, &posture, Weighting::Hard, |t| t >= appear)?;
         experiment.pixel_noise = true;
         if hard.peak_accel_after_seen > 0.0 {
             ratios.push(ramp.peak_accel_after_seen / hard.peak_accel_after_seen);
@@ -401,29 +378,10 @@ pub fn run(
             let one_eye_head = setup.gaze.apply(&setup.rest, &g);
             let one_eye = Reach { head: &one_eye_head, gaze: g, target };
             let posture = OpenLoop::Posture(experiment.inverted(&g)?);
-            eye_lwpr.push(
-                experiment
-                    .reach(&one_eye, rest.clone(), &posture, Weighting::Ramp, |_| false, seconds, &mut no_learning)?
-                    .error_mm,
-            );
-            eye_som.push(
-                experiment
-                    .reach(
-                        &one_eye,
-                        rest.clone(),
-                        &OpenLoop::Som(&som),
-                        Weighting::Ramp,
-                        |_| false,
-                        seconds,
-                        &mut no_learning,
-                    )?
-                    .error_mm,
-            );
+            eye_lwpr.push(experiment.test_reach(&one_eye, &posture, Weighting::Ramp, |_| false)?.error_mm);
+            eye_som.push(experiment.test_reach(&one_eye, &som_loop, Weighting::Ramp, |_| false)?.error_mm);
         }
         last = Some(gaze);
-        visible.push(all.error_mm);
-        lwpr.push(hidden.error_mm);
-        som_only.push(hidden_som.error_mm);
     }
     if visible.len() < config.reaches {
         return Err(LearnArmError::Setup(format!(
