@@ -82,11 +82,6 @@ impl InverseJacobianMap {
         self.joints
     }
 
-    /// What the models learn.
-    pub fn learns(&self) -> Learns {
-        self.learns
-    }
-
     /// Configurations learnt (updates of each coefficient's model).
     pub fn updates(&self) -> u64 {
         self.models.first().map_or(0, Lwpr::updates)
