@@ -681,13 +681,13 @@ fn reach_learn_arm_learns_the_forward_map_and_reaches_better_than_the_uncalibrat
     assert!(output.status.success(), "{}", stderr(&output));
     let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
     let figure = |key: &str| value[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {value}"));
-    // Seed 1 with the paper's 2 168 samples and 50 reaches gives MSE 0.59 deg², J⁺ MSE 2.7,
-    // every reach within 1 px and 5 mm, open loop 6.8 mm against 43 mm for the uncalibrated
-    // model, path ratio 1.09 (docs/RESULTS.md#learned-reaching); 800 samples and 8 reaches
-    // give 1.39 deg², 1.78, 8 of 8, 17 mm against 40 mm, 1.03.
+    // Seed 1 with the paper's 2 168 samples and 50 reaches gives MSE 0.59 deg², J⁺ MSE 0.28,
+    // every reach within 1 px and 5 mm, open loop 7.4 mm against 40 mm for the uncalibrated
+    // model, path ratio 1.08 (docs/RESULTS.md#learned-reaching); 800 samples and 8 reaches
+    // give 1.39 deg², 0.94, 8 of 8, 15 mm against 47 mm, 1.08.
     assert_eq!(value["train_samples"], 800);
     assert!(figure("forward_map_mse_deg2") <= 5.7, "forward MSE {}", figure("forward_map_mse_deg2"));
-    assert!(figure("jacobian_mse") <= 4.0, "J⁺ MSE {}", figure("jacobian_mse"));
+    assert!(figure("jacobian_mse") <= 2.0, "J⁺ MSE {}", figure("jacobian_mse"));
     assert!(figure("reached_fraction") >= 0.95, "reached {}", figure("reached_fraction"));
     assert!(figure("open_loop_median_error_mm") <= 30.0, "open loop {}", figure("open_loop_median_error_mm"));
     assert!(
@@ -738,7 +738,7 @@ fn reach_occlusion_learns_the_som_online_and_bridges_occlusions() {
     let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
     let figure = |key: &str| value[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {value}"));
     // Seed 1 with 30 s of online learning and 6 targets gives coverage 1.0 (0.13 before),
-    // hand occluded 7.6 mm (forward map) and 38 mm (SOM), hand and eye 19 mm, blend 0.22;
+    // hand occluded 6.4 mm (forward map) and 17 mm (SOM), hand and eye 13 mm, blend 0.13;
     // 120 s and 30 targets: docs/RESULTS.md#learned-reaching.
     assert!(figure("som_coverage") >= 0.9, "coverage {}", figure("som_coverage"));
     let curve = value["coverage_curve"].as_array().expect("curve");

@@ -29,6 +29,9 @@ pub use crate::learn::maps::LEARNT_JOINTS;
 /// (a robot whose hand the head cannot fixate from rest).
 pub(crate) const MAX_DRAWS_PER_ITEM: usize = 100;
 
+/// Mixed into the seed for the perturbations' own random stream.
+const PERTURBATION_STREAM: u64 = 0x7e57_0f_5eed;
+
 /// Settings of the experiment; sample counts are the paper's.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LearnArmConfig {
@@ -43,15 +46,20 @@ pub struct LearnArmConfig {
     pub jacobian_positions: usize,
     /// Of those, the ones J⁺ learns from.
     pub jacobian_train: usize,
-    /// Perturbations per configuration (the paper: 10).
+    /// Perturbations per configuration (the paper: 10), made as symmetric pairs q ± δ·s:
+    /// 5 pairs whose sign patterns s are the rows of a 4 × 4 Hadamard matrix (the fifth
+    /// repeats the first), each joint's sign flipped at random per configuration. Against
+    /// 10 draws uniform in ±δ measured from the held posture, the orthogonal ±δ signs give
+    /// each joint 3× the excursion variance, the pairs' differences cancel J's second-order
+    /// change, and no observation is shared between moves: on the same configurations J⁺'s
+    /// held-out MSE fell from 1.6–8.9 to 0.42–1.41 (deg/px)² on seeds 1–5
+    /// (docs/RESULTS.md#learned-reaching). An odd count leaves its last move out.
     pub perturbations: usize,
-    /// Their size, uniform in ± this per joint (rad): 0.1. J's least singular value, the
+    /// δ, each joint's move in a perturbation (rad): 0.1. J's least singular value, the
     /// direction in which the eyes see depth, is 0.3–1 px/° on the bundled robot
-    /// (`Reaching.ReportPerturbations` returns them); a perturbation must move the hand along
-    /// it several times the noise of a pixel difference (√2·0.3 px): 0.1 rad (5.7°) moves it
-    /// 1.7–5.7 px, 0.03 rad only 0.5–1.7 px, whose J⁺ labels were mostly noise (MSE 2.3–7.6
-    /// against 1.4–4.2, and 2 of 5 seeds failing reaches). J stays linear enough over it:
-    /// the quadratic term averages out over symmetric perturbations.
+    /// (`Reaching.ReportPerturbations` returns them); a pair's difference must move the hand
+    /// along it several times its noise (√2·0.3 px): 2δ = 0.2 rad does; at δ = 0.05 the
+    /// labels of near-singular configurations were mostly noise (MSE up to 12.6).
     pub perturbation_rad: f64,
     /// Passes over the J⁺ samples (few configurations in a four-joint box).
     pub jacobian_passes: usize,
@@ -240,7 +248,6 @@ impl Arm<'_> {
     }
 }
 
-/// Runs the protocol on the arm of `setup`.
 /// The maps the protocol learnt, with the simulated arm they were learnt on.
 pub(crate) struct Learnt<'a> {
     pub(crate) arm: Arm<'a>,
@@ -321,6 +328,9 @@ pub(crate) fn learn<'a>(
     // 2. The image Jacobian at fixated configurations, and J⁺ over them.
     progress("perturbations: the inverse Jacobian");
     let mut measured = Vec::with_capacity(config.jacobian_positions);
+    // The perturbations draw from a stream of their own, so that the configurations and the
+    // reaches are the same whatever the perturbation design.
+    let mut perturbation_rng = ChaCha8Rng::seed_from_u64(config.seed ^ PERTURBATION_STREAM);
     for _ in 0..MAX_DRAWS_PER_ITEM * config.jacobian_positions {
         if measured.len() == config.jacobian_positions {
             break;
@@ -330,18 +340,28 @@ pub(crate) fn learn<'a>(
         let hand = arm.true_hand(&q)?;
         let gaze = setup.gaze.fixate(&q, &hand).map_err(setup_error)?;
         let head = setup.gaze.apply(&q, &gaze);
-        let Some(before) = arm.stereo(&head, &hand)? else { continue };
+        if arm.stereo(&head, &hand)?.is_none() {
+            continue;
+        }
         let mut perturbations = Vec::with_capacity(config.perturbations);
         let mut noise_free = Vec::with_capacity(config.perturbations);
-        for _ in 0..config.perturbations {
-            let dq: Vec<f64> = (0..LEARNT_JOINTS)
-                .map(|_| rng.random_range(-config.perturbation_rad..config.perturbation_rad))
-                .collect();
-            let moved: Vec<f64> = q_arm.iter().zip(&dq).map(|(a, b)| a + b).collect();
-            let Some(after) = arm.stereo(&head, &arm.true_hand(&arm.posture(&moved, Some(&head)))?)? else { continue };
-            let (b, a) = (arm.noisy(before, &mut rng), arm.noisy(after, &mut rng));
-            noise_free.push((dq.clone(), [0, 1, 2].map(|k| after[k] - before[k])));
-            perturbations.push((dq, [a[0] - b[0], a[1] - b[1], a[2] - b[2]]));
+        // Symmetric pairs: q ± δ·s, with the signs s of orthogonal rows (each joint's sign
+        // flipped at random per configuration); J·2δs ≈ u(q + δs) − u(q − δs) up to J's third-
+        // order change, and the held posture's own observation is not needed.
+        let flips: Vec<f64> =
+            (0..LEARNT_JOINTS).map(|_| if perturbation_rng.random_bool(0.5) { 1.0 } else { -1.0 }).collect();
+        for pair in 0..config.perturbations / 2 {
+            let step: Vec<f64> =
+                (0..LEARNT_JOINTS).map(|j| config.perturbation_rad * flips[j] * hadamard_sign(pair, j)).collect();
+            let seen_at = |sign: f64| -> Result<Option<[f64; 3]>, LearnArmError> {
+                let moved: Vec<f64> = q_arm.iter().zip(&step).map(|(q, d)| q + sign * d).collect();
+                arm.stereo(&head, &arm.true_hand(&arm.posture(&moved, Some(&head)))?)
+            };
+            let (Some(plus), Some(minus)) = (seen_at(1.0)?, seen_at(-1.0)?) else { continue };
+            let (p, m) = (arm.noisy(plus, &mut perturbation_rng), arm.noisy(minus, &mut perturbation_rng));
+            let dq: Vec<f64> = step.iter().map(|d| 2.0 * d).collect();
+            noise_free.push((dq.clone(), [0, 1, 2].map(|k| plus[k] - minus[k])));
+            perturbations.push((dq, [0, 1, 2].map(|k| p[k] - m[k])));
         }
         let fit = |p: &[(Vec<f64>, [f64; 3])]| fit_jacobian(p).and_then(|j| Some((pseudo_inverse(&j)?, j)));
         if let (Some((seen, jacobian)), Some((exact, _))) = (fit(&perturbations), fit(&noise_free)) {
@@ -399,6 +419,12 @@ pub(crate) fn learn<'a>(
         jacobian_nmse: if variance > 0.0 { jacobian_mse / variance } else { f64::NAN },
         jacobian_mse_noise_free: squared_exact.iter().sum::<f64>() / squared_exact.len().max(1) as f64,
     })
+}
+
+/// The sign of joint `joint` in perturbation pair `pair`: a 4 × 4 Sylvester–Hadamard matrix's
+/// entry, rows taken in turn, so that four pairs move the joints along orthogonal directions.
+fn hadamard_sign(pair: usize, joint: usize) -> f64 {
+    if ((pair % 4) & joint).count_ones() % 2 == 0 { 1.0 } else { -1.0 }
 }
 
 /// Runs the protocol on the arm of `setup`.
