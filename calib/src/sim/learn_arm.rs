@@ -30,7 +30,7 @@ pub use crate::learn::maps::LEARNT_JOINTS;
 pub(crate) const MAX_DRAWS_PER_ITEM: usize = 100;
 
 /// Mixed into the seed for the perturbations' own random stream.
-const PERTURBATION_STREAM: u64 = 0x7e57_0f_5eed;
+const PERTURBATION_STREAM: u64 = 0x007e_570f_5eed;
 
 /// Settings of the experiment; sample counts are the paper's.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -424,7 +424,7 @@ pub(crate) fn learn<'a>(
 /// The sign of joint `joint` in perturbation pair `pair`: a 4 × 4 Sylvester–Hadamard matrix's
 /// entry, rows taken in turn, so that four pairs move the joints along orthogonal directions.
 fn hadamard_sign(pair: usize, joint: usize) -> f64 {
-    if ((pair % 4) & joint).count_ones() % 2 == 0 { 1.0 } else { -1.0 }
+    if ((pair % 4) & joint).count_ones().is_multiple_of(2) { 1.0 } else { -1.0 }
 }
 
 /// Runs the protocol on the arm of `setup`.
