@@ -3,6 +3,7 @@
 //! model edges of every tile and reduces Σ E·D and Σ E, so only two numbers per view come
 //! back to the CPU. GPU resources are made once and reused by every call.
 
+use std::ops::Range;
 use std::sync::Arc;
 
 use bodyschema_model::{Intrinsics, TriMesh};
@@ -13,7 +14,7 @@ use crate::edges::depth_jump_units;
 use crate::images::ViewImages;
 use crate::pipelines::{RasterResources, ScoreResources, shade_texture};
 use crate::readback::{padded_row_bytes, read_buffer};
-use crate::scene::Scene;
+use crate::scene::{Cluster, Scene};
 use crate::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
 use crate::{AdapterReport, Gpu, RenderError};
 
@@ -62,8 +63,11 @@ pub struct BatchRenderer {
     image_readback: Option<wgpu::Buffer>,
     pose_staging: Vec<[f32; 16]>,
     rect_staging: Vec<[u32; 4]>,
-    /// Axis-aligned bounds of each part in its own frame: (min, max).
-    part_bounds: Vec<([f32; 3], [f32; 3])>,
+    /// Per view of the current submission and cluster of the scene: whether the cluster's
+    /// bounds reach into the tile (a cluster outside it is not drawn).
+    cluster_in_view: Vec<bool>,
+    /// Triangles in view, over the views of the latest `score_views` or `render_images`.
+    triangles_in_view: usize,
 }
 
 impl BatchRenderer {
@@ -105,7 +109,8 @@ impl BatchRenderer {
             image_readback: None,
             pose_staging: Vec::with_capacity(layout.capacity * parts.len()),
             rect_staging: Vec::with_capacity(layout.capacity),
-            part_bounds: parts.iter().map(|m| m.bounds().unwrap_or(([0.0; 3], [0.0; 3]))).collect(),
+            cluster_in_view: Vec::new(),
+            triangles_in_view: 0,
         })
     }
 
@@ -117,6 +122,18 @@ impl BatchRenderer {
     /// Triangles of one hypothesis (all parts).
     pub fn triangles(&self) -> usize {
         self.scene.triangles
+    }
+
+    /// Triangles of one hypothesis in closed parts, which scoring draws with back faces culled.
+    pub fn closed_triangles(&self) -> usize {
+        self.scene.clusters[..self.scene.closed_clusters].iter().map(|c| c.indices.len() / 3).sum()
+    }
+
+    /// Triangles the latest [`BatchRenderer::score_views`] or [`BatchRenderer::render_images`]
+    /// drew, summed over its views: those of the clusters in view (see `scene.rs`), at most
+    /// [`BatchRenderer::triangles`] per view.
+    pub fn triangles_in_view(&self) -> usize {
+        self.triangles_in_view
     }
 
     /// Views rendered per submission (whole hypotheses); larger requests are split transparently.
@@ -155,49 +172,41 @@ impl BatchRenderer {
 
     /// Uploads the poses of views `first .. first + count`, and the pixel rectangle each
     /// view can cover: the projected bounds of its parts (the whole tile when a part reaches
-    /// behind the near plane, empty when nothing is in view).
+    /// behind the near plane, empty when nothing is in view). Notes which clusters' bounds
+    /// reach into each view's tile: only those are drawn.
     fn upload_poses(&mut self, camera_from_part: &[Isometry3<f32>], first: usize, count: usize) {
         let parts = self.scene.parts;
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         self.pose_staging.clear();
         self.rect_staging.clear();
+        self.cluster_in_view.clear();
+        // One pixel of margin against rounding; clamped to the tile (empty when nothing is
+        // in front of the camera).
+        let clamp = |v: f32, size: u32| if v.is_nan() { 0 } else { v.clamp(0.0, size as f32) as u32 };
+        let rect = |lo: [f32; 2], hi: [f32; 2]| {
+            [clamp(lo[0] - 1.0, w), clamp(lo[1] - 1.0, h), clamp(hi[0] + 2.0, w), clamp(hi[1] + 2.0, h)]
+        };
         for view in first..first + count {
             let camera = &self.cameras[view % self.cameras.len()];
-            let (mut lo, mut hi) = ([f32::MAX; 2], [f32::MIN; 2]);
-            for (pose, (min, max)) in camera_from_part[view * parts..(view + 1) * parts].iter().zip(&self.part_bounds) {
+            let poses = &camera_from_part[view * parts..(view + 1) * parts];
+            for pose in poses {
                 let mut m = [0.0f32; 16];
                 m.copy_from_slice(pose.to_homogeneous().as_slice()); // column-major, as WGSL's mat4x4
                 self.pose_staging.push(m);
-                let near = self.options.near_m;
-                let corners: [nalgebra::Point3<f32>; 8] = std::array::from_fn(|c| {
-                    let pick = |axis: usize| if c & (1 << axis) == 0 { min[axis] } else { max[axis] };
-                    pose * nalgebra::Point3::new(pick(0), pick(1), pick(2))
-                });
-                // The box clipped at the near plane, as the rasteriser clips it: corners in
-                // front, and where its edges cross the plane.
-                let mut include = |p: nalgebra::Point3<f32>| {
-                    let u = camera.fx as f32 * p.x / p.z + camera.cx as f32;
-                    let v = camera.fy as f32 * p.y / p.z + camera.cy as f32;
-                    lo = [lo[0].min(u), lo[1].min(v)];
-                    hi = [hi[0].max(u), hi[1].max(v)];
-                };
-                for (c, a) in corners.iter().enumerate() {
-                    if a.z >= near {
-                        include(*a);
-                    }
-                    for axis in 0..3 {
-                        let b = corners[c | (1 << axis)];
-                        if (a.z < near) != (b.z < near) {
-                            include(a + (b - a) * ((near - a.z) / (b.z - a.z)));
-                        }
-                    }
-                }
             }
-            // One pixel of margin against rounding; clamped to the tile (empty when nothing
-            // is in front of the camera).
-            let clamp = |v: f32, size: u32| if v.is_nan() { 0 } else { v.clamp(0.0, size as f32) as u32 };
-            let rect = [clamp(lo[0] - 1.0, w), clamp(lo[1] - 1.0, h), clamp(hi[0] + 2.0, w), clamp(hi[1] + 2.0, h)];
-            self.rect_staging.push(rect);
+            let (mut view_lo, mut view_hi) = ([f32::MAX; 2], [f32::MIN; 2]);
+            for cluster in &self.scene.clusters {
+                let (lo, hi) = projected_box(camera, &poses[cluster.part], cluster.bounds, self.options.near_m);
+                let [x0, y0, x1, y1] = rect(lo, hi);
+                let in_view = x0 < x1 && y0 < y1;
+                self.cluster_in_view.push(in_view);
+                if in_view {
+                    self.triangles_in_view += cluster.indices.len() / 3;
+                }
+                view_lo = [view_lo[0].min(lo[0]), view_lo[1].min(lo[1])];
+                view_hi = [view_hi[0].max(hi[0]), view_hi[1].max(hi[1])];
+            }
+            self.rect_staging.push(rect(view_lo, view_hi));
         }
         self.gpu.queue.write_buffer(&self.raster.poses, 0, bytemuck::cast_slice(&self.pose_staging));
         self.gpu.queue.write_buffer(&self.scoring.rects, 0, bytemuck::cast_slice(&self.rect_staging));
@@ -232,19 +241,35 @@ impl BatchRenderer {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(if display { &self.raster.display_pipeline } else { &self.raster.packed_pipeline });
         pass.set_bind_group(0, &self.raster.bind_group, &[]);
         pass.set_vertex_buffer(0, self.scene.vertices.slice(..));
         pass.set_index_buffer(self.scene.indices.slice(..), wgpu::IndexFormat::Uint32);
+        // Scoring draws the closed parts with back faces culled, then the open ones; images
+        // for people draw everything from both sides (the same pixels, shaded).
+        let (culled, two_sided) = if display {
+            (&self.raster.display_pipeline, &self.raster.display_pipeline)
+        } else {
+            (&self.raster.packed_culled_pipeline, &self.raster.packed_pipeline)
+        };
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
-        for (view, &[x0, y0, x1, y1]) in self.rect_staging.iter().enumerate().take(count) {
-            if x0 >= x1 || y0 >= y1 {
-                continue; // nothing of this view is in the image
+        let (clusters, closed) = (&self.scene.clusters, self.scene.closed_clusters);
+        for (pipeline, group) in [(culled, 0..closed), (two_sided, closed..clusters.len())] {
+            if group.is_empty() {
+                continue;
             }
-            let origin = self.layout.origin(view);
-            pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, 0.0, 1.0);
-            pass.set_scissor_rect(origin.x + x0, origin.y + y0, x1 - x0, y1 - y0);
-            pass.draw_indexed(0..self.scene.index_count, 0, view as u32..view as u32 + 1);
+            pass.set_pipeline(pipeline);
+            for (view, &[x0, y0, x1, y1]) in self.rect_staging.iter().enumerate().take(count) {
+                if x0 >= x1 || y0 >= y1 {
+                    continue; // nothing of this view is in the image
+                }
+                let origin = self.layout.origin(view);
+                pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, 0.0, 1.0);
+                pass.set_scissor_rect(origin.x + x0, origin.y + y0, x1 - x0, y1 - y0);
+                let in_view = &self.cluster_in_view[view * clusters.len()..(view + 1) * clusters.len()];
+                for indices in visible_runs(&clusters[group.clone()], &in_view[group.clone()]) {
+                    pass.draw_indexed(indices, 0, view as u32..view as u32 + 1);
+                }
+            }
         }
     }
 
@@ -279,6 +304,7 @@ impl BatchRenderer {
         out: &mut [ChamferSum],
     ) -> Result<(), RenderError> {
         let views = self.view_count(camera_from_part)?;
+        self.triangles_in_view = 0;
         if out.len() != views {
             return Err(RenderError::Input(format!("{views} views need {views} outputs, got {}", out.len())));
         }
@@ -347,6 +373,7 @@ impl BatchRenderer {
         shaded: bool,
     ) -> Result<Vec<ViewImages>, RenderError> {
         let views = self.view_count(camera_from_part)?;
+        self.triangles_in_view = 0;
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         if shaded && self.shade.is_none() {
             let texture = shade_texture(&self.gpu.device, &self.layout);
@@ -431,6 +458,52 @@ impl BatchRenderer {
     }
 }
 
+/// The index ranges of `clusters` in view, adjacent ranges merged into one draw.
+fn visible_runs<'a>(clusters: &'a [Cluster], in_view: &'a [bool]) -> impl Iterator<Item = Range<u32>> + 'a {
+    let mut ranges = clusters.iter().zip(in_view).filter(|(_, seen)| **seen).map(|(c, _)| c.indices.clone()).peekable();
+    std::iter::from_fn(move || {
+        let mut run = ranges.next()?;
+        while let Some(next) = ranges.next_if(|next| next.start == run.end) {
+            run.end = next.end;
+        }
+        Some(run)
+    })
+}
+
+/// The pixel bounds (min, max) of the box `bounds` posed by `pose`, clipped at the near
+/// plane as the rasteriser clips it: its corners in front, and where its edges cross the
+/// plane. Empty (min > max) when all of it is behind.
+fn projected_box(
+    camera: &Intrinsics,
+    pose: &Isometry3<f32>,
+    (min, max): ([f32; 3], [f32; 3]),
+    near: f32,
+) -> ([f32; 2], [f32; 2]) {
+    let corners: [nalgebra::Point3<f32>; 8] = std::array::from_fn(|c| {
+        let pick = |axis: usize| if c & (1 << axis) == 0 { min[axis] } else { max[axis] };
+        pose * nalgebra::Point3::new(pick(0), pick(1), pick(2))
+    });
+    let (mut lo, mut hi) = ([f32::MAX; 2], [f32::MIN; 2]);
+    let mut include = |p: nalgebra::Point3<f32>| {
+        let u = camera.fx as f32 * p.x / p.z + camera.cx as f32;
+        let v = camera.fy as f32 * p.y / p.z + camera.cy as f32;
+        lo = [lo[0].min(u), lo[1].min(v)];
+        hi = [hi[0].max(u), hi[1].max(v)];
+    };
+    for (c, a) in corners.iter().enumerate() {
+        if a.z >= near {
+            include(*a);
+        }
+        for axis in 0..3 {
+            let b = corners[c | (1 << axis)];
+            if (a.z < near) != (b.z < near) {
+                include(a + (b - a) * ((near - a.z) / (b.z - a.z)));
+            }
+        }
+    }
+    (lo, hi)
+}
+
 /// The cameras as their tiles render them, after checking them: one image size for all,
 /// valid intrinsics, and the image with its margin within the adapter's texture limit. The
 /// tiles hold the image and its margin: the same cameras with the principal point moved in
@@ -500,5 +573,22 @@ pub(crate) fn to_score_error(e: RenderError) -> ScoreError {
     match e {
         RenderError::Input(message) => ScoreError::Input(message),
         other => ScoreError::Backend(other.to_string()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::visible_runs;
+    use crate::scene::Cluster;
+
+    #[test]
+    fn clusters_in_view_are_drawn_in_runs_of_adjacent_ranges() {
+        let cluster = |part, indices| Cluster { part, indices, bounds: ([0.0; 3], [1.0; 3]) };
+        let clusters = [cluster(2, 0..6), cluster(0, 6..9), cluster(0, 9..30), cluster(1, 42..48)];
+        let runs = |in_view: [bool; 4]| visible_runs(&clusters, &in_view).collect::<Vec<_>>();
+        assert_eq!(runs([true; 4]), [0..30, 42..48]);
+        assert_eq!(runs([true, false, true, true]), [0..6, 9..30, 42..48], "one cluster left out");
+        assert_eq!(runs([false, true, false, false]), vec![6..9]);
+        assert!(runs([false; 4]).is_empty());
     }
 }

@@ -93,6 +93,8 @@ pub(crate) struct RasterResources {
     pub(crate) bind_group: wgpu::BindGroup,
     /// Writes packed part and depth; the display pipeline writes the shade too.
     pub(crate) packed_pipeline: wgpu::RenderPipeline,
+    /// The same with back faces culled, for the closed parts (see `scene.rs`).
+    pub(crate) packed_culled_pipeline: wgpu::RenderPipeline,
     pub(crate) display_pipeline: wgpu::RenderPipeline,
     pub(crate) packed_texture: wgpu::Texture,
     pub(crate) packed: wgpu::TextureView,
@@ -147,13 +149,17 @@ impl RasterResources {
             immediate_size: 0,
         });
         let target = |format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL });
-        let packed_pipeline = raster_pipeline(device, shader, &pipeline_layout, "fs_packed", &[target(PACKED_FORMAT)]);
+        let packed = [target(PACKED_FORMAT)];
+        let packed_pipeline = raster_pipeline(device, shader, &pipeline_layout, "fs_packed", &packed, None);
+        let packed_culled_pipeline =
+            raster_pipeline(device, shader, &pipeline_layout, "fs_packed", &packed, Some(wgpu::Face::Back));
         let display_pipeline = raster_pipeline(
             device,
             shader,
             &pipeline_layout,
             "fs_display",
             &[target(PACKED_FORMAT), target(SHADE_FORMAT)],
+            None,
         );
         let packed_usage = wgpu::TextureUsages::RENDER_ATTACHMENT
             | wgpu::TextureUsages::TEXTURE_BINDING
@@ -165,6 +171,7 @@ impl RasterResources {
             poses,
             bind_group,
             packed_pipeline,
+            packed_culled_pipeline,
             display_pipeline,
             packed: packed_texture.create_view(&Default::default()),
             depth: depth_texture.create_view(&Default::default()),
@@ -173,13 +180,14 @@ impl RasterResources {
     }
 }
 
-/// A render pipeline of `vs_main` and the fragment entry point `entry`.
+/// A render pipeline of `vs_main` and the fragment entry point `entry`, culling `cull`.
 fn raster_pipeline(
     device: &wgpu::Device,
     shader: &wgpu::ShaderModule,
     layout: &wgpu::PipelineLayout,
     entry: &str,
     targets: &[Option<wgpu::ColorTargetState>],
+    cull: Option<wgpu::Face>,
 ) -> wgpu::RenderPipeline {
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some(entry),
@@ -190,8 +198,10 @@ fn raster_pipeline(
             compilation_options: Default::default(),
             buffers: &[Some(Vertex::LAYOUT)],
         },
-        // No culling: a camera inside a part (an eyeball) must not see through it.
-        primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+        // Counter-clockwise front faces: outward-wound triangles turn counter-clockwise in
+        // the NDC this vertex stage writes (image v flipped to NDC y up). A camera inside a
+        // culled part sees none of it; the two-sided pipelines draw its inside.
+        primitive: wgpu::PrimitiveState { cull_mode: cull, ..Default::default() },
         depth_stencil: Some(wgpu::DepthStencilState {
             format: DEPTH_FORMAT,
             depth_write_enabled: Some(true),

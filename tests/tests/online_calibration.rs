@@ -113,3 +113,22 @@ fn the_session_publishes_a_refined_estimate_that_beats_the_filter_deterministica
     let after = run(&mut resumed, &frames[half..]);
     assert_eq!(after, published[half..], "a restored session goes on as the uninterrupted one");
 }
+
+#[test]
+fn the_filter_renders_meshes_at_its_share_of_the_scoring_budget() {
+    let scene = ArmScene::bundled();
+    let cameras = &scene.profile.cameras;
+    let triangles = |settings: CalibratorSettings| {
+        let renderers = Calibrator::renderers_for(gpu(), &scene.parts, cameras, &settings).expect("renderers");
+        let filter = renderers.filter.lock().expect("filter renderer").triangles();
+        (filter, renderers.online.expect("online renderer").lock().expect("online renderer").triangles())
+    };
+    let full = scene.parts.triangles();
+    // The bundled arm's 968 triangles are within half of the default budget: untouched.
+    let default_budget = scene.profile.scoring_triangles();
+    assert_eq!(triangles(settings().with_scoring_budget(default_budget)), (full, full));
+    // Within a budget of 1 200 the filter (at half resolution) gets 600; the refinement all.
+    let (filter, online) = triangles(settings().with_scoring_budget(1200));
+    assert!(filter <= 600 && filter > 300, "{filter} triangles for the filter's 600");
+    assert_eq!(online, full);
+}

@@ -123,6 +123,78 @@ fn gpu_chamfer_sums_equal_the_cpu_reference_and_out_of_view_arms_score_no_edges(
 }
 
 #[test]
+fn scoring_with_back_faces_culled_sees_what_a_two_sided_render_sees() {
+    let scene = ArmScene::bundled();
+    // As calibration renders them: welded (an unwelded mesh has no closed part to cull).
+    let welded = scene.parts.clone().within_triangle_budget(scene.profile.scoring_triangles());
+    let intrinsics: Vec<_> = scene.profile.cameras.iter().map(|c| c.intrinsics).collect();
+    let mut renderer =
+        BatchRenderer::new(gpu(), &welded.meshes, &intrinsics, RendererOptions::default()).expect("renderer");
+    assert_eq!(renderer.closed_triangles(), renderer.triangles(), "every part of the bundled arm is closed");
+    let poses = random_hypotheses(&scene, 12, 5);
+    let culled = renderer.render_images(&poses, false).expect("scoring render");
+    let two_sided = renderer.render_images(&poses, true).expect("display render");
+    let mut covered = 0;
+    for (view, (a, b)) in culled.iter().zip(&two_sided).enumerate() {
+        assert_eq!(a.part_ids(), b.part_ids(), "view {view}: parts differ");
+        assert_eq!(a.depth_m(), b.depth_m(), "view {view}: depths differ");
+        covered += a.part_ids().iter().filter(|&&p| p > 0).count();
+    }
+    assert!(covered > 24 * 500, "the arm is in view: {covered} pixels");
+}
+
+/// A closed square tube along x from `x0` to `x1`, `side` wide, cut into `segments` rings.
+fn tube(x0: f32, x1: f32, side: f32, segments: u32) -> TriMesh {
+    let h = side / 2.0;
+    let corners = [[-h, -h], [h, -h], [h, h], [-h, h]];
+    let vertices = (0..=segments)
+        .flat_map(|s| {
+            let x = x0 + (x1 - x0) * s as f32 / segments as f32;
+            corners.map(|[y, z]| [x, y, z])
+        })
+        .collect();
+    let mut triangles = Vec::new();
+    for s in 0..segments {
+        for k in 0..4 {
+            let (a, b) = (4 * s + k, 4 * s + (k + 1) % 4);
+            triangles.extend([[a, b, b + 4], [a, b + 4, a + 4]]);
+        }
+    }
+    let last = 4 * segments;
+    triangles.extend([[0, 2, 1], [0, 3, 2], [last, last + 1, last + 2], [last, last + 2, last + 3]]);
+    TriMesh { vertices, triangles }
+}
+
+#[test]
+fn clusters_out_of_the_image_are_skipped_without_changing_it() {
+    let camera = Intrinsics { width: 320, height: 240, fx: 257.34, fy: 251.9, cx: 161.3, cy: 118.7 };
+    // 0.8 m long at 0.4 m: about 0.3 m of it is in the image, the rest beyond its right edge.
+    let bar = tube(-0.1, 0.7, 0.03, 400);
+    let pose = Isometry3::new(Vector3::new(0.0, 0.01, 0.4), Vector3::new(0.0, 0.15, 0.2)).cast::<f32>();
+    let mut plain =
+        BatchRenderer::new(gpu(), std::slice::from_ref(&bar), &[camera], RendererOptions::default()).expect("renderer");
+    // With a margin of 500 px all of the bar lies in the tile: nothing is skipped.
+    let m = 500;
+    let options = RendererOptions { margin_px: m, ..RendererOptions::default() };
+    let mut wide = BatchRenderer::new(gpu(), &[bar], &[camera], options).expect("renderer");
+    let inside = &plain.render_images(&[pose], false).expect("render")[0];
+    let drawn = plain.triangles_in_view();
+    let all = &wide.render_images(&[pose], false).expect("render")[0];
+    assert_eq!(wide.triangles_in_view(), wide.triangles(), "the wide tile holds the whole bar");
+    assert!(drawn < wide.triangles() / 2, "{drawn} of {} triangles drawn", wide.triangles());
+    let crop = |values: Vec<u16>| -> Vec<u16> {
+        (0..240)
+            .flat_map(|y| (0..320).map(move |x| (x + m, y + m)))
+            .map(|(x, y)| values[(y * all.width + x) as usize])
+            .collect()
+    };
+    assert!(inside.part_ids().iter().filter(|&&p| p > 0).count() > 2000, "the bar is in the image");
+    assert_eq!(inside.part_ids(), crop(all.part_ids()), "the same pixels covered");
+    let depth_units = |d: Vec<f32>| d.iter().map(|v| (v * 4000.0).round() as u16).collect::<Vec<_>>();
+    assert_eq!(depth_units(inside.depth_m()), crop(depth_units(all.depth_m())), "at the same depths");
+}
+
+#[test]
 fn more_views_than_one_submission_holds_are_split_transparently() {
     let scene = ArmScene::bundled();
     let images = [synthetic_distances(320, 240, 4), synthetic_distances(320, 240, 5)];

@@ -74,6 +74,8 @@ pub(super) fn run(
             calls += 1;
         }
         let batched = (calls * views) as f64 / start.elapsed().as_secs_f64();
+        // The share of each view's triangles in clusters in view, the rest skipped.
+        let in_view = renderer.triangles_in_view() as f64 / (views * renderer.triangles()) as f64;
 
         let naive_count = m.min(naive_limit.max(1));
         let per_hypothesis = cameras.len() * parts.links.len();
@@ -100,6 +102,7 @@ pub(super) fn run(
             "speedup": batched / naive,
             "naive_hypotheses_timed": naive_count,
             "views_per_submission": renderer.views_per_submission(),
+            "triangles_in_view_fraction": in_view,
         }));
     }
     let adapter = renderer.adapter().clone();
@@ -112,6 +115,7 @@ pub(super) fn run(
         "width": width,
         "height": height,
         "triangles": renderer.triangles(),
+        "culled_triangles": renderer.closed_triangles(),
         "full_mesh_triangles": full_triangles,
         "simplify_seconds": simplify_seconds,
         "parts": parts.links.len(),

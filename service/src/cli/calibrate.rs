@@ -138,6 +138,7 @@ impl CalibrateArgs {
             keep_every: if self.kept_frames > 0 { 1 } else { 0 },
             keep_at_most: self.kept_frames,
             filter_downscale: self.filter_downscale,
+            filter_triangles: None,
             online: OnlineConfig {
                 frames: self.online_frames,
                 population: self.online_population,
@@ -184,7 +185,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         "scoring meshes"
     );
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
-    let settings = checked_settings(&args)?;
+    let settings = checked_settings(&args)?.with_scoring_budget(budget);
     let mut calibrator =
         Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
     let mut overlay = match &args.overlay {

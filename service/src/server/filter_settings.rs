@@ -120,6 +120,7 @@ pub(crate) fn settings(
         keep_every: 1,
         keep_at_most: base.keep_at_most,
         filter_downscale: base.filter_downscale,
+        filter_triangles: base.filter_triangles,
         online: base.online,
     };
     Ok((filled, settings))

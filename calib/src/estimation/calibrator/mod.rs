@@ -79,6 +79,9 @@ pub struct CalibratorSettings {
     /// (1: full). The filter only needs to find the right basin and the refinement works
     /// at full resolution; half the resolution scores a particle about 2.5 times as fast.
     pub filter_downscale: u32,
+    /// The filter renders the scoring meshes simplified to at most this many triangles
+    /// (`None`: as given). See [`CalibratorSettings::with_scoring_budget`].
+    pub filter_triangles: Option<usize>,
     /// The refinement after every used frame over a sample of the kept frames.
     pub online: OnlineConfig,
 }
@@ -96,8 +99,22 @@ impl Default for CalibratorSettings {
             keep_every: 2,
             keep_at_most: 40,
             filter_downscale: 2,
+            filter_triangles: None,
             online: OnlineConfig::default(),
         }
+    }
+}
+
+impl CalibratorSettings {
+    /// These settings for scoring meshes of at most `scoring_triangles`: the filter's
+    /// meshes get 1/`filter_downscale` of that. A filter pixel is `filter_downscale` times
+    /// as wide, and a simplified smooth surface's error falls about as its triangles grow,
+    /// so its outline is about as far off in the filter's pixels as the full budget's is in
+    /// the cameras'. The refinement keeps the full budget. Meshes already within it (the
+    /// bundled robot's 968 triangles) are not touched.
+    pub fn with_scoring_budget(self, scoring_triangles: usize) -> CalibratorSettings {
+        let filter_triangles = scoring_triangles / self.filter_downscale.max(1) as usize;
+        CalibratorSettings { filter_triangles: Some(filter_triangles.max(1)), ..self }
     }
 }
 
@@ -216,7 +233,11 @@ impl Calibrator {
         }
         let intrinsics = window_intrinsics(cameras, settings);
         let options = scoring_options(settings.filter_downscale);
-        let filter = Arc::new(Mutex::new(BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, options)?));
+        let filter_meshes = match settings.filter_triangles {
+            Some(budget) if parts.triangles() > budget => parts.clone().within_triangle_budget(budget).meshes,
+            _ => parts.meshes.clone(),
+        };
+        let filter = Arc::new(Mutex::new(BatchRenderer::new(gpu.clone(), &filter_meshes, &intrinsics, options)?));
         let online = &settings.online;
         let online = if online.frames > 0 && settings.keep_every > 0 {
             let intrinsics = online_intrinsics(cameras, online);
@@ -288,6 +309,9 @@ impl Calibrator {
                 "filter_downscale must be 1 to 8, got {}",
                 settings.filter_downscale
             )));
+        }
+        if settings.filter_triangles == Some(0) {
+            return Err(CalibratorError::Settings("filter_triangles must be at least 1".into()));
         }
         let (filter, window) = prior(&settings, offsets.len())?;
         let online = OnlineRefiner::new(OnlineConfig { seed: settings.filter.seed, ..settings.online })?;
