@@ -171,7 +171,7 @@ impl BatchRenderer {
     }
 
     /// Uploads the poses of views `first .. first + count`, and the pixel rectangle each
-    /// view can cover: the projected bounds of its parts (the whole tile when a part reaches
+    /// view can cover: the projected bounds of its clusters (the whole tile when one reaches
     /// behind the near plane, empty when nothing is in view). Notes which clusters' bounds
     /// reach into each view's tile: only those are drawn.
     fn upload_poses(&mut self, camera_from_part: &[Isometry3<f32>], first: usize, count: usize) {
