@@ -7,7 +7,7 @@ use std::ops::Range;
 use std::sync::Arc;
 
 use bodyschema_model::{Intrinsics, TriMesh};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Matrix4};
 
 use crate::atlas::{AtlasLayout, tile_bytes};
 use crate::edges::depth_jump_units;
@@ -170,12 +170,15 @@ impl BatchRenderer {
         Ok(camera_from_part.len() / self.scene.parts)
     }
 
-    /// Uploads the poses of views `first .. first + count`, and the pixel rectangle each
-    /// view can cover: the projected bounds of its clusters (the whole tile when one reaches
-    /// behind the near plane, empty when nothing is in view). Notes which clusters' bounds
-    /// reach into each view's tile: only those are drawn.
+    /// Uploads the poses of views `first .. first + count` as clip_from_part (the camera's
+    /// projection times the pose), and the pixel rectangle each view can cover: the
+    /// projected bounds of its clusters (the whole tile when one reaches behind the near
+    /// plane, empty when nothing is in view). Notes which clusters' bounds reach into each
+    /// view's tile: only those are drawn.
     fn upload_poses(&mut self, camera_from_part: &[Isometry3<f32>], first: usize, count: usize) {
         let parts = self.scene.parts;
+        let projections: Vec<Matrix4<f32>> =
+            self.cameras.iter().map(|c| clip_from_camera(c, self.options.near_m, self.options.far_m)).collect();
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         self.pose_staging.clear();
         self.rect_staging.clear();
@@ -188,10 +191,11 @@ impl BatchRenderer {
         };
         for view in first..first + count {
             let camera = &self.cameras[view % self.cameras.len()];
+            let projection = &projections[view % self.cameras.len()];
             let poses = &camera_from_part[view * parts..(view + 1) * parts];
             for pose in poses {
                 let mut m = [0.0f32; 16];
-                m.copy_from_slice(pose.to_homogeneous().as_slice()); // column-major, as WGSL's mat4x4
+                m.copy_from_slice((projection * pose.to_homogeneous()).as_slice()); // column-major, as WGSL's mat4x4
                 self.pose_staging.push(m);
             }
             let (mut view_lo, mut view_hi) = ([f32::MAX; 2], [f32::MIN; 2]);
@@ -468,6 +472,23 @@ fn visible_runs<'a>(clusters: &'a [Cluster], in_view: &'a [bool]) -> impl Iterat
         }
         Some(run)
     })
+}
+
+/// The OpenCV pinhole projection of `camera` as a clip-space matrix: u = fx·x/z + cx with the
+/// pixel origin at the top-left corner, mapped to NDC x = 2u/W − 1, y = 1 − 2v/H, depth
+/// far·(z − near)/((far − near)·z), w = z. Made on the CPU once per view and part, so the
+/// vertex stage does one matrix product per vertex and nothing per camera.
+fn clip_from_camera(camera: &Intrinsics, near: f32, far: f32) -> Matrix4<f32> {
+    let (fx, fy, cx, cy) = (camera.fx as f32, camera.fy as f32, camera.cx as f32, camera.cy as f32);
+    let (w, h) = (camera.width as f32, camera.height as f32);
+    #[rustfmt::skip]
+    let m = Matrix4::new(
+        2.0 * fx / w, 0.0, 2.0 * cx / w - 1.0, 0.0,
+        0.0, -2.0 * fy / h, 1.0 - 2.0 * cy / h, 0.0,
+        0.0, 0.0, far / (far - near), -far * near / (far - near),
+        0.0, 0.0, 1.0, 0.0,
+    );
+    m
 }
 
 /// The pixel bounds (min, max) of the box `bounds` posed by `pose`, clipped at the near

@@ -130,7 +130,7 @@ impl RasterResources {
         });
         let pose_bytes = (layout.capacity * parts * std::mem::size_of::<[f32; 16]>()) as u64;
         let poses =
-            buffer(device, "camera_from_part", pose_bytes, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST);
+            buffer(device, "part matrices", pose_bytes, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST);
         let params = RasterParams { parts: parts as u32, cameras: cameras.len() as u32, _pad0: 0, _pad1: 0 };
         let raster_params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("raster params"),
@@ -150,14 +150,21 @@ impl RasterResources {
         });
         let target = |format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL });
         let packed = [target(PACKED_FORMAT)];
-        let packed_pipeline = raster_pipeline(device, shader, &pipeline_layout, "fs_packed", &packed, None);
-        let packed_culled_pipeline =
-            raster_pipeline(device, shader, &pipeline_layout, "fs_packed", &packed, Some(wgpu::Face::Back));
+        let packed_pipeline =
+            raster_pipeline(device, shader, &pipeline_layout, ["vs_score", "fs_packed"], &packed, None);
+        let packed_culled_pipeline = raster_pipeline(
+            device,
+            shader,
+            &pipeline_layout,
+            ["vs_score", "fs_packed"],
+            &packed,
+            Some(wgpu::Face::Back),
+        );
         let display_pipeline = raster_pipeline(
             device,
             shader,
             &pipeline_layout,
-            "fs_display",
+            ["vs_display", "fs_display"],
             &[target(PACKED_FORMAT), target(SHADE_FORMAT)],
             None,
         );
@@ -180,21 +187,22 @@ impl RasterResources {
     }
 }
 
-/// A render pipeline of `vs_main` and the fragment entry point `entry`, culling `cull`.
+/// A render pipeline of the vertex and fragment entry points `[vertex, fragment]`, culling
+/// `cull`.
 fn raster_pipeline(
     device: &wgpu::Device,
     shader: &wgpu::ShaderModule,
     layout: &wgpu::PipelineLayout,
-    entry: &str,
+    [vertex, fragment]: [&str; 2],
     targets: &[Option<wgpu::ColorTargetState>],
     cull: Option<wgpu::Face>,
 ) -> wgpu::RenderPipeline {
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some(entry),
+        label: Some(fragment),
         layout: Some(layout),
         vertex: wgpu::VertexState {
             module: shader,
-            entry_point: Some("vs_main"),
+            entry_point: Some(vertex),
             compilation_options: Default::default(),
             buffers: &[Some(Vertex::LAYOUT)],
         },
@@ -212,7 +220,7 @@ fn raster_pipeline(
         multisample: Default::default(),
         fragment: Some(wgpu::FragmentState {
             module: shader,
-            entry_point: Some(entry),
+            entry_point: Some(fragment),
             compilation_options: Default::default(),
             targets,
         }),

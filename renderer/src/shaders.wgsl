@@ -15,35 +15,54 @@ struct RasterParams {
 }
 
 @group(0) @binding(0) var<storage, read> cameras: array<Camera>;
-@group(0) @binding(1) var<storage, read> camera_from_part: array<mat4x4<f32>>;
+// Per view and part: clip_from_part, the camera's projection times camera_from_part.
+@group(0) @binding(1) var<storage, read> part_matrices: array<mat4x4<f32>>;
 @group(0) @binding(2) var<uniform> raster: RasterParams;
 
 const DEPTH_UNIT: f32 = 0.00025; // metres per packed depth step: 262 m of range in 20 bits
 const DEPTH_MAX: f32 = 1048575.0;
 
-struct VertexOut {
+struct ScoreVertex {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) @interpolate(flat) part: u32,
+    @location(1) depth: f32,
+}
+
+// instance_index is the view within the submission: view = hypothesis * cameras + camera.
+// The camera's projection is already in the matrix (made on the CPU), and only the depth
+// is interpolated: a software rasteriser does the vertex and triangle set-up work of every
+// view on one thread, and each varying adds to the set-up of every triangle.
+@vertex
+fn vs_score(@location(0) position: vec3<f32>, @location(1) part: u32, @builtin(instance_index) view: u32) -> ScoreVertex {
+    let clip = part_matrices[view * raster.parts + part] * vec4<f32>(position, 1.0);
+    var out: ScoreVertex;
+    out.clip = clip;
+    out.part = part;
+    out.depth = clip.w; // the camera's z: the projection's last row is (0, 0, 1, 0)
+    return out;
+}
+
+struct DisplayVertex {
     @builtin(position) clip: vec4<f32>,
     @location(0) @interpolate(flat) part: u32,
     @location(1) camera_point: vec3<f32>,
 }
 
-// instance_index is the view within the submission: view = hypothesis * cameras + camera.
+// The same clip position as vs_score (the same pixels and depths), and the camera-frame
+// point for the shading, undone from it: x = (clip.x − (2cx/W − 1)·z)·W/(2fx), and so for y.
 @vertex
-fn vs_main(@location(0) position: vec3<f32>, @location(1) part: u32, @builtin(instance_index) view: u32) -> VertexOut {
+fn vs_display(@location(0) position: vec3<f32>, @location(1) part: u32, @builtin(instance_index) view: u32) -> DisplayVertex {
     let cam = cameras[view % raster.cameras];
-    let p = camera_from_part[view * raster.parts + part] * vec4<f32>(position, 1.0);
-    let z = p.z;
-    // OpenCV pinhole u = fx·x/z + cx with the pixel origin at the top-left corner, mapped to
-    // NDC x = 2u/W − 1, y = 1 − 2v/H; written premultiplied by w = z.
-    var out: VertexOut;
-    out.clip = vec4<f32>(
-        2.0 * (cam.fx * p.x + cam.cx * z) / cam.width - z,
-        z - 2.0 * (cam.fy * p.y + cam.cy * z) / cam.height,
-        cam.far * (z - cam.near) / (cam.far - cam.near),
+    let clip = part_matrices[view * raster.parts + part] * vec4<f32>(position, 1.0);
+    let z = clip.w;
+    var out: DisplayVertex;
+    out.clip = clip;
+    out.part = part;
+    out.camera_point = vec3<f32>(
+        (clip.x - (2.0 * cam.cx / cam.width - 1.0) * z) * cam.width / (2.0 * cam.fx),
+        ((1.0 - 2.0 * cam.cy / cam.height) * z - clip.y) * cam.height / (2.0 * cam.fy),
         z,
     );
-    out.part = part;
-    out.camera_point = p.xyz;
     return out;
 }
 
@@ -52,8 +71,8 @@ fn pack(part: u32, depth: f32) -> u32 {
 }
 
 @fragment
-fn fs_packed(in: VertexOut) -> @location(0) u32 {
-    return pack(in.part, in.camera_point.z);
+fn fs_packed(in: ScoreVertex) -> @location(0) u32 {
+    return pack(in.part, in.depth);
 }
 
 struct DisplayOut {
@@ -64,7 +83,7 @@ struct DisplayOut {
 // Lambert with a headlight: the light sits at the camera, so the face normal from screen-space
 // derivatives against the viewing ray gives the shade.
 @fragment
-fn fs_display(in: VertexOut) -> DisplayOut {
+fn fs_display(in: DisplayVertex) -> DisplayOut {
     let normal = normalize(cross(dpdx(in.camera_point), dpdy(in.camera_point)));
     let to_camera = normalize(-in.camera_point);
     let lambert = abs(dot(normal, to_camera));

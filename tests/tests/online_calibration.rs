@@ -126,9 +126,13 @@ fn the_filter_renders_meshes_at_its_share_of_the_scoring_budget() {
     let full = scene.parts.triangles();
     // The bundled arm's 968 triangles are within half of the default budget: untouched.
     let default_budget = scene.profile.scoring_triangles();
-    assert_eq!(triangles(settings().with_scoring_budget(default_budget)), (full, full));
+    assert_eq!(triangles(settings().with_scoring_budget(default_budget, None)), (full, full));
     // Within a budget of 1 200 the filter (at half resolution) gets 600; the refinement all.
-    let (filter, online) = triangles(settings().with_scoring_budget(1200));
+    let (filter, online) = triangles(settings().with_scoring_budget(1200, None));
     assert!(filter <= 600 && filter > 300, "{filter} triangles for the filter's 600");
+    assert_eq!(online, full);
+    // A profile's filter_triangles sets the filter's budget alone.
+    let (filter, online) = triangles(settings().with_scoring_budget(1200, Some(400)));
+    assert!(filter <= 400 && filter > 200, "{filter} triangles for the filter's 400");
     assert_eq!(online, full);
 }

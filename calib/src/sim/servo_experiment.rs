@@ -306,7 +306,7 @@ pub fn run(
         cameras.parts().clone().within_triangle_budget(profile.scoring_triangles()),
         profile.cameras.clone(),
         world.offsets.clone(),
-        calibrator_settings.with_scoring_budget(profile.scoring_triangles()),
+        calibrator_settings.with_scoring_budget(profile.scoring_triangles(), profile.filter_triangles),
     )?;
     warm_up(robot, profile, &pose, &world, &mut cameras, &mut calibrator, s, progress)?;
     // The servo uses the estimate as the calibrator publishes it after each frame.

@@ -53,6 +53,9 @@ pub struct ProfileSpec {
     pub attach: Vec<AttachSpec>,
     /// Triangles at most of the scoring meshes of one arm (all rendered links together).
     pub scoring_triangles: Option<usize>,
+    /// Triangles at most of the particle filter's meshes of one arm (it renders at reduced
+    /// resolution); unset: `scoring_triangles` divided by the filter's downscale.
+    pub filter_triangles: Option<usize>,
     /// The robot's cameras.
     #[serde(default)]
     pub cameras: Vec<CameraSpec>,
@@ -143,6 +146,9 @@ pub struct RobotProfile {
     pub torso: Vec<String>,
     /// Triangles at most of one arm's scoring meshes, if the profile sets a budget.
     pub scoring_triangles: Option<usize>,
+    /// Triangles at most of one arm's meshes for the particle filter, if the profile sets
+    /// a budget.
+    pub filter_triangles: Option<usize>,
 }
 
 impl RobotProfile {
@@ -171,6 +177,7 @@ impl RobotProfile {
             gaze: None,
             torso: Vec::new(),
             scoring_triangles: None,
+            filter_triangles: None,
         }
     }
 
@@ -227,6 +234,14 @@ impl RobotProfile {
             Some(g) => Some(GazeProfile::from_spec(g, robot, &encoders).map_err(in_profile)?),
             None => None,
         };
+        for (key, budget) in
+            [("scoring_triangles", spec.scoring_triangles), ("filter_triangles", spec.filter_triangles)]
+        {
+            if budget == Some(0) {
+                let message = "a triangle budget must be at least 1".into();
+                return Err(in_profile(ModelError::Invalid { key: key.into(), message }));
+            }
+        }
         for (k, joint) in spec.torso.iter().enumerate() {
             robot.variable_index(joint).map_err(arms::at(&format!("torso[{k}]"))).map_err(in_profile)?;
         }
@@ -247,6 +262,7 @@ impl RobotProfile {
             gaze,
             torso: spec.torso.clone(),
             scoring_triangles: spec.scoring_triangles,
+            filter_triangles: spec.filter_triangles,
         };
         for (k, camera) in spec.cameras.iter().enumerate() {
             profile.add_camera(camera, robot).map_err(arms::at(&format!("cameras[{k}]"))).map_err(in_profile)?;

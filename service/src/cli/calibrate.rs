@@ -107,6 +107,11 @@ pub struct CalibrateArgs {
     /// else 3000]
     #[arg(long, value_name = "N")]
     scoring_triangles: Option<usize>,
+    /// Triangles at most of the particle filter's meshes, which it renders at
+    /// 1/--filter-downscale of the resolution [default: the profile's filter_triangles, else
+    /// the scoring budget divided by --filter-downscale]
+    #[arg(long, value_name = "N")]
+    filter_triangles: Option<usize>,
     /// Frames scored together: the newest and the last ones the hand was seen in
     #[arg(long, default_value_t = 4)]
     window: usize,
@@ -185,7 +190,8 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         "scoring meshes"
     );
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
-    let settings = checked_settings(&args)?.with_scoring_budget(budget);
+    let filter_budget = args.filter_triangles.or(set.loaded.profile.filter_triangles);
+    let settings = checked_settings(&args)?.with_scoring_budget(budget, filter_budget);
     let mut calibrator =
         Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
     let mut overlay = match &args.overlay {

@@ -203,6 +203,7 @@ fn info_json(loaded: &LoadedRobot) -> serde_json::Value {
             "port": a.port,
         })).collect::<Vec<_>>(),
         "scoring_triangles": profile.scoring_triangles(),
+        "filter_triangles": profile.filter_triangles,
     })
 }
 

@@ -227,7 +227,7 @@ pub(crate) async fn open_session(
         return Err(invalid("cameras", "the robot profile has no cameras"));
     }
     let (filter, settings) = settings(request.filter.as_ref(), &state.limits, cameras.len())?;
-    let settings = settings.with_scoring_budget(profile.scoring_triangles());
+    let settings = settings.with_scoring_budget(profile.scoring_triangles(), profile.filter_triangles);
     let stored = pb::CreateSessionRequest {
         robot: profile.name.clone(),
         joints: joints.clone(),

@@ -106,14 +106,15 @@ impl Default for CalibratorSettings {
 }
 
 impl CalibratorSettings {
-    /// These settings for scoring meshes of at most `scoring_triangles`: the filter's
-    /// meshes get 1/`filter_downscale` of that. A filter pixel is `filter_downscale` times
-    /// as wide, and a simplified smooth surface's error falls about as its triangles grow,
-    /// so its outline is about as far off in the filter's pixels as the full budget's is in
-    /// the cameras'. The refinement keeps the full budget. Meshes already within it (the
-    /// bundled robot's 968 triangles) are not touched.
-    pub fn with_scoring_budget(self, scoring_triangles: usize) -> CalibratorSettings {
-        let filter_triangles = scoring_triangles / self.filter_downscale.max(1) as usize;
+    /// These settings for scoring meshes of at most `scoring_triangles`, and the filter's
+    /// meshes at most `filter_triangles` (a profile's `filter_triangles`). Unset, the
+    /// filter gets 1/`filter_downscale` of the scoring budget: a filter pixel is
+    /// `filter_downscale` times as wide, and a simplified smooth surface's error falls
+    /// about as its triangles grow, so its outline is about as far off in the filter's
+    /// pixels as the full budget's is in the cameras'. The refinement keeps the full
+    /// budget. Meshes already within it (the bundled robot's 968 triangles) are not touched.
+    pub fn with_scoring_budget(self, scoring_triangles: usize, filter_triangles: Option<usize>) -> CalibratorSettings {
+        let filter_triangles = filter_triangles.unwrap_or(scoring_triangles / self.filter_downscale.max(1) as usize);
         CalibratorSettings { filter_triangles: Some(filter_triangles.max(1)), ..self }
     }
 }
