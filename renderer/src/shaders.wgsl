@@ -108,7 +108,7 @@ struct ScoreParams {
 
 // The tiles copied out of the atlas, one after the other: on software rasterisers plain
 // buffer loads are several times cheaper than texel fetches.
-// Read four pixels at a time: most of a tile is background, and one load then skips four.
+// Read four pixels at a time.
 @group(0) @binding(0) var<storage, read> tiles: array<vec4<u32>>;
 // One distance image per camera, row-major, one after the other.
 @group(0) @binding(1) var<storage, read> distances: array<f32>;
@@ -121,91 +121,115 @@ struct ScoreParams {
 const WORKGROUP: u32 = 64u;
 var<workgroup> partial: array<vec4<f32>, 64>;
 
-// The near side of an outline: a covered pixel whose 4-neighbour is background (silhouette)
-// or belongs to another part lying more than depth_jump behind it (occlusion boundary).
-fn edge_against(center: u32, neighbour: u32) -> bool {
-    if (neighbour == 0u) {
-        return true;
-    }
-    let other_part = (center >> 20u) != (neighbour >> 20u);
-    return other_part && (neighbour & 0xFFFFFu) > (center & 0xFFFFFu) + score.depth_jump;
+// The near side of an outline, for four pixels `center` against their 4-neighbours
+// `neighbour`: a covered pixel whose neighbour is background (silhouette) or belongs to
+// another part lying more than depth_jump behind it (occlusion boundary). A pixel is also
+// the far side of an outline when its neighbour is the near side against it: an outline
+// runs between two pixel centres, and an edge detector puts it on whichever pixel the real
+// edge is nearer; counting only the near side would score every outline half a pixel inside
+// itself, and the fit would grow the model to make up for it. So each side weighs a half.
+fn near_side(center: vec4<u32>, neighbour: vec4<u32>) -> vec4<bool> {
+    let covered = center != vec4<u32>(0u);
+    let background = neighbour == vec4<u32>(0u);
+    let other_part = (center >> vec4<u32>(20u)) != (neighbour >> vec4<u32>(20u));
+    let behind = (neighbour & vec4<u32>(0xFFFFFu)) > (center & vec4<u32>(0xFFFFFu)) + vec4<u32>(score.depth_jump);
+    return covered & (background | (other_part & behind));
 }
 
-// How much of the pixel's edge term an outline next to it carries: a half for the near side
-// and a half for the far side (the background, or the part behind). An outline runs between
-// two pixel centres, and an edge detector puts it on whichever pixel the real edge is
-// nearer; counting only the near side would score every outline half a pixel inside
-// itself, and the fit would grow the model to make up for it.
-fn side_weight(center: u32, neighbour: u32) -> vec2<f32> {
-    var w = vec2<f32>(0.0, 0.0);
-    if (center != 0u && edge_against(center, neighbour)) {
-        w.x = 0.5;
-    }
-    if (neighbour != 0u && edge_against(neighbour, center)) {
-        w.y = 0.5;
-    }
-    return w;
+// Four pixels of a row and the pixel left and right of them (0 beyond the buffer's row).
+struct Row {
+    pixels: vec4<u32>,
+    left: u32,
+    right: u32,
 }
 
-// (w·D inside the image, w, w inside the image, 0) for the pixel at (x, y), w its edge
-// weight in {0, ½, 1}.
-// Neighbours outside the tile are not background: the tile's border is no edge.
-fn pixel_score(center: u32, left: u32, right: u32, up: u32, down: u32, x: u32, y: u32, layer: u32) -> vec4<f32> {
-    if (x >= score.tile_width) {
-        return vec4<f32>(0.0);
-    }
-    var sides = vec2<f32>(0.0, 0.0);
-    if (x > 0u) { sides = max(sides, side_weight(center, left)); }
-    if (x + 1u < score.tile_width) { sides = max(sides, side_weight(center, right)); }
-    if (y > 0u) { sides = max(sides, side_weight(center, up)); }
-    if (y + 1u < score.tile_height) { sides = max(sides, side_weight(center, down)); }
-    let weight = sides.x + sides.y;
-    if (weight == 0.0) {
-        return vec4<f32>(0.0);
-    }
-    let m = score.margin;
-    let inside = x >= m && y >= m && x + m < score.tile_width && y + m < score.tile_height;
-    let d = distances[(layer * score.tile_height + y) * score.tile_width + x];
-    return vec4<f32>(select(0.0, weight * d, inside), weight, select(0.0, weight, inside), 0.0);
+fn load_row(base: u32, y: u32, k: u32) -> Row {
+    let at = base + y * score.row_pitch + k;
+    var row = Row(tiles[at], 0u, 0u);
+    if (k > 0u) { row.left = tiles[at - 1u].w; }
+    if (k + 1u < score.row_pitch) { row.right = tiles[at + 1u].x; }
+    return row;
 }
 
-// One workgroup per view: Σ E·D and Σ E over the tile, reduced in workgroup memory.
+// One workgroup per view: Σ w·D, Σ w and Σ w inside the image over the tile, w each
+// pixel's edge weight in {0, ½, 1}, reduced in workgroup memory.
+//
+// Each lane walks down a band of rows, four pixels wide, keeping the row above and the
+// outline pairs with it from the step before: each row is read once, and each pair of
+// neighbours is compared once for both of its pixels. Software rasterisers run the lanes
+// in SIMD with masks, so every lane costs the whole loop body whatever it finds; the work
+// is in the body, not in branches around it.
 @compute @workgroup_size(64)
 fn cs_score(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
     let view = group.x;
     let base = view * score.tile_stride;
-    let pitch = score.row_pitch;
     let layer = view % score.cameras;
     let w = score.tile_width;
     let h = score.tile_height;
+    let m = score.margin;
     let rect = rects[view];
+    // Eight bands of rows (lane / 8) by eight columns of four-pixel blocks (lane % 8), so
+    // that neighbouring lanes read neighbouring memory and no lane divides (integer
+    // division is scalar on SIMD software rasterisers).
+    let band = (rect.w - min(rect.y, rect.w) + 7u) >> 3u;
+    let y0 = rect.y + (lane >> 3u) * band;
+    let y1 = min(y0 + band, rect.w);
     var acc = vec4<f32>(0.0);
-    // Lanes walk along the rows of the view's rectangle, four pixels each: neighbouring
-    // lanes read neighbouring memory and no lane divides (integer division is scalar on
-    // SIMD software rasterisers).
-    for (var y = rect.y + (lane >> 3u); y < rect.w; y += 8u) {
-        for (var k = rect.x / 4u + (lane & 7u); k < (rect.z + 3u) / 4u; k += 8u) {
-            let at = base + y * pitch + k;
-            let centers = tiles[at];
-            var up = vec4<u32>(0u);
-            var down = vec4<u32>(0u);
-            if (y > 0u) { up = tiles[at - pitch]; }
-            if (y + 1u < h) { down = tiles[at + pitch]; }
-            var left = 0u;
-            var right = 0u;
-            if (k > 0u) { left = tiles[at - 1u].w; }
-            if (k + 1u < pitch) { right = tiles[at + 1u].x; }
-            // Background with no model next to it: no edge.
-            if (all((centers | up | down) == vec4<u32>(0u)) && (left | right) == 0u) {
-                continue;
+    for (var k = rect.x / 4u + (lane & 7u); k < (rect.z + 3u) / 4u; k += 8u) {
+        if (y0 >= y1) {
+            break;
+        }
+        let x = 4u * k;
+        let xs = vec4<u32>(x, x + 1u, x + 2u, x + 3u);
+        let in_tile = xs < vec4<u32>(w);
+        // Neighbours outside the tile are not background: the tile's border is no edge.
+        let has_left = xs > vec4<u32>(0u);
+        let has_right = xs + vec4<u32>(1u) < vec4<u32>(w);
+        let inside_x = (xs >= vec4<u32>(m)) & (xs + vec4<u32>(m) < vec4<u32>(w));
+        var row = load_row(base, y0, k);
+        // This row's near and far sides against the row above.
+        var near_up = vec4<bool>(false);
+        var far_up = vec4<bool>(false);
+        if (y0 > 0u) {
+            let above = tiles[base + (y0 - 1u) * score.row_pitch + k];
+            near_up = near_side(row.pixels, above);
+            far_up = near_side(above, row.pixels);
+        }
+        for (var y = y0; y < y1; y++) {
+            let c = row.pixels;
+            var below = Row(vec4<u32>(0u), 0u, 0u);
+            var near_down = vec4<bool>(false);
+            var far_down = vec4<bool>(false);
+            if (y + 1u < h) {
+                below = load_row(base, y + 1u, k);
+                near_down = near_side(c, below.pixels);
+                far_down = near_side(below.pixels, c);
             }
-            // Each pixel against its left, right, upper and lower neighbour, written out four
-            // times: indexing vectors by a loop variable spills them to memory on llvmpipe.
-            let x = 4u * k;
-            acc += pixel_score(centers.x, left, centers.y, up.x, down.x, x, y, layer);
-            acc += pixel_score(centers.y, centers.x, centers.z, up.y, down.y, x + 1u, y, layer);
-            acc += pixel_score(centers.z, centers.y, centers.w, up.z, down.z, x + 2u, y, layer);
-            acc += pixel_score(centers.w, centers.z, right, up.w, down.w, x + 3u, y, layer);
+            // c[i] against c[i − 1] and against c[i + 1]; each pair once for both pixels.
+            let against_left = near_side(c, vec4<u32>(row.left, c.x, c.y, c.z));
+            let against_right = near_side(c, vec4<u32>(c.y, c.z, c.w, row.right));
+            let left_edge = near_side(vec4<u32>(row.left), vec4<u32>(c.x)).x;
+            let right_edge = near_side(vec4<u32>(row.right), vec4<u32>(c.w)).x;
+            let far_left = vec4<bool>(left_edge, against_right.x, against_right.y, against_right.z);
+            let far_right = vec4<bool>(against_left.y, against_left.z, against_left.w, right_edge);
+            let near = (against_left & has_left) | (against_right & has_right) | near_up | near_down;
+            let far = (far_left & has_left) | (far_right & has_right) | far_up | far_down;
+            let weight = select(vec4<f32>(0.0), vec4<f32>(0.5), near & in_tile)
+                + select(vec4<f32>(0.0), vec4<f32>(0.5), far & in_tile);
+            let inside = inside_x & vec4<bool>(y >= m && y + m < h);
+            let at = (layer * h + y) * w;
+            let d = vec4<f32>(
+                distances[at + min(xs.x, w - 1u)],
+                distances[at + min(xs.y, w - 1u)],
+                distances[at + min(xs.z, w - 1u)],
+                distances[at + min(xs.w, w - 1u)],
+            );
+            let weight_inside = select(vec4<f32>(0.0), weight, inside);
+            let ones = vec4<f32>(1.0);
+            acc += vec4<f32>(dot(weight_inside, d), dot(weight, ones), dot(weight_inside, ones), 0.0);
+            row = below;
+            near_up = far_down;
+            far_up = near_down;
         }
     }
     partial[lane] = acc;

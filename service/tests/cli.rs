@@ -652,6 +652,14 @@ fn profile_check_gathers_the_problems_of_many_keys_and_names_the_line_of_a_parse
         assert!(report.lines().any(|l| l.starts_with(expected)), "missing {expected:?} in\n{report}");
     }
 
+    std::fs::write(&profile, format!("filter_triangles = 0\n{text}")).expect("written");
+    let output = profile_check(&bundled("robot.urdf"), &profile);
+    let report = all_output(&output);
+    assert!(
+        !output.status.success() && report.contains("filter_triangles: a triangle budget must be at least 1"),
+        "{report}"
+    );
+
     let unquoted = text.replacen("hand = \"r_hand\"", "hand = r_hand", 1);
     let line = 1 + unquoted.lines().position(|l| l == "hand = r_hand").expect("edited line");
     std::fs::write(&profile, unquoted).expect("written");
