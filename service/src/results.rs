@@ -81,9 +81,14 @@ pub struct CalibrationSettingsReport {
     pub window_spacing: usize,
     /// The filter scores at 1/this of the cameras' resolution.
     pub filter_downscale: u32,
-    /// Kept frames scored per online generation (0: no online refinement).
+    /// Kept frames scored per online generation once narrowed (0: no online refinement).
     pub online_frames: usize,
     pub online_population: usize,
+    /// The same while the online search is wide.
+    #[serde(default)]
+    pub online_frames_wide: usize,
+    #[serde(default)]
+    pub online_population_wide: usize,
 }
 
 /// The online refinement's state after the last frame.

@@ -3,8 +3,9 @@
 //! frames simulated as `simulate` makes them. CI-sized: 16 frames, 48 particles. So few
 //! leave both estimates far from the truth, and where each ends depends on the rounding of
 //! every score; so the first check runs three filter seeds (3, 4, 5: the filter ends 14.1°,
-//! 23.1° and 15.9° from the truth, the published estimate 8.6°, 6.6° and 11.0°; six seeds
-//! gave published ÷ filter 0.28–0.69).
+//! 23.1° and 15.9° from the truth, the published estimate 5.9°, 17.9° and 11.6°, a mean
+//! ratio of 0.64). While its search is wide, the refinement scores 12 candidates on 4
+//! frames, two candidates in each hypothesis's 8 frame slots.
 //!
 //! - the published (refined) estimate must end closer to the truth than the filter's on
 //!   every seed, and at most 0.7 of the filter's distance on average;
@@ -56,7 +57,15 @@ fn settings() -> CalibratorSettings {
         window_spacing: 1,
         coarse_frames: 6,
         keep_every: 1,
-        online: OnlineConfig { frames: 6, min_frames: 4, population: 12, seed: 5, ..Default::default() },
+        online: OnlineConfig {
+            frames: 8,
+            frames_wide: 4,
+            min_frames: 4,
+            population: 6,
+            population_wide: 12,
+            seed: 5,
+            ..Default::default()
+        },
         ..Default::default()
     }
 }

@@ -23,15 +23,29 @@ use crate::settings::first_not_positive;
 /// Settings of the online refinement.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct OnlineConfig {
-    /// Kept frames scored per generation, spread over all the kept frames (0: no online
-    /// refinement; the filter's estimate is published).
+    /// Kept frames scored per generation once the search has narrowed to
+    /// `narrow_step_deg`, spread over all the kept frames (0: no online refinement; the
+    /// filter's estimate is published). The renderer has this many frame slots.
     pub frames: usize,
+    /// Kept frames scored per generation while the search is wider (at most `frames`).
+    /// A generation whose frames fill only a part of the slots scores several candidates
+    /// per hypothesis, one on each part, so it costs what its candidates × frames do.
+    pub frames_wide: usize,
     /// The refinement starts once this many frames are kept: fitted to fewer, the search
     /// would narrow down on what one or two poses show before the others are seen, and
     /// until then the filter's estimate is published.
     pub min_frames: usize,
-    /// CMA-ES candidates per generation.
+    /// CMA-ES candidates per generation once the search has narrowed.
     pub population: usize,
+    /// CMA-ES candidates per generation while the search is wider.
+    ///
+    /// Why two layouts: while the search is wide, a larger population finds the basin
+    /// (with 8 candidates a set with offsets of up to 15° ended 2.8° off); once it has
+    /// narrowed, what is left is to follow a long, shallow valley floor, and there the
+    /// noise of fitting a dozen frames rather than all of them is what stops it short:
+    /// measured on the bundled robot, 8 candidates on 24 frames against 16 on 12 (the same
+    /// cost) took the hardest sets from 0.50° to 0.29–0.39° median error.
+    pub population_wide: usize,
     /// Generations per used frame once the search has narrowed to `narrow_step_deg`.
     pub generations_per_frame: usize,
     /// Generations per used frame while the search is wider than `narrow_step_deg`: the
@@ -50,6 +64,19 @@ pub struct OnlineConfig {
     /// A candidate that shows fewer than this fraction of the generation's median edge
     /// pixels is charged for the missing ones (see [`charged_mean`]).
     pub missing_edge_fraction: f64,
+    /// The published offsets are the mean of the search's best over this many of the last
+    /// used frames (1: the last best alone), counting only frames whose search step was at
+    /// most `average_step_deg`. Why: once the search has found the valley, each frame's best
+    /// of a few candidates on a sample of the frames is the minimum plus the noise of the
+    /// sample and of the pixel-rough score; averaging the last bests removes much of that
+    /// noise, as averaging the iterates of a stochastic descent does. Measured on the 28
+    /// benchmark sets (bundled right and left arm, pyCub, iCubGenova04) from their
+    /// published histories, with 16 candidates on 12 fixed frames: the worst median joint
+    /// error fell from 0.56° (the last best) to 0.48° (10 frames).
+    pub average_frames: usize,
+    /// The search step (degrees) at or below which a frame's best joins the average; a
+    /// wider step empties it, so the average never mixes a wide search's far-apart bests.
+    pub average_step_deg: f64,
     /// Offsets are kept within ± this (degrees).
     pub max_offset_deg: f64,
     /// Seed of the search's random draws.
@@ -59,15 +86,19 @@ pub struct OnlineConfig {
 impl Default for OnlineConfig {
     fn default() -> Self {
         OnlineConfig {
-            frames: 12,
+            frames: 24,
+            frames_wide: 12,
             min_frames: 6,
-            population: 16,
+            population: 8,
+            population_wide: 16,
             generations_per_frame: 1,
             generations_per_frame_wide: 3,
             narrow_step_deg: 0.5,
             initial_step_deg: 10.0,
             min_step_deg: 0.05,
             missing_edge_fraction: super::DEFAULT_MISSING_EDGE_FRACTION,
+            average_frames: 10,
+            average_step_deg: 1.0,
             max_offset_deg: 30.0,
             seed: 1,
         }
@@ -75,21 +106,37 @@ impl Default for OnlineConfig {
 }
 
 impl OnlineConfig {
+    /// Hypotheses a generation renders at most: each renders `frames` frame slots.
+    pub fn hypotheses_per_generation(&self) -> usize {
+        let per_hypothesis = self.frames / self.frames_wide.clamp(1, self.frames.max(1));
+        self.population.max(self.population_wide.div_ceil(per_hypothesis.max(1)))
+    }
+
     /// Fails with the name of the first setting that cannot work.
     pub fn check(&self) -> Result<(), FilterError> {
         let positive = [
             ("initial_step_deg", self.initial_step_deg),
             ("min_step_deg", self.min_step_deg),
             ("narrow_step_deg", self.narrow_step_deg),
+            ("average_step_deg", self.average_step_deg),
             ("max_offset_deg", self.max_offset_deg),
         ];
         if let Some(problem) = first_not_positive(&positive) {
             return Err(FilterError::Config(format!("online refinement: {problem}")));
         }
-        if self.frames > 0 && (self.population < 4 || self.generations_per_frame == 0) {
+        if self.frames > 0 && self.average_frames == 0 {
+            return Err(FilterError::Config("online refinement: average_frames must be at least 1, got 0".into()));
+        }
+        if self.frames > 0 && (self.population < 4 || self.population_wide < 4 || self.generations_per_frame == 0) {
             return Err(FilterError::Config(format!(
-                "online refinement: population must be at least 4 and generations_per_frame at least 1, got {} and {}",
-                self.population, self.generations_per_frame
+                "online refinement: population and population_wide must be at least 4 and generations_per_frame at least 1, got {}, {} and {}",
+                self.population, self.population_wide, self.generations_per_frame
+            )));
+        }
+        if self.frames > 0 && !(1..=self.frames).contains(&self.frames_wide) {
+            return Err(FilterError::Config(format!(
+                "online refinement: frames_wide must be 1 to frames ({}), got {}",
+                self.frames, self.frames_wide
             )));
         }
         if !(0.0..=1.0).contains(&self.missing_edge_fraction) {
@@ -105,10 +152,14 @@ impl OnlineConfig {
 /// The online refinement's estimate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OnlineEstimate {
-    /// The offsets (radians), one per calibrated joint.
+    /// The offsets (radians), one per calibrated joint: the mean of the search's best over
+    /// the last `averaged` used frames (see [`OnlineConfig::average_frames`]).
     pub offsets: Vec<f64>,
-    /// Their charged d̄ over the frames of the last generation (pixels).
+    /// The charged d̄ of the last generation's best over its frames (pixels).
     pub chamfer_px: f64,
+    /// Used frames whose search's best `offsets` averages (1: the last best alone).
+    #[serde(default = "one")]
+    pub averaged: usize,
     /// Frames the last generation scored.
     pub frames: usize,
     /// Generations run so far.
@@ -119,21 +170,74 @@ pub struct OnlineEstimate {
     pub spread: Vec<f64>,
 }
 
-/// The online refinement's state: the CMA-ES run and the estimate it publishes.
+fn one() -> usize {
+    1
+}
+
+/// The online refinement's state: the CMA-ES run, its best so far and the estimate it publishes.
 #[derive(Debug, Clone)]
 pub struct OnlineRefiner {
     config: OnlineConfig,
     cma: Option<Cma>,
+    /// The search's best in its last generation, which competes in the next.
+    best: Option<OnlineEstimate>,
+    /// The search's best after each of the last used frames that join the average, oldest first.
+    recent: Vec<Vec<f64>>,
+    /// The search has narrowed: it runs with `population` on `frames` frames from here.
+    narrowed: bool,
+    /// What is published: `best` with the mean of `recent` as its offsets.
     estimate: Option<OnlineEstimate>,
 }
 
-/// Indices of `count` of `n` frames spread evenly from the first to the last (all of them
-/// when `n` ≤ `count`).
-fn spread_indices(n: usize, count: usize) -> Vec<usize> {
-    if n <= count || count < 2 {
-        return (0..n.min(count.max(1))).collect();
+/// Indices of `count` of `n` frames spread evenly over them, one in each of `count` equal
+/// stretches, at a place within the stretches that moves with `turn` (all of them when
+/// `n` ≤ `count`). Why it moves: over successive turns every kept frame is scored, so the
+/// averaged estimate fits all of them, not the same dozen every time.
+fn spread_indices(n: usize, count: usize, turn: usize) -> Vec<usize> {
+    if n <= count {
+        return (0..n).collect();
     }
-    (0..count).map(|i| i * (n - 1) / (count - 1)).collect()
+    // The golden ratio's fraction: successive turns fill the stretches evenly.
+    let phase = (turn as f64 * 0.618_033_988_749_895).fract();
+    (0..count).map(|i| (((i as f64 + phase) * n as f64 / count as f64) as usize).min(n - 1)).collect()
+}
+
+/// How a generation's candidates share the renderer's frame slots: each hypothesis holds
+/// `per_hypothesis` runs of the `used` chosen frames, one candidate on each run; slots
+/// beyond the runs repeat the last frame and are left out of the sums.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Packing {
+    slots: usize,
+    used: usize,
+    per_hypothesis: usize,
+}
+
+impl Packing {
+    /// `used` (1 to `slots`) frames in `slots` slots.
+    fn new(slots: usize, used: usize) -> Packing {
+        Packing { slots, used, per_hypothesis: slots / used }
+    }
+
+    /// The chosen frame (index into the chosen frames) of slot `s`.
+    fn frame(&self, s: usize) -> usize {
+        if s < self.per_hypothesis * self.used { s % self.used } else { self.used - 1 }
+    }
+
+    /// Hypotheses that hold `lambda` candidates.
+    fn hypotheses(&self, lambda: usize) -> usize {
+        lambda.div_ceil(self.per_hypothesis)
+    }
+
+    /// The candidate (of `lambda`) slot `s` of hypothesis `h` scores; spare slots repeat one.
+    fn candidate(&self, h: usize, s: usize, lambda: usize) -> usize {
+        (h * self.per_hypothesis + (s / self.used).min(self.per_hypothesis - 1)).min(lambda - 1)
+    }
+
+    /// The slots (into all hypotheses' slots, hypothesis-major) whose sums make candidate `c`'s.
+    fn slots_of(&self, c: usize) -> std::ops::Range<usize> {
+        let (h, run) = (c / self.per_hypothesis, c % self.per_hypothesis);
+        h * self.slots + run * self.used..h * self.slots + (run + 1) * self.used
+    }
 }
 
 /// The online refinement's state between frames, for saving and restoring it bit for bit.
@@ -141,14 +245,20 @@ fn spread_indices(n: usize, count: usize) -> Vec<usize> {
 pub struct OnlineSnapshot {
     /// The search (none before it started).
     pub search: Option<CmaSnapshot>,
-    /// The estimate published (none before the first generation).
+    /// The search's best in its last generation (none before the first generation).
     pub estimate: Option<OnlineEstimate>,
+    /// The search's bests the published estimate averages, oldest first.
+    #[serde(default)]
+    pub recent: Vec<Vec<f64>>,
+    /// The search has narrowed and runs with `population` on `frames` frames.
+    #[serde(default)]
+    pub narrowed: bool,
 }
 
-/// The CMA-ES settings of the search.
-fn cma_config(config: &OnlineConfig) -> CmaConfig {
+/// The CMA-ES settings of the search, narrowed or wide.
+fn cma_config(config: &OnlineConfig, narrowed: bool) -> CmaConfig {
     CmaConfig {
-        population: config.population,
+        population: if narrowed { config.population } else { config.population_wide },
         initial_sigma: config.initial_step_deg.to_radians(),
         min_sigma: 0.0,
         generations: usize::MAX,
@@ -160,33 +270,44 @@ fn cma_config(config: &OnlineConfig) -> CmaConfig {
 impl OnlineRefiner {
     /// The state, for saving.
     pub fn snapshot(&self) -> OnlineSnapshot {
-        OnlineSnapshot { search: self.cma.as_ref().map(Cma::snapshot), estimate: self.estimate.clone() }
+        OnlineSnapshot {
+            search: self.cma.as_ref().map(Cma::snapshot),
+            estimate: self.best.clone(),
+            recent: self.recent.clone(),
+            narrowed: self.narrowed,
+        }
     }
 
     /// Goes on from a saved state of a refinement with these settings over `joints` joints.
     pub fn restore(&mut self, snapshot: OnlineSnapshot, joints: usize) -> Result<(), FilterError> {
         let cma = match &snapshot.search {
             Some(search) => Some(
-                Cma::restore(&cma_config(&self.config), search)
+                Cma::restore(&cma_config(&self.config, snapshot.narrowed), search)
                     .filter(|c| c.mean().len() == joints)
                     .ok_or_else(|| FilterError::Input("the saved online refinement does not fit the session".into()))?,
             ),
             None => None,
         };
-        if let Some(e) = &snapshot.estimate
-            && (e.offsets.len() != joints || e.offsets.iter().any(|v| !v.is_finite()))
+        let fits = |offsets: &[f64]| offsets.len() == joints && offsets.iter().all(|v| v.is_finite());
+        if snapshot.estimate.as_ref().is_some_and(|e| !fits(&e.offsets))
+            || !snapshot.recent.iter().all(|r| fits(r))
+            || snapshot.recent.len() > self.config.average_frames
+            || (snapshot.estimate.is_none() && !snapshot.recent.is_empty())
         {
             return Err(FilterError::Input("the saved online estimate does not fit the session".into()));
         }
         self.cma = cma;
-        self.estimate = snapshot.estimate;
+        self.best = snapshot.estimate;
+        self.recent = snapshot.recent;
+        self.narrowed = snapshot.narrowed;
+        self.estimate = self.published();
         Ok(())
     }
 
     /// A refinement that has not started: it starts on the first frame kept.
     pub fn new(config: OnlineConfig) -> Result<OnlineRefiner, FilterError> {
         config.check()?;
-        Ok(OnlineRefiner { config, cma: None, estimate: None })
+        Ok(OnlineRefiner { config, cma: None, best: None, recent: Vec::new(), narrowed: false, estimate: None })
     }
 
     /// The settings.
@@ -202,7 +323,22 @@ impl OnlineRefiner {
     /// Starts again: the search and its estimate are dropped.
     pub fn reset(&mut self) {
         self.cma = None;
+        self.best = None;
+        self.recent.clear();
+        self.narrowed = false;
         self.estimate = None;
+    }
+
+    /// The estimate to publish: the search's best with the mean of the recent bests as its
+    /// offsets (the best alone while none is recent).
+    fn published(&self) -> Option<OnlineEstimate> {
+        let best = self.best.as_ref()?;
+        if self.recent.is_empty() {
+            return Some(OnlineEstimate { averaged: 1, ..best.clone() });
+        }
+        let n = self.recent.len() as f64;
+        let offsets = (0..best.offsets.len()).map(|k| self.recent.iter().map(|r| r[k]).sum::<f64>() / n).collect();
+        Some(OnlineEstimate { offsets, averaged: self.recent.len(), ..best.clone() })
     }
 
     /// Runs this frame's generations over `kept` (the calibrator's kept frames) with the
@@ -225,18 +361,13 @@ impl OnlineRefiner {
         if config.frames == 0 || kept.len() < config.min_frames.max(1) {
             return Ok(());
         }
-        let chosen: Vec<&WindowFrame> =
-            spread_indices(kept.len(), config.frames).into_iter().map(|i| &kept[i]).collect();
-        // Every slot of the renderer gets a frame; slots beyond the chosen frames repeat the
-        // last and are left out of the sums.
-        let slots: Vec<&WindowFrame> = (0..config.frames).map(|i| chosen[i.min(chosen.len() - 1)]).collect();
-        let distances: Vec<DistanceImage> =
-            slots.iter().flat_map(|f| f.distances.iter().map(|d| d.clone().truncated(cap as f32))).collect();
-        scorer.set_distance_images(&distances)?;
-        let cma = self.cma.get_or_insert_with(|| Cma::new(filter_offsets, &cma_config(&config)));
         let j = filter_offsets.len();
-        let used = chosen.len();
-        let mut per_frame = Vec::new();
+        let slots = config.frames;
+        let turn = self.best.as_ref().map_or(0, |e| e.generations);
+        let cma = self.cma.get_or_insert_with(|| Cma::new(filter_offsets, &cma_config(&config, false)));
+        // The frames of the slots' distance images (indices into `kept`), as last set.
+        let mut layout: Vec<usize> = Vec::new();
+        let (mut slot_offsets, mut per_slot, mut slot_frames) = (Vec::new(), Vec::new(), Vec::new());
         let most = config.generations_per_frame.max(config.generations_per_frame_wide);
         for generation in 0..most {
             let narrow = cma.sigma().to_degrees() <= config.narrow_step_deg;
@@ -244,33 +375,72 @@ impl OnlineRefiner {
             {
                 break;
             }
+            if narrow && !self.narrowed {
+                // From here on the narrow layout: the same search with its own population.
+                self.narrowed = true;
+                *cma = Cma::restore(&cma_config(&config, true), &cma.snapshot())
+                    .ok_or_else(|| FilterError::Input("the online search's state is not finite".into()))?;
+            }
+            let count = if self.narrowed { slots } else { config.frames_wide.min(slots) };
+            let chosen = spread_indices(kept.len(), count, turn);
+            let used = chosen.len();
+            let packing = Packing::new(slots, used);
+            let wanted: Vec<usize> = (0..slots).map(|s| chosen[packing.frame(s)]).collect();
+            if wanted != layout {
+                slot_frames = wanted.iter().map(|&k| &kept[k]).collect::<Vec<&WindowFrame>>();
+                let distances: Vec<DistanceImage> = slot_frames
+                    .iter()
+                    .flat_map(|f| f.distances.iter().map(|d| d.clone().truncated(cap as f32)))
+                    .collect();
+                scorer.set_distance_images(&distances)?;
+                layout = wanted;
+            }
             let lambda = cma.ask().len() / j;
             // The estimate so far and the filter's compete in every generation, and pull the
             // search toward them when they win.
             cma.inject(lambda - 1, filter_offsets);
-            if let Some(e) = &self.estimate {
+            if let Some(e) = &self.best {
                 cma.inject(lambda - 2, &e.offsets);
             }
             let candidates = cma.candidates().to_vec();
-            per_frame.resize(lambda * slots.len(), ChamferSum::default());
-            scoring.score(scorer, parts, offsets, &slots, &candidates, &mut per_frame)?;
+            let hypotheses = packing.hypotheses(lambda);
+            slot_offsets.clear();
+            for h in 0..hypotheses {
+                for s in 0..slots {
+                    let c = packing.candidate(h, s, lambda);
+                    slot_offsets.extend_from_slice(&candidates[c * j..(c + 1) * j]);
+                }
+            }
+            per_slot.resize(hypotheses * slots, ChamferSum::default());
+            scoring.score_slots(scorer, parts, offsets, &slot_frames, &slot_offsets, &mut per_slot)?;
             let sums: Vec<ChamferSum> =
-                per_frame.chunks_exact(slots.len()).map(|frames| ChamferSum::total(&frames[..used])).collect();
+                (0..lambda).map(|c| ChamferSum::total(&per_slot[packing.slots_of(c)])).collect();
             let typical = typical_counts(&sums);
             let values: Vec<f64> =
                 sums.iter().map(|s| charged_mean(s, typical, cap, config.missing_edge_fraction)).collect();
             let best = cma.tell(&values);
             cma.hold_sigma_at_least(config.min_step_deg.to_radians());
-            let generations = self.estimate.as_ref().map_or(0, |e| e.generations) + 1;
-            self.estimate = Some(OnlineEstimate {
+            let generations = self.best.as_ref().map_or(0, |e| e.generations) + 1;
+            self.best = Some(OnlineEstimate {
                 offsets: candidates[best * j..(best + 1) * j].to_vec(),
                 chamfer_px: values[best],
+                averaged: 1,
                 frames: used,
                 generations,
                 step_deg: cma.sigma().to_degrees(),
                 spread: cma.spread(),
             });
         }
+        if let Some(best) = &self.best {
+            if best.step_deg <= config.average_step_deg {
+                self.recent.push(best.offsets.clone());
+                let over = self.recent.len().saturating_sub(config.average_frames);
+                self.recent.drain(..over);
+            } else {
+                self.recent.clear();
+            }
+        }
+        self.estimate = self.published();
         Ok(())
     }
 }
@@ -280,10 +450,42 @@ mod tests {
     use super::*;
 
     #[test]
-    fn frames_are_spread_from_the_first_to_the_last() {
-        assert_eq!(spread_indices(5, 12), vec![0, 1, 2, 3, 4]);
-        assert_eq!(spread_indices(40, 4), vec![0, 13, 26, 39]);
-        assert_eq!(spread_indices(13, 12).len(), 12);
+    fn frames_are_spread_over_all_kept_frames_in_turn() {
+        assert_eq!(spread_indices(5, 12, 7), vec![0, 1, 2, 3, 4]);
+        assert_eq!(spread_indices(40, 4, 0), vec![0, 10, 20, 30]);
+        assert_eq!(spread_indices(13, 12, 3).len(), 12);
+        // Over turns, every frame is scored, each turn one from each stretch.
+        let mut seen = vec![false; 40];
+        for turn in 0..30 {
+            let chosen = spread_indices(40, 4, turn);
+            assert!(chosen.iter().enumerate().all(|(i, &k)| k / 10 == i), "turn {turn}: {chosen:?}");
+            chosen.iter().for_each(|&k| seen[k] = true);
+        }
+        assert!(seen.iter().all(|&s| s), "every frame is scored over 30 turns");
+    }
+
+    #[test]
+    fn each_candidate_is_scored_once_on_every_chosen_frame() {
+        for (slots, used, lambda) in [(24, 12, 16), (24, 7, 16), (24, 24, 8), (6, 4, 12), (5, 5, 4)] {
+            let packing = Packing::new(slots, used);
+            let hypotheses = packing.hypotheses(lambda);
+            for c in 0..lambda {
+                let range = packing.slots_of(c);
+                assert!(
+                    range.end <= hypotheses * slots,
+                    "{slots} slots, {used} frames: candidate {c} beyond the slots"
+                );
+                let frames: Vec<usize> = range
+                    .clone()
+                    .map(|k| {
+                        let (h, s) = (k / slots, k % slots);
+                        assert_eq!(packing.candidate(h, s, lambda), c, "{slots} slots, {used} frames, slot {k}");
+                        packing.frame(s)
+                    })
+                    .collect();
+                assert_eq!(frames, (0..used).collect::<Vec<_>>(), "{slots} slots, {used} frames, candidate {c}");
+            }
+        }
         assert!(OnlineConfig { population: 1, ..OnlineConfig::default() }.check().is_err());
     }
 }

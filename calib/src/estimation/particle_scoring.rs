@@ -29,13 +29,57 @@ impl ParticleScoring {
         out: &mut [ChamferSum],
     ) -> Result<(), FilterError> {
         let joints = offsets.len();
-        let slots = frames.len();
-        if joints == 0 || slots == 0 || particles.len() * slots != out.len() * joints {
+        if joints == 0 || frames.is_empty() || particles.len() * frames.len() != out.len() * joints {
             return Err(FilterError::Input(format!(
-                "{} particle values of {joints} joints for {} sums over {slots} frames",
+                "{} particle values of {joints} joints for {} sums over {} frames",
                 particles.len(),
+                out.len(),
+                frames.len()
+            )));
+        }
+        self.score_with(scorer, parts, offsets, frames, out, |view| {
+            let particle = view / frames.len();
+            &particles[particle * joints..(particle + 1) * joints]
+        })
+    }
+
+    /// Like [`ParticleScoring::score`], but each frame of each hypothesis has offsets of its
+    /// own: `slot_offsets` holds one set per sum of `out` (hypothesis-major), so one
+    /// hypothesis's frames can score several candidates, each on some of the frames.
+    pub fn score_slots(
+        &mut self,
+        scorer: &mut dyn Scorer,
+        parts: &PartSet,
+        offsets: &JointOffsets,
+        frames: &[&WindowFrame],
+        slot_offsets: &[f64],
+        out: &mut [ChamferSum],
+    ) -> Result<(), FilterError> {
+        let joints = offsets.len();
+        if joints == 0 || frames.is_empty() || slot_offsets.len() != out.len() * joints {
+            return Err(FilterError::Input(format!(
+                "{} offset values of {joints} joints for {} sums",
+                slot_offsets.len(),
                 out.len()
             )));
+        }
+        self.score_with(scorer, parts, offsets, frames, out, |view| &slot_offsets[view * joints..(view + 1) * joints])
+    }
+
+    /// Scores `out.len()` frame views, view `v` being frame `v % frames.len()` posed with
+    /// the offsets `beta(v)`.
+    fn score_with<'b>(
+        &mut self,
+        scorer: &mut dyn Scorer,
+        parts: &PartSet,
+        offsets: &JointOffsets,
+        frames: &[&WindowFrame],
+        out: &mut [ChamferSum],
+        beta: impl Fn(usize) -> &'b [f64],
+    ) -> Result<(), FilterError> {
+        let slots = frames.len();
+        if !out.len().is_multiple_of(slots) {
+            return Err(FilterError::Input(format!("{} sums are not whole hypotheses of {slots} frames", out.len())));
         }
         let cameras = parts.cameras();
         if scorer.cameras() != cameras * slots || scorer.parts() != parts.links.len() {
@@ -48,13 +92,11 @@ impl ParticleScoring {
             )));
         }
         self.poses.clear();
-        for beta in particles.chunks_exact(joints) {
-            for frame in frames {
-                self.q.clear();
-                self.q.extend_from_slice(&frame.measured);
-                offsets.apply(&mut self.q, beta)?;
-                parts.push_hypothesis(&self.q, &mut self.poses)?;
-            }
+        for view in 0..out.len() {
+            self.q.clear();
+            self.q.extend_from_slice(&frames[view % slots].measured);
+            offsets.apply(&mut self.q, beta(view))?;
+            parts.push_hypothesis(&self.q, &mut self.poses)?;
         }
         self.views.resize(out.len() * cameras, ChamferSum::default());
         scorer.score(&self.poses, &mut self.views)?;

@@ -73,13 +73,21 @@ pub struct CalibrateArgs {
     /// 0: report the filter's estimate as it is
     #[arg(long, default_value_t = 40)]
     kept_frames: usize,
-    /// Of the kept frames, this many (spread over them) are scored by each generation of
-    /// the online refinement; 0: no online refinement, the filter's estimate is published
+    /// Of the kept frames, this many (spread over them, in turn) are scored by each
+    /// generation of the online refinement once its search has narrowed; 0: no online
+    /// refinement, the filter's estimate is published
     #[arg(long, default_value_t = OnlineConfig::default().frames)]
     online_frames: usize,
-    /// Candidates per generation of the online refinement
+    /// Candidates per generation of the online refinement once its search has narrowed
     #[arg(long, default_value_t = OnlineConfig::default().population)]
     online_population: usize,
+    /// Frames per generation of the online refinement while its search is wide, at most
+    /// --online-frames [default: 12, or --online-frames when that is fewer]
+    #[arg(long, value_name = "N")]
+    online_frames_wide: Option<usize>,
+    /// Candidates per generation of the online refinement while its search is wide
+    #[arg(long, default_value_t = OnlineConfig::default().population_wide)]
+    online_population_wide: usize,
     /// Generations of the online refinement per used frame
     #[arg(long, default_value_t = OnlineConfig::default().generations_per_frame)]
     online_generations: usize,
@@ -146,11 +154,18 @@ impl CalibrateArgs {
             filter_triangles: None,
             online: OnlineConfig {
                 frames: self.online_frames,
+                frames_wide: self.frames_wide(),
                 population: self.online_population,
+                population_wide: self.online_population_wide,
                 generations_per_frame: self.online_generations,
                 ..OnlineConfig::default()
             },
         }
+    }
+
+    /// Frames per generation of the online refinement while its search is wide.
+    fn frames_wide(&self) -> usize {
+        self.online_frames_wide.unwrap_or(OnlineConfig::default().frames_wide.min(self.online_frames))
     }
 
     fn settings_report(&self) -> CalibrationSettingsReport {
@@ -167,6 +182,8 @@ impl CalibrateArgs {
             filter_downscale: self.filter_downscale,
             online_frames: if self.kept_frames > 0 { self.online_frames } else { 0 },
             online_population: self.online_population,
+            online_frames_wide: if self.kept_frames > 0 { self.frames_wide() } else { 0 },
+            online_population_wide: self.online_population_wide,
         }
     }
 }
@@ -267,11 +284,21 @@ fn checked_settings(args: &CalibrateArgs) -> Result<CalibratorSettings> {
     if !(1..=8).contains(&args.filter_downscale) {
         anyhow::bail!("--filter-downscale must be 1 to 8, got {}", args.filter_downscale);
     }
-    if args.online_frames > 0 && (args.online_population < 4 || args.online_generations == 0) {
+    if args.online_frames > 0
+        && (args.online_population < 4 || args.online_population_wide < 4 || args.online_generations == 0)
+    {
         anyhow::bail!(
-            "--online-population must be at least 4 and --online-generations at least 1, got {} and {}",
+            "--online-population and --online-population-wide must be at least 4 and --online-generations at least 1, got {}, {} and {}",
             args.online_population,
+            args.online_population_wide,
             args.online_generations
+        );
+    }
+    if args.online_frames > 0 && !(1..=args.online_frames).contains(&args.frames_wide()) {
+        anyhow::bail!(
+            "--online-frames-wide must be 1 to --online-frames ({}), got {}",
+            args.online_frames,
+            args.frames_wide()
         );
     }
     Ok(settings)

@@ -245,7 +245,7 @@ impl Calibrator {
             // A generation in two submissions: half the atlas memory for little loss of
             // throughput.
             let options = RendererOptions {
-                max_views_per_submission: online.population.div_ceil(2) * intrinsics.len(),
+                max_views_per_submission: online.hypotheses_per_generation().div_ceil(2) * intrinsics.len(),
                 ..scoring_options(1)
             };
             Some(Arc::new(Mutex::new(BatchRenderer::new(gpu, &parts.meshes, &intrinsics, options)?)))
@@ -267,7 +267,7 @@ impl Calibrator {
         let mut pixels = filter.max_views_per_submission as u64 * tile(settings.filter_downscale, filter.margin_px);
         let online = &settings.online;
         if online.frames > 0 && settings.keep_every > 0 {
-            let views = (online.population.div_ceil(2) * online.frames * cameras.len()) as u64;
+            let views = (online.hypotheses_per_generation().div_ceil(2) * online.frames * cameras.len()) as u64;
             pixels += views * tile(1, scoring_options(1).margin_px);
         }
         pixels
