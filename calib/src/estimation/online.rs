@@ -455,7 +455,7 @@ mod tests {
         assert_eq!(spread_indices(40, 4, 0), vec![0, 10, 20, 30]);
         assert_eq!(spread_indices(13, 12, 3).len(), 12);
         // Over turns, every frame is scored, each turn one from each stretch.
-        let mut seen = vec![false; 40];
+        let mut seen = [false; 40];
         for turn in 0..30 {
             let chosen = spread_indices(40, 4, turn);
             assert!(chosen.iter().enumerate().all(|(i, &k)| k / 10 == i), "turn {turn}: {chosen:?}");

@@ -190,6 +190,8 @@ impl CalibrateArgs {
 
 pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let command_started = std::time::Instant::now();
+    // Bad flags fail before the set is read.
+    let settings = checked_settings(&args)?;
     let recording = args.set.open(&args.dir, &args.robot)?;
     if recording.frames.is_empty() {
         anyhow::bail!("{}: the set has no frames", args.dir.display());
@@ -208,7 +210,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     );
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     let filter_budget = args.filter_triangles.or(set.loaded.profile.filter_triangles);
-    let settings = checked_settings(&args)?.with_scoring_budget(budget, filter_budget);
+    let settings = settings.with_scoring_budget(budget, filter_budget);
     let mut calibrator =
         Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
     let mut overlay = match &args.overlay {
