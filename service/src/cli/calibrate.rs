@@ -283,6 +283,13 @@ fn checked_settings(args: &CalibrateArgs) -> Result<CalibratorSettings> {
             anyhow::bail!("{flag} must be a positive number of pixels, got {value}");
         }
     }
+    for (flag, value) in
+        [("--scoring-triangles", args.scoring_triangles), ("--filter-triangles", args.filter_triangles)]
+    {
+        if value == Some(0) {
+            anyhow::bail!("{flag} must be at least 1 triangle, got 0");
+        }
+    }
     if !(1..=8).contains(&args.filter_downscale) {
         anyhow::bail!("--filter-downscale must be 1 to 8, got {}", args.filter_downscale);
     }
