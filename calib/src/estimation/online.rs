@@ -108,8 +108,9 @@ impl Default for OnlineConfig {
 impl OnlineConfig {
     /// Hypotheses a generation renders at most: each renders `frames` frame slots.
     pub fn hypotheses_per_generation(&self) -> usize {
-        let per_hypothesis = self.frames / self.frames_wide.clamp(1, self.frames.max(1));
-        self.population.max(self.population_wide.div_ceil(per_hypothesis.max(1)))
+        let slots = self.frames.max(1);
+        let wide = Packing::new(slots, self.frames_wide.clamp(1, slots));
+        self.population.max(wide.hypotheses(self.population_wide))
     }
 
     /// Fails with the name of the first setting that cannot work.
@@ -431,17 +432,24 @@ impl OnlineRefiner {
                 spread: cma.spread(),
             });
         }
+        self.average_best();
+        Ok(())
+    }
+
+    /// After a frame's generations: the search's best joins the average when its step is
+    /// narrow enough (the oldest drops out beyond `average_frames`), or empties it, and the
+    /// published estimate follows.
+    fn average_best(&mut self) {
         if let Some(best) = &self.best {
-            if best.step_deg <= config.average_step_deg {
+            if best.step_deg <= self.config.average_step_deg {
                 self.recent.push(best.offsets.clone());
-                let over = self.recent.len().saturating_sub(config.average_frames);
+                let over = self.recent.len().saturating_sub(self.config.average_frames);
                 self.recent.drain(..over);
             } else {
                 self.recent.clear();
             }
         }
         self.estimate = self.published();
-        Ok(())
     }
 }
 
@@ -462,6 +470,37 @@ mod tests {
             chosen.iter().for_each(|&k| seen[k] = true);
         }
         assert!(seen.iter().all(|&s| s), "every frame is scored over 30 turns");
+    }
+
+    #[test]
+    fn the_published_estimate_averages_the_last_narrow_bests_and_forgets_them_when_the_step_widens() {
+        let config = OnlineConfig { average_frames: 3, average_step_deg: 1.0, ..OnlineConfig::default() };
+        let mut refiner = OnlineRefiner::new(config).expect("config");
+        let best = |offset: f64, step_deg: f64| OnlineEstimate {
+            offsets: vec![offset, -offset],
+            chamfer_px: 1.0,
+            averaged: 1,
+            frames: 24,
+            generations: 1,
+            step_deg,
+            spread: vec![0.0; 2],
+        };
+        let mut publish = |offset, step_deg| {
+            refiner.best = Some(best(offset, step_deg));
+            refiner.average_best();
+            refiner.estimate().cloned().expect("published")
+        };
+        // Wide: the best alone.
+        assert_eq!(publish(5.0, 3.0).offsets, vec![5.0, -5.0]);
+        // Narrow: the mean of the last three.
+        assert_eq!(publish(1.0, 0.5).offsets, vec![1.0, -1.0]);
+        assert_eq!(publish(2.0, 0.5).offsets, vec![1.5, -1.5]);
+        assert_eq!(publish(3.0, 0.5).offsets, vec![2.0, -2.0]);
+        let four = publish(7.0, 0.5);
+        assert_eq!((four.offsets, four.averaged), (vec![4.0, -4.0], 3), "the oldest dropped out");
+        // Wide again: the average is emptied.
+        let wide = publish(9.0, 2.0);
+        assert_eq!((wide.offsets, wide.averaged), (vec![9.0, -9.0], 1));
     }
 
     #[test]
