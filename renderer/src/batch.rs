@@ -1,8 +1,7 @@
 //! The batched renderer: many hypotheses × cameras rendered into one atlas (a tile per view,
 //! one viewport and scissor each) in one submission, then a compute pass that extracts the
 //! model edges of every tile and reduces Σ E·D and Σ E, so only two numbers per view come
-//! back to the CPU. GPU resources are made once and reused by every call. Scoring clears,
-//! copies and reads only the region of each tile its view can cover (see [`read_region`]).
+//! back to the CPU. GPU resources are made once and reused by every call.
 
 use std::ops::Range;
 use std::sync::Arc;
@@ -13,7 +12,7 @@ use nalgebra::{Isometry3, Matrix4};
 use crate::atlas::{AtlasLayout, tile_bytes};
 use crate::edges::depth_jump_units;
 use crate::images::ViewImages;
-use crate::pipelines::{RasterResources, ScoreResources, pack_distances, shade_texture};
+use crate::pipelines::{RasterResources, ScoreResources, shade_texture};
 use crate::readback::{padded_row_bytes, read_buffer};
 use crate::scene::{Cluster, Scene};
 use crate::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
@@ -217,14 +216,8 @@ impl BatchRenderer {
         self.gpu.queue.write_buffer(&self.scoring.rects, 0, bytemuck::cast_slice(&self.rect_staging));
     }
 
-    /// Records the render pass of `count` views into their tiles: for scoring (each
-    /// view's region cleared, see [`read_region`]), or, for images read back whole, with
-    /// the atlas cleared and, when `shaded`, the shade written too.
-    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, pass_for: RasterFor) {
-        let (whole_tiles, display) = match pass_for {
-            RasterFor::Scoring => (false, false),
-            RasterFor::Images { shaded } => (true, shaded),
-        };
+    /// Records the render pass of `count` views into their tiles.
+    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, display: bool) {
         let clear = |view| {
             Some(wgpu::RenderPassColorAttachment {
                 view,
@@ -236,27 +229,16 @@ impl BatchRenderer {
                 },
             })
         };
-        // Images read back whole tiles: the atlas is cleared. Scoring reads only each view's
-        // region and clears only that, by drawing: llvmpipe clears every pixel of an atlas,
-        // colour and depth, and a calibrator's atlases (with their margins) took about
-        // 0.2 s a frame to clear. The rest keeps what earlier submissions left, unread.
         let mut targets = vec![clear(&self.raster.packed)];
         if display && let Some((_, shade)) = &self.shade {
             targets.push(clear(shade));
         }
-        let depth_load = if whole_tiles {
-            wgpu::LoadOp::Clear(1.0)
-        } else {
-            targets[0].as_mut().expect("the packed target").ops.load = wgpu::LoadOp::Load;
-            wgpu::LoadOp::Load
-        };
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("hypotheses"),
             color_attachments: &targets,
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &self.raster.depth,
-                // Stored: wgpu would clear a discarded depth atlas before the next load.
-                depth_ops: Some(wgpu::Operations { load: depth_load, store: wgpu::StoreOp::Store }),
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
                 stencil_ops: None,
             }),
             timestamp_writes: None,
@@ -264,18 +246,6 @@ impl BatchRenderer {
             multiview_mask: None,
         });
         pass.set_bind_group(0, &self.raster.bind_group, &[]);
-        let (w, h) = (self.layout.tile_width, self.layout.tile_height);
-        if !whole_tiles {
-            pass.set_pipeline(&self.raster.clear_pipeline);
-            for (view, &rect) in self.rect_staging.iter().enumerate().take(count) {
-                if let Some([x0, y0, x1, y1]) = read_region(rect, w, h) {
-                    let origin = self.layout.origin(view);
-                    pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, 0.0, 1.0);
-                    pass.set_scissor_rect(origin.x + x0, origin.y + y0, x1 - x0, y1 - y0);
-                    pass.draw(0..3, 0..1);
-                }
-            }
-        }
         pass.set_vertex_buffer(0, self.scene.vertices.slice(..));
         pass.set_index_buffer(self.scene.indices.slice(..), wgpu::IndexFormat::Uint32);
         // Scoring draws the closed parts with back faces culled, then the open ones; images
@@ -285,6 +255,7 @@ impl BatchRenderer {
         } else {
             (&self.raster.packed_culled_pipeline, &self.raster.packed_pipeline)
         };
+        let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         let (clusters, closed) = (&self.scene.clusters, self.scene.closed_clusters);
         for (pipeline, group) in [(culled, 0..closed), (two_sided, closed..clusters.len())] {
             if group.is_empty() {
@@ -306,30 +277,26 @@ impl BatchRenderer {
         }
     }
 
-    /// Copies the region the scoring pass reads of each tile into the scoring buffer, where
-    /// it lies as in a whole tile (tiles one after the other).
+    /// Copies each tile of the atlas into the scoring buffer, one after the other.
     fn encode_tile_copies(&self, encoder: &mut wgpu::CommandEncoder, count: usize) {
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
-        let pitch = padded_row_bytes(w * 4);
-        for (view, &rect) in self.rect_staging.iter().enumerate().take(count) {
-            let Some([x0, y0, x1, y1]) = read_region(rect, w, h) else { continue };
-            let origin = self.layout.origin(view);
+        for view in 0..count {
             encoder.copy_texture_to_buffer(
                 wgpu::TexelCopyTextureInfo {
                     texture: &self.raster.packed_texture,
                     mip_level: 0,
-                    origin: wgpu::Origin3d { x: origin.x + x0, y: origin.y + y0, z: 0 },
+                    origin: self.layout.origin(view),
                     aspect: wgpu::TextureAspect::All,
                 },
                 wgpu::TexelCopyBufferInfo {
                     buffer: &self.scoring.tiles,
                     layout: wgpu::TexelCopyBufferLayout {
-                        offset: view as u64 * tile_bytes(w, h) + y0 as u64 * pitch as u64 + x0 as u64 * 4,
-                        bytes_per_row: Some(pitch),
-                        rows_per_image: Some(y1 - y0),
+                        offset: view as u64 * tile_bytes(w, h),
+                        bytes_per_row: Some(padded_row_bytes(w * 4)),
+                        rows_per_image: Some(h),
                     },
                 },
-                wgpu::Extent3d { width: x1 - x0, height: y1 - y0, depth_or_array_layers: 1 },
+                wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
             );
         }
     }
@@ -353,7 +320,7 @@ impl BatchRenderer {
             let count = (views - first).min(self.layout.capacity);
             self.upload_poses(camera_from_part, first, count);
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            self.encode_raster(&mut encoder, count, RasterFor::Scoring);
+            self.encode_raster(&mut encoder, count, false);
             self.encode_tile_copies(&mut encoder, count);
             {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
@@ -394,9 +361,9 @@ impl BatchRenderer {
                     image.width, image.height
                 )));
             }
-            let packed = pack_distances(&image.padded(m).data, w + 2 * m);
-            let offset = (layer * packed.len() * 4) as u64;
-            self.gpu.queue.write_buffer(&self.scoring.distances, offset, bytemuck::cast_slice(&packed));
+            let padded = image.padded(m);
+            let offset = (layer * padded.data.len() * 4) as u64;
+            self.gpu.queue.write_buffer(&self.scoring.distances, offset, bytemuck::cast_slice(&padded.data));
         }
         self.distances_ready = true;
         Ok(())
@@ -440,7 +407,7 @@ impl BatchRenderer {
             };
             self.upload_poses(camera_from_part, first, count);
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            self.encode_raster(&mut encoder, count, RasterFor::Images { shaded });
+            self.encode_raster(&mut encoder, count, shaded);
             let extent = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
             for view in 0..count {
                 let offset = per_view * view as u64;
@@ -493,24 +460,6 @@ impl BatchRenderer {
         }
         Ok(images)
     }
-}
-
-/// What a render pass is for: scoring, or images read back (with the shade or without).
-#[derive(Debug, Clone, Copy)]
-enum RasterFor {
-    Scoring,
-    Images { shaded: bool },
-}
-
-/// The pixels `[x0, y0, x1, y1)` of a tile (`w` × `h`) that the scoring pass reads for a view
-/// drawn within `rect`: its four-pixel blocks and one pixel left and right of them, one row
-/// above and one below, within the tile (see `cs_score`). `None` when `rect` is empty: the
-/// pass reads nothing of that view.
-fn read_region([x0, y0, x1, y1]: [u32; 4], w: u32, h: u32) -> Option<[u32; 4]> {
-    if x0 >= x1 || y0 >= y1 {
-        return None;
-    }
-    Some([(x0 / 4 * 4).saturating_sub(1), y0.saturating_sub(1), (x1.div_ceil(4) * 4 + 1).min(w), (y1 + 1).min(h)])
 }
 
 /// The index ranges of `clusters` in view, adjacent ranges merged into one draw.
@@ -650,16 +599,8 @@ pub(crate) fn to_score_error(e: RenderError) -> ScoreError {
 
 #[cfg(test)]
 mod tests {
-    use super::{read_region, visible_runs};
+    use super::visible_runs;
     use crate::scene::Cluster;
-
-    #[test]
-    fn the_read_region_holds_the_rect_s_four_pixel_blocks_and_their_neighbours_within_the_tile() {
-        assert_eq!(read_region([10, 20, 30, 40], 320, 240), Some([7, 19, 33, 41]));
-        assert_eq!(read_region([0, 0, 320, 240], 320, 240), Some([0, 0, 320, 240]), "clamped to the tile");
-        assert_eq!(read_region([4, 1, 8, 2], 320, 240), Some([3, 0, 9, 3]));
-        assert_eq!(read_region([5, 5, 5, 9], 320, 240), None, "an empty rect reads nothing");
-    }
 
     #[test]
     fn clusters_in_view_are_drawn_in_runs_of_adjacent_ranges() {

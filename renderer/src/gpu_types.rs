@@ -37,8 +37,7 @@ pub(crate) struct ScoreParams {
     pub(crate) cameras: u32,
     pub(crate) depth_jump: u32,
     pub(crate) margin: u32,
-    /// Words per row of the packed distance images (two pixels a word).
-    pub(crate) distance_pitch: u32,
+    pub(crate) _pad0: u32,
 }
 
 #[cfg(test)]
@@ -72,7 +71,7 @@ mod tests {
         assert_matches_wgsl!(
             ScoreParams,
             "ScoreParams",
-            [tile_width, tile_height, row_pitch, tile_stride, cameras, depth_jump, margin, distance_pitch]
+            [tile_width, tile_height, row_pitch, tile_stride, cameras, depth_jump, margin, _pad0]
         );
         // The vertex buffer: vs_main's inputs at locations 0 (position) and 1 (part).
         assert_eq!(std::mem::offset_of!(Vertex, part), 12);

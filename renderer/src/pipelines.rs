@@ -96,8 +96,6 @@ pub(crate) struct RasterResources {
     /// The same with back faces culled, for the closed parts (see `scene.rs`).
     pub(crate) packed_culled_pipeline: wgpu::RenderPipeline,
     pub(crate) display_pipeline: wgpu::RenderPipeline,
-    /// Writes background at the far plane wherever it is drawn: clears a tile's region.
-    pub(crate) clear_pipeline: wgpu::RenderPipeline,
     pub(crate) packed_texture: wgpu::Texture,
     pub(crate) packed: wgpu::TextureView,
     pub(crate) depth: wgpu::TextureView,
@@ -170,33 +168,6 @@ impl RasterResources {
             &[target(PACKED_FORMAT), target(SHADE_FORMAT)],
             None,
         );
-        let clear_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("fs_clear"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: shader,
-                entry_point: Some("vs_clear"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: Default::default(),
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Always),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: shader,
-                entry_point: Some("fs_clear"),
-                compilation_options: Default::default(),
-                targets: &packed,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
         let packed_usage = wgpu::TextureUsages::RENDER_ATTACHMENT
             | wgpu::TextureUsages::TEXTURE_BINDING
             | wgpu::TextureUsages::COPY_SRC;
@@ -209,7 +180,6 @@ impl RasterResources {
             packed_pipeline,
             packed_culled_pipeline,
             display_pipeline,
-            clear_pipeline,
             packed: packed_texture.create_view(&Default::default()),
             depth: depth_texture.create_view(&Default::default()),
             packed_texture,
@@ -259,29 +229,6 @@ fn raster_pipeline(
     })
 }
 
-/// Words per row of a distance image of `width` pixels as the scoring pass reads it: two
-/// pixels a word, whole four-pixel blocks.
-pub(crate) fn distance_pitch(width: u32) -> u32 {
-    width.div_ceil(4) * 2
-}
-
-/// The distances of `image` (`width` pixels a row) in the scoring pass's layout: 1/256 px
-/// steps in 16 bits (255 px is 65 280), two pixels a word, rows `distance_pitch` words
-/// apart. Why not f32: llvmpipe loads storage-buffer values one lane at a time, and the
-/// four loads of a block's distances were two fifths of the pass's time; half a step,
-/// 0.002 px, is far below what the distance transform resolves.
-pub(crate) fn pack_distances(data: &[f32], width: u32) -> Vec<u32> {
-    let pitch = distance_pitch(width) as usize;
-    let fixed = |d: f32| (d * 256.0).round().clamp(0.0, 65535.0) as u32;
-    let mut words = vec![0u32; data.len() / width as usize * pitch];
-    for (row, out) in data.chunks_exact(width as usize).zip(words.chunks_exact_mut(pitch)) {
-        for (pair, word) in row.chunks(2).zip(out.iter_mut()) {
-            *word = fixed(pair[0]) | pair.get(1).map_or(0, |&d| fixed(d) << 16);
-        }
-    }
-    words
-}
-
 /// The scoring stage: the tiles copied out of the atlas, the distance images, and the
 /// compute pass that reduces each view to its sums.
 #[derive(Debug)]
@@ -306,7 +253,7 @@ impl ScoreResources {
     ) -> ScoreResources {
         let (width, height) = (cameras[0].width, cameras[0].height);
         let copy_in = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
-        let distance_bytes = cameras.len() as u64 * height as u64 * distance_pitch(width) as u64 * 4;
+        let distance_bytes = (cameras.len() * width as usize * height as usize * 4) as u64;
         let distances = buffer(device, "distance transforms", distance_bytes, copy_in);
         let params = ScoreParams {
             tile_width: width,
@@ -316,7 +263,7 @@ impl ScoreResources {
             cameras: cameras.len() as u32,
             depth_jump,
             margin: options.margin_px,
-            distance_pitch: distance_pitch(width),
+            _pad0: 0,
         };
         let score_params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("score params"),
@@ -357,24 +304,5 @@ impl ScoreResources {
             cache: None,
         });
         ScoreResources { distances, tiles, rects, sums, sums_readback, bind_group, pipeline }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::{distance_pitch, pack_distances};
-
-    #[test]
-    fn distances_pack_two_pixels_a_word_in_whole_blocks_a_row() {
-        assert_eq!(distance_pitch(320), 160);
-        assert_eq!(distance_pitch(5), 4, "two blocks of four pixels");
-        let words = pack_distances(&[0.0, 1.5, 255.0, 2.0 / 256.0, 300.0, 0.25, 7.0, 8.0, 9.0, 10.0], 5);
-        assert_eq!(words.len(), 8, "two rows of four words");
-        let unpack = |w: u32| [(w & 0xFFFF) as f32 / 256.0, (w >> 16) as f32 / 256.0];
-        assert_eq!(unpack(words[0]), [0.0, 1.5]);
-        assert_eq!(unpack(words[1]), [255.0, 2.0 / 256.0]);
-        assert_eq!(unpack(words[2]), [255.996_1, 0.0], "clamped to 16 bits; the row's odd pixel pairs with nothing");
-        assert_eq!(words[3], 0);
-        assert_eq!(unpack(words[4]), [0.25, 7.0]);
     }
 }

@@ -75,22 +75,6 @@ fn fs_packed(in: ScoreVertex) -> @location(0) u32 {
     return pack(in.part, in.depth);
 }
 
-// Clearing a tile's region by drawing: a triangle over the whole viewport at the far
-// plane, scissored to the pixels the scoring pass will read. Why not a clear of the atlas:
-// llvmpipe clears every pixel of it, colour and depth, which took half of the scoring
-// time, though a view covers a small part of its tile.
-@vertex
-fn vs_clear(@builtin(vertex_index) corner: u32) -> @builtin(position) vec4<f32> {
-    let x = f32((corner << 1u) & 2u) * 2.0 - 1.0; // -1, 3, -1
-    let y = f32(corner & 2u) * 2.0 - 1.0; // -1, -1, 3
-    return vec4<f32>(x, y, 1.0, 1.0);
-}
-
-@fragment
-fn fs_clear() -> @location(0) u32 {
-    return 0u; // background
-}
-
 struct DisplayOut {
     @location(0) packed: u32,
     @location(1) shade: vec4<f32>,
@@ -119,17 +103,15 @@ struct ScoreParams {
     depth_jump: u32,
     // Pixels of margin around the image on each side of the tile.
     margin: u32,
-    // Words per row of the distance images.
-    distance_pitch: u32,
+    _pad0: u32,
 }
 
 // The tiles copied out of the atlas, one after the other: on software rasterisers plain
 // buffer loads are several times cheaper than texel fetches.
 // Read four pixels at a time.
 @group(0) @binding(0) var<storage, read> tiles: array<vec4<u32>>;
-// One distance image per camera, row-major, one after the other: two pixels a word, in
-// 1/256 px steps (`pack_distances` in pipelines.rs).
-@group(0) @binding(1) var<storage, read> distances: array<u32>;
+// One distance image per camera, row-major, one after the other.
+@group(0) @binding(1) var<storage, read> distances: array<f32>;
 @group(0) @binding(2) var<uniform> score: ScoreParams;
 // Per view: Σ E·D inside the image, Σ E, Σ E inside the image (the margin excluded), unused.
 @group(0) @binding(3) var<storage, read_write> sums: array<vec4<f32>>;
@@ -235,14 +217,13 @@ fn cs_score(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_i
             let weight = select(vec4<f32>(0.0), vec4<f32>(0.5), near & in_tile)
                 + select(vec4<f32>(0.0), vec4<f32>(0.5), far & in_tile);
             let inside = inside_x & vec4<bool>(y >= m && y + m < h);
-            let at = (layer * h + y) * score.distance_pitch + 2u * k;
-            let pairs = vec2<u32>(distances[at], distances[at + 1u]);
+            let at = (layer * h + y) * w;
             let d = vec4<f32>(
-                f32(pairs.x & 0xFFFFu),
-                f32(pairs.x >> 16u),
-                f32(pairs.y & 0xFFFFu),
-                f32(pairs.y >> 16u),
-            ) * (1.0 / 256.0);
+                distances[at + min(xs.x, w - 1u)],
+                distances[at + min(xs.y, w - 1u)],
+                distances[at + min(xs.z, w - 1u)],
+                distances[at + min(xs.w, w - 1u)],
+            );
             let weight_inside = select(vec4<f32>(0.0), weight, inside);
             let ones = vec4<f32>(1.0);
             acc += vec4<f32>(dot(weight_inside, d), dot(weight, ones), dot(weight_inside, ones), 0.0);
