@@ -89,6 +89,19 @@ pub struct CalibrationSettingsReport {
     pub online_frames_wide: usize,
     #[serde(default)]
     pub online_population_wide: usize,
+    /// The online refinement scores at 1/this of the resolution while its search is wide
+    /// (1 in results from before it could).
+    #[serde(default = "full_resolution")]
+    pub online_wide_downscale: u32,
+    /// Online generations per used frame once narrowed and while wide (0: not recorded).
+    #[serde(default)]
+    pub online_generations: usize,
+    #[serde(default)]
+    pub online_generations_wide: usize,
+}
+
+fn full_resolution() -> u32 {
+    1
 }
 
 /// The online refinement's state after the last frame.

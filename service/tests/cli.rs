@@ -70,13 +70,14 @@ fn model_fk_reports_the_hand_in_the_left_camera_and_where_it_projects() {
 
 #[test]
 fn bad_input_gives_one_clear_error_line_and_a_failure_status() {
-    let cases: [(&[&str], &str); 7] = [
+    let cases: [(&[&str], &str); 8] = [
         (&["model", "info", "/nonexistent/robot.urdf"], "/nonexistent/robot.urdf"),
         (
             &["calibrate", ".", "--online-frames", "4", "--online-frames-wide", "6"],
             "--online-frames-wide must be 1 to --online-frames (4), got 6",
         ),
         (&["calibrate", ".", "--filter-triangles", "0"], "--filter-triangles must be at least 1 triangle, got 0"),
+        (&["calibrate", ".", "--online-wide-downscale", "0"], "--online-wide-downscale must be 1 to 8, got 0"),
         (&["model", "fk", "--joint", "r_elbw=10"], "did you mean 'r_elbow'"),
         (&["model", "fk", "--joint", "r_elbow=ten"], "'ten' is not a number"),
         (&["model", "fk", "--encoders", "head=0,0,nan,0,0,0"], "port 'head' value 2 ('neck_yaw')"),

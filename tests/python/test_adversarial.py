@@ -427,7 +427,7 @@ class AdversarialTest(unittest.TestCase):
 
     def test_limits_sessions_renderers_and_connections(self):
         data = os.path.join(self.tmp.name, "data-limits")
-        # One renderer of 320 × 240 is counted at 429 MB: room for one.
+        # One session's renderers for 320 × 240 are counted at 349 MB: room for one.
         server = Server(data, "--max-sessions", "2", "--max-renderer-bytes", "500000000",
                         "--max-connections", "40", "--max-connections-per-ip", "30", "--handshake-timeout-s", "2")
         try:

@@ -3,12 +3,13 @@
 //! frames simulated as `simulate` makes them. CI-sized: 16 frames, 48 particles. So few
 //! leave both estimates far from the truth, and where each ends depends on the rounding of
 //! every score; so the first check runs three filter seeds (3, 4, 5: the filter ends 14.1°,
-//! 23.1° and 15.9° from the truth, the published estimate 5.9°, 17.9° and 11.6°, a mean
-//! ratio of 0.64). While its search is wide, the refinement scores 12 candidates on 4
-//! frames, two candidates in each hypothesis's 8 frame slots.
+//! 23.1° and 15.9° from the truth, the published estimate 3.0°, 8.4° and 8.3°, a mean
+//! ratio of 0.36). While its search is wide, the refinement scores 12 candidates on 4
+//! frames at half resolution, two candidates in each hypothesis's 8 frame slots, five
+//! generations a frame.
 //!
 //! - the published (refined) estimate must end closer to the truth than the filter's on
-//!   every seed, and at most 0.7 of the filter's distance on average;
+//!   every seed, and at most half the filter's distance on average;
 //! - the same seed must publish the same estimates, frame by frame;
 //! - a session saved halfway and restored into a fresh calibrator must go on to publish
 //!   exactly what the uninterrupted one does.
@@ -120,7 +121,7 @@ fn the_session_publishes_a_refined_estimate_that_beats_the_filter_deterministica
         }
     }
     let mean_ratio = ratios.iter().sum::<f64>() / ratios.len() as f64;
-    assert!(mean_ratio <= 0.7, "published ÷ filter {ratios:.2?}");
+    assert!(mean_ratio <= 0.5, "published ÷ filter {ratios:.2?}");
     let published = published_with_seed_3;
 
     // Saved after half the frames, as the server stores a session, and restored into a
@@ -142,21 +143,28 @@ fn the_session_publishes_a_refined_estimate_that_beats_the_filter_deterministica
 fn the_filter_renders_meshes_at_its_share_of_the_scoring_budget() {
     let scene = ArmScene::bundled();
     let cameras = &scene.profile.cameras;
+    // The triangles of the filter's, the narrow search's and the wide search's renderers.
     let triangles = |settings: CalibratorSettings| {
         let renderers = Calibrator::renderers_for(gpu(), &scene.parts, cameras, &settings).expect("renderers");
-        let filter = renderers.filter.lock().expect("filter renderer").triangles();
-        (filter, renderers.online.expect("online renderer").lock().expect("online renderer").triangles())
+        let count = |r: &bodyschema_calib::estimation::SharedRenderer| r.lock().expect("renderer").triangles();
+        let online = renderers.online.expect("online renderers");
+        (count(&renderers.filter), count(&online.narrow), count(&online.wide))
     };
     let full = scene.parts.triangles();
     // The bundled arm's 968 triangles are within half of the default budget: untouched.
     let default_budget = scene.profile.scoring_triangles();
-    assert_eq!(triangles(settings().with_scoring_budget(default_budget, None)), (full, full));
-    // Within a budget of 1 200 the filter (at half resolution) gets 600; the refinement all.
-    let (filter, online) = triangles(settings().with_scoring_budget(1200, None));
+    assert_eq!(triangles(settings().with_scoring_budget(default_budget, None)), (full, full, full));
+    // Within a budget of 1 200 the filter (at half resolution) gets 600, and so does the
+    // wide search at the same resolution; the narrow search all.
+    let (filter, narrow, wide) = triangles(settings().with_scoring_budget(1200, None));
     assert!(filter <= 600 && filter > 300, "{filter} triangles for the filter's 600");
-    assert_eq!(online, full);
+    assert_eq!((narrow, wide), (full, filter));
     // A profile's filter_triangles sets the filter's budget alone.
-    let (filter, online) = triangles(settings().with_scoring_budget(1200, Some(400)));
+    let (filter, narrow, wide) = triangles(settings().with_scoring_budget(1200, Some(400)));
     assert!(filter <= 400 && filter > 200, "{filter} triangles for the filter's 400");
-    assert_eq!(online, full);
+    assert_eq!((narrow, wide), (full, filter));
+    // A wide search at full resolution scores the full meshes.
+    let mut at_full = settings().with_scoring_budget(1200, None);
+    at_full.online.wide_downscale = 1;
+    assert_eq!(triangles(at_full).2, full);
 }

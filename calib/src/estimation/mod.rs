@@ -16,8 +16,8 @@ mod window;
 
 pub use bodyschema_renderer::{ChamferSum, DistanceImage};
 pub use calibrator::{
-    Calibrator, CalibratorError, CalibratorRenderers, CalibratorSettings, CalibratorSnapshot, FrameEdges, SavedFrame,
-    SharedRenderer, WideSearch,
+    Calibrator, CalibratorError, CalibratorRenderers, CalibratorSettings, CalibratorSnapshot, FrameEdges,
+    OnlineRenderers, SavedFrame, SharedRenderer, WideSearch,
 };
 pub use charge::charged_mean;
 pub use filter::{

@@ -50,10 +50,20 @@ pub struct OnlineConfig {
     pub generations_per_frame: usize,
     /// Generations per used frame while the search is wider than `narrow_step_deg`: the
     /// first frames of a set carry the most to find, and a short set would end before one
-    /// generation a frame narrowed the search.
+    /// generation a frame narrowed the search. Measured on the bundled robot's 10 benchmark
+    /// sets with the wide search at half resolution: 3 left two sets at 0.52° and 0.60°
+    /// median error, 5 all ten under 0.48°, for about what 3 at full resolution cost.
     pub generations_per_frame_wide: usize,
     /// The step (degrees) below which the search counts as narrowed.
     pub narrow_step_deg: f64,
+    /// While the search is wider than `narrow_step_deg`, its candidates are rendered and
+    /// scored at 1/`wide_downscale` of the cameras' resolution (1: full). Why: the wide
+    /// search's steps are degrees, which move an outline by many pixels, so it finds the
+    /// basin as well on pixels twice as wide, at about a third of the cost (so it can run
+    /// more generations a frame); once it has narrowed, the last tenths of a degree need
+    /// the full resolution.
+    #[serde(default = "full_resolution")]
+    pub wide_downscale: u32,
     /// The search starts at the filter's estimate with this spread (degrees): the prior's,
     /// so it also searches away from the filter's estimate, which a few frames can put in
     /// a wrong basin.
@@ -92,8 +102,9 @@ impl Default for OnlineConfig {
             population: 8,
             population_wide: 16,
             generations_per_frame: 1,
-            generations_per_frame_wide: 3,
+            generations_per_frame_wide: 5,
             narrow_step_deg: 0.5,
+            wide_downscale: 2,
             initial_step_deg: 10.0,
             min_step_deg: 0.05,
             missing_edge_fraction: super::DEFAULT_MISSING_EDGE_FRACTION,
@@ -105,12 +116,22 @@ impl Default for OnlineConfig {
     }
 }
 
+fn full_resolution() -> u32 {
+    1
+}
+
 impl OnlineConfig {
-    /// Hypotheses a generation renders at most: each renders `frames` frame slots.
-    pub fn hypotheses_per_generation(&self) -> usize {
+    /// Hypotheses a generation renders once the search has narrowed: each renders `frames`
+    /// frame slots at full resolution.
+    pub fn narrow_hypotheses(&self) -> usize {
+        self.population
+    }
+
+    /// Hypotheses a generation renders while the search is wide: each renders `frames`
+    /// frame slots at 1/`wide_downscale` of the resolution, several candidates on each.
+    pub fn wide_hypotheses(&self) -> usize {
         let slots = self.frames.max(1);
-        let wide = Packing::new(slots, self.frames_wide.clamp(1, slots));
-        self.population.max(wide.hypotheses(self.population_wide))
+        Packing::new(slots, self.frames_wide.clamp(1, slots)).hypotheses(self.population_wide)
     }
 
     /// Fails with the name of the first setting that cannot work.
@@ -140,6 +161,12 @@ impl OnlineConfig {
                 self.frames, self.frames_wide
             )));
         }
+        if !(1..=8).contains(&self.wide_downscale) {
+            return Err(FilterError::Config(format!(
+                "online refinement: wide_downscale must be 1 to 8, got {}",
+                self.wide_downscale
+            )));
+        }
         if !(0.0..=1.0).contains(&self.missing_edge_fraction) {
             return Err(FilterError::Config(format!(
                 "online refinement: missing_edge_fraction must be in [0, 1], got {}",
@@ -156,7 +183,8 @@ pub struct OnlineEstimate {
     /// The offsets (radians), one per calibrated joint: the mean of the search's best over
     /// the last `averaged` used frames (see [`OnlineConfig::average_frames`]).
     pub offsets: Vec<f64>,
-    /// The charged d̄ of the last generation's best over its frames (pixels).
+    /// The charged d̄ of the last generation's best over its frames (full-resolution pixels,
+    /// scored at 1/[`OnlineConfig::wide_downscale`] of the resolution while the search is wide).
     pub chamfer_px: f64,
     /// Used frames whose search's best `offsets` averages (1: the last best alone).
     #[serde(default = "one")]
@@ -342,15 +370,17 @@ impl OnlineRefiner {
         Some(OnlineEstimate { offsets, averaged: self.recent.len(), ..best.clone() })
     }
 
-    /// Runs this frame's generations over `kept` (the calibrator's kept frames) with the
-    /// distances capped at `cap` pixels, through `scorer`, whose cameras are
-    /// [`OnlineConfig::frames`] slots × the robot's cameras; `filter_offsets` is the
-    /// filter's estimate, which starts the search and competes with its candidates. Does
-    /// nothing when disabled or nothing is kept.
+    /// Runs this frame's generations over `kept` (the calibrator's kept frames, at full
+    /// resolution) with the distances capped at `cap` pixels, through `narrow_scorer` once
+    /// the search has narrowed and `wide_scorer` (at 1/[`OnlineConfig::wide_downscale`] of
+    /// the resolution) before; the cameras of both are [`OnlineConfig::frames`] slots × the
+    /// robot's cameras. `filter_offsets` is the filter's estimate, which starts the search
+    /// and competes with its candidates. Does nothing when disabled or nothing is kept.
     #[allow(clippy::too_many_arguments)]
     pub fn after_frame(
         &mut self,
-        scorer: &mut dyn Scorer,
+        narrow_scorer: &mut dyn Scorer,
+        wide_scorer: &mut dyn Scorer,
         parts: &PartSet,
         offsets: &JointOffsets,
         kept: &[WindowFrame],
@@ -366,8 +396,9 @@ impl OnlineRefiner {
         let slots = config.frames;
         let turn = self.best.as_ref().map_or(0, |e| e.generations);
         let cma = self.cma.get_or_insert_with(|| Cma::new(filter_offsets, &cma_config(&config, false)));
-        // The frames of the slots' distance images (indices into `kept`), as last set.
-        let mut layout: Vec<usize> = Vec::new();
+        // The frames of the slots' distance images (indices into `kept`) and whether they
+        // were set on the narrow scorer, as last set.
+        let mut layout: Option<(bool, Vec<usize>)> = None;
         let (mut slot_offsets, mut per_slot, mut slot_frames) = (Vec::new(), Vec::new(), Vec::new());
         let most = config.generations_per_frame.max(config.generations_per_frame_wide);
         for generation in 0..most {
@@ -386,15 +417,19 @@ impl OnlineRefiner {
             let chosen = spread_indices(kept.len(), count, turn);
             let used = chosen.len();
             let packing = Packing::new(slots, used);
-            let wanted: Vec<usize> = (0..slots).map(|s| chosen[packing.frame(s)]).collect();
-            if wanted != layout {
-                slot_frames = wanted.iter().map(|&k| &kept[k]).collect::<Vec<&WindowFrame>>();
+            let wanted = (self.narrowed, (0..slots).map(|s| chosen[packing.frame(s)]).collect::<Vec<usize>>());
+            let (scorer, downscale): (&mut dyn Scorer, u32) =
+                if self.narrowed { (&mut *narrow_scorer, 1) } else { (&mut *wide_scorer, config.wide_downscale) };
+            if layout.as_ref() != Some(&wanted) {
+                slot_frames = wanted.1.iter().map(|&k| &kept[k]).collect::<Vec<&WindowFrame>>();
+                // Downscaled distances stay in full-resolution pixels (block means), so
+                // the cap and the charge for missing edges are the same at either resolution.
                 let distances: Vec<DistanceImage> = slot_frames
                     .iter()
-                    .flat_map(|f| f.distances.iter().map(|d| d.clone().truncated(cap as f32)))
+                    .flat_map(|f| f.distances.iter().map(|d| d.downscaled(downscale).truncated(cap as f32)))
                     .collect();
                 scorer.set_distance_images(&distances)?;
-                layout = wanted;
+                layout = Some(wanted);
             }
             let lambda = cma.ask().len() / j;
             // The estimate so far and the filter's compete in every generation, and pull the
@@ -526,5 +561,7 @@ mod tests {
             }
         }
         assert!(OnlineConfig { population: 1, ..OnlineConfig::default() }.check().is_err());
+        assert!(OnlineConfig { wide_downscale: 0, ..OnlineConfig::default() }.check().is_err());
+        assert!(OnlineConfig { wide_downscale: 9, ..OnlineConfig::default() }.check().is_err());
     }
 }

@@ -88,11 +88,18 @@ pub struct CalibrateArgs {
     /// Candidates per generation of the online refinement while its search is wide
     #[arg(long, default_value_t = OnlineConfig::default().population_wide)]
     online_population_wide: usize,
-    /// Generations of the online refinement per used frame
+    /// The online refinement scores at 1/N of the cameras' resolution while its search is
+    /// wide (at full resolution once it has narrowed)
+    #[arg(long, default_value_t = OnlineConfig::default().wide_downscale, value_name = "N")]
+    online_wide_downscale: u32,
+    /// Generations of the online refinement per used frame once its search has narrowed
     #[arg(long, default_value_t = OnlineConfig::default().generations_per_frame)]
     online_generations: usize,
-    /// The filter scores at 1/N of the cameras' resolution (the online refinement and the
-    /// offline pass at full resolution)
+    /// Generations of the online refinement per used frame while its search is wide
+    #[arg(long, default_value_t = OnlineConfig::default().generations_per_frame_wide)]
+    online_generations_wide: usize,
+    /// The filter scores at 1/N of the cameras' resolution (the online refinement's
+    /// narrowed search and the offline pass at full resolution)
     #[arg(long, default_value_t = CalibratorSettings::default().filter_downscale, value_name = "N")]
     filter_downscale: u32,
     /// After the last frame, also run the offline pass over all the kept frames (the wide
@@ -158,6 +165,8 @@ impl CalibrateArgs {
                 population: self.online_population,
                 population_wide: self.online_population_wide,
                 generations_per_frame: self.online_generations,
+                generations_per_frame_wide: self.online_generations_wide,
+                wide_downscale: self.online_wide_downscale,
                 ..OnlineConfig::default()
             },
         }
@@ -184,6 +193,9 @@ impl CalibrateArgs {
             online_population: self.online_population,
             online_frames_wide: if self.kept_frames > 0 { self.frames_wide() } else { 0 },
             online_population_wide: self.online_population_wide,
+            online_wide_downscale: self.online_wide_downscale,
+            online_generations: self.online_generations,
+            online_generations_wide: self.online_generations_wide,
         }
     }
 }
@@ -290,8 +302,12 @@ fn checked_settings(args: &CalibrateArgs) -> Result<CalibratorSettings> {
             anyhow::bail!("{flag} must be at least 1 triangle, got 0");
         }
     }
-    if !(1..=8).contains(&args.filter_downscale) {
-        anyhow::bail!("--filter-downscale must be 1 to 8, got {}", args.filter_downscale);
+    for (flag, value) in
+        [("--filter-downscale", args.filter_downscale), ("--online-wide-downscale", args.online_wide_downscale)]
+    {
+        if !(1..=8).contains(&value) {
+            anyhow::bail!("{flag} must be 1 to 8, got {value}");
+        }
     }
     if args.online_frames > 0
         && (args.online_population < 4 || args.online_population_wide < 4 || args.online_generations == 0)

@@ -184,9 +184,17 @@ fn prior(settings: &CalibratorSettings, joints: usize) -> Result<(ParticleFilter
 pub struct CalibratorRenderers {
     /// The filter's: window slots × cameras at the filter's resolution.
     pub filter: SharedRenderer,
-    /// The online refinement's: its frames × cameras at full resolution; `None` when the
-    /// refinement is off.
-    pub online: Option<SharedRenderer>,
+    /// The online refinement's; `None` when the refinement is off.
+    pub online: Option<OnlineRenderers>,
+}
+
+/// The online refinement's renderers, each of its frames × cameras.
+#[derive(Debug, Clone)]
+pub struct OnlineRenderers {
+    /// At full resolution, for the search once it has narrowed.
+    pub narrow: SharedRenderer,
+    /// At 1/[`OnlineConfig::wide_downscale`] of the resolution, for the search while it is wide.
+    pub wide: SharedRenderer,
 }
 
 /// A renderer several calibrators can share: each frame takes it for its scoring, so the
@@ -200,10 +208,22 @@ fn scoring_options(downscale: u32) -> RendererOptions {
     RendererOptions { margin_px: 48 / downscale.max(1), ..RendererOptions::default() }
 }
 
-/// The intrinsics of every view the online refinement renders: each frame it scores × each
-/// camera, at full resolution.
-fn online_intrinsics(cameras: &[Camera], online: &OnlineConfig) -> Vec<Intrinsics> {
-    (0..online.frames).flat_map(|_| cameras.iter().map(|c| c.intrinsics)).collect()
+/// The intrinsics of every view one of the online refinement's renderers renders: each
+/// frame it scores × each camera, at 1/`downscale` of the resolution.
+fn online_intrinsics(cameras: &[Camera], online: &OnlineConfig, downscale: u32) -> Vec<Intrinsics> {
+    (0..online.frames).flat_map(|_| cameras.iter().map(|c| c.intrinsics.downscaled(downscale))).collect()
+}
+
+/// Hypotheses in one submission of the online renderer at 1/`downscale` of the resolution
+/// (1: the narrow search's, else the wide search's).
+fn online_submission_hypotheses(online: &OnlineConfig, downscale: u32) -> usize {
+    if downscale == 1 {
+        // A generation in two submissions: half the atlas memory for little loss of throughput.
+        online.narrow_hypotheses().div_ceil(2)
+    } else {
+        // Its tiles are 1/downscale² the size: a whole generation fits in one.
+        online.wide_hypotheses()
+    }
 }
 
 /// The intrinsics of every view the filter renders: each window slot × each camera, at
@@ -241,14 +261,22 @@ impl Calibrator {
         let filter = Arc::new(Mutex::new(BatchRenderer::new(gpu.clone(), &filter_meshes, &intrinsics, options)?));
         let online = &settings.online;
         let online = if online.frames > 0 && settings.keep_every > 0 {
-            let intrinsics = online_intrinsics(cameras, online);
-            // A generation in two submissions: half the atlas memory for little loss of
-            // throughput.
-            let options = RendererOptions {
-                max_views_per_submission: online.hypotheses_per_generation().div_ceil(2) * intrinsics.len(),
-                ..scoring_options(1)
+            let renderer = |downscale: u32, meshes: &[_]| -> Result<SharedRenderer> {
+                let intrinsics = online_intrinsics(cameras, online, downscale);
+                let options = RendererOptions {
+                    max_views_per_submission: online_submission_hypotheses(online, downscale) * intrinsics.len(),
+                    ..scoring_options(downscale)
+                };
+                Ok(Arc::new(Mutex::new(BatchRenderer::new(gpu.clone(), meshes, &intrinsics, options)?)))
             };
-            Some(Arc::new(Mutex::new(BatchRenderer::new(gpu, &parts.meshes, &intrinsics, options)?)))
+            // The wide search's pixels are as wide as the filter's when it downscales as
+            // much, and then it scores the filter's meshes (see `with_scoring_budget`).
+            let wide_meshes =
+                if online.wide_downscale == settings.filter_downscale { &filter_meshes } else { &parts.meshes };
+            Some(OnlineRenderers {
+                narrow: renderer(1, &parts.meshes)?,
+                wide: renderer(online.wide_downscale, wide_meshes)?,
+            })
         } else {
             None
         };
@@ -267,8 +295,10 @@ impl Calibrator {
         let mut pixels = filter.max_views_per_submission as u64 * tile(settings.filter_downscale, filter.margin_px);
         let online = &settings.online;
         if online.frames > 0 && settings.keep_every > 0 {
-            let views = (online.hypotheses_per_generation().div_ceil(2) * online.frames * cameras.len()) as u64;
-            pixels += views * tile(1, scoring_options(1).margin_px);
+            for downscale in [1, online.wide_downscale] {
+                let views = (online_submission_hypotheses(online, downscale) * online.frames * cameras.len()) as u64;
+                pixels += views * tile(downscale, scoring_options(downscale).margin_px);
+            }
         }
         pixels
     }
@@ -317,10 +347,15 @@ impl Calibrator {
         let (filter, window) = prior(&settings, offsets.len())?;
         let online = OnlineRefiner::new(OnlineConfig { seed: settings.filter.seed, ..settings.online })?;
         let expected = window_intrinsics(&cameras, &settings);
-        let online_expected = (settings.online.frames > 0 && settings.keep_every > 0)
-            .then(|| online_intrinsics(&cameras, &settings.online));
+        let online_expected = (settings.online.frames > 0 && settings.keep_every > 0).then(|| {
+            [1, settings.online.wide_downscale]
+                .map(|downscale| online_intrinsics(&cameras, &settings.online, downscale))
+        });
+        let intrinsics_of = |r: &SharedRenderer| {
+            r.lock().map(|r| r.intrinsics().to_vec()).map_err(|_| CalibratorError::RendererPoisoned)
+        };
         let online_made = match &renderers.online {
-            Some(r) => Some(r.lock().map_err(|_| CalibratorError::RendererPoisoned)?.intrinsics().to_vec()),
+            Some(r) => Some([intrinsics_of(&r.narrow)?, intrinsics_of(&r.wide)?]),
             None => None,
         };
         let filter_made = renderers.filter.lock().map_err(|_| CalibratorError::RendererPoisoned)?.intrinsics().to_vec();
@@ -507,13 +542,23 @@ impl Calibrator {
     /// The online refinement's generations after a used frame.
     fn refine_online(&mut self, cap: f64) -> Result<()> {
         let Some(filter_offsets) = self.filter.estimate().map(|e| e.offsets.clone()) else { return Ok(()) };
-        let Some(renderer) = &self.renderers.online else { return Ok(()) };
+        let Some(renderers) = &self.renderers.online else { return Ok(()) };
         if self.kept.is_empty() {
             return Ok(());
         }
-        let mut guard = renderer.lock().map_err(|_| CalibratorError::RendererPoisoned)?;
-        let (parts, offsets) = (&self.parts, &self.offsets);
-        self.online.after_frame(&mut *guard, parts, offsets, &self.kept, &filter_offsets, cap, &mut self.scoring)?;
+        let mut narrow = renderers.narrow.lock().map_err(|_| CalibratorError::RendererPoisoned)?;
+        let mut wide = renderers.wide.lock().map_err(|_| CalibratorError::RendererPoisoned)?;
+        let (parts, offsets, kept) = (&self.parts, &self.offsets, &self.kept);
+        self.online.after_frame(
+            &mut *narrow,
+            &mut *wide,
+            parts,
+            offsets,
+            kept,
+            &filter_offsets,
+            cap,
+            &mut self.scoring,
+        )?;
         Ok(())
     }
 
