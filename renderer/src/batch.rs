@@ -1,7 +1,8 @@
 //! The batched renderer: many hypotheses × cameras rendered into one atlas (a tile per view,
 //! one viewport and scissor each) in one submission, then a compute pass that extracts the
 //! model edges of every tile and reduces Σ E·D and Σ E, so only two numbers per view come
-//! back to the CPU. GPU resources are made once and reused by every call.
+//! back to the CPU. GPU resources are made once and reused by every call. On a software
+//! adapter the edges and sums are computed on the host instead (see `host_scoring.rs`).
 
 use std::ops::Range;
 use std::sync::Arc;
@@ -11,9 +12,10 @@ use nalgebra::{Isometry3, Matrix4};
 
 use crate::atlas::{AtlasLayout, tile_bytes};
 use crate::edges::depth_jump_units;
+use crate::host_scoring::{self, RectCopy, TileRules};
 use crate::images::ViewImages;
 use crate::pipelines::{RasterResources, ScoreResources, shade_texture};
-use crate::readback::{padded_row_bytes, read_buffer};
+use crate::readback::{map_for_reading, padded_row_bytes, read_buffer};
 use crate::scene::{Cluster, Scene};
 use crate::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
 use crate::{AdapterReport, Gpu, RenderError};
@@ -34,12 +36,54 @@ pub struct RendererOptions {
     /// [`ChamferSum::weighted`], so a scorer can tell a hypothesis that moves the hand out
     /// of the image from one that fits it.
     pub margin_px: u32,
+    /// Where the rendered tiles' edges and Chamfer sums are computed.
+    pub scoring: ScoringPlace,
 }
 
 impl Default for RendererOptions {
     fn default() -> Self {
-        RendererOptions { max_views_per_submission: 512, depth_edge_m: 0.01, near_m: 0.005, far_m: 20.0, margin_px: 0 }
+        RendererOptions {
+            max_views_per_submission: 512,
+            depth_edge_m: 0.01,
+            near_m: 0.005,
+            far_m: 20.0,
+            margin_px: 0,
+            scoring: ScoringPlace::Auto,
+        }
     }
+}
+
+/// Where a [`BatchRenderer`] computes the edges and Chamfer sums of its rendered tiles. Both
+/// give the same edge counts and the same Σ E·D to float rounding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ScoringPlace {
+    /// On the host for a software adapter, on the GPU otherwise.
+    #[default]
+    Auto,
+    /// A compute pass on the adapter; only the sums come back.
+    Gpu,
+    /// Each view's rectangle is read back and scored on the CPU cores: on a software
+    /// rasteriser the adapter is those same cores, and its compute shaders load storage
+    /// values one lane at a time.
+    Host,
+}
+
+/// The scoring stage as made for the renderer's [`ScoringPlace`].
+#[derive(Debug)]
+enum Scoring {
+    Gpu(ScoreResources),
+    Host(HostScoring),
+}
+
+/// Host scoring's state: the distance images (with the margin) and the mapped buffer the
+/// views' rectangles are copied into.
+#[derive(Debug)]
+struct HostScoring {
+    distances: Vec<Vec<f32>>,
+    readback: wgpu::Buffer,
+    /// Per view of the current submission: where its rectangle lies in `readback`.
+    copies: Vec<RectCopy>,
+    threads: usize,
 }
 
 /// Renders and scores pose hypotheses of a fixed set of parts from a fixed set of cameras.
@@ -55,7 +99,7 @@ pub struct BatchRenderer {
     layout: AtlasLayout,
     depth_jump: u32,
     raster: RasterResources,
-    scoring: ScoreResources,
+    scoring: Scoring,
     /// Distance images were uploaded: scoring may run.
     distances_ready: bool,
     /// Made on the first image request and kept: the shade atlas and a grow-only readback buffer.
@@ -93,7 +137,26 @@ impl BatchRenderer {
         let shader = gpu.device.create_shader_module(wgpu::include_wgsl!("shaders.wgsl"));
         let raster = RasterResources::new(&gpu.device, &shader, &tile_cameras, &options, scene.parts, &layout);
         let depth_jump = depth_jump_units(options.depth_edge_m);
-        let scoring = ScoreResources::new(&gpu.device, &shader, &tile_cameras, &options, &layout, depth_jump);
+        let on_host = match options.scoring {
+            ScoringPlace::Auto => gpu.report.is_software(),
+            ScoringPlace::Gpu => false,
+            ScoringPlace::Host => true,
+        };
+        let scoring = if on_host {
+            Scoring::Host(HostScoring {
+                distances: Vec::new(),
+                readback: gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("view rectangles readback"),
+                    size: layout.capacity as u64 * tile_bytes(layout.tile_width, layout.tile_height),
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                }),
+                copies: Vec::with_capacity(layout.capacity),
+                threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            })
+        } else {
+            Scoring::Gpu(ScoreResources::new(&gpu.device, &shader, &tile_cameras, &options, &layout, depth_jump))
+        };
         Ok(BatchRenderer {
             gpu,
             scene,
@@ -144,6 +207,14 @@ impl BatchRenderer {
     /// The settings the renderer was made with.
     pub fn options(&self) -> &RendererOptions {
         &self.options
+    }
+
+    /// Where the edges and sums are computed: [`ScoringPlace::Gpu`] or [`ScoringPlace::Host`].
+    pub fn scoring_place(&self) -> ScoringPlace {
+        match self.scoring {
+            Scoring::Gpu(_) => ScoringPlace::Gpu,
+            Scoring::Host(_) => ScoringPlace::Host,
+        }
     }
 
     /// The cameras as given (without the margin).
@@ -213,20 +284,26 @@ impl BatchRenderer {
             self.rect_staging.push(rect(view_lo, view_hi));
         }
         self.gpu.queue.write_buffer(&self.raster.poses, 0, bytemuck::cast_slice(&self.pose_staging));
-        self.gpu.queue.write_buffer(&self.scoring.rects, 0, bytemuck::cast_slice(&self.rect_staging));
+        if let Scoring::Gpu(scoring) = &self.scoring {
+            self.gpu.queue.write_buffer(&scoring.rects, 0, bytemuck::cast_slice(&self.rect_staging));
+        }
     }
 
-    /// Records the render pass of `count` views into their tiles.
-    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, display: bool) {
+    /// Records the render pass of `count` views into their tiles. With `clear_rects_only`
+    /// only each view's rectangle is cleared (host scoring reads nothing else); else the
+    /// whole atlas.
+    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, display: bool, clear_rects_only: bool) {
+        let (color_load, depth_load) = if clear_rects_only {
+            (wgpu::LoadOp::Load, wgpu::LoadOp::Load)
+        } else {
+            (wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), wgpu::LoadOp::Clear(1.0))
+        };
         let clear = |view| {
             Some(wgpu::RenderPassColorAttachment {
                 view,
                 depth_slice: None,
                 resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                    store: wgpu::StoreOp::Store,
-                },
+                ops: wgpu::Operations { load: color_load, store: wgpu::StoreOp::Store },
             })
         };
         let mut targets = vec![clear(&self.raster.packed)];
@@ -238,7 +315,10 @@ impl BatchRenderer {
             color_attachments: &targets,
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &self.raster.depth,
-                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
+                depth_ops: Some(wgpu::Operations {
+                    load: depth_load,
+                    store: if clear_rects_only { wgpu::StoreOp::Store } else { wgpu::StoreOp::Discard },
+                }),
                 stencil_ops: None,
             }),
             timestamp_writes: None,
@@ -256,19 +336,28 @@ impl BatchRenderer {
             (&self.raster.packed_culled_pipeline, &self.raster.packed_pipeline)
         };
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
+        let set_view = |pass: &mut wgpu::RenderPass<'_>, view: usize, [x0, y0, x1, y1]: [u32; 4]| {
+            let origin = self.layout.origin(view);
+            pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, 0.0, 1.0);
+            pass.set_scissor_rect(origin.x + x0, origin.y + y0, x1 - x0, y1 - y0);
+        };
+        let in_image = |&(_, &[x0, y0, x1, y1]): &(usize, &[u32; 4])| x0 < x1 && y0 < y1;
+        if clear_rects_only {
+            pass.set_pipeline(&self.raster.clear_pipeline);
+            for (view, &rect) in self.rect_staging.iter().enumerate().take(count).filter(in_image) {
+                set_view(&mut pass, view, rect);
+                pass.draw(0..3, 0..1);
+            }
+        }
         let (clusters, closed) = (&self.scene.clusters, self.scene.closed_clusters);
         for (pipeline, group) in [(culled, 0..closed), (two_sided, closed..clusters.len())] {
             if group.is_empty() {
                 continue;
             }
             pass.set_pipeline(pipeline);
-            for (view, &[x0, y0, x1, y1]) in self.rect_staging.iter().enumerate().take(count) {
-                if x0 >= x1 || y0 >= y1 {
-                    continue; // nothing of this view is in the image
-                }
-                let origin = self.layout.origin(view);
-                pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, 0.0, 1.0);
-                pass.set_scissor_rect(origin.x + x0, origin.y + y0, x1 - x0, y1 - y0);
+            // A view with an empty rectangle has nothing in the image.
+            for (view, &rect) in self.rect_staging.iter().enumerate().take(count).filter(in_image) {
+                set_view(&mut pass, view, rect);
                 let in_view = &self.cluster_in_view[view * clusters.len()..(view + 1) * clusters.len()];
                 for indices in visible_runs(&clusters[group.clone()], &in_view[group.clone()]) {
                     pass.draw_indexed(indices, 0, view as u32..view as u32 + 1);
@@ -278,7 +367,7 @@ impl BatchRenderer {
     }
 
     /// Copies each tile of the atlas into the scoring buffer, one after the other.
-    fn encode_tile_copies(&self, encoder: &mut wgpu::CommandEncoder, count: usize) {
+    fn encode_tile_copies(&self, encoder: &mut wgpu::CommandEncoder, scoring: &ScoreResources, count: usize) {
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         for view in 0..count {
             encoder.copy_texture_to_buffer(
@@ -289,7 +378,7 @@ impl BatchRenderer {
                     aspect: wgpu::TextureAspect::All,
                 },
                 wgpu::TexelCopyBufferInfo {
-                    buffer: &self.scoring.tiles,
+                    buffer: &scoring.tiles,
                     layout: wgpu::TexelCopyBufferLayout {
                         offset: view as u64 * tile_bytes(w, h),
                         bytes_per_row: Some(padded_row_bytes(w * 4)),
@@ -320,24 +409,110 @@ impl BatchRenderer {
             let count = (views - first).min(self.layout.capacity);
             self.upload_poses(camera_from_part, first, count);
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            self.encode_raster(&mut encoder, count, false);
-            self.encode_tile_copies(&mut encoder, count);
-            {
-                let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.scoring.pipeline);
-                pass.set_bind_group(0, &self.scoring.bind_group, &[]);
-                pass.dispatch_workgroups(count as u32, 1, 1);
-            }
-            let bytes = (count * std::mem::size_of::<[f32; 4]>()) as u64;
-            encoder.copy_buffer_to_buffer(&self.scoring.sums, 0, &self.scoring.sums_readback, 0, bytes);
-            self.gpu.queue.submit([encoder.finish()]);
-            let sums: Vec<[f32; 4]> = read_buffer(&self.gpu.device, &self.scoring.sums_readback, bytes)?;
-            for (slot, [weighted, edges, visible, _]) in out[first..first + count].iter_mut().zip(sums) {
-                *slot =
-                    ChamferSum { weighted: weighted as f64, edge_pixels: edges as f64, visible_pixels: visible as f64 };
+            let on_host = matches!(self.scoring, Scoring::Host(_));
+            self.encode_raster(&mut encoder, count, false, on_host);
+            let out = &mut out[first..first + count];
+            match &self.scoring {
+                Scoring::Gpu(scoring) => self.score_on_gpu(encoder, scoring, out)?,
+                Scoring::Host(_) => self.score_on_host(encoder, out)?,
             }
             first += count;
         }
+        Ok(())
+    }
+
+    /// Scores the views just rendered with the compute pass: tiles copied into a buffer,
+    /// edges and sums on the adapter, only the sums read back.
+    fn score_on_gpu(
+        &self,
+        mut encoder: wgpu::CommandEncoder,
+        scoring: &ScoreResources,
+        out: &mut [ChamferSum],
+    ) -> Result<(), RenderError> {
+        let count = out.len();
+        self.encode_tile_copies(&mut encoder, scoring, count);
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(&scoring.pipeline);
+            pass.set_bind_group(0, &scoring.bind_group, &[]);
+            pass.dispatch_workgroups(count as u32, 1, 1);
+        }
+        let bytes = (count * std::mem::size_of::<[f32; 4]>()) as u64;
+        encoder.copy_buffer_to_buffer(&scoring.sums, 0, &scoring.sums_readback, 0, bytes);
+        self.gpu.queue.submit([encoder.finish()]);
+        let sums: Vec<[f32; 4]> = read_buffer(&self.gpu.device, &scoring.sums_readback, bytes)?;
+        for (slot, [weighted, edges, visible, _]) in out.iter_mut().zip(sums) {
+            *slot = ChamferSum { weighted: weighted as f64, edge_pixels: edges as f64, visible_pixels: visible as f64 };
+        }
+        Ok(())
+    }
+
+    /// Scores the views just rendered on the host: each view's rectangle (the scissor it
+    /// was drawn in, so everything around it is background) copied into the mapped buffer,
+    /// one after the other, then edges and sums on the CPU cores.
+    fn score_on_host(&mut self, mut encoder: wgpu::CommandEncoder, out: &mut [ChamferSum]) -> Result<(), RenderError> {
+        let Scoring::Host(host) = &mut self.scoring else {
+            return Err(RenderError::Input("the renderer scores on the GPU".into()));
+        };
+        if host.distances.is_empty() {
+            return Err(RenderError::Input("set the distance images before scoring".into()));
+        }
+        host.copies.clear();
+        let mut offset = 0u64;
+        for (view, &rect) in self.rect_staging.iter().enumerate().take(out.len()) {
+            let [x0, y0, x1, y1] = rect;
+            let pitch = padded_row_bytes((x1.saturating_sub(x0)) * 4);
+            let copy = RectCopy { offset, pitch, rect };
+            host.copies.push(copy);
+            if copy.is_empty() {
+                continue;
+            }
+            let origin = self.layout.origin(view);
+            encoder.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &self.raster.packed_texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d { x: origin.x + x0, y: origin.y + y0, z: 0 },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &host.readback,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset,
+                        bytes_per_row: Some(pitch),
+                        rows_per_image: Some(y1 - y0),
+                    },
+                },
+                wgpu::Extent3d { width: x1 - x0, height: y1 - y0, depth_or_array_layers: 1 },
+            );
+            offset += pitch as u64 * (y1 - y0) as u64;
+        }
+        self.gpu.queue.submit([encoder.finish()]);
+        if offset == 0 {
+            out.fill(ChamferSum::default());
+            return Ok(());
+        }
+        let slice = host.readback.slice(..offset);
+        map_for_reading(&self.gpu.device, &slice)?;
+        {
+            let bytes = slice.get_mapped_range().map_err(|e| RenderError::Readback(e.to_string()))?;
+            let rules = TileRules {
+                width: self.layout.tile_width,
+                height: self.layout.tile_height,
+                margin: self.options.margin_px,
+                depth_jump: self.depth_jump,
+            };
+            host_scoring::score_views(
+                &bytes,
+                &host.copies,
+                self.cameras.len(),
+                &host.distances,
+                rules,
+                host.threads,
+                out,
+            );
+        }
+        host.readback.unmap();
         Ok(())
     }
 
@@ -361,9 +536,16 @@ impl BatchRenderer {
                     image.width, image.height
                 )));
             }
-            let padded = image.padded(m);
-            let offset = (layer * padded.data.len() * 4) as u64;
-            self.gpu.queue.write_buffer(&self.scoring.distances, offset, bytemuck::cast_slice(&padded.data));
+        }
+        let padded = images.iter().map(|image| image.padded(m).data);
+        match &mut self.scoring {
+            Scoring::Gpu(scoring) => {
+                for (layer, data) in padded.enumerate() {
+                    let offset = (layer * data.len() * 4) as u64;
+                    self.gpu.queue.write_buffer(&scoring.distances, offset, bytemuck::cast_slice(&data));
+                }
+            }
+            Scoring::Host(host) => host.distances = padded.collect(),
         }
         self.distances_ready = true;
         Ok(())
@@ -407,7 +589,7 @@ impl BatchRenderer {
             };
             self.upload_poses(camera_from_part, first, count);
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            self.encode_raster(&mut encoder, count, shaded);
+            self.encode_raster(&mut encoder, count, shaded, false);
             let extent = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
             for view in 0..count {
                 let offset = per_view * view as u64;

@@ -48,6 +48,15 @@ pub struct AdapterReport {
     pub device_type: String,
 }
 
+impl AdapterReport {
+    /// A software rasteriser (lavapipe, llvmpipe, SwiftShader): the CPU's cores do its work.
+    pub fn is_software(&self) -> bool {
+        self.device_type == "cpu" || SOFTWARE_NAMES.iter().any(|s| self.name.to_lowercase().contains(s))
+    }
+}
+
+const SOFTWARE_NAMES: [&str; 4] = ["llvmpipe", "lavapipe", "swiftshader", "softpipe"];
+
 impl std::fmt::Display for AdapterReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{} ({}, {})", self.name, self.backend, self.device_type)
@@ -68,8 +77,7 @@ pub struct Gpu {
 }
 
 fn is_software(info: &wgpu::AdapterInfo) -> bool {
-    info.device_type == wgpu::DeviceType::Cpu
-        || ["llvmpipe", "lavapipe", "swiftshader", "softpipe"].iter().any(|s| info.name.to_lowercase().contains(s))
+    info.device_type == wgpu::DeviceType::Cpu || SOFTWARE_NAMES.iter().any(|s| info.name.to_lowercase().contains(s))
 }
 
 /// Hardware adapters first (discrete before integrated), then software; Vulkan before GL.

@@ -18,6 +18,7 @@ mod device;
 mod edges;
 mod error;
 mod gpu_types;
+mod host_scoring;
 mod images;
 mod pipelines;
 mod readback;
@@ -25,7 +26,7 @@ mod reference;
 mod scene;
 mod scoring;
 
-pub use batch::{BatchRenderer, RendererOptions};
+pub use batch::{BatchRenderer, RendererOptions, ScoringPlace};
 pub use device::{AdapterChoice, AdapterReport, Gpu};
 pub use error::RenderError;
 pub use images::ViewImages;

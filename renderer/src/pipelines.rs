@@ -96,6 +96,8 @@ pub(crate) struct RasterResources {
     /// The same with back faces culled, for the closed parts (see `scene.rs`).
     pub(crate) packed_culled_pipeline: wgpu::RenderPipeline,
     pub(crate) display_pipeline: wgpu::RenderPipeline,
+    /// Clears the viewport's scissor rectangle to background at the far plane.
+    pub(crate) clear_pipeline: wgpu::RenderPipeline,
     pub(crate) packed_texture: wgpu::Texture,
     pub(crate) packed: wgpu::TextureView,
     pub(crate) depth: wgpu::TextureView,
@@ -168,6 +170,7 @@ impl RasterResources {
             &[target(PACKED_FORMAT), target(SHADE_FORMAT)],
             None,
         );
+        let clear_pipeline = clear_pipeline(device, shader, &pipeline_layout);
         let packed_usage = wgpu::TextureUsages::RENDER_ATTACHMENT
             | wgpu::TextureUsages::TEXTURE_BINDING
             | wgpu::TextureUsages::COPY_SRC;
@@ -180,6 +183,7 @@ impl RasterResources {
             packed_pipeline,
             packed_culled_pipeline,
             display_pipeline,
+            clear_pipeline,
             packed: packed_texture.create_view(&Default::default()),
             depth: depth_texture.create_view(&Default::default()),
             packed_texture,
@@ -223,6 +227,46 @@ fn raster_pipeline(
             entry_point: Some(fragment),
             compilation_options: Default::default(),
             targets,
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// The pipeline of `vs_clear` and `fs_clear`: the depth test always passes and writes the
+/// far plane, so the parts drawn after it see a cleared rectangle.
+fn clear_pipeline(
+    device: &wgpu::Device,
+    shader: &wgpu::ShaderModule,
+    layout: &wgpu::PipelineLayout,
+) -> wgpu::RenderPipeline {
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("fs_clear"),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module: shader,
+            entry_point: Some("vs_clear"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: Default::default(),
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Always),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: shader,
+            entry_point: Some("fs_clear"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format: PACKED_FORMAT,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
         }),
         multiview_mask: None,
         cache: None,

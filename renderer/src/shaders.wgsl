@@ -42,6 +42,21 @@ fn vs_score(@location(0) position: vec3<f32>, @location(1) part: u32, @builtin(i
     return out;
 }
 
+// Clears a view's rectangle (its scissor) before its parts are drawn, for host scoring,
+// which reads only the rectangles: one triangle over the whole viewport at the far plane,
+// drawn with the depth test off. A software rasteriser clears a whole atlas at memory speed,
+// and most of each tile lies outside its view's rectangle.
+@vertex
+fn vs_clear(@builtin(vertex_index) corner: u32) -> @builtin(position) vec4<f32> {
+    let xy = vec2<f32>(f32((corner << 1u) & 2u), f32(corner & 2u)) * 2.0 - 1.0;
+    return vec4<f32>(xy, 1.0, 1.0);
+}
+
+@fragment
+fn fs_clear() -> @location(0) u32 {
+    return 0u;
+}
+
 struct DisplayVertex {
     @builtin(position) clip: vec4<f32>,
     @location(0) @interpolate(flat) part: u32,

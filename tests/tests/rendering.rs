@@ -2,7 +2,7 @@
 //! sums against the CPU reference, out-of-view hypotheses, and transparent batch splitting.
 
 use bodyschema_model::{Intrinsics, TriMesh, mesh};
-use bodyschema_renderer::{BatchRenderer, ReferenceScorer, RendererOptions};
+use bodyschema_renderer::{BatchRenderer, ReferenceScorer, RendererOptions, ScoringPlace};
 use bodyschema_renderer::{ChamferSum, DistanceImage, Scorer};
 use bodyschema_tests::{ArmScene, gpu, rng};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -72,7 +72,7 @@ fn random_hypotheses(scene: &ArmScene, count: usize, seed: u64) -> Vec<Isometry3
 }
 
 #[test]
-fn gpu_chamfer_sums_equal_the_cpu_reference_and_out_of_view_arms_score_no_edges() {
+fn batched_sums_on_the_gpu_and_on_the_host_equal_the_cpu_reference_and_out_of_view_arms_score_no_edges() {
     let scene = ArmScene::bundled();
     let images = [synthetic_distances(320, 240, 1), synthetic_distances(320, 240, 2)];
     let mut poses = random_hypotheses(&scene, 24, 3);
@@ -84,28 +84,36 @@ fn gpu_chamfer_sums_equal_the_cpu_reference_and_out_of_view_arms_score_no_edges(
 
     let mut by_margin = Vec::new();
     for margin_px in [0, 40] {
-        let options = RendererOptions { margin_px, ..RendererOptions::default() };
-        let mut gpu_scorer = scene.renderer(options);
-        let mut reference = ReferenceScorer::new(scene.renderer(options));
-        gpu_scorer.set_distance_images(&images).expect("images");
+        let mut reference = ReferenceScorer::new(scene.renderer(RendererOptions { margin_px, ..Default::default() }));
         reference.set_distance_images(&images).expect("images");
-        let (mut fast, mut slow) = (vec![ChamferSum::default(); views], vec![ChamferSum::default(); views]);
-        gpu_scorer.score(&poses, &mut fast).expect("gpu");
+        let mut slow = vec![ChamferSum::default(); views];
         reference.score(&poses, &mut slow).expect("cpu");
+        // Both places the batched renderer can score in: the compute pass, and the host
+        // reading only each view's rectangle (the rest of its tile never cleared).
+        for scoring in [ScoringPlace::Gpu, ScoringPlace::Host] {
+            let mut batched = scene.renderer(RendererOptions { margin_px, scoring, ..Default::default() });
+            assert_eq!(batched.scoring_place(), scoring);
+            batched.set_distance_images(&images).expect("images");
+            let mut fast = vec![ChamferSum::default(); views];
+            batched.score(&poses, &mut fast).expect("batched");
 
-        let visible = fast[..views - 2].iter().filter(|s| s.visible_pixels > 100.0).count();
-        assert!(visible > views / 2, "most hypotheses show the arm: {visible} of {views}");
-        for (view, (f, s)) in fast.iter().zip(&slow).enumerate() {
-            assert_eq!(f.edge_pixels, s.edge_pixels, "margin {margin_px}, view {view}: edge pixel counts differ");
-            assert_eq!(f.visible_pixels, s.visible_pixels, "margin {margin_px}, view {view}: visible counts differ");
-            let relative = (f.weighted - s.weighted).abs() / s.weighted.max(1.0);
-            assert!(relative < 1e-3, "view {view}: Σ E·D {} on the GPU vs {} on the CPU", f.weighted, s.weighted);
+            let visible = fast[..views - 2].iter().filter(|s| s.visible_pixels > 100.0).count();
+            assert!(visible > views / 2, "most hypotheses show the arm: {visible} of {views}");
+            for (view, (f, s)) in fast.iter().zip(&slow).enumerate() {
+                let at = format!("{scoring:?}, margin {margin_px}, view {view}");
+                assert_eq!(f.edge_pixels, s.edge_pixels, "{at}: edge pixel counts differ");
+                assert_eq!(f.visible_pixels, s.visible_pixels, "{at}: visible counts differ");
+                let relative = (f.weighted - s.weighted).abs() / s.weighted.max(1.0);
+                assert!(relative < 1e-3, "{at}: Σ E·D {} batched vs {} on the CPU", f.weighted, s.weighted);
+            }
+            for s in &fast[views - 2..] {
+                assert_eq!(*s, ChamferSum::default(), "an arm out of view has no edges");
+                assert_eq!(s.mean(), None, "and no Chamfer mean");
+            }
+            if scoring == ScoringPlace::Host {
+                by_margin.push(fast);
+            }
         }
-        for s in &fast[views - 2..] {
-            assert_eq!(*s, ChamferSum::default(), "an arm out of view has no edges");
-            assert_eq!(s.mean(), None, "and no Chamfer mean");
-        }
-        by_margin.push(fast);
     }
     // The margin counts the edges beyond the image's border; what lies inside is scored as
     // before, but for the border's own pixels.

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use bodyschema_model::Chain;
+use bodyschema_renderer::ScoringPlace;
 use nalgebra::{Isometry3, Matrix6xX};
 use rand::SeedableRng;
 use rayon::prelude::*;
@@ -53,6 +54,10 @@ pub enum BenchCommand {
         /// At most this many hypotheses go through the naive pipeline per run (it is slow)
         #[arg(long, default_value_t = 100)]
         naive_limit: usize,
+        /// Where the batched renderer computes edges and sums: on the host for a software
+        /// adapter and on the GPU otherwise (auto), or forced
+        #[arg(long, value_enum, default_value_t = Scoring::Auto)]
+        scoring: Scoring,
         #[arg(long, default_value_t = 7)]
         seed: u64,
         #[arg(long, value_name = "FILE", default_value = "-")]
@@ -76,13 +81,30 @@ pub enum BenchCommand {
     },
 }
 
+/// `--scoring`: where the batched renderer computes edges and Chamfer sums.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Scoring {
+    /// Host for a software adapter, GPU otherwise
+    Auto,
+    /// A compute pass on the adapter
+    Gpu,
+    /// The CPU cores
+    Host,
+}
+
 pub(super) fn run(command: BenchCommand) -> Result<()> {
     match command {
         BenchCommand::Fk { robot, from, to, seconds, seed, json } => {
             fk(robot, from.as_deref(), to.as_deref(), seconds, seed, &json)
         }
-        BenchCommand::Render { robot, arm, particles, seconds, naive_limit, seed, json } => {
-            super::bench_render::run(&robot, &arm, &particles, seconds, naive_limit, seed, &json)
+        BenchCommand::Render { robot, arm, particles, seconds, naive_limit, scoring, seed, json } => {
+            let scoring = match scoring {
+                Scoring::Auto => ScoringPlace::Auto,
+                Scoring::Gpu => ScoringPlace::Gpu,
+                Scoring::Host => ScoringPlace::Host,
+            };
+            let settings = super::bench_render::Settings { particles, seconds, naive_limit, scoring, seed };
+            super::bench_render::run(&robot, &arm, &settings, &json)
         }
         BenchCommand::Lwpr { samples, no_meta, seed, runs, json } => lwpr(samples, !no_meta, seed, runs, &json),
     }

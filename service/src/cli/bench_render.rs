@@ -10,7 +10,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use bodyschema_calib::vision::{self, EdgeOptions, Image8};
 use bodyschema_model::PartSet;
-use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
+use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions, ScoringPlace};
 use bodyschema_renderer::{ChamferSum, DistanceImage};
 use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
@@ -20,15 +20,18 @@ use bodyschema_calib::sim::ReachPose;
 
 use crate::robot_args::RobotArgs;
 
-pub(super) fn run(
-    robot: &RobotArgs,
-    arm: &str,
-    particles: &[usize],
-    seconds: f64,
-    naive_limit: usize,
-    seed: u64,
-    json_path: &Path,
-) -> Result<()> {
+/// What `bench render` measures: particle counts, seconds per batched measurement, the most
+/// hypotheses timed through the naive pipeline, where the batched renderer scores, the seed.
+pub(super) struct Settings {
+    pub(super) particles: Vec<usize>,
+    pub(super) seconds: f64,
+    pub(super) naive_limit: usize,
+    pub(super) scoring: ScoringPlace,
+    pub(super) seed: u64,
+}
+
+pub(super) fn run(robot: &RobotArgs, arm: &str, settings: &Settings, json_path: &Path) -> Result<()> {
+    let Settings { ref particles, seconds, naive_limit, scoring, seed } = *settings;
     if particles.is_empty() || particles.contains(&0) {
         bail!("--particles needs positive counts");
     }
@@ -42,7 +45,8 @@ pub(super) fn run(
     let simplify_seconds = started.elapsed().as_secs_f64();
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
-    let mut renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+    let options = RendererOptions { scoring, ..RendererOptions::default() };
+    let mut renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, options)?;
     let (width, height) = (intrinsics[0].width, intrinsics[0].height);
 
     // The "camera images": shaded renders of the true pose, through the real edge pipeline.
@@ -58,7 +62,7 @@ pub(super) fn run(
 
     let mut runs = Vec::new();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    for &m in particles {
+    for &m in particles.iter() {
         let mut hypotheses: Vec<Isometry3<f32>> = Vec::with_capacity(m * cameras.len() * parts.links.len());
         for _ in 0..m {
             let q = perturbed_reach_pose(&loaded, &pose, 5.0, &mut rng)?;
@@ -111,6 +115,7 @@ pub(super) fn run(
         "adapter": adapter.name,
         "backend": adapter.backend,
         "device_type": adapter.device_type,
+        "scoring": format!("{:?}", renderer.scoring_place()).to_lowercase(),
         "machine": super::bench::machine(),
         "width": width,
         "height": height,
