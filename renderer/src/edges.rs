@@ -2,9 +2,13 @@
 //! `side_weight`): for images people look at and for the reference scorer that checks the
 //! GPU sums.
 
-/// Packed pixel: 0 = background, else `((part + 1) << 20) | depth / DEPTH_UNIT`.
+/// Packed pixel: 0 = background, else `((part + 1) << 20) | tag << 16 | depth / DEPTH_UNIT`,
+/// the tag the submission's for host scoring (see `host_scoring.rs`), 0 otherwise.
 pub(crate) const PART_SHIFT: u32 = 20;
-pub(crate) const DEPTH_MASK: u32 = (1 << PART_SHIFT) - 1;
+pub(crate) const DEPTH_MASK: u32 = 0xFFFF;
+/// Where the submission tag lies, and its mask (after the shift).
+pub(crate) const TAG_SHIFT: u32 = 16;
+pub(crate) const TAG_MASK: u32 = 0xF;
 /// Metres per packed depth step.
 pub(crate) const DEPTH_UNIT: f32 = 0.00025;
 

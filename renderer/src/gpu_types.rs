@@ -21,7 +21,8 @@ pub(crate) struct GpuCamera {
 pub(crate) struct RasterParams {
     pub(crate) parts: u32,
     pub(crate) cameras: u32,
-    pub(crate) _pad0: u32,
+    /// The submission's tag in every packed pixel (host scoring; 0 otherwise).
+    pub(crate) tag: u32,
     pub(crate) _pad1: u32,
 }
 
@@ -67,7 +68,7 @@ mod tests {
     #[test]
     fn every_struct_shared_with_the_shader_has_the_shaders_layout() {
         assert_matches_wgsl!(GpuCamera, "Camera", [fx, fy, cx, cy, width, height, near, far]);
-        assert_matches_wgsl!(RasterParams, "RasterParams", [parts, cameras, _pad0, _pad1]);
+        assert_matches_wgsl!(RasterParams, "RasterParams", [parts, cameras, tag, _pad1]);
         assert_matches_wgsl!(
             ScoreParams,
             "ScoreParams",

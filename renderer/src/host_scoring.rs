@@ -42,11 +42,12 @@ pub(crate) struct TileRules {
     pub(crate) height: u32,
     pub(crate) margin: u32,
     pub(crate) depth_jump: u32,
+    /// The submission's tag: a pixel with another one is an older submission's, background.
+    pub(crate) tag: u32,
 }
 
-/// Packed pixel: 0 = background, else `((part + 1) << 20) | depth`; see `edges.rs`.
-const PART_SHIFT: u32 = crate::edges::PART_SHIFT;
-const DEPTH_MASK: u32 = crate::edges::DEPTH_MASK;
+/// Packed pixel: 0 = background, else `((part + 1) << 20) | tag << 16 | depth`; see `edges.rs`.
+use crate::edges::{DEPTH_MASK, PART_SHIFT, TAG_MASK, TAG_SHIFT};
 
 /// Whether a covered pixel `center` lies on the near side of an outline against `neighbour`:
 /// the neighbour is background, or another part more than `depth_jump` behind it.
@@ -102,6 +103,7 @@ struct Scratch {
 /// The rectangle is copied into `padded` with a border of one pixel: background where the
 /// tile goes on (nothing is drawn outside the rectangle, the scissor), the pixel itself
 /// where the tile ends (the tile's border is no edge: a pixel is no edge against itself).
+/// A pixel of an older submission (another tag) is background.
 fn score_rect(rows: &[u8], copy: &RectCopy, distances: &[f32], rules: TileRules, scratch: &mut Scratch) -> ChamferSum {
     let [x0, y0, x1, y1] = copy.rect.map(|v| v as usize);
     let (rw, rh) = (x1 - x0, y1 - y0);
@@ -113,7 +115,8 @@ fn score_rect(rows: &[u8], copy: &RectCopy, distances: &[f32], rules: TileRules,
         let row = &rows[y * copy.pitch as usize..][..rw * 4];
         let line = &mut padded[(y + 1) * stride..(y + 2) * stride];
         for (p, b) in line[1..=rw].iter_mut().zip(row.chunks_exact(4)) {
-            *p = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            let v = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            *p = if (v >> TAG_SHIFT) & TAG_MASK == rules.tag { v } else { 0 };
         }
         if x0 == 0 {
             line[0] = line[1];
@@ -200,15 +203,22 @@ mod tests {
         let (w, h, m) = (30usize, 20usize, 3usize);
         let packed = tile(w, h);
         let distances: Vec<f32> = (0..w * h).map(|i| ((i * 7) % 23) as f32 * 0.5).collect();
-        let rules = TileRules { width: w as u32, height: h as u32, margin: m as u32, depth_jump: 40 };
+        let rules = TileRules { width: w as u32, height: h as u32, margin: m as u32, depth_jump: 40, tag: 3 };
         // The rectangle holds everything covered, with a pixel of background around it on
-        // the sides where the tile goes on.
+        // the sides where the tile goes on. This submission's pixels carry its tag; where
+        // `packed` is background, some pixels hold an older submission's (tag 2).
         let rect = [0u32, 0, 28, 17];
         let pitch = 256u32;
         let mut bytes = vec![0u8; pitch as usize * 17];
         for y in 0..17 {
             for x in 0..28 {
-                bytes[y * pitch as usize + x * 4..][..4].copy_from_slice(&packed[y * w + x].to_le_bytes());
+                let p = packed[y * w + x];
+                let stored = match p {
+                    0 if x >= 10 && y >= 15 => (6 << PART_SHIFT) | (2 << TAG_SHIFT) | 100,
+                    0 => 0,
+                    p => p | (3 << TAG_SHIFT),
+                };
+                bytes[y * pitch as usize + x * 4..][..4].copy_from_slice(&stored.to_le_bytes());
             }
         }
         let copy = RectCopy { offset: 0, pitch, rect };

@@ -96,8 +96,9 @@ pub(crate) struct RasterResources {
     /// The same with back faces culled, for the closed parts (see `scene.rs`).
     pub(crate) packed_culled_pipeline: wgpu::RenderPipeline,
     pub(crate) display_pipeline: wgpu::RenderPipeline,
-    /// Clears the viewport's scissor rectangle to background at the far plane.
-    pub(crate) clear_pipeline: wgpu::RenderPipeline,
+    /// The vertex and fragment stages' `RasterParams`, its tag written per submission.
+    pub(crate) params: wgpu::Buffer,
+    pub(crate) params_value: RasterParams,
     pub(crate) packed_texture: wgpu::Texture,
     pub(crate) packed: wgpu::TextureView,
     pub(crate) depth: wgpu::TextureView,
@@ -133,16 +134,20 @@ impl RasterResources {
         let pose_bytes = (layout.capacity * parts * std::mem::size_of::<[f32; 16]>()) as u64;
         let poses =
             buffer(device, "part matrices", pose_bytes, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST);
-        let params = RasterParams { parts: parts as u32, cameras: cameras.len() as u32, _pad0: 0, _pad1: 0 };
+        let params = RasterParams { parts: parts as u32, cameras: cameras.len() as u32, tag: 0, _pad1: 0 };
         let raster_params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("raster params"),
             contents: bytemuck::bytes_of(&params),
-            usage: wgpu::BufferUsages::UNIFORM,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
         let vertex = wgpu::ShaderStages::VERTEX;
         let bind_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("raster"),
-            entries: &[storage(0, vertex, true), storage(1, vertex, true), uniform(2, vertex)],
+            entries: &[
+                storage(0, vertex, true),
+                storage(1, vertex, true),
+                uniform(2, vertex | wgpu::ShaderStages::FRAGMENT),
+            ],
         });
         let bind_group = bind_buffers(device, "raster", &bind_layout, &[&camera_buffer, &poses, &raster_params]);
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -170,7 +175,6 @@ impl RasterResources {
             &[target(PACKED_FORMAT), target(SHADE_FORMAT)],
             None,
         );
-        let clear_pipeline = clear_pipeline(device, shader, &pipeline_layout);
         let packed_usage = wgpu::TextureUsages::RENDER_ATTACHMENT
             | wgpu::TextureUsages::TEXTURE_BINDING
             | wgpu::TextureUsages::COPY_SRC;
@@ -183,7 +187,8 @@ impl RasterResources {
             packed_pipeline,
             packed_culled_pipeline,
             display_pipeline,
-            clear_pipeline,
+            params: raster_params,
+            params_value: params,
             packed: packed_texture.create_view(&Default::default()),
             depth: depth_texture.create_view(&Default::default()),
             packed_texture,
@@ -227,46 +232,6 @@ fn raster_pipeline(
             entry_point: Some(fragment),
             compilation_options: Default::default(),
             targets,
-        }),
-        multiview_mask: None,
-        cache: None,
-    })
-}
-
-/// The pipeline of `vs_clear` and `fs_clear`: the depth test always passes and writes the
-/// far plane, so the parts drawn after it see a cleared rectangle.
-fn clear_pipeline(
-    device: &wgpu::Device,
-    shader: &wgpu::ShaderModule,
-    layout: &wgpu::PipelineLayout,
-) -> wgpu::RenderPipeline {
-    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("fs_clear"),
-        layout: Some(layout),
-        vertex: wgpu::VertexState {
-            module: shader,
-            entry_point: Some("vs_clear"),
-            compilation_options: Default::default(),
-            buffers: &[],
-        },
-        primitive: Default::default(),
-        depth_stencil: Some(wgpu::DepthStencilState {
-            format: DEPTH_FORMAT,
-            depth_write_enabled: Some(true),
-            depth_compare: Some(wgpu::CompareFunction::Always),
-            stencil: Default::default(),
-            bias: Default::default(),
-        }),
-        multisample: Default::default(),
-        fragment: Some(wgpu::FragmentState {
-            module: shader,
-            entry_point: Some("fs_clear"),
-            compilation_options: Default::default(),
-            targets: &[Some(wgpu::ColorTargetState {
-                format: PACKED_FORMAT,
-                blend: None,
-                write_mask: wgpu::ColorWrites::ALL,
-            })],
         }),
         multiview_mask: None,
         cache: None,

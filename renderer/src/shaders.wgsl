@@ -1,6 +1,7 @@
 // Rendering of pose hypotheses into atlas tiles, and the per-tile edge + Chamfer reduction.
 // A pixel of the atlas packs the part that covers it and its depth:
-//   0 = background, else ((part + 1) << 20) | depth in DEPTH_UNIT steps (20 bits).
+//   0 = background, else ((part + 1) << 20) | tag << 16 | depth in DEPTH_UNIT steps (16 bits),
+//   the tag naming the submission for host scoring (1–15; see host_scoring.rs), else 0.
 
 struct Camera {
     fx: f32, fy: f32, cx: f32, cy: f32,
@@ -10,7 +11,7 @@ struct Camera {
 struct RasterParams {
     parts: u32,
     cameras: u32,
-    _pad0: u32,
+    tag: u32,
     _pad1: u32,
 }
 
@@ -19,8 +20,8 @@ struct RasterParams {
 @group(0) @binding(1) var<storage, read> part_matrices: array<mat4x4<f32>>;
 @group(0) @binding(2) var<uniform> raster: RasterParams;
 
-const DEPTH_UNIT: f32 = 0.00025; // metres per packed depth step: 262 m of range in 20 bits
-const DEPTH_MAX: f32 = 1048575.0;
+const DEPTH_UNIT: f32 = 0.00025; // metres per packed depth step: 16 m of range in 16 bits
+const DEPTH_MAX: f32 = 65535.0;
 
 struct ScoreVertex {
     @builtin(position) clip: vec4<f32>,
@@ -40,21 +41,6 @@ fn vs_score(@location(0) position: vec3<f32>, @location(1) part: u32, @builtin(i
     out.part = part;
     out.depth = clip.w; // the camera's z: the projection's last row is (0, 0, 1, 0)
     return out;
-}
-
-// Clears a view's rectangle (its scissor) before its parts are drawn, for host scoring,
-// which reads only the rectangles: one triangle over the whole viewport at the far plane,
-// drawn with the depth test off. A software rasteriser clears a whole atlas at memory speed,
-// and most of each tile lies outside its view's rectangle.
-@vertex
-fn vs_clear(@builtin(vertex_index) corner: u32) -> @builtin(position) vec4<f32> {
-    let xy = vec2<f32>(f32((corner << 1u) & 2u), f32(corner & 2u)) * 2.0 - 1.0;
-    return vec4<f32>(xy, 1.0, 1.0);
-}
-
-@fragment
-fn fs_clear() -> @location(0) u32 {
-    return 0u;
 }
 
 struct DisplayVertex {
@@ -87,7 +73,7 @@ fn pack(part: u32, depth: f32) -> u32 {
 
 @fragment
 fn fs_packed(in: ScoreVertex) -> @location(0) u32 {
-    return pack(in.part, in.depth);
+    return pack(in.part, in.depth) | (raster.tag << 16u);
 }
 
 struct DisplayOut {
@@ -147,7 +133,7 @@ fn near_side(center: vec4<u32>, neighbour: vec4<u32>) -> vec4<bool> {
     let covered = center != vec4<u32>(0u);
     let background = neighbour == vec4<u32>(0u);
     let other_part = (center >> vec4<u32>(20u)) != (neighbour >> vec4<u32>(20u));
-    let behind = (neighbour & vec4<u32>(0xFFFFFu)) > (center & vec4<u32>(0xFFFFFu)) + vec4<u32>(score.depth_jump);
+    let behind = (neighbour & vec4<u32>(0xFFFFu)) > (center & vec4<u32>(0xFFFFu)) + vec4<u32>(score.depth_jump);
     return covered & (background | (other_part & behind));
 }
 

@@ -216,10 +216,17 @@ fn more_views_than_one_submission_holds_are_split_transparently() {
     for (renderer, out) in [(&mut whole, &mut a), (&mut split, &mut b)] {
         renderer.set_distance_images(&images).expect("images");
         renderer.score(&poses, out).expect("score");
-        // Scoring twice reuses every buffer and gives the same numbers.
-        let mut again = vec![ChamferSum::default(); views];
-        renderer.score(&poses, &mut again).expect("score");
-        assert_eq!(*out, again);
+        // Scoring again reuses every buffer and gives the same numbers: on the host, over
+        // more submissions than tags between two clears of the atlas (6 a call when split),
+        // and after images were rendered into the same atlas.
+        for round in 0..3 {
+            if round == 2 {
+                renderer.render_images(&poses[..2 * scene.parts.links.len()], true).expect("images");
+            }
+            let mut again = vec![ChamferSum::default(); views];
+            renderer.score(&poses, &mut again).expect("score");
+            assert_eq!(*out, again, "round {round}");
+        }
     }
     for (view, (x, y)) in a.iter().zip(&b).enumerate() {
         assert_eq!(x.edge_pixels, y.edge_pixels, "view {view}");
