@@ -114,9 +114,15 @@ fn score_rect(rows: &[u8], copy: &RectCopy, distances: &[f32], rules: TileRules,
     for y in 0..rh {
         let row = &rows[y * copy.pitch as usize..][..rw * 4];
         let line = &mut padded[(y + 1) * stride..(y + 2) * stride];
-        for (p, b) in line[1..=rw].iter_mut().zip(row.chunks_exact(4)) {
-            let v = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-            *p = if (v >> TAG_SHIFT) & TAG_MASK == rules.tag { v } else { 0 };
+        let current = |v: u32| if (v >> TAG_SHIFT) & TAG_MASK == rules.tag { v } else { 0 };
+        // The rows start at multiples of 256 bytes of the mapping, so they are u32-aligned
+        // wherever the mapping is; the byte-wise copy is only the fallback.
+        match bytemuck::try_cast_slice::<u8, u32>(row) {
+            Ok(pixels) => line[1..=rw].iter_mut().zip(pixels).for_each(|(p, &v)| *p = current(v)),
+            Err(_) => line[1..=rw]
+                .iter_mut()
+                .zip(row.chunks_exact(4))
+                .for_each(|(p, b)| *p = current(u32::from_ne_bytes([b[0], b[1], b[2], b[3]]))),
         }
         if x0 == 0 {
             line[0] = line[1];
