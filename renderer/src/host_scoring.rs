@@ -230,7 +230,7 @@ mod tests {
         let copy = RectCopy { offset: 0, pitch, rect };
         let mut out = [ChamferSum::default(); 2];
         let empty = RectCopy { offset: 0, pitch, rect: [5, 5, 5, 9] };
-        score_views(&bytes, &[copy, empty], 1, &[distances.clone()], rules, 2, &mut out);
+        score_views(&bytes, &[copy, empty], 1, std::slice::from_ref(&distances), rules, 2, &mut out);
 
         let (mut weighted, mut edges, mut visible) = (0.0, 0.0, 0.0);
         for y in 0..h {
