@@ -88,34 +88,20 @@ struct HostScoring {
     tag: u32,
 }
 
-/// How a render pass treats what the atlas holds.
-#[derive(Debug, Clone, Copy)]
-struct PassKind {
-    /// Draw over the atlas as it is, instead of clearing it.
-    keep: bool,
-    /// The depth range the views are drawn in.
-    depth: (f32, f32),
-}
-
-impl PassKind {
-    const CLEAR: PassKind = PassKind { keep: false, depth: (0.0, 1.0) };
-}
-
-/// Host scoring clears the atlas only every `TAGS` submissions, not every one: submission
-/// `tag` (1 to `TAGS`) since the clear writes its tag into every pixel it draws, so the host
-/// reads older pixels as background, and draws in the depth range `[1 − tag/16, 1 − (tag −
-/// 1)/16)`, nearer than every older one, so older depths hide nothing. Why: a software
+/// Host scoring clears the packed atlas only every `TAGS` submissions, not every one:
+/// submission `tag` (1 to `TAGS`) since the clear writes its tag into every pixel it draws,
+/// so the host reads older pixels as background. The depths are cleared every submission,
+/// so what a view scores never depends on what was drawn before it. Why: a software
 /// rasteriser clears at memory speed, and a clear of every tile (or of every view's
 /// rectangle, by a draw) cost about as much as drawing the arms (see docs/RESULTS.md).
 const TAGS: u32 = crate::edges::TAG_MASK;
 
 impl HostScoring {
-    /// The next submission's tag and pass.
-    fn next_pass(&mut self) -> (u32, PassKind) {
+    /// The next submission's tag, and whether the packed atlas is kept (not cleared).
+    fn next_tag(&mut self) -> (u32, bool) {
         let keep = (1..TAGS).contains(&self.tag);
         self.tag = if keep { self.tag + 1 } else { 1 };
-        let slice = |t: u32| 1.0 - t as f32 / (TAGS + 1) as f32;
-        (self.tag, PassKind { keep, depth: (slice(self.tag), slice(self.tag - 1)) })
+        (self.tag, keep)
     }
 }
 
@@ -323,16 +309,11 @@ impl BatchRenderer {
         }
     }
 
-    /// Records the render pass of `count` views into their tiles, each in the depth range
-    /// `depth`; `keep` leaves the atlas as it is (host scoring tells this submission's pixels
-    /// by their tag), else it is cleared first.
-    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, display: bool, pass_kind: PassKind) {
-        let PassKind { keep, depth } = pass_kind;
-        let (color_load, depth_load) = if keep {
-            (wgpu::LoadOp::Load, wgpu::LoadOp::Load)
-        } else {
-            (wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), wgpu::LoadOp::Clear(1.0))
-        };
+    /// Records the render pass of `count` views into their tiles. The depths are always
+    /// cleared; `keep_colours` leaves the packed atlas as it is (host scoring tells this
+    /// submission's pixels by their tag), else it is cleared too.
+    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, display: bool, keep_colours: bool) {
+        let color_load = if keep_colours { wgpu::LoadOp::Load } else { wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT) };
         let clear = |view| {
             Some(wgpu::RenderPassColorAttachment {
                 view,
@@ -345,15 +326,12 @@ impl BatchRenderer {
         if display && let Some((_, shade)) = &self.shade {
             targets.push(clear(shade));
         }
-        // The depths are kept for the next submissions when the atlas is (they draw nearer).
-        let depth_store =
-            if matches!(self.scoring, Scoring::Host(_)) { wgpu::StoreOp::Store } else { wgpu::StoreOp::Discard };
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("hypotheses"),
             color_attachments: &targets,
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &self.raster.depth,
-                depth_ops: Some(wgpu::Operations { load: depth_load, store: depth_store }),
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
                 stencil_ops: None,
             }),
             timestamp_writes: None,
@@ -373,7 +351,7 @@ impl BatchRenderer {
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         let set_view = |pass: &mut wgpu::RenderPass<'_>, view: usize, [x0, y0, x1, y1]: [u32; 4]| {
             let origin = self.layout.origin(view);
-            pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, depth.0, depth.1);
+            pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, 0.0, 1.0);
             pass.set_scissor_rect(origin.x + x0, origin.y + y0, x1 - x0, y1 - y0);
         };
         let in_image = |&(_, &[x0, y0, x1, y1]): &(usize, &[u32; 4])| x0 < x1 && y0 < y1;
@@ -443,12 +421,12 @@ impl BatchRenderer {
             let count = (views - first).min(self.layout.capacity);
             self.upload_poses(camera_from_part, first, count);
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            let (tag, pass) = match &mut self.scoring {
-                Scoring::Host(host) => host.next_pass(),
-                Scoring::Gpu(_) => (0, PassKind::CLEAR),
+            let (tag, keep_colours) = match &mut self.scoring {
+                Scoring::Host(host) => host.next_tag(),
+                Scoring::Gpu(_) => (0, false),
             };
             self.set_tag(tag);
-            self.encode_raster(&mut encoder, count, false, pass);
+            self.encode_raster(&mut encoder, count, false, keep_colours);
             let out = &mut out[first..first + count];
             match &self.scoring {
                 Scoring::Gpu(scoring) => self.score_on_gpu(encoder, scoring, out)?,
@@ -630,9 +608,9 @@ impl BatchRenderer {
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
             self.set_tag(0);
             if let Scoring::Host(host) = &mut self.scoring {
-                host.tag = 0; // this pass's pixels and depths: the next scoring clears
+                host.tag = 0; // this pass's pixels carry no tag: the next scoring clears
             }
-            self.encode_raster(&mut encoder, count, shaded, PassKind::CLEAR);
+            self.encode_raster(&mut encoder, count, shaded, false);
             let extent = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
             for view in 0..count {
                 let offset = per_view * view as u64;

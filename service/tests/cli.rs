@@ -454,6 +454,24 @@ fn reach_learn_and_bench_lwpr_write_their_json() {
     }
 }
 
+#[test]
+fn bench_render_scores_in_the_place_asked_for_and_says_so() {
+    for scoring in ["gpu", "host"] {
+        let args = ["bench", "render", "--particles", "4", "--seconds", "0.05", "--naive-limit", "1"];
+        let output = bodyschema(&[&args[..], &["--scoring", scoring, "--json", "-"]].concat());
+        assert!(output.status.success(), "{}", stderr(&output));
+        let value: serde_json::Value = serde_json::from_slice(&output.stdout).expect("JSON");
+        assert_eq!(value["scoring"], scoring);
+        let run = &value["runs"][0];
+        assert_eq!(run["particles"], 4);
+        for key in ["batched_views_per_s", "naive_views_per_s", "speedup"] {
+            assert!(run[key].as_f64().is_some_and(|v| v.is_finite() && v > 0.0), "{scoring}: {key} = {}", run[key]);
+        }
+    }
+    let output = bodyschema(&["bench", "render", "--scoring", "tpu"]);
+    assert!(!output.status.success() && stderr(&output).contains("--scoring"), "{}", stderr(&output));
+}
+
 // --- `bodyschema profile init` and `bodyschema profile check` -------------------------
 
 /// The bundled robot's folder.
