@@ -470,9 +470,7 @@ impl BatchRenderer {
         let Scoring::Host(host) = &mut self.scoring else {
             return Err(RenderError::Input("the renderer scores on the GPU".into()));
         };
-        if host.distances.is_empty() {
-            return Err(RenderError::Input("set the distance images before scoring".into()));
-        }
+        // `score_views` has checked that the distance images were set.
         host.copies.clear();
         let mut offset = 0u64;
         for (view, &rect) in self.rect_staging.iter().enumerate().take(out.len()) {
