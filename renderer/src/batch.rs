@@ -75,17 +75,41 @@ enum Scoring {
     Host(HostScoring),
 }
 
-/// Host scoring's state: the distance images (with the margin) and the mapped buffer the
-/// views' rectangles are copied into.
+/// Host scoring's state: the distance images (without the margin) and the two mapped buffers
+/// the views' rectangles are copied into, used in turn. Why two: while the host scores one
+/// submission, the adapter renders the next into the other (on a software adapter the
+/// rasteriser's queue thread and the scoring threads share the cores, and each alone leaves
+/// one idle for part of a submission).
 #[derive(Debug)]
 struct HostScoring {
     distances: Vec<Vec<f32>>,
-    readback: wgpu::Buffer,
-    /// Per view of the current submission: where its rectangle lies in `readback`.
-    copies: Vec<RectCopy>,
+    readbacks: [Readback; 2],
+    /// The readback the next submission copies into.
+    next_readback: usize,
     threads: usize,
     /// The tag of the latest submission since the atlas was cleared; 0: clear it first.
     tag: u32,
+}
+
+/// A mapped buffer the views' rectangles are copied into, and where each lies in it.
+#[derive(Debug)]
+struct Readback {
+    buffer: wgpu::Buffer,
+    /// Per view of the submission copied into it: where its rectangle lies in `buffer`.
+    copies: Vec<RectCopy>,
+}
+
+/// A submission rendered and copied for host scoring, not yet scored.
+#[derive(Debug)]
+struct Submitted {
+    /// Its first view among those of the `score_views` call.
+    first: usize,
+    /// Which of the two readbacks it copied into, and how many bytes.
+    readback: usize,
+    bytes: u64,
+    /// The tag its pixels carry.
+    tag: u32,
+    index: wgpu::SubmissionIndex,
 }
 
 /// Host scoring clears the packed atlas only every `TAGS` submissions, not every one:
@@ -162,15 +186,19 @@ impl BatchRenderer {
             ScoringPlace::Host => true,
         };
         let scoring = if on_host {
-            Scoring::Host(HostScoring {
-                distances: Vec::new(),
-                readback: gpu.device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("view rectangles readback"),
+            let readback = |label| Readback {
+                buffer: gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
                     size: layout.capacity as u64 * tile_bytes(layout.tile_width, layout.tile_height),
                     usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                     mapped_at_creation: false,
                 }),
                 copies: Vec::with_capacity(layout.capacity),
+            };
+            Scoring::Host(HostScoring {
+                distances: Vec::new(),
+                readbacks: [readback("view rectangles readback 0"), readback("view rectangles readback 1")],
+                next_readback: 0,
                 threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
                 tag: 0,
             })
@@ -417,22 +445,26 @@ impl BatchRenderer {
             return Err(RenderError::Input("set the distance images before scoring".into()));
         }
         let mut first = 0;
+        // Host scoring: the submission the host scores while the adapter renders the next.
+        let mut unscored: Option<Submitted> = None;
         while first < views {
             let count = (views - first).min(self.layout.capacity);
             self.upload_poses(camera_from_part, first, count);
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-            let (tag, keep_colours) = match &mut self.scoring {
-                Scoring::Host(host) => host.next_tag(),
-                Scoring::Gpu(_) => (0, false),
-            };
-            self.set_tag(tag);
-            self.encode_raster(&mut encoder, count, false, keep_colours);
-            let out = &mut out[first..first + count];
-            match &self.scoring {
-                Scoring::Gpu(scoring) => self.score_on_gpu(encoder, scoring, out)?,
-                Scoring::Host(_) => self.score_on_host(encoder, out)?,
+            if let Scoring::Gpu(scoring) = &self.scoring {
+                self.set_tag(0);
+                self.encode_raster(&mut encoder, count, false, false);
+                self.score_on_gpu(encoder, scoring, &mut out[first..first + count])?;
+            } else {
+                let submitted = self.submit_for_host(encoder, first, count)?;
+                if let Some(previous) = unscored.replace(submitted) {
+                    self.score_on_host(previous, out)?;
+                }
             }
             first += count;
+        }
+        if let Some(last) = unscored {
+            self.score_on_host(last, out)?;
         }
         Ok(())
     }
@@ -463,21 +495,34 @@ impl BatchRenderer {
         Ok(())
     }
 
-    /// Scores the views just rendered on the host: each view's rectangle (the scissor it
-    /// was drawn in, so everything around it is background) copied into the mapped buffer,
-    /// one after the other, then edges and sums on the CPU cores.
-    fn score_on_host(&mut self, mut encoder: wgpu::CommandEncoder, out: &mut [ChamferSum]) -> Result<(), RenderError> {
+    /// Renders views `first .. first + count` (their poses uploaded) for host scoring and
+    /// copies each view's rectangle (the scissor it was drawn in, so everything around it
+    /// is background) into the next readback, one after the other; submits without waiting.
+    fn submit_for_host(
+        &mut self,
+        mut encoder: wgpu::CommandEncoder,
+        first: usize,
+        count: usize,
+    ) -> Result<Submitted, RenderError> {
         let Scoring::Host(host) = &mut self.scoring else {
             return Err(RenderError::Input("the renderer scores on the GPU".into()));
         };
-        // `score_views` has checked that the distance images were set.
-        host.copies.clear();
+        let (tag, keep_colours) = host.next_tag();
+        let readback = host.next_readback;
+        host.next_readback = 1 - readback;
+        self.set_tag(tag);
+        self.encode_raster(&mut encoder, count, false, keep_colours);
+        let Scoring::Host(host) = &mut self.scoring else {
+            return Err(RenderError::Input("the renderer scores on the GPU".into()));
+        };
+        let Readback { buffer, copies } = &mut host.readbacks[readback];
+        copies.clear();
         let mut offset = 0u64;
-        for (view, &rect) in self.rect_staging.iter().enumerate().take(out.len()) {
+        for (view, &rect) in self.rect_staging.iter().enumerate().take(count) {
             let [x0, y0, x1, y1] = rect;
             let pitch = padded_row_bytes((x1.saturating_sub(x0)) * 4);
             let copy = RectCopy { offset, pitch, rect };
-            host.copies.push(copy);
+            copies.push(copy);
             if copy.is_empty() {
                 continue;
             }
@@ -490,7 +535,7 @@ impl BatchRenderer {
                     aspect: wgpu::TextureAspect::All,
                 },
                 wgpu::TexelCopyBufferInfo {
-                    buffer: &host.readback,
+                    buffer,
                     layout: wgpu::TexelCopyBufferLayout {
                         offset,
                         bytes_per_row: Some(pitch),
@@ -501,13 +546,24 @@ impl BatchRenderer {
             );
             offset += pitch as u64 * (y1 - y0) as u64;
         }
-        self.gpu.queue.submit([encoder.finish()]);
-        if offset == 0 {
+        let index = self.gpu.queue.submit([encoder.finish()]);
+        Ok(Submitted { first, readback, bytes: offset, tag, index })
+    }
+
+    /// Waits for a submission of [`BatchRenderer::submit_for_host`] and scores its views on
+    /// the CPU cores into their places of `out` (all the views of the `score_views` call).
+    fn score_on_host(&mut self, submitted: Submitted, out: &mut [ChamferSum]) -> Result<(), RenderError> {
+        let Scoring::Host(host) = &mut self.scoring else {
+            return Err(RenderError::Input("the renderer scores on the GPU".into()));
+        };
+        let Readback { buffer, copies } = &host.readbacks[submitted.readback];
+        let out = &mut out[submitted.first..submitted.first + copies.len()];
+        if submitted.bytes == 0 {
             out.fill(ChamferSum::default());
             return Ok(());
         }
-        let slice = host.readback.slice(..offset);
-        map_for_reading(&self.gpu.device, &slice)?;
+        let slice = buffer.slice(..submitted.bytes);
+        map_for_reading(&self.gpu.device, &slice, Some(submitted.index))?;
         {
             let bytes = slice.get_mapped_range().map_err(|e| RenderError::Readback(e.to_string()))?;
             let rules = TileRules {
@@ -515,19 +571,12 @@ impl BatchRenderer {
                 height: self.layout.tile_height,
                 margin: self.options.margin_px,
                 depth_jump: self.depth_jump,
-                tag: host.tag,
+                tag: submitted.tag,
             };
-            host_scoring::score_views(
-                &bytes,
-                &host.copies,
-                self.cameras.len(),
-                &host.distances,
-                rules,
-                host.threads,
-                out,
-            );
+            // `score_views` has checked that the distance images were set.
+            host_scoring::score_views(&bytes, copies, self.cameras.len(), &host.distances, rules, host.threads, out);
         }
-        host.readback.unmap();
+        buffer.unmap();
         Ok(())
     }
 
@@ -552,15 +601,23 @@ impl BatchRenderer {
                 )));
             }
         }
-        let padded = images.iter().map(|image| image.padded(m).data);
         match &mut self.scoring {
             Scoring::Gpu(scoring) => {
-                for (layer, data) in padded.enumerate() {
+                for (layer, image) in images.iter().enumerate() {
+                    let data = image.padded(m).data;
                     let offset = (layer * data.len() * 4) as u64;
                     self.gpu.queue.write_buffer(&scoring.distances, offset, bytemuck::cast_slice(&data));
                 }
             }
-            Scoring::Host(host) => host.distances = padded.collect(),
+            // The host reads the images as they are (no margin), into buffers it keeps: the
+            // online refinement sets dozens of them every frame.
+            Scoring::Host(host) => {
+                host.distances.resize_with(images.len(), Vec::new);
+                for (kept, image) in host.distances.iter_mut().zip(images) {
+                    kept.clear();
+                    kept.extend_from_slice(&image.data);
+                }
+            }
         }
         self.distances_ready = true;
         Ok(())

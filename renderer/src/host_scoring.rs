@@ -59,8 +59,9 @@ fn near_side(center: u32, neighbour: u32, depth_jump: u32) -> bool {
     (center != 0) & ((neighbour == 0) | (other_part & behind))
 }
 
-/// The sums of every view, `copies[v]` locating view `v`'s rectangle in `bytes`; the views
-/// are shared among `threads` scoped threads (each view's sums do not depend on the split).
+/// The sums of every view, `copies[v]` locating view `v`'s rectangle in `bytes` and
+/// `distances[v % cameras]` its camera's distance image (the image's size, without the
+/// tile's margin); the views are shared among `threads` scoped threads (each view's sums do not depend on the split).
 pub(crate) fn score_views(
     bytes: &[u8],
     copies: &[RectCopy],
@@ -165,12 +166,14 @@ fn score_rect(rows: &[u8], copy: &RectCopy, distances: &[f32], rules: TileRules,
         if ty < m || ty + m >= h {
             continue;
         }
-        let line = &distances[ty * w..(ty + 1) * w];
+        // The distance image has no margin: its row ty - m, its column tx - m.
+        let image_width = w - 2 * m;
+        let line = &distances[(ty - m) * image_width..(ty - m + 1) * image_width];
         for tx in inside_x.clone() {
             let half = halves[tx - x0];
             if half != 0 {
                 visible_halves += half as u64;
-                weighted += half as f64 * line[tx] as f64;
+                weighted += half as f64 * line[tx - m] as f64;
             }
         }
     }
@@ -208,7 +211,8 @@ mod tests {
     fn host_sums_equal_the_per_pixel_rules_with_the_rectangle_s_border_as_background() {
         let (w, h, m) = (30usize, 20usize, 3usize);
         let packed = tile(w, h);
-        let distances: Vec<f32> = (0..w * h).map(|i| ((i * 7) % 23) as f32 * 0.5).collect();
+        // The image inside the margin, (w - 2m) × (h - 2m).
+        let distances: Vec<f32> = (0..(w - 2 * m) * (h - 2 * m)).map(|i| ((i * 7) % 23) as f32 * 0.5).collect();
         let rules = TileRules { width: w as u32, height: h as u32, margin: m as u32, depth_jump: 40, tag: 3 };
         // The rectangle holds everything covered, with a pixel of background around it on
         // the sides where the tile goes on. This submission's pixels carry its tag; where
@@ -239,7 +243,7 @@ mod tests {
                 edges += weight;
                 if x >= m && x + m < w && y >= m && y + m < h {
                     visible += weight;
-                    weighted += weight * distances[y * w + x] as f64;
+                    weighted += weight * distances[(y - m) * (w - 2 * m) + (x - m)] as f64;
                 }
             }
         }

@@ -15,7 +15,7 @@ pub(crate) fn read_buffer<T: bytemuck::Pod>(
     size: u64,
 ) -> Result<Vec<T>, RenderError> {
     let slice = buffer.slice(..size);
-    map_for_reading(device, &slice)?;
+    map_for_reading(device, &slice, None)?;
     let values = {
         let view = slice.get_mapped_range().map_err(|e| RenderError::Readback(e.to_string()))?;
         bytemuck::pod_collect_to_vec(&view)
@@ -24,12 +24,19 @@ pub(crate) fn read_buffer<T: bytemuck::Pod>(
     Ok(values)
 }
 
-/// Maps `slice` of a `MAP_READ` buffer whose copy has been submitted, waiting for the device.
-pub(crate) fn map_for_reading(device: &wgpu::Device, slice: &wgpu::BufferSlice<'_>) -> Result<(), RenderError> {
+/// Maps `slice` of a `MAP_READ` buffer whose copy has been submitted, waiting for the
+/// device: for submission `index` (later ones may go on), or for everything submitted.
+pub(crate) fn map_for_reading(
+    device: &wgpu::Device,
+    slice: &wgpu::BufferSlice<'_>,
+    index: Option<wgpu::SubmissionIndex>,
+) -> Result<(), RenderError> {
     let (sender, receiver) = std::sync::mpsc::channel();
     slice.map_async(wgpu::MapMode::Read, move |result| {
         let _ = sender.send(result);
     });
-    device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| RenderError::Readback(e.to_string()))?;
+    device
+        .poll(wgpu::PollType::Wait { submission_index: index, timeout: None })
+        .map_err(|e| RenderError::Readback(e.to_string()))?;
     receiver.recv().map_err(|e| RenderError::Readback(e.to_string()))?.map_err(|e| RenderError::Readback(e.to_string()))
 }
