@@ -12,7 +12,6 @@ use super::{FilterError, WindowFrame};
 /// camera, and the per-camera sums of each frame are added up. Buffers are reused.
 #[derive(Debug, Default)]
 pub struct ParticleScoring {
-    q: Vec<f64>,
     poses: Vec<nalgebra::Isometry3<f32>>,
     views: Vec<ChamferSum>,
 }
@@ -75,7 +74,7 @@ impl ParticleScoring {
         offsets: &JointOffsets,
         frames: &[&WindowFrame],
         out: &mut [ChamferSum],
-        beta: impl Fn(usize) -> &'b [f64],
+        beta: impl Fn(usize) -> &'b [f64] + Sync,
     ) -> Result<(), FilterError> {
         let slots = frames.len();
         if !out.len().is_multiple_of(slots) {
@@ -91,13 +90,9 @@ impl ParticleScoring {
                 cameras * slots
             )));
         }
-        self.poses.clear();
-        for view in 0..out.len() {
-            self.q.clear();
-            self.q.extend_from_slice(&frames[view % slots].measured);
-            offsets.apply(&mut self.q, beta(view))?;
-            parts.push_hypothesis(&self.q, &mut self.poses)?;
-        }
+        let per_view = cameras * parts.links.len();
+        self.poses.resize(out.len() * per_view, nalgebra::Isometry3::identity());
+        pose_views(parts, offsets, frames, &beta, &mut self.poses, per_view)?;
         self.views.resize(out.len() * cameras, ChamferSum::default());
         scorer.score(&self.poses, &mut self.views)?;
         for (slot, views) in out.iter_mut().zip(self.views.chunks_exact(cameras)) {
@@ -105,4 +100,52 @@ impl ParticleScoring {
         }
         Ok(())
     }
+}
+
+/// Views at least this many are posed on all the cores: below it a thread costs more than
+/// it saves.
+const VIEWS_PER_POSING_THREAD: usize = 64;
+
+/// Poses every view into `poses` (`per_view` poses each, view-major): view `v` is frame
+/// `v % frames.len()` with the offsets `beta(v)`. Why on all the cores: the forward
+/// kinematics of a filter step's 1 600 views took a core for 40 ms a frame while the
+/// renderer waited (AMD EPYC, 2 cores); each view's poses do not depend on the split.
+fn pose_views<'b>(
+    parts: &PartSet,
+    offsets: &JointOffsets,
+    frames: &[&WindowFrame],
+    beta: &(impl Fn(usize) -> &'b [f64] + Sync),
+    poses: &mut [nalgebra::Isometry3<f32>],
+    per_view: usize,
+) -> Result<(), FilterError> {
+    let views = poses.len() / per_view.max(1);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = cores.min(views / VIEWS_PER_POSING_THREAD).max(1);
+    let chunk_views = views.div_ceil(threads).max(1);
+    let pose_chunk = |first: usize, chunk: &mut [nalgebra::Isometry3<f32>]| -> Result<(), FilterError> {
+        let (mut q, mut posed) = (Vec::new(), Vec::with_capacity(per_view));
+        for (k, view_poses) in chunk.chunks_exact_mut(per_view).enumerate() {
+            let view = first + k;
+            q.clear();
+            q.extend_from_slice(&frames[view % frames.len()].measured);
+            offsets.apply(&mut q, beta(view))?;
+            posed.clear();
+            parts.push_hypothesis(&q, &mut posed)?;
+            view_poses.copy_from_slice(&posed);
+        }
+        Ok(())
+    };
+    if threads == 1 {
+        return pose_chunk(0, poses);
+    }
+    std::thread::scope(|scope| {
+        let workers: Vec<_> = poses
+            .chunks_mut(chunk_views * per_view)
+            .enumerate()
+            .map(|(i, chunk)| scope.spawn(move || pose_chunk(i * chunk_views, chunk)))
+            .collect();
+        workers
+            .into_iter()
+            .try_for_each(|worker| worker.join().map_err(|_| FilterError::Input("a posing thread failed".into()))?)
+    })
 }
