@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
 use bodyschema_model::{LoadOptions, PackagePath, PartSet, Robot, RobotProfile};
-use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions};
+use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions, ViewImages};
 use nalgebra::Isometry3;
 use rand::SeedableRng;
 
@@ -77,4 +77,21 @@ impl ArmScene {
         }
         q
     }
+}
+
+/// The fraction of pixels where two silhouettes differ, of the full one's area, and the
+/// fraction of the simplified edges within one pixel of a full edge.
+pub fn outline_agreement(full: &ViewImages, simple: &ViewImages) -> (f64, f64) {
+    let (w, h) = (full.width as usize, full.height as usize);
+    let (a, b) = (full.silhouette(), simple.silhouette());
+    let area = a.iter().filter(|&&p| p > 0).count().max(1);
+    let differ = a.iter().zip(&b).filter(|(x, y)| (**x > 0) != (**y > 0)).count();
+    let (full_edges, simple_edges) = (full.edges(), simple.edges());
+    let near_full = |x: usize, y: usize| {
+        (y.saturating_sub(1)..=(y + 1).min(h - 1))
+            .any(|yy| (x.saturating_sub(1)..=(x + 1).min(w - 1)).any(|xx| full_edges[yy * w + xx] > 0))
+    };
+    let edges: Vec<usize> = (0..w * h).filter(|&i| simple_edges[i] > 0).collect();
+    let close = edges.iter().filter(|&&i| near_full(i % w, i / w)).count();
+    (differ as f64 / area as f64, close as f64 / edges.len().max(1) as f64)
 }

@@ -8,8 +8,8 @@ use std::path::PathBuf;
 
 use bodyschema_calib::sim::ReachPose;
 use bodyschema_model::{Chain, LoadOptions, PackagePath, PartSet, ProfileSpec, Robot, RobotProfile};
-use bodyschema_renderer::{BatchRenderer, RendererOptions, ViewImages};
-use bodyschema_tests::{gpu, rng, workspace_root};
+use bodyschema_renderer::{BatchRenderer, RendererOptions};
+use bodyschema_tests::{gpu, outline_agreement, rng, workspace_root};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 
@@ -113,23 +113,6 @@ fn the_eyes_attached_to_icub_genova04_sit_where_ikin_puts_them() {
     assert!(worst_rad < 1e-3f64.to_radians(), "and turn {:.4}° from them", worst_rad.to_degrees());
     // The URDF's neck is not iKin's to the millimetre (pitch and yaw axes a few mm apart).
     assert!(worst_neck_m < 8e-3, "{:.2} mm", worst_neck_m * 1e3);
-}
-
-/// The fraction of pixels where two silhouettes differ, of the full one's area, and the
-/// fraction of the simplified edges within one pixel of a full edge.
-fn outline_agreement(full: &ViewImages, simple: &ViewImages) -> (f64, f64) {
-    let (w, h) = (full.width as usize, full.height as usize);
-    let (a, b) = (full.silhouette(), simple.silhouette());
-    let area = a.iter().filter(|&&p| p > 0).count().max(1);
-    let differ = a.iter().zip(&b).filter(|(x, y)| (**x > 0) != (**y > 0)).count();
-    let (full_edges, simple_edges) = (full.edges(), simple.edges());
-    let near_full = |x: usize, y: usize| {
-        (y.saturating_sub(1)..=(y + 1).min(h - 1))
-            .any(|yy| (x.saturating_sub(1)..=(x + 1).min(w - 1)).any(|xx| full_edges[yy * w + xx] > 0))
-    };
-    let edges: Vec<usize> = (0..w * h).filter(|&i| simple_edges[i] > 0).collect();
-    let close = edges.iter().filter(|&&i| near_full(i % w, i / w)).count();
-    (differ as f64 / area as f64, close as f64 / edges.len().max(1) as f64)
 }
 
 #[test]

@@ -12,6 +12,9 @@ const WIDTH: u32 = 320;
 const HEIGHT: u32 = 240;
 const FOCAL: f64 = 257.34;
 
+/// Triangles at most of one arm's meshes for the particle filter.
+const FILTER_TRIANGLES: usize = 300;
+
 pub(crate) fn profile() -> String {
     let mut out = String::new();
     // Writing to a String cannot fail.
@@ -42,6 +45,7 @@ fn write_profile(out: &mut String) -> std::fmt::Result {
     writeln!(out, "name = {}", quoted(ROBOT_NAME))?;
     writeln!(out, "base = {}", quoted(ROOT))?;
     writeln!(out, "torso = {}", list(&["torso_yaw", "torso_pitch", "torso_roll"].map(String::from)))?;
+    write_filter_budget(out)?;
     write_gaze(out)?;
     for side in [RIGHT, LEFT] {
         write_arm(out, &side)?;
@@ -97,6 +101,19 @@ fn write_profile(out: &mut String) -> std::fmt::Result {
 /// and a little past the middle, pitch from level to looking down, vergence for 0.2 to 0.45 m.
 const GAZE_BOXES: [(&str, [[f64; 2]; 3]); 2] =
     [("right", [[-0.6, 0.2], [-0.7, 0.1], [0.15, 0.34]]), ("left", [[-0.2, 0.6], [-0.7, 0.1], [0.15, 0.34]])];
+
+/// The particle filter's triangle budget: the fewest triangles that keep the arm's edges
+/// within one of its pixels (tests/tests/scoring_meshes.rs measures it). The scoring meshes
+/// stay whole (968 triangles, under the default budget): the last tenths of a degree need
+/// them (at 750, which keeps the outline within the test of the real robots' scoring
+/// meshes, one benchmark set ended at 0.53° median error instead of 0.38°).
+fn write_filter_budget(out: &mut String) -> std::fmt::Result {
+    writeln!(out, "# The particle filter's meshes (also the wide search's), rendered at half resolution, only")?;
+    writeln!(out, "#   have to find the basin: 95 % of their edges within one of its pixels of the full")?;
+    writeln!(out, "#   meshes' (968 triangles), over 8 poses x both eyes. 300 keeps 95.2 % (silhouettes")?;
+    writeln!(out, "#   within 4.0 %), 250 keeps 87 %. The scoring meshes are the full ones.")?;
+    writeln!(out, "filter_triangles = {FILTER_TRIANGLES}")
+}
 
 fn write_gaze(out: &mut String) -> std::fmt::Result {
     writeln!(out)?;
