@@ -6,10 +6,11 @@ pub mod golden;
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
+use bodyschema_calib::sim::ReachPose;
 use bodyschema_model::{LoadOptions, PackagePath, PartSet, Robot, RobotProfile};
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions, ViewImages};
 use nalgebra::Isometry3;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 
 /// The repository root.
 pub fn workspace_root() -> PathBuf {
@@ -94,4 +95,39 @@ pub fn outline_agreement(full: &ViewImages, simple: &ViewImages) -> (f64, f64) {
     let edges: Vec<usize> = (0..w * h).filter(|&i| simple_edges[i] > 0).collect();
     let close = edges.iter().filter(|&&i| near_full(i % w, i / w)).count();
     (differ as f64 / area as f64, close as f64 / edges.len().max(1) as f64)
+}
+
+/// [`outline_agreement`] of `simple` against `full` (an arm's parts, from `pose`'s rendered
+/// links) for each of `poses` arm poses × each camera, rendered at 1/`downscale` of the
+/// cameras' resolution: the first pose is `pose`'s reach pose, the others within ±15° of it
+/// on every joint (seeded). Each entry: the pose, the camera, the two fractions.
+pub fn outline_agreements(
+    robot: &Robot,
+    profile: &RobotProfile,
+    pose: &ReachPose,
+    (full, simple): (&PartSet, &PartSet),
+    downscale: u32,
+    poses: usize,
+) -> Vec<(usize, usize, f64, f64)> {
+    let intrinsics: Vec<_> = profile.cameras.iter().map(|c| c.intrinsics.downscaled(downscale)).collect();
+    let render = |parts: &PartSet, q: &[f64]| {
+        let mut renderer =
+            BatchRenderer::new(gpu(), &parts.meshes, &intrinsics, RendererOptions::default()).expect("renderer");
+        let mut hypothesis = Vec::new();
+        parts.push_hypothesis(q, &mut hypothesis).expect("poses");
+        renderer.render_images(&hypothesis, false).expect("render")
+    };
+    let mut random = rng(11);
+    let centre = pose.arm_deg();
+    let mut agreements = Vec::new();
+    for trial in 0..poses {
+        let arm: Vec<f64> =
+            centre.iter().map(|c| c + if trial == 0 { 0.0 } else { random.random_range(-15.0..15.0) }).collect();
+        let q = pose.configuration(robot, profile, &arm).expect("configuration");
+        for (camera, (a, b)) in render(full, &q).iter().zip(render(simple, &q).iter()).enumerate() {
+            let (silhouette, edges) = outline_agreement(a, b);
+            agreements.push((trial, camera, silhouette, edges));
+        }
+    }
+    agreements
 }

@@ -8,8 +8,7 @@ use std::path::PathBuf;
 
 use bodyschema_calib::sim::ReachPose;
 use bodyschema_model::{Chain, LoadOptions, PackagePath, PartSet, ProfileSpec, Robot, RobotProfile};
-use bodyschema_renderer::{BatchRenderer, RendererOptions};
-use bodyschema_tests::{gpu, outline_agreement, rng, workspace_root};
+use bodyschema_tests::{outline_agreements, rng, workspace_root};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 
@@ -126,33 +125,15 @@ fn pycubs_scoring_meshes_keep_the_outline_of_its_full_meshes() {
     eprintln!("{} triangles, {} for scoring (budget {budget})", full.triangles(), simple.triangles());
     assert!(full.triangles() > 80_000, "the full arm: {}", full.triangles());
     assert!(simple.triangles() <= budget, "{} triangles for a budget of {budget}", simple.triangles());
-    let intrinsics: Vec<_> = profile.cameras.iter().map(|c| c.intrinsics).collect();
-    let render = |parts: &PartSet, q: &[f64]| {
-        let mut renderer =
-            BatchRenderer::new(gpu(), &parts.meshes, &intrinsics, RendererOptions::default()).expect("renderer");
-        let mut poses = Vec::new();
-        parts.push_hypothesis(q, &mut poses).expect("poses");
-        renderer.render_images(&poses, false).expect("render")
-    };
-    let mut random = rng(11);
-    let centre = pose.arm_deg();
-    for trial in 0..4 {
-        let arm: Vec<f64> =
-            centre.iter().map(|c| c + if trial == 0 { 0.0 } else { random.random_range(-15.0..15.0) }).collect();
-        let q = pose.configuration(&robot, &profile, &arm).expect("configuration");
-        for (camera, (a, b)) in render(&full, &q).iter().zip(render(&simple, &q).iter()).enumerate() {
-            let (silhouette_difference, edges_close) = outline_agreement(a, b);
-            eprintln!(
-                "pose {trial} camera {camera}: silhouettes differ on {:.2} %, {:.1} % of edges within 1 px",
-                100.0 * silhouette_difference,
-                100.0 * edges_close
-            );
-            assert!(
-                silhouette_difference <= 0.02,
-                "pose {trial} camera {camera}: {:.2} %",
-                100.0 * silhouette_difference
-            );
-            assert!(edges_close >= 0.95, "pose {trial} camera {camera}: {:.1} %", 100.0 * edges_close);
-        }
+    for (trial, camera, silhouette_difference, edges_close) in
+        outline_agreements(&robot, &profile, &pose, (&full, &simple), 1, 4)
+    {
+        eprintln!(
+            "pose {trial} camera {camera}: silhouettes differ on {:.2} %, {:.1} % of edges within 1 px",
+            100.0 * silhouette_difference,
+            100.0 * edges_close
+        );
+        assert!(silhouette_difference <= 0.02, "pose {trial} camera {camera}: {:.2} %", 100.0 * silhouette_difference);
+        assert!(edges_close >= 0.95, "pose {trial} camera {camera}: {:.1} %", 100.0 * edges_close);
     }
 }

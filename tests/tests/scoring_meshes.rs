@@ -6,9 +6,7 @@
 use bodyschema_calib::estimation::CalibratorSettings;
 use bodyschema_calib::sim::ReachPose;
 use bodyschema_model::PartSet;
-use bodyschema_renderer::{BatchRenderer, RendererOptions};
-use bodyschema_tests::{bundled_profile, bundled_robot, gpu, outline_agreement, rng};
-use rand::Rng;
+use bodyschema_tests::{bundled_profile, bundled_robot, outline_agreements};
 
 /// The worst silhouette difference and the worst fraction of edges within a pixel of the
 /// full meshes' over eight arm poses (the reach pose and seven within ±15° of it) × both
@@ -20,26 +18,9 @@ fn worst_outline_agreement(budget: usize, downscale: u32) -> (f64, f64) {
     let full = PartSet::below(&robot, &profile.cameras, &pose.arm.render_from).expect("parts");
     let simple = full.clone().within_triangle_budget(budget);
     assert!(simple.triangles() <= budget, "{} triangles for a budget of {budget}", simple.triangles());
-    let intrinsics: Vec<_> = profile.cameras.iter().map(|c| c.intrinsics.downscaled(downscale)).collect();
-    let render = |parts: &PartSet, q: &[f64]| {
-        let mut renderer =
-            BatchRenderer::new(gpu(), &parts.meshes, &intrinsics, RendererOptions::default()).expect("renderer");
-        let mut poses = Vec::new();
-        parts.push_hypothesis(q, &mut poses).expect("poses");
-        renderer.render_images(&poses, false).expect("render")
-    };
-    let mut random = rng(11);
-    let centre = pose.arm_deg();
-    let (mut silhouette, mut edges) = (0.0f64, 1.0f64);
-    for trial in 0..8 {
-        let arm: Vec<f64> =
-            centre.iter().map(|c| c + if trial == 0 { 0.0 } else { random.random_range(-15.0..15.0) }).collect();
-        let q = pose.configuration(&robot, &profile, &arm).expect("configuration");
-        for (a, b) in render(&full, &q).iter().zip(render(&simple, &q).iter()) {
-            let (s, e) = outline_agreement(a, b);
-            (silhouette, edges) = (silhouette.max(s), edges.min(e));
-        }
-    }
+    let agreements = outline_agreements(&robot, &profile, &pose, (&full, &simple), downscale, 8);
+    let silhouette = agreements.iter().map(|a| a.2).fold(0.0, f64::max);
+    let edges = agreements.iter().map(|a| a.3).fold(1.0, f64::min);
     eprintln!(
         "budget {budget} at 1/{downscale}: {} of {} triangles; silhouettes differ by {:.2} % at most, {:.1} % of edges within a pixel at least",
         simple.triangles(),
