@@ -676,7 +676,11 @@ fn profile_check_gathers_the_problems_of_many_keys_and_names_the_line_of_a_parse
         assert!(report.lines().any(|l| l.starts_with(expected)), "missing {expected:?} in\n{report}");
     }
 
-    std::fs::write(&profile, format!("filter_triangles = 0\n{text}")).expect("written");
+    // The bundled profile sets the filter's budget: set it to 0.
+    let zero_budget: Vec<&str> =
+        text.lines().map(|l| if l.starts_with("filter_triangles =") { "filter_triangles = 0" } else { l }).collect();
+    assert!(zero_budget.contains(&"filter_triangles = 0"), "the bundled profile sets filter_triangles");
+    std::fs::write(&profile, zero_budget.join("\n")).expect("written");
     let output = profile_check(&bundled("robot.urdf"), &profile);
     let report = all_output(&output);
     assert!(
