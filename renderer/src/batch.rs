@@ -564,20 +564,20 @@ impl BatchRenderer {
         }
         let slice = buffer.slice(..submitted.bytes);
         map_for_reading(&self.gpu.device, &slice, Some(submitted.index))?;
-        {
-            let bytes = slice.get_mapped_range().map_err(|e| RenderError::Readback(e.to_string()))?;
-            let rules = TileRules {
-                width: self.layout.tile_width,
-                height: self.layout.tile_height,
-                margin: self.options.margin_px,
-                depth_jump: self.depth_jump,
-                tag: submitted.tag,
-            };
-            // `score_views` has checked that the distance images were set.
-            host_scoring::score_views(&bytes, copies, self.cameras.len(), &host.distances, rules, host.threads, out);
-        }
+        let rules = TileRules {
+            width: self.layout.tile_width,
+            height: self.layout.tile_height,
+            margin: self.options.margin_px,
+            depth_jump: self.depth_jump,
+            tag: submitted.tag,
+        };
+        // `score_views` has checked that the distance images were set.
+        let scored = slice.get_mapped_range().map(|bytes| {
+            host_scoring::score_views(&bytes, copies, self.cameras.len(), &host.distances, rules, host.threads, out)
+        });
+        // Unmapped whatever happened: a later submission copies into it again.
         buffer.unmap();
-        Ok(())
+        scored.map_err(|e| RenderError::Readback(e.to_string()))
     }
 
     /// Uploads one distance image per camera (each clamped to 255 by [`DistanceImage`]), the
