@@ -118,7 +118,10 @@ fn pose_views<'b>(
     poses: &mut [nalgebra::Isometry3<f32>],
     per_view: usize,
 ) -> Result<(), FilterError> {
-    let views = poses.len() / per_view.max(1);
+    if per_view == 0 {
+        return Ok(()); // no camera or no part: nothing to pose
+    }
+    let views = poses.len() / per_view;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = cores.min(views / VIEWS_PER_POSING_THREAD).max(1);
     let chunk_views = views.div_ceil(threads).max(1);
