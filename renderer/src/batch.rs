@@ -112,21 +112,35 @@ struct Submitted {
     index: wgpu::SubmissionIndex,
 }
 
-/// Host scoring clears the packed atlas only every `TAGS` submissions, not every one:
-/// submission `tag` (1 to `TAGS`) since the clear writes its tag into every pixel it draws,
-/// so the host reads older pixels as background. The depths are cleared every submission,
-/// so what a view scores never depends on what was drawn before it. Why: a software
-/// rasteriser clears at memory speed, and a clear of every tile (or of every view's
-/// rectangle, by a draw) cost about as much as drawing the arms (see docs/RESULTS.md).
+/// Host scoring clears the atlas (packed pixels and depths) only every `TAGS` submissions,
+/// not every one: submission `tag` (1 to `TAGS`) since the clear writes its tag into every
+/// pixel it draws, so the host reads older pixels as background, and draws its depths into
+/// its own slice of the depth range, nearer than every older submission's (see
+/// [`tag_depth_range`]), so an older pixel never hides a new one and what a view scores
+/// never depends on what was drawn before it. Why: a software rasteriser clears at memory
+/// speed, and a clear of every tile (or of every view's rectangle, by a draw) cost about as
+/// much as drawing the arms (see docs/RESULTS.md); the depth clear of every submission was
+/// still 29 % of llvmpipe's raster threads' time in a calibration (perf, AMD EPYC).
 const TAGS: u32 = crate::edges::TAG_MASK;
 
 impl HostScoring {
-    /// The next submission's tag, and whether the packed atlas is kept (not cleared).
-    fn next_tag(&mut self) -> (u32, bool) {
-        let keep = (1..TAGS).contains(&self.tag);
-        self.tag = if keep { self.tag + 1 } else { 1 };
-        (self.tag, keep)
+    /// The next submission's tag: 1 (the atlas cleared) after `TAGS` or after a pass
+    /// without tags, else one more than the last.
+    fn next_tag(&mut self) -> u32 {
+        self.tag = if (1..TAGS).contains(&self.tag) { self.tag + 1 } else { 1 };
+        self.tag
     }
+}
+
+/// The depth range (viewport min and max depth) submission `tag` (1 to `TAGS`) draws
+/// into: `TAGS` equal slices of [0, 1], each tag's nearer than the one before, so every
+/// fragment of a submission passes the depth test against older submissions' depths (the
+/// clear value 1 is beyond all). Within a slice the depths keep their order; a slice is a
+/// fifteenth of the range, which resolves depths to about 0.2 mm at 1 m (near plane 5 mm),
+/// far finer than the 10 mm depth step of an edge, so the edges do not change.
+fn tag_depth_range(tag: u32) -> (f32, f32) {
+    let t = tag.clamp(1, TAGS);
+    ((TAGS - t) as f32 / TAGS as f32, (TAGS - t + 1) as f32 / TAGS as f32)
 }
 
 /// Renders and scores pose hypotheses of a fixed set of parts from a fixed set of cameras.
@@ -337,11 +351,19 @@ impl BatchRenderer {
         }
     }
 
-    /// Records the render pass of `count` views into their tiles. The depths are always
-    /// cleared; `keep_colours` leaves the packed atlas as it is (host scoring tells this
-    /// submission's pixels by their tag), else it is cleared too.
-    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, display: bool, keep_colours: bool) {
-        let color_load = if keep_colours { wgpu::LoadOp::Load } else { wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT) };
+    /// Records the render pass of `count` views into their tiles. Without a `tag` the atlas
+    /// (packed pixels and depths) is cleared and the depths span the whole range; host
+    /// scoring's submission `tag` (1 to `TAGS`) clears it only when it is the first since
+    /// the last clear, and draws into its own slice of the depths ([`tag_depth_range`]).
+    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, display: bool, tag: Option<u32>) {
+        let keep = tag.is_some_and(|t| t > 1);
+        let color_load = if keep { wgpu::LoadOp::Load } else { wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT) };
+        let depth_ops = match tag {
+            None => wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard },
+            Some(_) if keep => wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
+            Some(_) => wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store },
+        };
+        let (min_depth, max_depth) = tag.map_or((0.0, 1.0), tag_depth_range);
         let clear = |view| {
             Some(wgpu::RenderPassColorAttachment {
                 view,
@@ -359,7 +381,7 @@ impl BatchRenderer {
             color_attachments: &targets,
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &self.raster.depth,
-                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
+                depth_ops: Some(depth_ops),
                 stencil_ops: None,
             }),
             timestamp_writes: None,
@@ -379,7 +401,7 @@ impl BatchRenderer {
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         let set_view = |pass: &mut wgpu::RenderPass<'_>, view: usize, [x0, y0, x1, y1]: [u32; 4]| {
             let origin = self.layout.origin(view);
-            pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, 0.0, 1.0);
+            pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, min_depth, max_depth);
             pass.set_scissor_rect(origin.x + x0, origin.y + y0, x1 - x0, y1 - y0);
         };
         let in_image = |&(_, &[x0, y0, x1, y1]): &(usize, &[u32; 4])| x0 < x1 && y0 < y1;
@@ -453,7 +475,7 @@ impl BatchRenderer {
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
             if let Scoring::Gpu(scoring) = &self.scoring {
                 self.set_tag(0);
-                self.encode_raster(&mut encoder, count, false, false);
+                self.encode_raster(&mut encoder, count, false, None);
                 self.score_on_gpu(encoder, scoring, &mut out[first..first + count])?;
             } else {
                 let submitted = self.submit_for_host(encoder, first, count)?;
@@ -507,11 +529,11 @@ impl BatchRenderer {
         let Scoring::Host(host) = &mut self.scoring else {
             return Err(RenderError::Input("the renderer scores on the GPU".into()));
         };
-        let (tag, keep_colours) = host.next_tag();
+        let tag = host.next_tag();
         let readback = host.next_readback;
         host.next_readback = 1 - readback;
         self.set_tag(tag);
-        self.encode_raster(&mut encoder, count, false, keep_colours);
+        self.encode_raster(&mut encoder, count, false, Some(tag));
         let Scoring::Host(host) = &mut self.scoring else {
             return Err(RenderError::Input("the renderer scores on the GPU".into()));
         };
@@ -665,7 +687,7 @@ impl BatchRenderer {
             if let Scoring::Host(host) = &mut self.scoring {
                 host.tag = 0; // this pass's pixels carry no tag: the next scoring clears
             }
-            self.encode_raster(&mut encoder, count, shaded, false);
+            self.encode_raster(&mut encoder, count, shaded, None);
             let extent = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
             for view in 0..count {
                 let offset = per_view * view as u64;
