@@ -427,8 +427,8 @@ class AdversarialTest(unittest.TestCase):
 
     def test_limits_sessions_renderers_and_connections(self):
         data = os.path.join(self.tmp.name, "data-limits")
-        # One session's renderers for 320 × 240 are counted at 349 MB: room for one.
-        server = Server(data, "--max-sessions", "2", "--max-renderer-bytes", "500000000",
+        # One session's renderers for 320 × 240 are counted at 930 MB: room for one.
+        server = Server(data, "--max-sessions", "2", "--max-renderer-bytes", "1200000000",
                         "--max-connections", "40", "--max-connections-per-ip", "30", "--handshake-timeout-s", "2")
         try:
             pb = server.pb

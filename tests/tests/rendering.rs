@@ -216,10 +216,16 @@ fn more_views_than_one_submission_holds_are_split_transparently() {
     for (renderer, out) in [(&mut whole, &mut a), (&mut split, &mut b)] {
         renderer.set_distance_images(&images).expect("images");
         renderer.score(&poses, out).expect("score");
-        // Scoring again reuses every buffer and gives the same numbers: on the host, over
-        // more submissions than tags between two clears of the atlas (6 a call when split),
-        // and after images were rendered into the same atlas.
-        for round in 0..3 {
+        // Scoring again reuses every buffer and gives the same numbers whatever was drawn
+        // before: on the host, over more submissions than tags between two clears of the
+        // atlas and than depth slices (6 a call when split), after a call of other poses
+        // (which leaves the tags elsewhere), and after images were rendered into the same atlas.
+        let others = random_hypotheses(&scene, 7, 9);
+        for round in 0..4 {
+            if round == 1 {
+                let mut other_sums = vec![ChamferSum::default(); others.len() / scene.parts.links.len()];
+                renderer.score(&others, &mut other_sums).expect("score");
+            }
             if round == 2 {
                 renderer.render_images(&poses[..2 * scene.parts.links.len()], true).expect("images");
             }
@@ -232,6 +238,35 @@ fn more_views_than_one_submission_holds_are_split_transparently() {
         assert_eq!(x.edge_pixels, y.edge_pixels, "view {view}");
         // Tiles sit elsewhere in the atlas, so the reduction may round differently.
         assert!((x.weighted - y.weighted).abs() <= 1e-5 * x.weighted.max(1.0), "view {view}: {x:?} vs {y:?}");
+    }
+}
+
+/// Sessions share renderers, so what a call scores must not depend on what the renderer
+/// drew before it (a stored session restarted elsewhere goes on to the same estimate). On
+/// the host the atlas is cleared only now and then: older pixels are told by their tag,
+/// older depths by their slice, and the slices start again with every call.
+#[test]
+fn the_sums_of_a_call_do_not_depend_on_what_the_renderer_drew_before() {
+    let scene = ArmScene::bundled();
+    let images = [synthetic_distances(320, 240, 4), synthetic_distances(320, 240, 5)];
+    let poses = random_hypotheses(&scene, 40, 12);
+    let others = random_hypotheses(&scene, 13, 13);
+    let views = |p: &[Isometry3<f32>]| p.len() / scene.parts.links.len();
+    for per_submission in [512, 8] {
+        let mut renderer =
+            scene.renderer(RendererOptions { max_views_per_submission: per_submission, ..Default::default() });
+        renderer.set_distance_images(&images).expect("images");
+        let mut first = vec![ChamferSum::default(); views(&poses)];
+        renderer.score(&poses, &mut first).expect("score");
+        for round in 0..3 {
+            let mut other_sums = vec![ChamferSum::default(); views(&others)];
+            for _ in 0..=round {
+                renderer.score(&others, &mut other_sums).expect("score");
+            }
+            let mut again = vec![ChamferSum::default(); views(&poses)];
+            renderer.score(&poses, &mut again).expect("score");
+            assert_eq!(first, again, "{per_submission} views a submission, after {} other calls", round + 1);
+        }
     }
 }
 

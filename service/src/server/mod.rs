@@ -104,7 +104,7 @@ pub struct ServeArgs {
     /// CPU jobs (image decoding, kinematics, maps) run at once [default: the CPU cores]
     #[arg(long)]
     cpu_jobs: Option<usize>,
-    /// Memory the sessions' shared renderers may take (bytes, counted at 6 per atlas pixel)
+    /// Memory the sessions' shared renderers may take (bytes, counted at 16 per atlas pixel: what a renderer allocates)
     #[arg(long, default_value_t = 2 << 30)]
     max_renderer_bytes: u64,
     /// TCP connections held at once

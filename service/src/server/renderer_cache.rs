@@ -14,10 +14,16 @@ use tonic::Status;
 /// What a renderer is made for: the robot, the arm, the cameras (in order) and the window length.
 pub(crate) type RendererKey = (String, String, Vec<String>, usize);
 
-/// Bytes of GPU (on lavapipe: host) memory per pixel of a renderer's atlas: its colour,
-/// depth, part and edge targets and readback, about 5.4 on lavapipe (385 MB for 512 views
-/// of 416 × 336), rounded up.
-const BYTES_PER_ATLAS_PIXEL: u64 = 6;
+/// Bytes of GPU (on lavapipe: host) memory a renderer allocates per pixel of its atlas: the
+/// packed part/depth target and the depth buffer (4 + 4), and either host scoring's two
+/// readbacks of the views' rectangles (4 + 4) or the compute pass's copy of the tiles (4).
+/// Counted in full, so the budget bounds what the renderers can come to hold. Measured on
+/// lavapipe (AMD EPYC): the online refinement's two renderers (40.2 M atlas pixels) added
+/// 481 MB to the peak RSS of `calibrate` on the bundled seed-1 set (907 MB with
+/// `--online-frames 24`, 426 MB with 0), 12.0 bytes a pixel: the readbacks' pages are
+/// touched only as far as a submission's rectangles reach. The 6 counted before that left
+/// the second readback (and the depth buffer's full size) out.
+const BYTES_PER_ATLAS_PIXEL: u64 = 16;
 
 /// The memory the renderers of a session with `cameras` and `settings` are counted at.
 pub(crate) fn calibrator_renderer_bytes(cameras: &[Camera], settings: &CalibratorSettings) -> u64 {
