@@ -114,48 +114,19 @@ struct Submitted {
 
 /// Host scoring clears the packed atlas only every `TAGS` submissions, not every one:
 /// submission `tag` (1 to `TAGS`) since the clear writes its tag into every pixel it draws,
-/// so the host reads older pixels as background. Why: a software rasteriser clears at
-/// memory speed, and a clear of every tile (or of every view's rectangle, by a draw) cost
-/// about as much as drawing the arms (see docs/RESULTS.md).
+/// so the host reads older pixels as background. The depths are cleared every submission,
+/// so what a view scores never depends on what was drawn before it. Why: a software
+/// rasteriser clears at memory speed, and a clear of every tile (or of every view's
+/// rectangle, by a draw) cost about as much as drawing the arms (see docs/RESULTS.md).
 const TAGS: u32 = crate::edges::TAG_MASK;
 
 impl HostScoring {
-    /// The next submission's tag: 1 (the atlas cleared) after `TAGS` or after a pass
-    /// without tags, else one more than the last.
-    fn next_tag(&mut self) -> u32 {
-        self.tag = if (1..TAGS).contains(&self.tag) { self.tag + 1 } else { 1 };
-        self.tag
+    /// The next submission's tag, and whether the packed atlas is kept (not cleared).
+    fn next_tag(&mut self) -> (u32, bool) {
+        let keep = (1..TAGS).contains(&self.tag);
+        self.tag = if keep { self.tag + 1 } else { 1 };
+        (self.tag, keep)
     }
-}
-
-/// Slices of the depth range: host scoring clears the depths at the first submission of a
-/// [`BatchRenderer::score_views`] call and at every `DEPTH_SLICES`-th after it, not at
-/// every one; in between, submission k draws its depths into slice k, nearer than every
-/// earlier submission's (see [`slice_depth_range`]), so an older pixel never hides a new
-/// one. The slices start again with each call, so what a call scores never depends on what
-/// the renderer drew before it (sessions share renderers). Why: the depth clear of every
-/// submission was 29 % of llvmpipe's raster threads' time in a calibration (perf, AMD EPYC).
-const DEPTH_SLICES: usize = 15;
-
-/// The depth range (viewport min and max depth) of slice `k` (0 to `DEPTH_SLICES` − 1):
-/// equal slices of [0, 1], each nearer than the one before (the clear value 1 is beyond
-/// all). Within a slice the depths keep their order; a slice is a fifteenth of the range,
-/// which resolves depths to about 0.2 mm at 1 m (near plane 5 mm), far finer than the
-/// 10 mm depth step of an edge.
-fn slice_depth_range(k: usize) -> (f32, f32) {
-    let n = DEPTH_SLICES as f32;
-    let k = k.min(DEPTH_SLICES - 1) as f32;
-    ((n - 1.0 - k) / n, (n - k) / n)
-}
-
-/// What a render pass keeps of the atlas from the passes before it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Reuse {
-    /// Nothing: the packed atlas and the depths are cleared, the depths span [0, 1].
-    Nothing,
-    /// Host scoring's submission: its tag (the packed atlas is cleared at tag 1) and its
-    /// depth slice (the depths are cleared at slice 0).
-    Tagged { tag: u32, depth_slice: usize },
 }
 
 /// Renders and scores pose hypotheses of a fixed set of parts from a fixed set of cameras.
@@ -366,18 +337,10 @@ impl BatchRenderer {
         }
     }
 
-    /// Records the render pass of `count` views into their tiles, keeping of the atlas what
-    /// `reuse` says.
-    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, display: bool, reuse: Reuse) {
-        let (keep_colours, depth_ops, (min_depth, max_depth)) = match reuse {
-            Reuse::Nothing => {
-                (false, wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }, (0.0, 1.0))
-            }
-            Reuse::Tagged { tag, depth_slice } => {
-                let load = if depth_slice == 0 { wgpu::LoadOp::Clear(1.0) } else { wgpu::LoadOp::Load };
-                (tag > 1, wgpu::Operations { load, store: wgpu::StoreOp::Store }, slice_depth_range(depth_slice))
-            }
-        };
+    /// Records the render pass of `count` views into their tiles. The depths are always
+    /// cleared; `keep_colours` leaves the packed atlas as it is (host scoring tells this
+    /// submission's pixels by their tag), else it is cleared too.
+    fn encode_raster(&self, encoder: &mut wgpu::CommandEncoder, count: usize, display: bool, keep_colours: bool) {
         let color_load = if keep_colours { wgpu::LoadOp::Load } else { wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT) };
         let clear = |view| {
             Some(wgpu::RenderPassColorAttachment {
@@ -396,7 +359,7 @@ impl BatchRenderer {
             color_attachments: &targets,
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &self.raster.depth,
-                depth_ops: Some(depth_ops),
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
                 stencil_ops: None,
             }),
             timestamp_writes: None,
@@ -416,7 +379,7 @@ impl BatchRenderer {
         let (w, h) = (self.layout.tile_width, self.layout.tile_height);
         let set_view = |pass: &mut wgpu::RenderPass<'_>, view: usize, [x0, y0, x1, y1]: [u32; 4]| {
             let origin = self.layout.origin(view);
-            pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, min_depth, max_depth);
+            pass.set_viewport(origin.x as f32, origin.y as f32, w as f32, h as f32, 0.0, 1.0);
             pass.set_scissor_rect(origin.x + x0, origin.y + y0, x1 - x0, y1 - y0);
         };
         let in_image = |&(_, &[x0, y0, x1, y1]): &(usize, &[u32; 4])| x0 < x1 && y0 < y1;
@@ -481,7 +444,7 @@ impl BatchRenderer {
         if !self.distances_ready {
             return Err(RenderError::Input("set the distance images before scoring".into()));
         }
-        let (mut first, mut submissions) = (0, 0);
+        let mut first = 0;
         // Host scoring: the submission the host scores while the adapter renders the next.
         let mut unscored: Option<Submitted> = None;
         while first < views {
@@ -490,16 +453,15 @@ impl BatchRenderer {
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
             if let Scoring::Gpu(scoring) = &self.scoring {
                 self.set_tag(0);
-                self.encode_raster(&mut encoder, count, false, Reuse::Nothing);
+                self.encode_raster(&mut encoder, count, false, false);
                 self.score_on_gpu(encoder, scoring, &mut out[first..first + count])?;
             } else {
-                let submitted = self.submit_for_host(encoder, first, count, submissions % DEPTH_SLICES)?;
+                let submitted = self.submit_for_host(encoder, first, count)?;
                 if let Some(previous) = unscored.replace(submitted) {
                     self.score_on_host(previous, out)?;
                 }
             }
             first += count;
-            submissions += 1;
         }
         if let Some(last) = unscored {
             self.score_on_host(last, out)?;
@@ -533,25 +495,23 @@ impl BatchRenderer {
         Ok(())
     }
 
-    /// Renders views `first .. first + count` (their poses uploaded) for host scoring, their
-    /// depths into `depth_slice`, and copies each view's rectangle (the scissor it was drawn
-    /// in, so everything around it is background) into the next readback, one after the
-    /// other; submits without waiting.
+    /// Renders views `first .. first + count` (their poses uploaded) for host scoring and
+    /// copies each view's rectangle (the scissor it was drawn in, so everything around it
+    /// is background) into the next readback, one after the other; submits without waiting.
     fn submit_for_host(
         &mut self,
         mut encoder: wgpu::CommandEncoder,
         first: usize,
         count: usize,
-        depth_slice: usize,
     ) -> Result<Submitted, RenderError> {
         let Scoring::Host(host) = &mut self.scoring else {
             return Err(RenderError::Input("the renderer scores on the GPU".into()));
         };
-        let tag = host.next_tag();
+        let (tag, keep_colours) = host.next_tag();
         let readback = host.next_readback;
         host.next_readback = 1 - readback;
         self.set_tag(tag);
-        self.encode_raster(&mut encoder, count, false, Reuse::Tagged { tag, depth_slice });
+        self.encode_raster(&mut encoder, count, false, keep_colours);
         let Scoring::Host(host) = &mut self.scoring else {
             return Err(RenderError::Input("the renderer scores on the GPU".into()));
         };
@@ -705,7 +665,7 @@ impl BatchRenderer {
             if let Scoring::Host(host) = &mut self.scoring {
                 host.tag = 0; // this pass's pixels carry no tag: the next scoring clears
             }
-            self.encode_raster(&mut encoder, count, shaded, Reuse::Nothing);
+            self.encode_raster(&mut encoder, count, shaded, false);
             let extent = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
             for view in 0..count {
                 let offset = per_view * view as u64;

@@ -218,8 +218,8 @@ fn more_views_than_one_submission_holds_are_split_transparently() {
         renderer.score(&poses, out).expect("score");
         // Scoring again reuses every buffer and gives the same numbers whatever was drawn
         // before: on the host, over more submissions than tags between two clears of the
-        // atlas and than depth slices (6 a call when split), after a call of other poses
-        // (which leaves the tags elsewhere), and after images were rendered into the same atlas.
+        // atlas (6 a call when split), after a call of other poses (which leaves the tags
+        // elsewhere), and after images were rendered into the same atlas.
         let others = random_hypotheses(&scene, 7, 9);
         for round in 0..4 {
             if round == 1 {
@@ -243,8 +243,10 @@ fn more_views_than_one_submission_holds_are_split_transparently() {
 
 /// Sessions share renderers, so what a call scores must not depend on what the renderer
 /// drew before it (a stored session restarted elsewhere goes on to the same estimate). On
-/// the host the atlas is cleared only now and then: older pixels are told by their tag,
-/// older depths by their slice, and the slices start again with every call.
+/// the host the packed atlas is cleared only every 15 submissions: older pixels are told by
+/// their tag. (Depths kept between submissions in slices of the depth range were tried and
+/// not kept, docs/RESULTS.md: slices by tag let a streamed session's estimate leave the
+/// CLI's in the last digits, python test_grpc, which this test did not catch.)
 #[test]
 fn the_sums_of_a_call_do_not_depend_on_what_the_renderer_drew_before() {
     let scene = ArmScene::bundled();
