@@ -3,9 +3,10 @@ hostile or careless client would. One test per class of the issue; each asserts 
 codes, that health answers within 1 s during and after (on a channel opened beforehand), and
 that the server's peak RSS (VmHWM in /proc) stays within RSS_BUDGET_MB.
 
-RSS_BUDGET_MB: the server holds at most two shared renderers here (about 430 MB each at
-320 × 240 on lavapipe) plus the robot, the GPU device and the frames in work; 2.5 GB leaves
-room for that and none for a decoded 24000 × 24000 image or a 2 × 10^15-pixel PNG.
+RSS_BUDGET_MB: the server holds at most two shared renderers here (counted at 930 MB each at
+320 × 240, what they allocate; resident on lavapipe about 12 bytes an atlas pixel, 700 MB:
+`calibrate` peaks at 907 MB with one) plus the robot, the GPU device and the frames in work;
+2.5 GB leaves room for that and none for a decoded 24000 × 24000 image or a 2 × 10^15-pixel PNG.
 
 Run by `cargo test -p bodyschema --test python_client`:
     .venv-python/bin/python tests/python/test_adversarial.py [--server BIN]
