@@ -4,6 +4,7 @@
 
 pub mod cli;
 pub mod image_decode;
+pub mod loaded_robot;
 pub mod logging;
 pub mod map_slice;
 pub mod overlay;

@@ -4,8 +4,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use bodyschema_model::{
-    BUNDLED_URDF, CameraSpec, Intrinsics, Joint, JointKind, LoadOptions, PackagePath, ProfileSpec, Robot, RobotProfile,
+    BUNDLED_URDF, CameraSpec, Intrinsics, JointKind, LoadOptions, PackagePath, ProfileSpec, Robot, RobotProfile,
 };
+
+use crate::loaded_robot::LoadedRobot;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct RobotArgs {
@@ -72,12 +74,6 @@ impl ConfigurationArgs {
     }
 }
 
-/// A loaded robot with its profile.
-#[derive(Debug)]
-pub struct LoadedRobot {
-    pub robot: Robot,
-    pub profile: RobotProfile,
-}
 
 impl RobotArgs {
     /// The bundled robot with its own profile.
@@ -174,14 +170,6 @@ fn parse_camera(text: &str, intrinsics: Intrinsics) -> Result<CameraSpec> {
         cx: intrinsics.cx,
         cy: intrinsics.cy,
     })
-}
-
-/// A joint's limits at the edge: degrees (metres for prismatic joints); `None` where the
-/// joint has no limit (continuous joints).
-pub fn joint_limits_deg(joint: &Joint) -> (Option<f64>, Option<f64>) {
-    let scale = if joint.kind == JointKind::Prismatic { 1.0 } else { 180.0 / std::f64::consts::PI };
-    let finite = |v: f64| v.is_finite().then_some(v * scale);
-    (finite(joint.limits.lower), finite(joint.limits.upper))
 }
 
 #[cfg(test)]

@@ -8,7 +8,9 @@ mod charge;
 pub mod cmaes;
 mod filter;
 mod online;
+mod options;
 mod particle_scoring;
+mod published;
 mod refine;
 #[cfg(test)]
 mod test_scenes;
@@ -24,6 +26,8 @@ pub use filter::{
     DEFAULT_MISSING_EDGE_FRACTION, Estimate, FilterConfig, FilterError, FilterSnapshot, FrameOutcome, ParticleFilter,
 };
 pub use online::{OnlineConfig, OnlineEstimate, OnlineRefiner, OnlineSnapshot};
+pub use options::{CalibrationOptions, OptionError};
 pub use particle_scoring::ParticleScoring;
+pub use published::{PublishedEstimate, PublishedKind};
 pub use refine::{RefineConfig, Refined, refine};
 pub use window::{FrameWindow, WindowFrame};

@@ -131,7 +131,7 @@ pub(super) fn run(robot: &RobotArgs, arm: &str, settings: &Settings, json_path: 
 
 /// The simulator's reach pose with the arm's joints perturbed uniformly by up to `spread_deg`.
 fn perturbed_reach_pose(
-    loaded: &crate::robot_args::LoadedRobot,
+    loaded: &crate::loaded_robot::LoadedRobot,
     pose: &ReachPose,
     spread_deg: f64,
     rng: &mut rand_chacha::ChaCha8Rng,

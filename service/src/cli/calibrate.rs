@@ -7,9 +7,8 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use bodyschema_calib::estimation::{
-    Calibrator, CalibratorSettings, Estimate, FilterConfig, OnlineConfig, RefineConfig, Refined, WideSearch,
+    CalibrationOptions, Calibrator, CalibratorSettings, Estimate, RefineConfig, Refined, WideSearch,
 };
-use bodyschema_calib::vision::EdgeOptions;
 use bodyschema_model::{HandGeometry, HandView, JointOffsets, PartSet};
 use bodyschema_renderer::{AdapterChoice, Gpu};
 
@@ -35,72 +34,72 @@ pub struct CalibrateArgs {
     /// Where the result goes
     #[arg(long, default_value = "result.json")]
     out: PathBuf,
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = CalibrationOptions::default().particles)]
     particles: usize,
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = CalibrationOptions::default().seed)]
     seed: u64,
     /// Cycles (weigh, resample, jitter) per frame
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = CalibrationOptions::default().cycles)]
     cycles: usize,
     /// Likelihood sharpness λ in exp(−λ·d̄), per pixel
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = CalibrationOptions::default().lambda)]
     lambda: f64,
     /// Standard deviation of the particles' initial offsets, degrees: about half the
     /// largest offset expected
-    #[arg(long, default_value_t = FilterConfig::default().initial_spread_deg)]
+    #[arg(long, default_value_t = CalibrationOptions::default().initial_spread_deg)]
     initial_spread: f64,
     /// No weighing leaves fewer effective particles than this fraction of them (the
     /// likelihood is tempered when it would): higher explores longer
-    #[arg(long, default_value_t = FilterConfig::default().min_ess)]
+    #[arg(long, default_value_t = CalibrationOptions::default().min_ess)]
     min_ess: f64,
     /// Distances beyond this many pixels count as this (truncated Chamfer); 255: no cap
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = CalibrationOptions::default().truncate_px)]
     truncate_px: f64,
     /// Coarse to fine: the cap starts at this many pixels and falls to --truncate-px over
     /// the first --coarse-frames used frames, so a hand far from its image is drawn to it
-    #[arg(long, default_value_t = CalibratorSettings::default().truncate_start_px)]
+    #[arg(long, default_value_t = CalibrationOptions::default().truncate_start_px)]
     truncate_start_px: f64,
-    #[arg(long, default_value_t = CalibratorSettings::default().coarse_frames)]
+    #[arg(long, default_value_t = CalibrationOptions::default().coarse_frames)]
     coarse_frames: usize,
     /// Canny's hysteresis thresholds on the (blurred) gray images: an edge starts where the
     /// gradient exceeds the high one and goes on while it exceeds the low one. Lower them
     /// when the arm's outline is faint against the background (see the overlays)
-    #[arg(long, default_value_t = EdgeOptions::default().canny_low)]
+    #[arg(long, default_value_t = CalibrationOptions::default().canny_low)]
     canny_low: f64,
-    #[arg(long, default_value_t = EdgeOptions::default().canny_high)]
+    #[arg(long, default_value_t = CalibrationOptions::default().canny_high)]
     canny_high: f64,
     /// Frames (spread over the set) kept for the online refinement and the offline pass;
     /// 0: report the filter's estimate as it is
-    #[arg(long, default_value_t = 40)]
+    #[arg(long, default_value_t = CalibrationOptions::default().kept_frames)]
     kept_frames: usize,
     /// Of the kept frames, this many (spread over them, in turn) are scored by each
     /// generation of the online refinement once its search has narrowed; 0: no online
     /// refinement, the filter's estimate is published
-    #[arg(long, default_value_t = OnlineConfig::default().frames)]
+    #[arg(long, default_value_t = CalibrationOptions::default().online_frames)]
     online_frames: usize,
     /// Candidates per generation of the online refinement once its search has narrowed
-    #[arg(long, default_value_t = OnlineConfig::default().population)]
+    #[arg(long, default_value_t = CalibrationOptions::default().online_population)]
     online_population: usize,
     /// Frames per generation of the online refinement while its search is wide, at most
     /// --online-frames [default: 12, or --online-frames when that is fewer]
     #[arg(long, value_name = "N")]
     online_frames_wide: Option<usize>,
     /// Candidates per generation of the online refinement while its search is wide
-    #[arg(long, default_value_t = OnlineConfig::default().population_wide)]
+    #[arg(long, default_value_t = CalibrationOptions::default().online_population_wide)]
     online_population_wide: usize,
     /// The online refinement scores at 1/N of the cameras' resolution while its search is
     /// wide (at full resolution once it has narrowed)
-    #[arg(long, default_value_t = OnlineConfig::default().wide_downscale, value_name = "N")]
+    #[arg(long, default_value_t = CalibrationOptions::default().online_wide_downscale, value_name = "N")]
     online_wide_downscale: u32,
     /// Generations of the online refinement per used frame once its search has narrowed
-    #[arg(long, default_value_t = OnlineConfig::default().generations_per_frame)]
+    #[arg(long, default_value_t = CalibrationOptions::default().online_generations)]
     online_generations: usize,
     /// Generations of the online refinement per used frame while its search is wide
-    #[arg(long, default_value_t = OnlineConfig::default().generations_per_frame_wide)]
+    #[arg(long, default_value_t = CalibrationOptions::default().online_generations_wide)]
     online_generations_wide: usize,
     /// The filter scores at 1/N of the cameras' resolution (the online refinement's
     /// narrowed search and the offline pass at full resolution)
-    #[arg(long, default_value_t = CalibratorSettings::default().filter_downscale, value_name = "N")]
+    #[arg(long, default_value_t = CalibrationOptions::default().filter_downscale, value_name = "N")]
     filter_downscale: u32,
     /// After the last frame, also run the offline pass over all the kept frames (the wide
     /// search, then the refinement): minutes more, for the last tenth of a degree
@@ -128,75 +127,74 @@ pub struct CalibrateArgs {
     #[arg(long, value_name = "N")]
     filter_triangles: Option<usize>,
     /// Frames scored together: the newest and the last ones the hand was seen in
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = CalibrationOptions::default().window)]
     window: usize,
     /// Used frames between the window's frames
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = CalibrationOptions::default().window_spacing)]
     window_spacing: usize,
     #[command(flatten)]
     robot: RobotArgs,
 }
 
 impl CalibrateArgs {
-    fn settings(&self) -> CalibratorSettings {
-        CalibratorSettings {
-            filter: FilterConfig {
-                particles: self.particles,
-                seed: self.seed,
-                cycles: self.cycles,
-                lambda: self.lambda,
-                initial_spread_deg: self.initial_spread,
-                min_ess: self.min_ess,
-                ..Default::default()
-            },
-            window: self.window,
-            window_spacing: self.window_spacing,
-            truncate_px: self.truncate_px,
-            truncate_start_px: self.truncate_start_px,
-            coarse_frames: self.coarse_frames,
-            edges: EdgeOptions { canny_low: self.canny_low, canny_high: self.canny_high, ..EdgeOptions::default() },
-            keep_every: if self.kept_frames > 0 { 1 } else { 0 },
-            keep_at_most: self.kept_frames,
-            filter_downscale: self.filter_downscale,
-            filter_triangles: None,
-            online: OnlineConfig {
-                frames: self.online_frames,
-                frames_wide: self.frames_wide(),
-                population: self.online_population,
-                population_wide: self.online_population_wide,
-                generations_per_frame: self.online_generations,
-                generations_per_frame_wide: self.online_generations_wide,
-                wide_downscale: self.online_wide_downscale,
-                ..OnlineConfig::default()
-            },
-        }
-    }
-
-    /// Frames per generation of the online refinement while its search is wide.
-    fn frames_wide(&self) -> usize {
-        self.online_frames_wide.unwrap_or(OnlineConfig::default().frames_wide.min(self.online_frames))
-    }
-
-    fn settings_report(&self) -> CalibrationSettingsReport {
-        CalibrationSettingsReport {
+    /// The calibration's options from the flags.
+    fn options(&self) -> CalibrationOptions {
+        CalibrationOptions {
             particles: self.particles,
-            cycles: self.cycles,
             seed: self.seed,
+            cycles: self.cycles,
+            lambda: self.lambda,
+            initial_spread_deg: self.initial_spread,
+            min_ess: self.min_ess,
             truncate_px: self.truncate_px,
             truncate_start_px: self.truncate_start_px,
             coarse_frames: self.coarse_frames,
-            canny: [self.canny_low, self.canny_high],
-            window: self.window,
-            window_spacing: self.window_spacing,
-            filter_downscale: self.filter_downscale,
-            online_frames: if self.kept_frames > 0 { self.online_frames } else { 0 },
+            canny_low: self.canny_low,
+            canny_high: self.canny_high,
+            kept_frames: self.kept_frames,
+            online_frames: self.online_frames,
             online_population: self.online_population,
-            online_frames_wide: if self.kept_frames > 0 { self.frames_wide() } else { 0 },
+            online_frames_wide: self.online_frames_wide,
             online_population_wide: self.online_population_wide,
             online_wide_downscale: self.online_wide_downscale,
             online_generations: self.online_generations,
             online_generations_wide: self.online_generations_wide,
+            filter_downscale: self.filter_downscale,
+            window: self.window,
+            window_spacing: self.window_spacing,
         }
+    }
+}
+
+/// The flag that sets a [`CalibrationOptions`] field.
+fn flag(setting: &str) -> String {
+    match setting {
+        "initial_spread_deg" => "--initial-spread".to_owned(),
+        other => format!("--{}", other.replace('_', "-")),
+    }
+}
+
+/// What the result file says of the settings.
+fn settings_report(options: &CalibrationOptions) -> CalibrationSettingsReport {
+    let kept = options.kept_frames > 0;
+    CalibrationSettingsReport {
+        particles: options.particles,
+        cycles: options.cycles,
+        seed: options.seed,
+        truncate_px: options.truncate_px,
+        truncate_start_px: options.truncate_start_px,
+        coarse_frames: options.coarse_frames,
+        canny: [options.canny_low, options.canny_high],
+        window: options.window,
+        window_spacing: options.window_spacing,
+        filter_downscale: options.filter_downscale,
+        online_frames: if kept { options.online_frames } else { 0 },
+        online_population: options.online_population,
+        online_frames_wide: if kept { options.frames_wide() } else { 0 },
+        online_population_wide: options.online_population_wide,
+        online_wide_downscale: options.online_wide_downscale,
+        online_generations: options.online_generations,
+        online_generations_wide: options.online_generations_wide,
     }
 }
 
@@ -275,7 +273,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         frames_used: calibrator.filter().frames_used(),
         frames_skipped: calibrator.filter().frames_skipped(),
         adapter: calibrator.adapter().to_string(),
-        settings: args.settings_report(),
+        settings: settings_report(&args.options()),
         seconds_per_frame,
         seconds_total: command_started.elapsed().as_secs_f64(),
         history,
@@ -285,46 +283,13 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
 
 /// The calibrator's settings from the flags, checked with errors that name the flags.
 fn checked_settings(args: &CalibrateArgs) -> Result<CalibratorSettings> {
-    let settings = args.settings();
-    settings
-        .edges
-        .checked()
-        .with_context(|| format!("--canny-low {}, --canny-high {}", args.canny_low, args.canny_high))?;
-    for (flag, value) in [("--truncate-px", args.truncate_px), ("--truncate-start-px", args.truncate_start_px)] {
-        if !(value.is_finite() && value > 0.0) {
-            anyhow::bail!("{flag} must be a positive number of pixels, got {value}");
-        }
-    }
+    let settings = args.options().calibrator_settings().map_err(|e| anyhow::anyhow!("{} {}", flag(e.setting), e.message))?;
     for (flag, value) in
         [("--scoring-triangles", args.scoring_triangles), ("--filter-triangles", args.filter_triangles)]
     {
         if value == Some(0) {
             anyhow::bail!("{flag} must be at least 1 triangle, got 0");
         }
-    }
-    for (flag, value) in
-        [("--filter-downscale", args.filter_downscale), ("--online-wide-downscale", args.online_wide_downscale)]
-    {
-        if !(1..=8).contains(&value) {
-            anyhow::bail!("{flag} must be 1 to 8, got {value}");
-        }
-    }
-    if args.online_frames > 0
-        && (args.online_population < 4 || args.online_population_wide < 4 || args.online_generations == 0)
-    {
-        anyhow::bail!(
-            "--online-population and --online-population-wide must be at least 4 and --online-generations at least 1, got {}, {} and {}",
-            args.online_population,
-            args.online_population_wide,
-            args.online_generations
-        );
-    }
-    if args.online_frames > 0 && !(1..=args.online_frames).contains(&args.frames_wide()) {
-        anyhow::bail!(
-            "--online-frames-wide must be 1 to --online-frames ({}), got {}",
-            args.online_frames,
-            args.frames_wide()
-        );
     }
     Ok(settings)
 }

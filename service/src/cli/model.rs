@@ -7,7 +7,8 @@ use bodyschema_model::Chain;
 use nalgebra::{Isometry3, Point3};
 use serde_json::json;
 
-use crate::robot_args::{ConfigurationArgs, LoadedRobot, RobotArgs, joint_limits_deg};
+use crate::loaded_robot::{LoadedRobot, joint_limits_deg};
+use crate::robot_args::{ConfigurationArgs, RobotArgs};
 
 #[derive(Debug, clap::Subcommand)]
 pub enum ModelCommand {

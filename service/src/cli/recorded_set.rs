@@ -8,7 +8,8 @@ use anyhow::{Context, Result};
 use bodyschema_model::{ArmProfile, Camera, JointOffsets};
 
 use crate::recording::{FrameRecord, Recording, SetFormat};
-use crate::robot_args::{LoadedRobot, RobotArgs};
+use crate::loaded_robot::LoadedRobot;
+use crate::robot_args::RobotArgs;
 
 /// How to read a recorded set.
 #[derive(Debug, Clone, clap::Args)]

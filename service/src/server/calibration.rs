@@ -10,30 +10,53 @@
 use std::pin::Pin;
 use std::sync::{Arc, Mutex};
 
-use bodyschema_calib::estimation::{Calibrator, CalibratorRenderers, CalibratorSettings};
+use bodyschema_calib::estimation::{Calibrator, CalibratorRenderers, CalibratorSettings, PublishedKind};
 use bodyschema_calib::vision::Image8;
 use bodyschema_model::{Camera, JointOffsets, PartSet};
 use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::calibration_server::Calibration;
+use bodyschema_renderer::Gpu;
 use prost::Message;
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
-use super::convert::{finite, image, invalid, positions};
+use super::convert::{image, positions};
+use super::database::Database;
 use super::filter_settings::settings;
-use super::renderer_cache::{RendererKey, calibrator_renderer_bytes};
-use super::state::{Published, RobotEntry, ServerState, Session, SessionHandle, clip, lock, shutting_down};
+use super::jobs::Jobs;
+use super::limits::Limits;
+use super::renderer_cache::{RendererCache, RendererKey, calibrator_renderer_bytes};
+use super::robots::{RobotEntry, Robots};
+use super::sessions::{Published, Session, SessionHandle, SessionTable, find_session};
+use super::status::{clip, finite, internal, invalid, lock, shutting_down};
 use super::store::{self, SessionProgress};
 use crate::recording::{Recording, SetFormat};
+use crate::set_files::SetFiles;
 
 #[derive(Debug, Clone)]
 pub(crate) struct CalibrationService {
-    pub(crate) state: Arc<ServerState>,
+    pub(crate) state: Arc<CalibrationState>,
 }
 
-fn internal(e: impl std::fmt::Display) -> Status {
-    Status::internal(e.to_string())
+/// What the calibration sessions need: the robots, the sessions and the database they share
+/// with the other services, the renderers and the recorded sets they alone use.
+#[derive(Debug)]
+pub(crate) struct CalibrationState {
+    pub(crate) robots: Arc<Robots>,
+    pub(crate) sessions: Arc<Mutex<SessionTable>>,
+    pub(crate) jobs: Arc<Jobs>,
+    pub(crate) database: Arc<Database>,
+    /// The one GPU device every session renders on.
+    pub(crate) gpu: Arc<Gpu>,
+    /// One set of renderers per robot, arm, camera list and window, shared by the sessions
+    /// that have them (each frame takes them in turn).
+    pub(crate) renderers: Mutex<RendererCache>,
+    /// Where Replay may read recorded sets; `None`: Replay is off.
+    pub(crate) sets: Option<SetFiles>,
+    /// Frames held by the server (read from a client or a set, waiting or in work).
+    pub(crate) frame_queue: Arc<Semaphore>,
+    pub(crate) limits: Limits,
 }
 
 /// Every frame goes through the filter, used or skipped.
@@ -42,12 +65,10 @@ fn frames_seen(session: &Session) -> u64 {
     (filter.frames_used() + filter.frames_skipped()) as u64
 }
 
-/// The estimate the session publishes now, and its offsets: the online refinement's once it
-/// has run, the filter's before; the filter's also as `filter_offsets`.
+/// The estimate the session publishes now as the wire carries it, and its offsets.
 fn published(id: &str, session: &Session) -> Published {
     let calibrator = &session.calibrator;
-    let filter = calibrator.estimate();
-    let online = calibrator.online_estimate();
+    let now = calibrator.published();
     let names = calibrator.offsets().names();
     let joint_offsets = |offsets: &[f64], std: &[f64]| -> Vec<pb::JointOffset> {
         names
@@ -60,11 +81,9 @@ fn published(id: &str, session: &Session) -> Published {
             })
             .collect()
     };
-    let filter_offsets = filter.map(|e| joint_offsets(&e.offsets, &e.std)).unwrap_or_default();
-    let (kind, offsets, chamfer_px) = match (online, filter) {
-        (Some(o), _) => (pb::EstimateKind::Refined, joint_offsets(&o.offsets, &o.spread), o.chamfer_px),
-        (None, Some(f)) => (pb::EstimateKind::Filter, filter_offsets.clone(), f.chamfer_px),
-        (None, None) => (pb::EstimateKind::Filter, Vec::new(), 0.0),
+    let kind = match now.kind {
+        PublishedKind::Filter => pb::EstimateKind::Filter,
+        PublishedKind::Online => pb::EstimateKind::Refined,
     };
     let message = pb::CalibrationEstimate {
         session_id: id.to_owned(),
@@ -72,14 +91,14 @@ fn published(id: &str, session: &Session) -> Published {
         frames: frames_seen(session),
         frames_used: calibrator.filter().frames_used() as u64,
         last_frame_used: session.last_frame_used,
-        offsets,
-        confidence: filter.map_or(0.0, |e| e.confidence),
-        chamfer_px,
+        offsets: joint_offsets(&now.offsets, &now.std),
+        confidence: now.confidence,
+        chamfer_px: now.chamfer_px,
         kind: kind as i32,
-        filter_offsets,
-        refine_generations: online.map_or(0, |o| o.generations as u64),
+        filter_offsets: now.filter.as_ref().map(|f| joint_offsets(&f.offsets, &f.std)).unwrap_or_default(),
+        refine_generations: now.refine_generations as u64,
     };
-    Published { estimate: message, offsets: calibrator.published_offsets().map(<[f64]>::to_vec).unwrap_or_default() }
+    Published { estimate: message, offsets: now.offsets }
 }
 
 /// The session's cameras, by the names it was made with.
@@ -134,7 +153,7 @@ fn roll_back(session: &mut Session, before: (bool, f64)) {
 /// The filter step and the save of one decoded frame; on any failure the session goes back
 /// to where it was.
 fn step(
-    state: &ServerState,
+    state: &CalibrationState,
     handle: &SessionHandle,
     session: &mut Session,
     (q, images): (Vec<f64>, Vec<Image8>),
@@ -169,11 +188,11 @@ fn step(
 /// One frame of a stream: checked and decoded, then scored on the GPU in turn. `queued` is the
 /// frame's place in the server's queue, held until its work ends.
 async fn observe(
-    state: &Arc<ServerState>,
+    state: &Arc<CalibrationState>,
     request: pb::StreamRequest,
     queued: OwnedSemaphorePermit,
 ) -> Result<pb::CalibrationEstimate, Status> {
-    let handle = state.session(&request.session_id, "session_id")?;
+    let handle = find_session(&state.sessions, &request.session_id, "session_id")?;
     let in_session = handle.queue.clone().try_acquire_owned().map_err(|_| {
         Status::resource_exhausted(format!(
             "session_id: the session has {} frames waiting already (the server's --max-session-queue)",
@@ -182,15 +201,15 @@ async fn observe(
     })?;
     let frame = request.frame.ok_or_else(|| invalid("frame", "missing"))?;
     let timestamp = finite("frame.timestamp_s", frame.timestamp_s)?;
-    let robot = state.robot(&handle.info.robot, "robot")?;
+    let robot = state.robots.get(&handle.info.robot, "robot")?;
     let cameras = session_cameras(&robot, &handle.info.cameras)?;
     let max_pixels = state.limits.max_image_pixels;
     let decoded =
-        state.on_cpu("decoding the frame", move || decode_frame(&robot, &cameras, &frame, max_pixels)).await?;
+        state.jobs.on_cpu("decoding the frame", move || decode_frame(&robot, &cameras, &frame, max_pixels)).await?;
     let mut session = handle.work.clone().lock_owned().await;
     let worker = state.clone();
     state
-        .on_gpu("the frame", move || {
+        .jobs.on_gpu("the frame", move || {
             let _held = (queued, in_session);
             step(&worker, &handle, &mut session, decoded, timestamp)
         })
@@ -201,12 +220,12 @@ async fn observe(
 /// cameras and filter settings resolved, so a restart rebuilds the same session), going on
 /// from `progress` when it is resumed.
 pub(crate) async fn open_session(
-    state: &Arc<ServerState>,
+    state: &Arc<CalibrationState>,
     request: &pb::CreateSessionRequest,
     id: String,
     progress: Option<SessionProgress>,
 ) -> Result<(SessionHandle, pb::CreateSessionRequest), Status> {
-    let entry = state.robot(&request.robot, "robot")?;
+    let entry = state.robots.get(&request.robot, "robot")?;
     let (robot, profile) = (&entry.loaded.robot, &entry.loaded.profile);
     let arm = profile.arm(&request.arm).map_err(|e| Status::not_found(format!("arm: {e}")))?;
     let joints: Vec<String> = if request.joints.is_empty() { arm.joints.clone() } else { request.joints.clone() };
@@ -238,14 +257,14 @@ pub(crate) async fn open_session(
     let key: RendererKey = (profile.name.clone(), arm.name.clone(), stored.cameras.clone(), settings.window);
     let (worker, render_from, budget) = (entry.clone(), arm.render_from.clone(), profile.scoring_triangles());
     let parts = state
-        .on_cpu("preparing the session's meshes", move || {
+        .jobs.on_cpu("preparing the session's meshes", move || {
             let parts = PartSet::below(&worker.loaded.robot, &cameras, &render_from).map_err(internal)?;
             Ok((parts.within_triangle_budget(budget), cameras))
         })
         .await?;
     let (worker, session_offsets) = (state.clone(), offsets.clone());
     let session = state
-        .on_gpu("creating the session", move || {
+        .jobs.on_gpu("creating the session", move || {
             let (parts, cameras) = parts;
             let renderers = shared_renderers(&worker, key, &parts, &cameras, &settings)?;
             let calibrator =
@@ -291,7 +310,7 @@ fn resumed(mut calibrator: Calibrator, progress: Option<SessionProgress>) -> Res
 
 /// The renderers for `key`, shared when there are some, else made within the renderer budget.
 fn shared_renderers(
-    state: &ServerState,
+    state: &CalibrationState,
     key: RendererKey,
     parts: &PartSet,
     cameras: &[Camera],
@@ -313,7 +332,7 @@ fn shared_renderers(
 /// Saves the session's calibrator state and counters, and `published` when it is an
 /// estimate; returns the snapshot as stored.
 fn record(
-    state: &ServerState,
+    state: &CalibrationState,
     info: &pb::Session,
     session: &Session,
     published: Option<&pb::CalibrationEstimate>,
@@ -330,7 +349,7 @@ fn record(
         frames_used: e.frames_used,
         estimate,
     });
-    lock(&state.store)?.record_frame(&info.session_id, &info.robot, &progress, published).map_err(|e| {
+    state.database.lock()?.record_frame(&info.session_id, &info.robot, &progress, published).map_err(|e| {
         tracing::error!(session = %info.session_id, "cannot store the frame's estimate: {e:#}");
         Status::internal("cannot store the frame's estimate (see the server's log); the session is as it was")
     })?;
@@ -393,7 +412,7 @@ impl FrameSource {
     /// is read from only when the server can hold its frame.
     async fn next(
         &mut self,
-        state: &Arc<ServerState>,
+        state: &Arc<CalibrationState>,
     ) -> Option<Result<(OwnedSemaphorePermit, pb::StreamRequest), Status>> {
         let permit = match state.frame_queue.clone().acquire_owned().await {
             Ok(permit) => permit,
@@ -409,7 +428,7 @@ impl FrameSource {
                 *next += 1;
                 let (recording, session_id) = (recording.clone(), session_id.clone());
                 state
-                    .on_cpu("reading the set", move || {
+                    .jobs.on_cpu("reading the set", move || {
                         let frame = replay_frame(&recording, k)?;
                         Ok(pb::StreamRequest { session_id, frame: Some(frame) })
                     })
@@ -425,10 +444,10 @@ type EstimateStream = Pin<Box<dyn Stream<Item = Result<pb::CalibrationEstimate, 
 /// One estimate per request, in order, until the requests end or one fails: gRPC has one
 /// status per call, so an error ends the call (the session stays as it was). When the server
 /// shuts down, a stream waiting for its next request ends with UNAVAILABLE.
-fn answer_each(state: Arc<ServerState>, mut source: FrameSource) -> EstimateStream {
+fn answer_each(state: Arc<CalibrationState>, mut source: FrameSource) -> EstimateStream {
     let (sender, receiver) = tokio::sync::mpsc::channel(1);
     tokio::spawn(async move {
-        let mut shutdown = state.shutdown.clone();
+        let mut shutdown = state.jobs.shutdown.clone();
         loop {
             let next = tokio::select! {
                 biased;
@@ -465,7 +484,7 @@ impl Calibration for CalibrationService {
         let (handle, stored) = open_session(&state, &request.into_inner(), id.clone(), None).await?;
         let message = handle.info.clone();
         let (row, robot) = (id.clone(), message.robot.clone());
-        state.with_store(move |store| store.put_session(&row, &robot, &stored.encode_to_vec())).await?;
+        state.database.run(move |store| store.put_session(&row, &robot, &stored.encode_to_vec())).await?;
         tracing::info!(session = %id, robot = %message.robot, joints = message.joints.len(), "session created");
         slot.fill(id, Arc::new(handle))?;
         Ok(Response::new(message))
@@ -487,8 +506,8 @@ impl Calibration for CalibrationService {
         let sets = self.state.sets.clone().ok_or_else(|| {
             Status::failed_precondition("path: Replay is off: the server was started without --sets-dir")
         })?;
-        let handle = self.state.session(&request.session_id, "session_id")?;
-        let robot = self.state.robot(&handle.info.robot, "robot")?;
+        let handle = find_session(&self.state.sessions, &request.session_id, "session_id")?;
+        let robot = self.state.robots.get(&handle.info.robot, "robot")?;
         let format = match request.format.as_str() {
             "" | "auto" => SetFormat::Auto,
             "bodyschema" => SetFormat::Bodyschema,
@@ -503,7 +522,7 @@ impl Calibration for CalibrationService {
         let (profile, arm) = (robot.loaded.profile.clone(), handle.info.arm.clone());
         let recording = self
             .state
-            .on_cpu("reading the set", move || {
+            .jobs.on_cpu("reading the set", move || {
                 if let Some(layout) = &layout {
                     sets.open(layout, 64 << 10).map_err(|e| {
                         if e.is_missing() { Status::not_found(format!("layout: {e}")) } else { invalid("layout", e) }
@@ -522,17 +541,17 @@ impl Calibration for CalibrationService {
         &self,
         request: Request<pb::SessionRef>,
     ) -> Result<Response<pb::CalibrationEstimate>, Status> {
-        let handle = self.state.session(&request.get_ref().session_id, "session_id")?;
+        let handle = find_session(&self.state.sessions, &request.get_ref().session_id, "session_id")?;
         let estimate = lock(&handle.published)?.estimate.clone();
         Ok(Response::new(estimate))
     }
 
     async fn reset(&self, request: Request<pb::SessionRef>) -> Result<Response<pb::Session>, Status> {
-        let handle = self.state.session(&request.get_ref().session_id, "session_id")?;
+        let handle = find_session(&self.state.sessions, &request.get_ref().session_id, "session_id")?;
         let mut session = handle.work.clone().lock_owned().await;
         let (worker, held) = (self.state.clone(), handle.clone());
         self.state
-            .on_cpu("resetting the session", move || {
+            .jobs.on_cpu("resetting the session", move || {
                 session.calibrator.reset().map_err(internal)?;
                 session.last_frame_used = false;
                 session.stored_snapshot = Some(record(&worker, &held.info, &session, None)?);
@@ -552,10 +571,10 @@ impl Calibration for CalibrationService {
             .remove(&id)
             .ok_or_else(|| Status::not_found(format!("session_id: no session '{}'", clip(&id))))?;
         let row = id.clone();
-        self.state.with_store(move |store| store.delete_session(&row)).await?;
+        self.state.database.run(move |store| store.delete_session(&row)).await?;
         let state = self.state.clone();
         self.state
-            .on_cpu("freeing renderers", move || {
+            .jobs.on_cpu("freeing renderers", move || {
                 lock(&state.renderers)?.release_unused();
                 Ok(())
             })
@@ -575,7 +594,7 @@ impl Calibration for CalibrationService {
 
     async fn history(&self, request: Request<pb::HistoryRequest>) -> Result<Response<pb::HistoryResponse>, Status> {
         let request = request.into_inner();
-        let robot = self.state.robot(&request.robot, "robot")?;
+        let robot = self.state.robots.get(&request.robot, "robot")?;
         let from = finite("from_s", request.from_s.unwrap_or(0.0))?;
         let to = finite("to_s", request.to_s.unwrap_or(f64::MAX))?;
         let max = self.state.limits.max_history;
@@ -584,7 +603,7 @@ impl Calibration for CalibrationService {
             return Err(invalid("limit", format!("{limit} entries: at most {max} per call (--max-history-page)")));
         }
         let name = robot.loaded.profile.name.clone();
-        let rows = self.state.with_store(move |store| store.history(&name, from, to, limit)).await?;
+        let rows = self.state.database.run(move |store| store.history(&name, from, to, limit)).await?;
         let entries = rows
             .into_iter()
             .map(|(published_s, bytes)| {

@@ -7,16 +7,9 @@ use bodyschema_proto::v1 as pb;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use tonic::Status;
 
+use super::status::{clip, finite, invalid};
 use crate::image_decode::{SizeLimits, decode_jpeg, decode_png, decode_raw8};
-use crate::robot_args::LoadedRobot;
-
-pub(crate) fn invalid(field: &str, message: impl std::fmt::Display) -> Status {
-    Status::invalid_argument(format!("{field}: {message}"))
-}
-
-pub(crate) fn finite(field: &str, value: f64) -> Result<f64, Status> {
-    if value.is_finite() { Ok(value) } else { Err(invalid(field, format!("{value} is not a finite number"))) }
-}
+use crate::loaded_robot::LoadedRobot;
 
 /// The largest joint value accepted (radians or metres), encoders and couplings applied: far
 /// beyond any joint's range, small enough that kinematics and their Jacobians stay finite.
@@ -38,7 +31,7 @@ pub(crate) fn positions(
         check_joints(loaded, &q, &what)?;
     }
     for (name, value) in &encoders.joints_deg {
-        let what = format!("{field}.joints_deg[{}]", super::state::clip(name));
+        let what = format!("{field}.joints_deg[{}]", clip(name));
         let v = robot.variable_index(name).map_err(|e| invalid(&what, e))?;
         q[v] = finite(&what, *value)?.to_radians();
     }

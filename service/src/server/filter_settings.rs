@@ -1,46 +1,65 @@
-//! A session's filter settings: every default filled in, every value checked against its
-//! range and the server's limits, each error naming the field.
+//! A session's filter settings as the wire gives them: every default filled in from the one
+//! set of defaults (`CalibrationOptions`), each value checked there and against the server's
+//! limits, each error naming the field.
 
-use bodyschema_calib::estimation::{CalibratorSettings, FilterConfig};
-use bodyschema_calib::vision::EdgeOptions;
+use bodyschema_calib::estimation::{CalibrationOptions, CalibratorSettings};
 use bodyschema_proto::v1 as pb;
 use tonic::Status;
 
-use super::convert::{finite, invalid};
-use super::state::Limits;
+use super::limits::Limits;
+use super::status::invalid;
 
 /// The longest window a session may ask for.
 const MAX_WINDOW: usize = 16;
 
-/// `v` in (0, `max`].
-fn in_range(field: &str, v: Option<f64>, max: f64) -> Result<f64, Status> {
-    let v = finite(field, v.unwrap_or_default())?;
-    if v > 0.0 && v <= max { Ok(v) } else { Err(invalid(field, format!("{v} is not in (0, {max}]"))) }
-}
-
 /// The request's settings with the defaults filled in.
 fn filled(given: Option<&pb::FilterParameters>) -> pb::FilterParameters {
     let given = given.cloned().unwrap_or_default();
-    let defaults = FilterConfig::default();
-    let base = CalibratorSettings::default();
+    let defaults = CalibrationOptions::default();
     pb::FilterParameters {
         particles: Some(given.particles.unwrap_or(defaults.particles as u32)),
-        seed: Some(given.seed.unwrap_or(1)),
+        seed: Some(given.seed.unwrap_or(defaults.seed)),
         lambda: Some(given.lambda.unwrap_or(defaults.lambda)),
-        window: Some(given.window.unwrap_or(base.window as u32)),
-        window_spacing: Some(given.window_spacing.unwrap_or(base.window_spacing as u32)),
-        truncate_px: Some(given.truncate_px.unwrap_or(base.truncate_px)),
+        window: Some(given.window.unwrap_or(defaults.window as u32)),
+        window_spacing: Some(given.window_spacing.unwrap_or(defaults.window_spacing as u32)),
+        truncate_px: Some(given.truncate_px.unwrap_or(defaults.truncate_px)),
         prior_std_deg: Some(given.prior_std_deg.unwrap_or(defaults.initial_spread_deg)),
-        canny_low: Some(given.canny_low.unwrap_or(base.edges.canny_low)),
-        canny_high: Some(given.canny_high.unwrap_or(base.edges.canny_high)),
+        canny_low: Some(given.canny_low.unwrap_or(defaults.canny_low)),
+        canny_high: Some(given.canny_high.unwrap_or(defaults.canny_high)),
+    }
+}
+
+/// The wire's field for a `CalibrationOptions` setting.
+fn field(setting: &str) -> String {
+    match setting {
+        "initial_spread_deg" => "filter.prior_std_deg".to_owned(),
+        other => format!("filter.{other}"),
+    }
+}
+
+/// The calibration options a filled request asks for: a session runs one cycle per frame
+/// and keeps every used frame, as `bodyschema calibrate` does by default, so the same
+/// frames and seed give the same estimate here and there.
+fn options(filled: &pb::FilterParameters) -> CalibrationOptions {
+    CalibrationOptions {
+        particles: filled.particles.unwrap_or_default() as usize,
+        seed: filled.seed.unwrap_or_default(),
+        lambda: filled.lambda.unwrap_or_default(),
+        window: filled.window.unwrap_or_default() as usize,
+        window_spacing: filled.window_spacing.unwrap_or_default() as usize,
+        truncate_px: filled.truncate_px.unwrap_or_default(),
+        initial_spread_deg: filled.prior_std_deg.unwrap_or_default(),
+        canny_low: filled.canny_low.unwrap_or_default(),
+        canny_high: filled.canny_high.unwrap_or_default(),
+        ..CalibrationOptions::default()
     }
 }
 
 /// The particle count, window and spacing, checked against the server's limits on the
 /// particles, the views a frame renders (particles × cameras × window) and the frames a
 /// session keeps for its window ((window − 1) × spacing).
-fn sizes(filled: &pb::FilterParameters, limits: &Limits, cameras: usize) -> Result<(usize, usize, usize), Status> {
-    let particles = filled.particles.unwrap_or_default() as usize;
+fn check_sizes(options: &CalibrationOptions, limits: &Limits, cameras: usize) -> Result<(), Status> {
+    let (particles, window, spacing) = (options.particles, options.window, options.window_spacing);
     let max = limits.max_particles;
     if !(2..=max).contains(&particles) {
         return Err(invalid(
@@ -48,7 +67,6 @@ fn sizes(filled: &pb::FilterParameters, limits: &Limits, cameras: usize) -> Resu
             format!("{particles} is not in 2..={max} (the server's --max-particles)"),
         ));
     }
-    let window = filled.window.unwrap_or_default() as usize;
     if !(1..=MAX_WINDOW).contains(&window) {
         return Err(invalid("filter.window", format!("{window} is not in 1..={MAX_WINDOW}")));
     }
@@ -63,7 +81,6 @@ fn sizes(filled: &pb::FilterParameters, limits: &Limits, cameras: usize) -> Resu
             ),
         ));
     }
-    let spacing = filled.window_spacing.unwrap_or_default() as usize;
     if spacing == 0 {
         return Err(invalid("filter.window_spacing", "must be at least 1"));
     }
@@ -78,7 +95,7 @@ fn sizes(filled: &pb::FilterParameters, limits: &Limits, cameras: usize) -> Resu
             ),
         ));
     }
-    Ok((particles, window, spacing))
+    Ok(())
 }
 
 /// The filter settings with every default filled in, checked against the server's limits.
@@ -88,41 +105,9 @@ pub(crate) fn settings(
     cameras: usize,
 ) -> Result<(pb::FilterParameters, CalibratorSettings), Status> {
     let filled = filled(given);
-    let (particles, window, window_spacing) = sizes(&filled, limits, cameras)?;
-    let defaults = FilterConfig::default();
-    let base = CalibratorSettings::default();
-    let edges = EdgeOptions {
-        canny_low: finite("filter.canny_low", filled.canny_low.unwrap_or_default())?,
-        canny_high: finite("filter.canny_high", filled.canny_high.unwrap_or_default())?,
-        ..base.edges
-    }
-    .checked()
-    .map_err(|e| invalid("filter.canny_low", e.to_string()))?;
-    let settings = CalibratorSettings {
-        // One cycle per frame, as `bodyschema calibrate` runs by default: the same frames and
-        // seed give the same estimate here and there.
-        filter: FilterConfig {
-            particles,
-            seed: filled.seed.unwrap_or_default(),
-            lambda: in_range("filter.lambda", filled.lambda, 1000.0)?,
-            initial_spread_deg: in_range("filter.prior_std_deg", filled.prior_std_deg, 180.0)?,
-            cycles: 1,
-            ..defaults
-        },
-        window,
-        window_spacing,
-        truncate_px: in_range("filter.truncate_px", filled.truncate_px, 10_000.0)?,
-        // The same coarse-to-fine distance cap as `bodyschema calibrate`'s.
-        truncate_start_px: base.truncate_start_px,
-        coarse_frames: base.coarse_frames,
-        edges,
-        // The same online refinement as `bodyschema calibrate`'s, over the same kept frames.
-        keep_every: 1,
-        keep_at_most: base.keep_at_most,
-        filter_downscale: base.filter_downscale,
-        filter_triangles: base.filter_triangles,
-        online: base.online,
-    };
+    let options = options(&filled);
+    check_sizes(&options, limits, cameras)?;
+    let settings = options.calibrator_settings().map_err(|e| invalid(&field(e.setting), e.message))?;
     Ok((filled, settings))
 }
 

@@ -8,27 +8,28 @@ use bodyschema_proto::v1::hand_pose_server::HandPose;
 use tonic::{Request, Response, Status};
 
 use super::convert::finite_pose;
-use super::kinematics::{Kinematics, camera_index, offsets_message};
-use super::state::ServerState;
+use super::kinematics::{Kinematics, Postures, camera_index, offsets_message};
+use super::jobs::Jobs;
 
 #[derive(Debug, Clone)]
 pub(crate) struct HandPoseService {
-    pub(crate) state: Arc<ServerState>,
+    pub(crate) postures: Postures,
+    pub(crate) jobs: Arc<Jobs>,
 }
 
 #[tonic::async_trait]
 impl HandPose for HandPoseService {
     async fn get(&self, request: Request<pb::HandPoseRequest>) -> Result<Response<pb::HandPoseResponse>, Status> {
         let request = request.into_inner();
-        let state = self.state.clone();
-        let answer = self.state.on_cpu("the hand pose", move || hand_pose(&state, &request)).await?;
+        let postures = self.postures.clone();
+        let answer = self.jobs.on_cpu("the hand pose", move || hand_pose(&postures, &request)).await?;
         Ok(Response::new(answer))
     }
 }
 
 /// The hand pose and fingertips the request asks for; poses that are not finite are refused.
-fn hand_pose(state: &ServerState, request: &pb::HandPoseRequest) -> Result<pb::HandPoseResponse, Status> {
-    let k = Kinematics::of(state, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
+fn hand_pose(postures: &Postures, request: &pb::HandPoseRequest) -> Result<pb::HandPoseResponse, Status> {
+    let k = Kinematics::of(postures, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
     let camera = camera_index(&k.robot, &request.camera)?;
     let cameras = &k.robot.loaded.profile.cameras;
     let geometry = k.robot.arm(&k.arm, "arm")?.hand.as_ref().ok_or_else(|| {

@@ -1,14 +1,24 @@
 //! What the `HandPose` and `Servo` services share: a request's measured and calibrated
 //! joint positions, and the camera it names.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use bodyschema_model::JointOffsets;
 use bodyschema_proto::v1 as pb;
 use tonic::Status;
 
-use super::convert::{invalid, positions};
-use super::state::{RobotEntry, ServerState, clip, lock};
+use super::convert::positions;
+use super::robots::{RobotEntry, Robots};
+use super::sessions::{SessionTable, find_session};
+use super::status::{clip, invalid, lock};
+
+/// Where a request's posture comes from: the robots, and the sessions whose estimates
+/// correct their encoders.
+#[derive(Debug, Clone)]
+pub(crate) struct Postures {
+    pub(crate) robots: Arc<Robots>,
+    pub(crate) sessions: Arc<Mutex<SessionTable>>,
+}
 
 /// The robot, the measured and the calibrated joint positions, the joints the offsets are
 /// for and the offsets applied (none without a session or before its first estimate).
@@ -26,14 +36,14 @@ impl Kinematics {
     /// From the raw encoders, with the offsets of session `session_id` (none when empty), for
     /// the arm `arm` (empty: the session's, or the profile's first).
     pub(crate) fn of(
-        state: &ServerState,
+        state: &Postures,
         session_id: &str,
         robot: &str,
         arm: &str,
         encoders: Option<&pb::Encoders>,
     ) -> Result<Kinematics, Status> {
         let (robot, arm, joints, offsets) = if session_id.is_empty() {
-            let robot = state.robot(robot, "robot")?;
+            let robot = state.robots.get(robot, "robot")?;
             let arm = robot.loaded.profile.arm(arm).map_err(|e| Status::not_found(format!("arm: {e}")))?;
             let joints =
                 JointOffsets::new(&robot.loaded.robot, &arm.joints).map_err(|e| Status::internal(e.to_string()))?;
@@ -41,7 +51,7 @@ impl Kinematics {
             (robot, name, joints, Vec::new())
         } else {
             // The session's last published estimate: never waits for a frame in work.
-            let session = state.session(session_id, "session_id")?;
+            let session = find_session(&state.sessions, session_id, "session_id")?;
             let info = &session.info;
             if !arm.is_empty() && arm != info.arm {
                 return Err(invalid(
@@ -49,7 +59,7 @@ impl Kinematics {
                     format!("the session calibrates the {} arm, not '{}'", info.arm, clip(arm)),
                 ));
             }
-            let robot = state.robot(&info.robot, "robot")?;
+            let robot = state.robots.get(&info.robot, "robot")?;
             let offsets = lock(&session.published)?.offsets.clone();
             (robot, info.arm.clone(), session.joints.clone(), offsets)
         };

@@ -15,8 +15,9 @@ use bodyschema_model::HandGeometry;
 use bodyschema_proto::v1 as pb;
 use prost::Message;
 
-use super::reaching::ArmLearning;
-use super::state::{ArmEntry, ArmReach, RobotEntry, ServerState, lock};
+use super::calibration::CalibrationState;
+use super::robots::{ArmEntry, ArmLearning, ArmReach, RobotEntry};
+use super::status::lock;
 use super::store::{Store, StoredSession};
 use crate::robot_args::RobotArgs;
 
@@ -129,7 +130,7 @@ pub(crate) fn robot_entry(args: &RobotArgs, store: &mut Store) -> Result<RobotEn
 }
 
 /// Rebuilds one stored session in its reserved place.
-async fn resume_session(state: &Arc<ServerState>, row: StoredSession) -> Result<(), String> {
+async fn resume_session(state: &Arc<CalibrationState>, row: StoredSession) -> Result<(), String> {
     let request = pb::CreateSessionRequest::decode(row.request.as_slice())
         .map_err(|e| format!("its creation request does not decode: {e}"))?;
     let slot =
@@ -147,8 +148,8 @@ async fn resume_session(state: &Arc<ServerState>, row: StoredSession) -> Result<
 /// it was. At most `--max-sessions` come back (the others stay stored for a later start);
 /// one that cannot come back (its robot is no longer served, its state does not load or no
 /// longer fits the limits) is moved to the quarantine table and named in the log.
-pub(crate) async fn resume_sessions(state: &Arc<ServerState>) -> Result<()> {
-    let stored = state.with_store(|store| store.sessions()).await.map_err(|e| anyhow::anyhow!("{}", e.message()))?;
+pub(crate) async fn resume_sessions(state: &Arc<CalibrationState>) -> Result<()> {
+    let stored = state.database.run(|store| store.sessions()).await.map_err(|e| anyhow::anyhow!("{}", e.message()))?;
     let max = state.limits.max_sessions;
     for (k, row) in stored.into_iter().enumerate() {
         let id = row.id.clone();
@@ -160,7 +161,7 @@ pub(crate) async fn resume_sessions(state: &Arc<ServerState>) -> Result<()> {
             tracing::error!(session = %id, "the stored session does not load, moved to the quarantine table: {reason}");
             let key = id.clone();
             state
-                .with_store(move |store| store.quarantine_session(&key, &reason))
+                .database.run(move |store| store.quarantine_session(&key, &reason))
                 .await
                 .map_err(|e| anyhow::anyhow!("{}", e.message()))?;
         }

@@ -1,26 +1,30 @@
-//! `bodyschema serve`: the gRPC server. `main` only wires; each service is a struct over the
-//! shared [`ServerState`] that delegates to library code. [`lifecycle`] holds what a server
+//! `bodyschema serve`: the gRPC server. `run` only wires: each service is a struct holding
+//! the state it needs (the robots, sessions, jobs and database it shares with others behind
+//! `Arc`, what it alone uses by value) and delegates to library code. [`lifecycle`] holds what a server
 //! does once: the data-dir lock, restoring (or quarantining) stored state, the shutdown.
 
 mod auth;
 mod calibration;
 mod connections;
 mod convert;
+mod database;
 mod filter_settings;
 mod hand_pose;
+mod jobs;
 mod kinematics;
 mod lifecycle;
+mod limits;
 mod reach;
 mod reachability;
 mod reaching;
 mod renderer_cache;
 mod robot;
+mod robots;
 mod servo;
 mod sessions;
-mod state;
+mod status;
 mod store;
 
-use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -39,10 +43,21 @@ use prost::Message;
 use tokio::sync::Semaphore;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 
+use self::calibration::{CalibrationService, CalibrationState};
 use self::connections::ConnectionLimits;
+use self::database::Database;
+use self::hand_pose::HandPoseService;
+use self::jobs::Jobs;
+use self::kinematics::Postures;
+use self::limits::Limits;
+use self::reach::{ReachService, ReachState};
+use self::reachability::{ReachabilityService, ReachabilityState};
+use self::reaching::{ReachingService, ReachingState};
 use self::renderer_cache::RendererCache;
+use self::robot::RobotService;
+use self::robots::Robots;
+use self::servo::ServoService;
 use self::sessions::SessionTable;
-use self::state::{Limits, ServerState};
 use crate::robot_args::RobotArgs;
 use crate::set_files::SetFiles;
 
@@ -231,52 +246,91 @@ pub fn run(args: ServeArgs) -> Result<()> {
     tracing::info!(robot = %name, adapter = %gpu.report, "loaded");
     let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
     let (stop, stopping) = tokio::sync::watch::channel(false);
-    let state = Arc::new(ServerState {
-        robots: HashMap::from([(name.clone(), Arc::new(entry))]),
-        default_robot: name,
-        gpu,
-        sessions: Mutex::new(SessionTable::default()),
-        gpu_jobs: Arc::new(Semaphore::new(args.gpu_jobs)),
-        cpu_jobs: Arc::new(Semaphore::new(args.cpu_jobs.unwrap_or(cores))),
-        frame_queue: Arc::new(Semaphore::new(args.max_queued_frames)),
-        limits: args.limits(),
-        store: Mutex::new(store),
-        renderers: Mutex::new(RendererCache::new(args.max_renderer_bytes)),
-        sets,
-        deciders: Mutex::new(reach::Deciders::default()),
-        shutdown: stopping,
-    });
+    let limits = args.limits();
+    let robots = Arc::new(Robots::one(entry));
+    let sessions = Arc::new(Mutex::new(SessionTable::default()));
+    let jobs = Arc::new(Jobs::new(args.gpu_jobs, args.cpu_jobs.unwrap_or(cores), stopping));
+    let database = Arc::new(Database::new(store));
+    let postures = Postures { robots: robots.clone(), sessions: sessions.clone() };
+    let services = Services {
+        calibration: CalibrationService {
+            state: Arc::new(CalibrationState {
+                robots: robots.clone(),
+                sessions,
+                jobs: jobs.clone(),
+                database: database.clone(),
+                gpu: gpu.clone(),
+                renderers: Mutex::new(RendererCache::new(args.max_renderer_bytes)),
+                sets,
+                frame_queue: Arc::new(Semaphore::new(args.max_queued_frames)),
+                limits,
+            }),
+        },
+        reachability: ReachabilityService {
+            state: Arc::new(ReachabilityState {
+                robots: robots.clone(),
+                jobs: jobs.clone(),
+                database: database.clone(),
+                max_map_attempts: limits.max_map_attempts,
+            }),
+        },
+        reach: ReachService {
+            state: Arc::new(ReachState {
+                postures: postures.clone(),
+                jobs: jobs.clone(),
+                deciders: Mutex::new(reach::Deciders::default()),
+            }),
+        },
+        reaching: ReachingService {
+            state: Arc::new(ReachingState { robots: robots.clone(), jobs: jobs.clone(), database: database.clone() }),
+        },
+        robot: RobotService { robots: robots.clone(), jobs: jobs.clone(), gpu },
+        hand_pose: HandPoseService { postures: postures.clone(), jobs: jobs.clone() },
+        servo: ServoService { postures, jobs: jobs.clone() },
+    };
     let runtime =
         tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start the runtime")?;
     let served = runtime.block_on(async {
-        lifecycle::resume_sessions(&state).await?;
-        serve(&args, tls, token, state.clone(), stop).await
+        lifecycle::resume_sessions(&services.calibration.state).await?;
+        serve(&args, tls, token, &services, &jobs, limits.max_message_bytes, stop).await
     });
     // Work still running on blocking threads (a frame on the GPU) is left behind: each save is
     // one transaction, so at most that frame is lost.
     runtime.shutdown_timeout(Duration::from_millis(500));
     // The learnt maps' observations since their last write (they are written every few s).
-    reaching::store_changed(&state);
+    reaching::store_changed(&services.reaching.state);
     tracing::info!("stopped");
     served
+}
+
+/// The services the server answers, each over the state it needs.
+struct Services {
+    calibration: CalibrationService,
+    reachability: ReachabilityService,
+    reach: ReachService,
+    reaching: ReachingService,
+    robot: RobotService,
+    hand_pose: HandPoseService,
+    servo: ServoService,
 }
 
 async fn serve(
     args: &ServeArgs,
     tls: Option<ServerTlsConfig>,
     token: Option<Arc<str>>,
-    state: Arc<ServerState>,
+    services: &Services,
+    jobs: &Jobs,
+    limit: usize,
     stop: tokio::sync::watch::Sender<bool>,
 ) -> Result<()> {
-    let limit = state.limits.max_message_bytes;
     let (health, health_service) = tonic_health::server::health_reporter();
-    health.set_serving::<CalibrationServer<calibration::CalibrationService>>().await;
-    health.set_serving::<ReachabilityServer<reachability::ReachabilityService>>().await;
-    health.set_serving::<ReachServer<reach::ReachService>>().await;
-    health.set_serving::<ReachingServer<reaching::ReachingService>>().await;
-    health.set_serving::<RobotServer<robot::RobotService>>().await;
-    health.set_serving::<HandPoseServer<hand_pose::HandPoseService>>().await;
-    health.set_serving::<ServoServer<servo::ServoService>>().await;
+    health.set_serving::<CalibrationServer<CalibrationService>>().await;
+    health.set_serving::<ReachabilityServer<ReachabilityService>>().await;
+    health.set_serving::<ReachServer<ReachService>>().await;
+    health.set_serving::<ReachingServer<ReachingService>>().await;
+    health.set_serving::<RobotServer<RobotService>>().await;
+    health.set_serving::<HandPoseServer<HandPoseService>>().await;
+    health.set_serving::<ServoServer<ServoService>>().await;
     let reflection = || {
         tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(bodyschema_proto::v1::FILE_DESCRIPTOR_SET)
@@ -302,22 +356,22 @@ async fn serve(
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
         .add_service(
-            CalibrationServer::new(calibration::CalibrationService { state: state.clone() })
+            CalibrationServer::new(services.calibration.clone())
                 .max_decoding_message_size(limit),
         )
         .add_service(
-            ReachabilityServer::new(reachability::ReachabilityService { state: state.clone() })
+            ReachabilityServer::new(services.reachability.clone())
                 .max_decoding_message_size(limit),
         )
-        .add_service(ReachServer::new(reach::ReachService { state: state.clone() }).max_decoding_message_size(limit))
+        .add_service(ReachServer::new(services.reach.clone()).max_decoding_message_size(limit))
         .add_service(
-            ReachingServer::new(reaching::ReachingService { state: state.clone() }).max_decoding_message_size(limit),
+            ReachingServer::new(services.reaching.clone()).max_decoding_message_size(limit),
         )
-        .add_service(RobotServer::new(robot::RobotService { state: state.clone() }).max_decoding_message_size(limit))
+        .add_service(RobotServer::new(services.robot.clone()).max_decoding_message_size(limit))
         .add_service(
-            HandPoseServer::new(hand_pose::HandPoseService { state: state.clone() }).max_decoding_message_size(limit),
+            HandPoseServer::new(services.hand_pose.clone()).max_decoding_message_size(limit),
         )
-        .add_service(ServoServer::new(servo::ServoService { state: state.clone() }).max_decoding_message_size(limit));
+        .add_service(ServoServer::new(services.servo.clone()).max_decoding_message_size(limit));
     // The one line scripts wait for: the address actually bound (port 0 picks one).
     println!("listening on {address}");
     use std::io::Write as _;
@@ -328,11 +382,11 @@ async fn serve(
         lifecycle::shutdown_signal().await;
         let _ = stop.send(true);
     });
-    let mut signalled = state.shutdown.clone();
+    let mut signalled = jobs.shutdown.clone();
     let serving = router.serve_with_incoming_shutdown(incoming, async move {
         let _ = signalled.wait_for(|stop| *stop).await;
     });
-    let mut signalled = state.shutdown.clone();
+    let mut signalled = jobs.shutdown.clone();
     let deadline = async move {
         let _ = signalled.wait_for(|stop| *stop).await;
         tokio::time::sleep(lifecycle::SHUTDOWN_GRACE).await;

@@ -4,7 +4,7 @@
 
 use std::collections::HashMap;
 use std::pin::Pin;
-use std::sync::{Arc, RwLockReadGuard};
+use std::sync::{Arc, Mutex, RwLockReadGuard};
 use std::time::Instant;
 
 use bodyschema_calib::decide::arbiter::{Arbiter, InhibitionOfReturn, SEARCH};
@@ -18,9 +18,11 @@ use nalgebra::{Point3, Vector3};
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
-use super::convert::{finite, gaze_deg, invalid, positions};
-use super::kinematics::Kinematics;
-use super::state::{RobotEntry, ServerState, clip, lock, shutting_down};
+use super::convert::{gaze_deg, positions};
+use super::jobs::Jobs;
+use super::kinematics::{Kinematics, Postures};
+use super::robots::{ArmReach, RobotEntry};
+use super::status::{clip, finite, invalid, lock, shutting_down};
 
 /// Named deciders at most; the least recently used one is forgotten to make room.
 const MAX_DECIDERS: usize = 64;
@@ -70,7 +72,7 @@ impl Decider {
     }
 }
 
-fn first_reach(robot: &RobotEntry) -> Result<&super::state::ArmReach, Status> {
+fn first_reach(robot: &RobotEntry) -> Result<&ArmReach, Status> {
     robot
         .arms
         .iter()
@@ -80,7 +82,16 @@ fn first_reach(robot: &RobotEntry) -> Result<&super::state::ArmReach, Status> {
 
 #[derive(Debug, Clone)]
 pub(crate) struct ReachService {
-    pub(crate) state: Arc<ServerState>,
+    pub(crate) state: Arc<ReachState>,
+}
+
+/// What the Reach service needs: the robots and the sessions that correct postures, and its
+/// named deciders.
+#[derive(Debug)]
+pub(crate) struct ReachState {
+    pub(crate) postures: Postures,
+    pub(crate) jobs: Arc<Jobs>,
+    pub(crate) deciders: Mutex<Deciders>,
 }
 
 fn blob(k: usize, o: &pb::Observation) -> Result<Blob, Status> {
@@ -99,11 +110,11 @@ fn blob(k: usize, o: &pb::Observation) -> Result<Blob, Status> {
 }
 
 /// The posture of a request: the encoders, corrected by the session's estimate when one is named.
-fn posture(state: &ServerState, robot: &RobotEntry, request: &pb::SelectRequest) -> Result<Vec<f64>, Status> {
+fn posture(state: &ReachState, robot: &RobotEntry, request: &pb::SelectRequest) -> Result<Vec<f64>, Status> {
     if request.session_id.is_empty() {
         positions(&robot.loaded, request.encoders.as_ref(), "encoders")
     } else {
-        let k = Kinematics::of(state, &request.session_id, &request.robot, "", request.encoders.as_ref())?;
+        let k = Kinematics::of(&state.postures, &request.session_id, &request.robot, "", request.encoders.as_ref())?;
         if k.robot.loaded.profile.name != robot.loaded.profile.name {
             return Err(invalid("session_id", "the session is for another robot"));
         }
@@ -131,7 +142,7 @@ fn source_name(source: Source) -> &'static str {
 
 /// One cycle of `decider`: observations into its memory, the head's behaviour, the strategy.
 fn cycle(
-    state: &ServerState,
+    state: &ReachState,
     robot: &RobotEntry,
     decider: &mut Decider,
     request: &pb::SelectRequest,
@@ -170,7 +181,7 @@ fn cycle(
         decider.search.next()
     });
     // The maps are read for the whole cycle: a ReportOutcome waits for it (milliseconds).
-    let reaches: Vec<(&str, &super::state::ArmReach)> =
+    let reaches: Vec<(&str, &ArmReach)> =
         robot.arms.iter().filter_map(|a| a.reach.as_ref().map(|r| (a.name.as_str(), r))).collect();
     let guards: Vec<RwLockReadGuard<'_, ReachabilityMap>> = reaches
         .iter()
@@ -291,8 +302,8 @@ impl Reach for ReachService {
         let state = self.state.clone();
         let answer = self
             .state
-            .on_cpu("the selection", move || {
-                let robot = state.robot(&request.robot, "robot")?;
+            .jobs.on_cpu("the selection", move || {
+                let robot = state.postures.robots.get(&request.robot, "robot")?;
                 let mut deciders = lock(&state.deciders)?;
                 let key = format!("{}\u{0}{}", robot.loaded.profile.name, request.decider);
                 if !deciders.by_name.contains_key(&key) && deciders.by_name.len() >= MAX_DECIDERS {
@@ -320,7 +331,7 @@ impl Reach for ReachService {
         let state = self.state.clone();
         let (sender, receiver) = tokio::sync::mpsc::channel(1);
         tokio::spawn(async move {
-            let mut shutdown = state.shutdown.clone();
+            let mut shutdown = state.jobs.shutdown.clone();
             let mut decider: Option<(Arc<RobotEntry>, Decider)> = None;
             loop {
                 let next = tokio::select! {
@@ -336,11 +347,11 @@ impl Reach for ReachService {
                         let state = state.clone();
                         let result = state
                             .clone()
-                            .on_cpu("the reach step", move || {
+                            .jobs.on_cpu("the reach step", move || {
                                 let (robot, mut d) = match held {
                                     Some((robot, d)) => (robot, d),
                                     None => {
-                                        let robot = state.robot(&request.robot, "robot")?;
+                                        let robot = state.postures.robots.get(&request.robot, "robot")?;
                                         let d = Decider::new(&robot)?;
                                         (robot, d)
                                     }

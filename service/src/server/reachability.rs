@@ -8,22 +8,35 @@ use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::reachability_server::Reachability;
 use tonic::{Request, Response, Status};
 
-use super::convert::{finite, gaze, gaze_deg, invalid};
-use super::state::{ArmEntry, RobotEntry, ServerState, clip, lock};
+use super::convert::{gaze, gaze_deg};
+use super::database::Database;
+use super::jobs::Jobs;
+use super::robots::{ArmEntry, RobotEntry, Robots};
+use super::status::{clip, finite, invalid, poisoned};
 
 /// Most gaze configurations one `Query` may ask about.
 const MAX_QUERIES: usize = 10_000;
 
 #[derive(Debug, Clone)]
 pub(crate) struct ReachabilityService {
-    pub(crate) state: Arc<ServerState>,
+    pub(crate) state: Arc<ReachabilityState>,
+}
+
+/// What the Reachability service needs: the robots (with their maps) and the database.
+#[derive(Debug)]
+pub(crate) struct ReachabilityState {
+    pub(crate) robots: Arc<Robots>,
+    pub(crate) jobs: Arc<Jobs>,
+    pub(crate) database: Arc<Database>,
+    /// Attempts one reachability map holds (`--max-map-attempts`).
+    pub(crate) max_map_attempts: usize,
 }
 
 impl ReachabilityService {
     /// The robot and the name of the arm a request's map names, checked to have a map.
     fn entry(&self, map: Option<&pb::MapRef>) -> Result<(Arc<RobotEntry>, String), Status> {
         let map = map.cloned().unwrap_or_default();
-        let robot = self.state.robot(&map.robot, "map.robot")?;
+        let robot = self.state.robots.get(&map.robot, "map.robot")?;
         let name = robot.arm_reach(&map.arm, "map.arm")?.0.name.clone();
         Ok((robot, name))
     }
@@ -49,8 +62,8 @@ fn checked_json(map: &ReachabilityMap, field: &str) -> Result<String, Status> {
 }
 
 /// Writes the map to the database (under the map's lock, so stored revisions follow updates).
-fn store_map(state: &ServerState, robot: &RobotEntry, arm: &ArmEntry, json: &str) -> Result<(), Status> {
-    lock(&state.store)?.put_map(&robot.loaded.profile.name, &arm.name, json).map_err(|e| {
+fn store_map(state: &ReachabilityState, robot: &RobotEntry, arm: &ArmEntry, json: &str) -> Result<(), Status> {
+    state.database.lock()?.put_map(&robot.loaded.profile.name, &arm.name, json).map_err(|e| {
         tracing::error!(arm = %arm.name, "cannot store the map: {e:#}");
         Status::internal("cannot store the map (see the server's log); the map is as it was")
     })
@@ -79,7 +92,7 @@ fn inside_box(map: &ReachabilityMap, gaze: &[f64; 3], field: &str) -> Result<(),
 /// Learns one attempt on a copy of the map, checks and stores the copy, then keeps it: a
 /// refused or failed update leaves the map as it was.
 fn learn(
-    state: &ServerState,
+    state: &ReachabilityState,
     robot: &RobotEntry,
     arm: &str,
     attempt: Attempt,
@@ -87,7 +100,7 @@ fn learn(
     let (entry, reach) = robot.arm_reach(arm, "map.arm")?;
     let mut map = reach.map.write().map_err(|_| poisoned())?;
     inside_box(&map, &attempt.gaze, "gaze")?;
-    let max = state.limits.max_map_attempts;
+    let max = state.max_map_attempts;
     if map.attempts().len() >= max {
         return Err(Status::resource_exhausted(format!(
             "the {} arm's map holds the server's --max-map-attempts {max} attempts; save it, load a thinned one \
@@ -102,10 +115,6 @@ fn learn(
     store_map(state, robot, entry, &json)?;
     *map = next;
     Ok(pb::ReportOutcomeResponse { map: Some(info(robot, entry, &map)), r_after })
-}
-
-fn poisoned() -> Status {
-    Status::internal("a previous request failed mid-update; restart the server")
 }
 
 fn per_degree(gradient: &[f64; 3]) -> pb::Gaze {
@@ -158,7 +167,7 @@ impl Reachability for ReachabilityService {
         // Off the async workers: where no field is active the map scans its attempts per gaze.
         let results = self
             .state
-            .on_cpu("the query", move || {
+            .jobs.on_cpu("the query", move || {
                 let map = robot.arm_reach(&arm, "map.arm")?.1.map.read().map_err(|_| poisoned())?;
                 estimates(&map, &gazes)
             })
@@ -181,7 +190,7 @@ impl Reachability for ReachabilityService {
         // Off the async workers: an update that lands on a refit (the attempts doubled)
         // relearns the whole map, and the map is written to the store.
         let attempt = Attempt { gaze: g, r, reached: request.reached };
-        let answer = self.state.on_cpu("the map update", move || learn(&state, &robot, &arm, attempt)).await?;
+        let answer = self.state.jobs.on_cpu("the map update", move || learn(&state, &robot, &arm, attempt)).await?;
         Ok(Response::new(answer))
     }
 
@@ -201,7 +210,7 @@ impl Reachability for ReachabilityService {
         let config = PrepareConfig { r_max, std_weight: confidence_weight, ..defaults };
         let answer = self
             .state
-            .on_cpu("the suggestion", move || {
+            .jobs.on_cpu("the suggestion", move || {
                 let (_, reach) = robot.arm_reach(&arm, "map.arm")?;
                 let map = reach.map.read().map_err(|_| poisoned())?;
                 let estimate = map.estimate(&g).map_err(|e| map_error("gaze", e))?;
@@ -234,7 +243,7 @@ impl Reachability for ReachabilityService {
         }
         let png = self
             .state
-            .on_cpu("drawing the slice", move || {
+            .jobs.on_cpu("drawing the slice", move || {
                 let map = robot.arm_reach(&arm, "map.arm")?.1.map.read().map_err(|_| poisoned())?;
                 crate::map_slice::slice_png(&map, pitch, tolerance)
                     .map(|(png, _)| png)
@@ -248,7 +257,7 @@ impl Reachability for ReachabilityService {
         let (robot, arm) = self.entry(Some(request.get_ref()))?;
         let answer = self
             .state
-            .on_cpu("saving the map", move || {
+            .jobs.on_cpu("saving the map", move || {
                 let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
                 let json =
                     reach.map.read().map_err(|_| poisoned())?.to_json().map_err(|e| Status::internal(e.to_string()))?;
@@ -265,7 +274,7 @@ impl Reachability for ReachabilityService {
         let state = self.state.clone();
         let answer = self
             .state
-            .on_cpu("loading the map", move || {
+            .jobs.on_cpu("loading the map", move || {
                 let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
                 let text = std::str::from_utf8(&request.json).map_err(|_| invalid("json", "not UTF-8 text"))?;
                 let map = ReachabilityMap::from_json(text).map_err(|e| invalid("json", e))?;
@@ -280,7 +289,7 @@ impl Reachability for ReachabilityService {
                 {
                     return Err(invalid("json", format!("attempt {k} has a gaze beyond ±360°")));
                 }
-                let max = state.limits.max_map_attempts;
+                let max = state.max_map_attempts;
                 if map.attempts().len() > max {
                     return Err(invalid(
                         "json",
@@ -301,7 +310,7 @@ impl Reachability for ReachabilityService {
         let (robot, arm) = self.entry(Some(request.get_ref()))?;
         let answer = self
             .state
-            .on_cpu("describing the map", move || {
+            .jobs.on_cpu("describing the map", move || {
                 let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
                 let map = reach.map.read().map_err(|_| poisoned())?;
                 Ok(info(&robot, entry, &map))

@@ -4,7 +4,7 @@
 //! frame would otherwise rewrite them), at once after perturbations and loads, and when the
 //! server stops.
 
-use std::sync::{Arc, Mutex, RwLock};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use bodyschema_calib::learn::maps::{LearnedMaps, LearnedMapsError, OpenLoop, OpenLoopSource};
@@ -13,8 +13,11 @@ use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::reaching_server::Reaching;
 use tonic::{Request, Response, Status};
 
-use super::convert::{finite, gaze, gaze_deg, invalid};
-use super::state::{ArmEntry, RobotEntry, ServerState, clip, lock};
+use super::convert::{gaze, gaze_deg};
+use super::database::Database;
+use super::jobs::Jobs;
+use super::robots::{ArmEntry, ArmLearning, RobotEntry, Robots, StoreMark};
+use super::status::{clip, finite, invalid, lock, poisoned};
 
 /// Observations change the maps a little each; they are stored at most this often.
 pub(crate) const STORE_EVERY: Duration = Duration::from_secs(5);
@@ -22,40 +25,17 @@ pub(crate) const STORE_EVERY: Duration = Duration::from_secs(5);
 /// Most perturbations one report may hold.
 const MAX_PERTURBATIONS: usize = 1000;
 
-/// One arm's learnt maps as the server holds them.
-#[derive(Debug)]
-pub(crate) struct ArmLearning {
-    /// The learnt joints' names, the order of every `arm_deg`.
-    pub(crate) joints: Vec<String>,
-    /// Taken only on blocking threads.
-    pub(crate) maps: RwLock<LearnedMaps>,
-    /// When the maps were last stored, and whether they changed since.
-    pub(crate) stored: Mutex<StoreMark>,
-}
-
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct StoreMark {
-    pub(crate) at: Instant,
-    pub(crate) dirty: bool,
-}
-
-impl ArmLearning {
-    pub(crate) fn new(joints: Vec<String>, maps: LearnedMaps) -> ArmLearning {
-        ArmLearning {
-            joints,
-            maps: RwLock::new(maps),
-            stored: Mutex::new(StoreMark { at: Instant::now(), dirty: false }),
-        }
-    }
-}
-
 #[derive(Debug, Clone)]
 pub(crate) struct ReachingService {
-    pub(crate) state: Arc<ServerState>,
+    pub(crate) state: Arc<ReachingState>,
 }
 
-fn poisoned() -> Status {
-    Status::internal("a previous request failed mid-update; restart the server")
+/// What the Reaching service needs: the robots (with their learnt maps) and the database.
+#[derive(Debug)]
+pub(crate) struct ReachingState {
+    pub(crate) robots: Arc<Robots>,
+    pub(crate) jobs: Arc<Jobs>,
+    pub(crate) database: Arc<Database>,
 }
 
 fn status(field: &str, e: LearnedMapsError) -> Status {
@@ -67,9 +47,9 @@ fn status(field: &str, e: LearnedMapsError) -> Status {
 }
 
 /// The robot and the arm a request names, checked to have learnt maps.
-fn arm_of(state: &ServerState, map: Option<&pb::MapRef>) -> Result<(Arc<RobotEntry>, String), Status> {
+fn arm_of(state: &ReachingState, map: Option<&pb::MapRef>) -> Result<(Arc<RobotEntry>, String), Status> {
     let map = map.cloned().unwrap_or_default();
-    let robot = state.robot(&map.robot, "map.robot")?;
+    let robot = state.robots.get(&map.robot, "map.robot")?;
     let name = learning(&robot, &map.arm)?.0.name.clone();
     Ok((robot, name))
 }
@@ -159,14 +139,14 @@ fn info(robot: &RobotEntry, arm: &ArmEntry, learnt: &ArmLearning, maps: &Learned
 
 /// Writes `maps` to the database and marks them stored.
 fn store(
-    state: &ServerState,
+    state: &ReachingState,
     robot: &RobotEntry,
     arm: &ArmEntry,
     learnt: &ArmLearning,
     maps: &LearnedMaps,
 ) -> Result<(), Status> {
     let json = maps.to_json().map_err(|e| Status::internal(e.to_string()))?;
-    lock(&state.store)?.put_learned_maps(&robot.loaded.profile.name, &arm.name, &json).map_err(|e| {
+    state.database.lock()?.put_learned_maps(&robot.loaded.profile.name, &arm.name, &json).map_err(|e| {
         tracing::error!(arm = %arm.name, "cannot store the learnt reaching maps: {e:#}");
         Status::internal("cannot store the learnt maps (see the server's log)")
     })?;
@@ -175,8 +155,8 @@ fn store(
 }
 
 /// Stores every arm's maps that changed since they were last stored (the server stopping).
-pub(crate) fn store_changed(state: &ServerState) {
-    for robot in state.robots.values() {
+pub(crate) fn store_changed(state: &ReachingState) {
+    for robot in state.robots.all() {
         for arm in &robot.arms {
             let Some(learnt) = arm.reach.as_ref().and_then(|r| r.learned.as_ref()) else { continue };
             let dirty = learnt.stored.lock().is_ok_and(|m| m.dirty);
@@ -216,7 +196,7 @@ impl Reaching for ReachingService {
         let state = Arc::clone(&self.state);
         let answer = self
             .state
-            .on_cpu("the observation", move || {
+            .jobs.on_cpu("the observation", move || {
                 let (entry, learnt) = learning(&robot, &arm)?;
                 let q = joints_rad(&request.arm_deg, learnt.joints.len(), "arm_deg", None)?;
                 let mut maps = learnt.maps.write().map_err(|_| poisoned())?;
@@ -259,7 +239,7 @@ impl Reaching for ReachingService {
         let state = Arc::clone(&self.state);
         let answer = self
             .state
-            .on_cpu("the perturbations", move || {
+            .jobs.on_cpu("the perturbations", move || {
                 let (entry, learnt) = learning(&robot, &arm)?;
                 let n = learnt.joints.len();
                 let q = joints_rad(&request.arm_deg, n, "arm_deg", None)?;
@@ -299,7 +279,7 @@ impl Reaching for ReachingService {
         let source = source(request.source)?;
         let answer = self
             .state
-            .on_cpu("the open-loop posture", move || {
+            .jobs.on_cpu("the open-loop posture", move || {
                 let (_, learnt) = learning(&robot, &arm)?;
                 let maps = learnt.maps.read().map_err(|_| poisoned())?;
                 let q = joints_rad(&request.arm_deg, learnt.joints.len(), "arm_deg", Some(maps.rest()))?;
@@ -326,7 +306,7 @@ impl Reaching for ReachingService {
         }
         let answer = self
             .state
-            .on_cpu("the blended step", move || {
+            .jobs.on_cpu("the blended step", move || {
                 let (_, learnt) = learning(&robot, &arm)?;
                 let q = joints_rad(&request.arm_deg, learnt.joints.len(), "arm_deg", None)?;
                 let maps = learnt.maps.read().map_err(|_| poisoned())?;
@@ -346,7 +326,7 @@ impl Reaching for ReachingService {
         let (robot, arm) = arm_of(&self.state, Some(request.get_ref()))?;
         let answer = self
             .state
-            .on_cpu("saving the learnt maps", move || {
+            .jobs.on_cpu("saving the learnt maps", move || {
                 let (entry, learnt) = learning(&robot, &arm)?;
                 let json = learnt
                     .maps
@@ -367,7 +347,7 @@ impl Reaching for ReachingService {
         let state = Arc::clone(&self.state);
         let answer = self
             .state
-            .on_cpu("loading the learnt maps", move || {
+            .jobs.on_cpu("loading the learnt maps", move || {
                 let (entry, learnt) = learning(&robot, &arm)?;
                 let text = std::str::from_utf8(&request.json).map_err(|_| invalid("json", "not UTF-8 text"))?;
                 let maps = LearnedMaps::from_json(text).map_err(|e| invalid("json", e))?;
@@ -400,7 +380,7 @@ impl Reaching for ReachingService {
         let (robot, arm) = arm_of(&self.state, Some(request.get_ref()))?;
         let answer = self
             .state
-            .on_cpu("describing the learnt maps", move || {
+            .jobs.on_cpu("describing the learnt maps", move || {
                 let (entry, learnt) = learning(&robot, &arm)?;
                 let maps = learnt.maps.read().map_err(|_| poisoned())?;
                 Ok(info(&robot, entry, learnt, &maps))

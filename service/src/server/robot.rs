@@ -9,12 +9,15 @@ use bodyschema_renderer::{BatchRenderer, Gpu, RendererOptions};
 use tonic::{Request, Response, Status};
 
 use super::convert::positions;
-use super::state::{RobotEntry, ServerState};
-use crate::robot_args::joint_limits_deg;
+use super::jobs::Jobs;
+use super::robots::{RobotEntry, Robots};
+use crate::loaded_robot::joint_limits_deg;
 
 #[derive(Debug, Clone)]
 pub(crate) struct RobotService {
-    pub(crate) state: Arc<ServerState>,
+    pub(crate) robots: Arc<Robots>,
+    pub(crate) jobs: Arc<Jobs>,
+    pub(crate) gpu: Arc<Gpu>,
 }
 
 pub(crate) fn describe(entry: &RobotEntry) -> pb::RobotDescription {
@@ -62,13 +65,13 @@ pub(crate) fn describe(entry: &RobotEntry) -> pb::RobotDescription {
 #[tonic::async_trait]
 impl Robot for RobotService {
     async fn describe(&self, request: Request<pb::DescribeRequest>) -> Result<Response<pb::RobotDescription>, Status> {
-        let entry = self.state.robot(&request.get_ref().robot, "robot")?;
+        let entry = self.robots.get(&request.get_ref().robot, "robot")?;
         Ok(Response::new(describe(&entry)))
     }
 
     async fn render(&self, request: Request<pb::RenderRequest>) -> Result<Response<pb::RenderResponse>, Status> {
         let request = request.into_inner();
-        let entry = self.state.robot(&request.robot, "robot")?;
+        let entry = self.robots.get(&request.robot, "robot")?;
         let q = positions(&entry.loaded, request.encoders.as_ref(), "encoders")?;
         let profile = &entry.loaded.profile;
         let camera = if request.camera.is_empty() {
@@ -76,11 +79,11 @@ impl Robot for RobotService {
         } else {
             profile.camera(&request.camera).cloned().map_err(|e| Status::not_found(format!("camera: {e}")))?
         };
-        let gpu = self.state.gpu.clone();
+        let gpu = self.gpu.clone();
         let worker = entry.clone();
         let (width, height) = (camera.intrinsics.width, camera.intrinsics.height);
         let png = self
-            .state
+            .jobs
             .on_gpu("rendering", move || {
                 render_png(&worker, gpu, camera, &q).map_err(|e| {
                     tracing::error!("Render: {e:#}");

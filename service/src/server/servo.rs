@@ -8,29 +8,31 @@ use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::servo_server::Servo;
 use tonic::{Request, Response, Status};
 
-use super::convert::{finite, invalid, isometry};
-use super::kinematics::{Kinematics, camera_index};
-use super::state::ServerState;
+use super::convert::isometry;
+use super::status::{finite, invalid};
+use super::kinematics::{Kinematics, Postures, camera_index};
+use super::jobs::Jobs;
 
 #[derive(Debug, Clone)]
 pub(crate) struct ServoService {
-    pub(crate) state: Arc<ServerState>,
+    pub(crate) postures: Postures,
+    pub(crate) jobs: Arc<Jobs>,
 }
 
 #[tonic::async_trait]
 impl Servo for ServoService {
     async fn step(&self, request: Request<pb::ServoStepRequest>) -> Result<Response<pb::ServoStepResponse>, Status> {
         let request = request.into_inner();
-        let state = self.state.clone();
-        let answer = self.state.on_cpu("the servo step", move || step(&state, &request)).await?;
+        let postures = self.postures.clone();
+        let answer = self.jobs.on_cpu("the servo step", move || step(&postures, &request)).await?;
         Ok(Response::new(answer))
     }
 }
 
 /// One servo step as the request asks; a step whose numbers are not finite is refused.
-fn step(state: &ServerState, request: &pb::ServoStepRequest) -> Result<pb::ServoStepResponse, Status> {
+fn step(postures: &Postures, request: &pb::ServoStepRequest) -> Result<pb::ServoStepResponse, Status> {
     use pb::servo_step_response::Status as StepStatus;
-    let k = Kinematics::of(state, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
+    let k = Kinematics::of(postures, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
     let camera = camera_index(&k.robot, &request.camera)?;
     let camera = &k.robot.loaded.profile.cameras[camera];
     let desired = isometry(request.desired.as_ref(), "desired")?;

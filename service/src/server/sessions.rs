@@ -1,13 +1,48 @@
-//! The live calibration sessions, with the `--max-sessions` check and the insert made one
-//! step: a slot is reserved under the table's lock before the (slow) session is built, and
-//! given back if building fails or the call is cancelled.
+//! The live calibration sessions: what each one is, and their table, with the
+//! `--max-sessions` check and the insert made one step: a slot is reserved under the table's
+//! lock before the (slow) session is built, and given back if building fails or the call is
+//! cancelled.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
+use bodyschema_calib::estimation::Calibrator;
+use bodyschema_model::JointOffsets;
+use bodyschema_proto::v1 as pb;
+use tokio::sync::Semaphore;
 use tonic::Status;
 
-use super::state::{SessionHandle, lock};
+use super::status::{clip, invalid, lock};
+
+/// What a calibration session works on: taken (asynchronously) for a whole frame.
+#[derive(Debug)]
+pub(crate) struct Session {
+    pub(crate) calibrator: Calibrator,
+    /// Frames seen and used are the filter's own counts; these are not in the filter.
+    pub(crate) last_frame_used: bool,
+    pub(crate) last_timestamp_s: f64,
+    /// The filter as last stored: what a frame whose saving fails goes back to.
+    pub(crate) stored_snapshot: Option<String>,
+}
+
+/// What the session last published: read without waiting for a frame in work.
+#[derive(Debug, Clone)]
+pub(crate) struct Published {
+    pub(crate) estimate: pb::CalibrationEstimate,
+    /// The estimate's offsets (radians or metres), empty before the first.
+    pub(crate) offsets: Vec<f64>,
+}
+
+/// One calibration session: what never changes, what it last published, and its work.
+#[derive(Debug)]
+pub(crate) struct SessionHandle {
+    pub(crate) info: pb::Session,
+    pub(crate) joints: JointOffsets,
+    pub(crate) published: Mutex<Published>,
+    pub(crate) work: Arc<tokio::sync::Mutex<Session>>,
+    /// Frames of this session waiting or in work (the server's `--max-session-queue`).
+    pub(crate) queue: Arc<Semaphore>,
+}
 
 /// The sessions by id, and the slots reserved for sessions being built.
 #[derive(Debug, Default)]
@@ -43,6 +78,14 @@ impl SessionTable {
     pub(crate) fn count(&self) -> usize {
         self.sessions.len() + self.reserved
     }
+}
+
+/// The session `id` of `table`; `field` names the request's field.
+pub(crate) fn find_session(table: &Mutex<SessionTable>, id: &str, field: &str) -> Result<Arc<SessionHandle>, Status> {
+    if id.is_empty() {
+        return Err(invalid(field, "empty session id"));
+    }
+    lock(table)?.get(id).ok_or_else(|| Status::not_found(format!("{field}: no session '{}'", clip(id))))
 }
 
 /// Reserves a place for one more session, or refuses when `max` are held or being built.
