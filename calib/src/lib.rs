@@ -8,7 +8,6 @@ pub mod learn;
 pub mod random;
 pub mod reach;
 mod settings;
-pub mod sim;
 pub mod vision;
 
 /// The bundled robot's right-arm joints, for the unit tests.

@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::sim::servo_experiment::ReachResult;
+use bodyschema_experiments::servo_experiment::ReachResult;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 

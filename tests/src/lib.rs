@@ -6,7 +6,7 @@ pub mod golden;
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
-use bodyschema_calib::sim::ReachPose;
+use bodyschema_experiments::ReachPose;
 use bodyschema_model::{LoadOptions, PackagePath, PartSet, Robot, RobotProfile};
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions, ViewImages};
 use nalgebra::Isometry3;

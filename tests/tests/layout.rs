@@ -25,9 +25,14 @@ fn each_crate_depends_only_on_the_crates_below_it() {
         ("model", &[][..]),
         ("renderer", &["bodyschema-model"][..]),
         ("calib", &["bodyschema-model", "bodyschema-renderer"][..]),
+        ("experiments", &["bodyschema-calib", "bodyschema-model", "bodyschema-renderer"][..]),
         ("proto", &[][..]),
         ("meshes/generator", &["bodyschema-model"][..]),
-        ("service", &["bodyschema-calib", "bodyschema-model", "bodyschema-proto", "bodyschema-renderer"][..]),
+        (
+            "service",
+            &["bodyschema-calib", "bodyschema-experiments", "bodyschema-model", "bodyschema-proto", "bodyschema-renderer"]
+                [..],
+        ),
     ] {
         let found = workspace_dependencies(&root.join(folder).join("Cargo.toml"));
         for name in &found {
@@ -35,7 +40,7 @@ fn each_crate_depends_only_on_the_crates_below_it() {
         }
     }
     // Nothing but the binary's own crate knows the service.
-    for folder in ["model", "renderer", "calib", "proto", "meshes/generator", "tests"] {
+    for folder in ["model", "renderer", "calib", "experiments", "proto", "meshes/generator", "tests"] {
         let found = workspace_dependencies(&root.join(folder).join("Cargo.toml"));
         assert!(!found.contains(&"bodyschema".to_owned()), "{folder} depends on the service");
     }
@@ -121,7 +126,7 @@ fn no_link_or_joint_name_of_the_bundled_robot_is_written_into_the_maths_or_the_s
         .collect();
     assert!(names.contains("r_hand") && names.contains("neck_yaw"), "the URDF's names are read");
     let mut found = Vec::new();
-    let mut stack = vec![root.join("calib/src"), root.join("service/src")];
+    let mut stack = vec![root.join("calib/src"), root.join("experiments/src"), root.join("service/src")];
     while let Some(dir) = stack.pop() {
         for entry in std::fs::read_dir(&dir).expect("source folder") {
             let path = entry.expect("entry").path();

@@ -15,7 +15,7 @@
 //!   exactly what the uninterrupted one does.
 
 use bodyschema_calib::estimation::{Calibrator, CalibratorSettings, FilterConfig, OnlineConfig};
-use bodyschema_calib::sim::{SetSettings, SetSimulator};
+use bodyschema_experiments::{SetSettings, SetSimulator};
 use bodyschema_calib::vision::Image8;
 use bodyschema_tests::{ArmScene, gpu};
 

@@ -6,7 +6,7 @@
 
 use std::path::PathBuf;
 
-use bodyschema_calib::sim::ReachPose;
+use bodyschema_experiments::ReachPose;
 use bodyschema_model::{Chain, LoadOptions, PackagePath, PartSet, ProfileSpec, Robot, RobotProfile};
 use bodyschema_tests::{outline_agreements, rng, workspace_root};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};

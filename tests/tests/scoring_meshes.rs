@@ -4,7 +4,7 @@
 //! filter's (which also serve the wide search) at the filter's.
 
 use bodyschema_calib::estimation::CalibratorSettings;
-use bodyschema_calib::sim::ReachPose;
+use bodyschema_experiments::ReachPose;
 use bodyschema_model::PartSet;
 use bodyschema_tests::{bundled_profile, bundled_robot, outline_agreements};
 

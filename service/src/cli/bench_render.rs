@@ -16,7 +16,7 @@ use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
-use bodyschema_calib::sim::ReachPose;
+use bodyschema_experiments::ReachPose;
 
 use crate::robot_args::RobotArgs;
 

@@ -3,18 +3,18 @@
 //! map from babbling, the learned inverse Jacobian from perturbations, then reaches (open
 //! loop on the inverted map, closed loop on the hand's stereo projections), beside the
 //! model-based reach with the nominal and the true kinematics
-//! ([`bodyschema_calib::sim::learn_arm`]).
+//! ([`bodyschema_experiments::learn_arm`]).
 //!
 //! `bodyschema reach occlusion`: after the same learning, two minutes of online SOM learning
 //! and the reaches with the hand, or the hand and one eye, occluded
-//! ([`bodyschema_calib::sim::occlusion_experiment`]).
+//! ([`bodyschema_experiments::occlusion_experiment`]).
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use bodyschema_calib::learn::jacobian::Learns;
-use bodyschema_calib::sim::learn_arm::{self, LearnArmConfig, LearnArmReport};
-use bodyschema_calib::sim::occlusion_experiment::{self, OcclusionConfig, OcclusionReport};
+use bodyschema_experiments::learn_arm::{self, LearnArmConfig, LearnArmReport};
+use bodyschema_experiments::occlusion_experiment::{self, OcclusionConfig, OcclusionReport};
 use bodyschema_model::REFERENCE_OFFSETS_DEG;
 use serde_json::json;
 

@@ -1,14 +1,14 @@
 //! `bodyschema reach strategy`: strategy selection over the arms and the torso (the ASIMO
 //! whole-body interaction paper) on the simulated robot, against an oracle on the true
 //! model. Learns every arm's map first, then runs the experiments of
-//! [`bodyschema_calib::sim::strategy_experiment`] and reports the acceptance's figures.
+//! [`bodyschema_experiments::strategy_experiment`] and reports the acceptance's figures.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use bodyschema_calib::decide::strategy::StrategyConfig;
 use bodyschema_calib::reach::ReachSetup;
-use bodyschema_calib::sim::strategy_experiment::{
+use bodyschema_experiments::strategy_experiment::{
     ExperimentArm, StrategyExperiment, StrategyExperimentConfig, StrategyReport,
 };
 use rand::SeedableRng;
@@ -128,7 +128,7 @@ fn print_report(report: &StrategyReport) {
 /// the strategies in order), and every strategy's cost.
 fn plot_sweep(report: &StrategyReport, dir: &Path) -> Result<()> {
     let level = |name: &str| report.strategies.iter().position(|s| s == name).map_or(0.0, |k| (k + 1) as f64);
-    let steps = |pick: &dyn Fn(&bodyschema_calib::sim::strategy_experiment::SweepRow) -> &str| Series {
+    let steps = |pick: &dyn Fn(&bodyschema_experiments::strategy_experiment::SweepRow) -> &str| Series {
         name: String::new(),
         points: report.sweep.iter().map(|r| (r.t_s, level(pick(r)))).collect(),
         dot: None,

@@ -1,5 +1,5 @@
 //! `bodyschema servo-sim`: the reach-to-grasp experiment of Vicente et al. (ICRA 2017,
-//! Table I) in simulation ([`bodyschema_calib::sim::servo_experiment`]): open loop on the
+//! Table I) in simulation ([`bodyschema_experiments::servo_experiment`]): open loop on the
 //! uncalibrated kinematics against servoing with online calibration, printed in the paper's
 //! layout, with one reach's error and velocities against time.
 
@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::sim::ReachPose;
-use bodyschema_calib::sim::servo_experiment::{self, ReachResult, ServoExperimentSettings, TraceSample};
+use bodyschema_experiments::ReachPose;
+use bodyschema_experiments::servo_experiment::{self, ReachResult, ServoExperimentSettings, TraceSample};
 use bodyschema_renderer::{AdapterChoice, Gpu};
 
 use super::simulate::true_offsets_deg;

@@ -1,5 +1,5 @@
 //! `bodyschema simulate`: a recorded set with known true offsets, in the project's format,
-//! as the robot's cameras would see one of its arms babble ([`bodyschema_calib::sim::SetSimulator`]),
+//! as the robot's cameras would see one of its arms babble ([`bodyschema_experiments::SetSimulator`]),
 //! so anyone can try calibration at once and tests have ground truth.
 
 use std::collections::BTreeMap;
@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::sim::{ReachPose, SetSettings, SetSimulator};
+use bodyschema_experiments::{ReachPose, SetSettings, SetSimulator};
 use bodyschema_renderer::{AdapterChoice, Gpu};
 
 use crate::recording::{CameraEntry, FORMAT, FrameRecord, GroundTruth, Manifest, PortEntry, RecordingWriter, VERSION};

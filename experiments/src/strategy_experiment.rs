@@ -21,17 +21,17 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::detections::{DetectorConfig, SimObject, StereoDetector};
-use crate::control::gaze::{GazeError, GazeModel};
-use crate::decide::arbiter::{Arbiter, InhibitionOfReturn, TRACK};
-use crate::decide::memory::{MemoryConfig, ObjectCriteria, ShortTermMemory};
-use crate::decide::strategy::{
+use bodyschema_calib::control::gaze::{GazeError, GazeModel};
+use bodyschema_calib::decide::arbiter::{Arbiter, InhibitionOfReturn, TRACK};
+use bodyschema_calib::decide::memory::{MemoryConfig, ObjectCriteria, ShortTermMemory};
+use bodyschema_calib::decide::strategy::{
     ArmView, Decision, Reachability, Selector, Source, StrategyConfig, StrategyCost, StrategyError,
 };
-use crate::random::standard_normal;
-use crate::reach::ReachSetup;
-use crate::reach::attempt::{ReachConfig, attempt};
-use crate::reach::map::ReachabilityMap;
-use crate::reach::wholebody::WholeBody;
+use bodyschema_calib::random::standard_normal;
+use bodyschema_calib::reach::ReachSetup;
+use bodyschema_calib::reach::attempt::{ReachConfig, attempt};
+use bodyschema_calib::reach::map::ReachabilityMap;
+use bodyschema_calib::reach::wholebody::WholeBody;
 
 /// An error of the experiments.
 #[derive(Debug, thiserror::Error)]
@@ -44,7 +44,7 @@ pub enum ExperimentError {
     Gaze(#[from] GazeError),
     /// An arm's reach setup failed (drawing a target).
     #[error(transparent)]
-    Reach(#[from] crate::reach::ReachSetupError),
+    Reach(#[from] bodyschema_calib::reach::ReachSetupError),
     /// The setup cannot run the experiment; the message says why.
     #[error("{0}")]
     Setup(String),
@@ -536,7 +536,7 @@ impl<'a> StrategyExperiment<'a> {
             let p = path(s * self.config.sweep_s);
             let q = self.fixating(self.rest(), &p);
             let mut selector = Selector::new(self.strategy);
-            let mut predictor = crate::decide::strategy::MapPredictor { config: &self.strategy, offsets: &[] };
+            let mut predictor = bodyschema_calib::decide::strategy::MapPredictor { config: &self.strategy, offsets: &[] };
             let costs = selector.settled_costs(&views, &q, &p, &mut predictor, false)?;
             Ok(name_of(&costs, cheapest(&costs, self.strategy.cost_band)))
         };

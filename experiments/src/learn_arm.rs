@@ -16,14 +16,14 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::learn::forward::{ForwardMap, ForwardMapConfig, Redundancy};
-use crate::learn::jacobian::{InverseJacobianMap, Learns, fit_jacobian, pseudo_inverse};
-use crate::learn::maps::{BABBLE_RAD, babbling_box};
-use crate::random::standard_normal;
-use crate::reach::attempt::ReachConfig;
-use crate::reach::setup::{ReachSetup, ReachSetupError};
+use bodyschema_calib::learn::forward::{ForwardMap, ForwardMapConfig, Redundancy};
+use bodyschema_calib::learn::jacobian::{InverseJacobianMap, Learns, fit_jacobian, pseudo_inverse};
+use bodyschema_calib::learn::maps::{BABBLE_RAD, babbling_box};
+use bodyschema_calib::random::standard_normal;
+use bodyschema_calib::reach::attempt::ReachConfig;
+use bodyschema_calib::reach::setup::{ReachSetup, ReachSetupError};
 
-pub use crate::learn::maps::LEARNT_JOINTS;
+pub use bodyschema_calib::learn::maps::LEARNT_JOINTS;
 
 /// Draws allowed per Jacobian configuration or reach target before the experiment gives up
 /// (a robot whose hand the head cannot fixate from rest).

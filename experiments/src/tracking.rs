@@ -3,7 +3,7 @@
 use bodyschema_model::{Chain, ModelError, Robot, RobotProfile};
 use nalgebra::Vector3;
 
-use crate::control::gaze::{GazeError, GazeModel};
+use bodyschema_calib::control::gaze::{GazeError, GazeModel};
 
 /// Each frame the head fixates the real hand's centre (halfway from the hand link to the
 /// centroid of its fingertips; for a hand without fingertip links, the centre of the hand

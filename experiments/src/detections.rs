@@ -8,9 +8,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::control::gaze::{GazeError, GazeModel};
-use crate::decide::memory::Blob;
-use crate::random::standard_normal;
+use bodyschema_calib::control::gaze::{GazeError, GazeModel};
+use bodyschema_calib::decide::memory::Blob;
+use bodyschema_calib::random::standard_normal;
 
 /// A simulated object: a disc-like blob in the base frame.
 #[derive(Debug, Clone, Copy, PartialEq)]

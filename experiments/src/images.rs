@@ -5,7 +5,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::random::standard_normal;
+use bodyschema_calib::random::standard_normal;
 
 /// A smooth babbling trajectory: each joint is a centre plus a sum of two sinusoids with
 /// seeded frequencies and phases; every `away_every`-th stretch of frames the arm swings

@@ -1,6 +1,6 @@
 //! The occlusion experiments of Gaskett and Cheng on the simulated robot (arm with offsets
 //! the model does not know), after the James protocol has learnt the forward map and Ĵ⁺
-//! ([`crate::sim::learn_arm`]):
+//! ([`crate::learn_arm`]):
 //!
 //! - 120 s of reaching to random fixated targets, the command blended from the closed loop
 //!   (q̇ = −k·Ĵ⁺·u) and the open loop towards the inverted forward map's posture by the
@@ -19,10 +19,10 @@
 use nalgebra::Point3;
 use serde::Serialize;
 
-use crate::learn::forward::Redundancy;
-use crate::learn::som::{Confidence, MotorMap, SomConfig, StepGains, blended_velocity};
-use crate::reach::setup::ReachSetup;
-use crate::sim::learn_arm::{
+use bodyschema_calib::learn::forward::Redundancy;
+use bodyschema_calib::learn::som::{Confidence, MotorMap, SomConfig, StepGains, blended_velocity};
+use bodyschema_calib::reach::setup::ReachSetup;
+use crate::learn_arm::{
     LEARNT_JOINTS, LearnArmConfig, LearnArmError, Learnt, MAX_DRAWS_PER_ITEM, learn, median, setup_error,
 };
 

@@ -10,7 +10,7 @@ use bodyschema_model::{JointOffsets, Robot, RobotProfile};
 use bodyschema_renderer::Gpu;
 
 use super::{Babbling, CameraSimulator, HandTracking, ReachPose, SimError};
-use crate::vision::Image8;
+use bodyschema_calib::vision::Image8;
 
 /// Every this many frames the arm swings out of view for two frames (when the profile gives
 /// a swing).

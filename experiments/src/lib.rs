@@ -1,5 +1,6 @@
-//! The simulator: recorded sets and the reach-to-grasp experiment with known true joint
-//! offsets. The cameras render the robot as shaded colour images over a cluttered wall
+//! bodyschema's experiments in simulation, kept out of the maths crate (`bodyschema-calib`)
+//! they exercise: recorded sets and the reach-to-grasp experiment with known true joint
+//! offsets, the strategy, learned-reaching and occlusion experiments. The cameras render the robot as shaded colour images over a cluttered wall
 //! ([`CameraSimulator`]), not the edge maps the scorer renders; the head tracks the hand
 //! as iCub's gaze controller does ([`HandTracking`]).
 

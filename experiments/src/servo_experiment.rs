@@ -15,9 +15,9 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use super::{Babbling, CameraSimulator, HandTracking, ReachPose, SimError};
-use crate::control::gaze::GazeError;
-use crate::control::servo::{self, Gain, RunStatus, ServoConfig, ServoError, ServoModel};
-use crate::estimation::{Calibrator, CalibratorError, CalibratorSettings, FilterConfig};
+use bodyschema_calib::control::gaze::GazeError;
+use bodyschema_calib::control::servo::{self, Gain, RunStatus, ServoConfig, ServoError, ServoModel};
+use bodyschema_calib::estimation::{Calibrator, CalibratorError, CalibratorSettings, FilterConfig};
 
 /// The pudding box (m): width between the fingers, depth, height.
 pub const BOX_SIZE_M: [f64; 3] = [0.089, 0.035, 0.11];

@@ -9,7 +9,7 @@ use bodyschema_renderer::{BatchRenderer, Gpu, RenderError, RendererOptions};
 use rand::SeedableRng;
 
 use super::images::{camera_image, cluttered_background};
-use crate::vision::Image8;
+use bodyschema_calib::vision::Image8;
 
 /// What stops the simulator; each names the setting or part at fault.
 #[derive(Debug, thiserror::Error)]
@@ -25,7 +25,7 @@ pub enum SimError {
     Render(#[from] RenderError),
     /// The head's gaze could not be made from the profile.
     #[error(transparent)]
-    Gaze(#[from] crate::control::gaze::GazeError),
+    Gaze(#[from] bodyschema_calib::control::gaze::GazeError),
 }
 
 /// Sub-pixels per pixel in each direction of the simulated cameras' renders.
