@@ -19,12 +19,12 @@
 use nalgebra::Point3;
 use serde::Serialize;
 
-use bodyschema_calib::learn::forward::Redundancy;
-use bodyschema_calib::learn::som::{Confidence, MotorMap, SomConfig, StepGains, blended_velocity};
-use bodyschema_calib::reach::setup::ReachSetup;
 use crate::learn_arm::{
     LEARNT_JOINTS, LearnArmConfig, LearnArmError, Learnt, MAX_DRAWS_PER_ITEM, learn, median, setup_error,
 };
+use bodyschema_calib::learn::forward::Redundancy;
+use bodyschema_calib::learn::som::{Confidence, MotorMap, SomConfig, StepGains, blended_velocity};
+use bodyschema_calib::reach::setup::ReachSetup;
 
 /// Settings besides the protocol's ([`LearnArmConfig`]).
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -536,7 +536,8 @@ impl<'a> StrategyExperiment<'a> {
             let p = path(s * self.config.sweep_s);
             let q = self.fixating(self.rest(), &p);
             let mut selector = Selector::new(self.strategy);
-            let mut predictor = bodyschema_calib::decide::strategy::MapPredictor { config: &self.strategy, offsets: &[] };
+            let mut predictor =
+                bodyschema_calib::decide::strategy::MapPredictor { config: &self.strategy, offsets: &[] };
             let costs = selector.settled_costs(&views, &q, &p, &mut predictor, false)?;
             Ok(name_of(&costs, cheapest(&costs, self.strategy.cost_band)))
         };

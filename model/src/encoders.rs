@@ -5,12 +5,34 @@
 use std::collections::{BTreeMap, HashMap};
 
 use nalgebra::DMatrix;
+use serde::Deserialize;
 
 use crate::error::ensure_finite;
-use crate::{CouplingSpec, JointKind, ModelError, PortSpec, Robot};
+use crate::{JointKind, ModelError, Robot};
+
+/// One encoder port: the names of the values it reports, in order. A name equal to a URDF
+/// joint drives that joint one to one; other names feed couplings; `_` ignores a slot.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PortSpec {
+    /// The port's name.
+    pub name: String,
+    /// The names of the port's values, in wire order.
+    pub values: Vec<String>,
+}
+
+/// A joint driven by a linear combination of port values: `joint = Σ gain · value`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CouplingSpec {
+    /// The URDF joint the coupling drives.
+    pub joint: String,
+    /// The gain of each port value in the sum, by value name.
+    pub terms: BTreeMap<String, f64>,
+}
 
 /// The value name that ignores a slot of a port.
-const IGNORED: &str = "_";
+pub const IGNORED_VALUE: &str = "_";
 
 /// The robot profile's encoder ports, resolved against the robot: port values to `q` and back.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -45,7 +67,7 @@ impl EncoderMap {
                 return Err(bad(format!("encoder port '{}' is defined twice", port.name)));
             }
             for (slot, value) in port.values.iter().enumerate() {
-                if value != IGNORED && value_slot.insert(value, (p, slot)).is_some() {
+                if value != IGNORED_VALUE && value_slot.insert(value, (p, slot)).is_some() {
                     return Err(bad(format!("encoder value '{value}' appears twice")));
                 }
             }
@@ -83,7 +105,7 @@ impl EncoderMap {
         }
         for (p, port) in ports.iter().enumerate() {
             for (slot, value) in port.values.iter().enumerate() {
-                if value == IGNORED || used.contains(&value.as_str()) {
+                if value == IGNORED_VALUE || used.contains(&value.as_str()) {
                     continue;
                 }
                 let variable = robot.variable_index(value).map_err(|_| {

@@ -26,16 +26,17 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
 pub use camera::{Camera, Intrinsics};
 pub use chain::{Chain, express_in};
-pub use encoders::EncoderMap;
+pub use encoders::{CouplingSpec, EncoderMap, IGNORED_VALUE, PortSpec};
 pub use error::ModelError;
 pub use hand_view::{HandGeometry, HandView};
 pub use link_poses::{LinkPoses, PartSet};
 pub use mesh::TriMesh;
 pub use offsets::JointOffsets;
 pub use package_path::PackagePath;
+pub use profile::draft as profile_draft;
 pub use profile::{
-    ArmProfile, ArmSimulation, ArmSpec, AttachSpec, CameraSpec, CouplingSpec, DEFAULT_SCORING_TRIANGLES, GazeBoxSpec,
-    GazeProfile, GazeSpec, PortSpec, ProfileSpec, REFERENCE_OFFSETS_DEG, RobotProfile, SimulationSpec,
+    ArmProfile, ArmSimulation, ArmSpec, AttachSpec, CameraSpec, DEFAULT_SCORING_TRIANGLES, GazeBoxSpec, GazeProfile,
+    GazeSpec, ProfileSpec, REFERENCE_OFFSETS_DEG, RobotProfile, SimulationSpec,
 };
 pub use urdf::LoadOptions;
 

@@ -12,121 +12,21 @@ use nalgebra::{Isometry3, Matrix4};
 
 use crate::atlas::{AtlasLayout, tile_bytes};
 use crate::edges::depth_jump_units;
-use crate::host_scoring::{self, RectCopy, TileRules};
+use crate::host_scoring::{HostScoring, Submitted, TileRules};
 use crate::images::ViewImages;
+use crate::options::{RendererOptions, ScoringPlace};
 use crate::pipelines::{RasterResources, ScoreResources, shade_texture};
-use crate::readback::{map_for_reading, padded_row_bytes, read_buffer};
+use crate::projection::{clip_from_camera, projected_box, tile_cameras};
+use crate::readback::{padded_row_bytes, read_buffer};
 use crate::scene::{Cluster, Scene};
 use crate::scoring::{ChamferSum, DistanceImage, ScoreError, Scorer};
 use crate::{AdapterReport, Gpu, RenderError};
-
-/// Settings of a [`BatchRenderer`]; the defaults suit the bundled robot at 320×240.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RendererOptions {
-    /// Views (hypotheses × cameras) per submission, further bounded by the adapter's limits.
-    pub max_views_per_submission: usize,
-    /// A depth step between two parts larger than this (metres) is an edge.
-    pub depth_edge_m: f32,
-    /// Near and far planes (metres): nothing of an arm in front of the eyes is clipped.
-    pub near_m: f32,
-    /// The far clipping plane (metres).
-    pub far_m: f32,
-    /// Pixels rendered beyond each side of the image. An edge there counts in
-    /// [`ChamferSum::edge_pixels`] but not in [`ChamferSum::visible_pixels`] nor in
-    /// [`ChamferSum::weighted`], so a scorer can tell a hypothesis that moves the hand out
-    /// of the image from one that fits it.
-    pub margin_px: u32,
-    /// Where the rendered tiles' edges and Chamfer sums are computed.
-    pub scoring: ScoringPlace,
-}
-
-impl Default for RendererOptions {
-    fn default() -> Self {
-        RendererOptions {
-            max_views_per_submission: 512,
-            depth_edge_m: 0.01,
-            near_m: 0.005,
-            far_m: 20.0,
-            margin_px: 0,
-            scoring: ScoringPlace::Auto,
-        }
-    }
-}
-
-/// Where a [`BatchRenderer`] computes the edges and Chamfer sums of its rendered tiles. Both
-/// give the same edge counts and the same Σ E·D to float rounding.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum ScoringPlace {
-    /// On the host for a software adapter, on the GPU otherwise.
-    #[default]
-    Auto,
-    /// A compute pass on the adapter; only the sums come back.
-    Gpu,
-    /// Each view's rectangle is read back and scored on the CPU cores: on a software
-    /// rasteriser the adapter is those same cores, and its compute shaders load storage
-    /// values one lane at a time.
-    Host,
-}
 
 /// The scoring stage as made for the renderer's [`ScoringPlace`].
 #[derive(Debug)]
 enum Scoring {
     Gpu(ScoreResources),
     Host(HostScoring),
-}
-
-/// Host scoring's state: the distance images (without the margin) and the two mapped buffers
-/// the views' rectangles are copied into, used in turn. Why two: while the host scores one
-/// submission, the adapter renders the next into the other (on a software adapter the
-/// rasteriser's queue thread and the scoring threads share the cores, and each alone leaves
-/// one idle for part of a submission).
-#[derive(Debug)]
-struct HostScoring {
-    distances: Vec<Vec<f32>>,
-    readbacks: [Readback; 2],
-    /// The readback the next submission copies into.
-    next_readback: usize,
-    threads: usize,
-    /// The tag of the latest submission since the atlas was cleared; 0: clear it first.
-    tag: u32,
-}
-
-/// A mapped buffer the views' rectangles are copied into, and where each lies in it.
-#[derive(Debug)]
-struct Readback {
-    buffer: wgpu::Buffer,
-    /// Per view of the submission copied into it: where its rectangle lies in `buffer`.
-    copies: Vec<RectCopy>,
-}
-
-/// A submission rendered and copied for host scoring, not yet scored.
-#[derive(Debug)]
-struct Submitted {
-    /// Its first view among those of the `score_views` call.
-    first: usize,
-    /// Which of the two readbacks it copied into, and how many bytes.
-    readback: usize,
-    bytes: u64,
-    /// The tag its pixels carry.
-    tag: u32,
-    index: wgpu::SubmissionIndex,
-}
-
-/// Host scoring clears the packed atlas only every `TAGS` submissions, not every one:
-/// submission `tag` (1 to `TAGS`) since the clear writes its tag into every pixel it draws,
-/// so the host reads older pixels as background. The depths are cleared every submission,
-/// so what a view scores never depends on what was drawn before it. Why: a software
-/// rasteriser clears at memory speed, and a clear of every tile (or of every view's
-/// rectangle, by a draw) cost about as much as drawing the arms (see docs/RESULTS.md).
-const TAGS: u32 = crate::edges::TAG_MASK;
-
-impl HostScoring {
-    /// The next submission's tag, and whether the packed atlas is kept (not cleared).
-    fn next_tag(&mut self) -> (u32, bool) {
-        let keep = (1..TAGS).contains(&self.tag);
-        self.tag = if keep { self.tag + 1 } else { 1 };
-        (self.tag, keep)
-    }
 }
 
 /// Renders and scores pose hypotheses of a fixed set of parts from a fixed set of cameras.
@@ -186,22 +86,7 @@ impl BatchRenderer {
             ScoringPlace::Host => true,
         };
         let scoring = if on_host {
-            let readback = |label| Readback {
-                buffer: gpu.device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(label),
-                    size: layout.capacity as u64 * tile_bytes(layout.tile_width, layout.tile_height),
-                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                }),
-                copies: Vec::with_capacity(layout.capacity),
-            };
-            Scoring::Host(HostScoring {
-                distances: Vec::new(),
-                readbacks: [readback("view rectangles readback 0"), readback("view rectangles readback 1")],
-                next_readback: 0,
-                threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
-                tag: 0,
-            })
+            Scoring::Host(HostScoring::new(&gpu.device, &layout))
         } else {
             Scoring::Gpu(ScoreResources::new(&gpu.device, &shader, &tile_cameras, &options, &layout, depth_jump))
         };
@@ -508,46 +393,12 @@ impl BatchRenderer {
             return Err(RenderError::Input("the renderer scores on the GPU".into()));
         };
         let (tag, keep_colours) = host.next_tag();
-        let readback = host.next_readback;
-        host.next_readback = 1 - readback;
         self.set_tag(tag);
         self.encode_raster(&mut encoder, count, false, keep_colours);
         let Scoring::Host(host) = &mut self.scoring else {
             return Err(RenderError::Input("the renderer scores on the GPU".into()));
         };
-        let Readback { buffer, copies } = &mut host.readbacks[readback];
-        copies.clear();
-        let mut offset = 0u64;
-        for (view, &rect) in self.rect_staging.iter().enumerate().take(count) {
-            let [x0, y0, x1, y1] = rect;
-            let pitch = padded_row_bytes((x1.saturating_sub(x0)) * 4);
-            let copy = RectCopy { offset, pitch, rect };
-            copies.push(copy);
-            if copy.is_empty() {
-                continue;
-            }
-            let origin = self.layout.origin(view);
-            encoder.copy_texture_to_buffer(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &self.raster.packed_texture,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d { x: origin.x + x0, y: origin.y + y0, z: 0 },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                wgpu::TexelCopyBufferInfo {
-                    buffer,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset,
-                        bytes_per_row: Some(pitch),
-                        rows_per_image: Some(y1 - y0),
-                    },
-                },
-                wgpu::Extent3d { width: x1 - x0, height: y1 - y0, depth_or_array_layers: 1 },
-            );
-            offset += pitch as u64 * (y1 - y0) as u64;
-        }
-        let index = self.gpu.queue.submit([encoder.finish()]);
-        Ok(Submitted { first, readback, bytes: offset, tag, index })
+        Ok(host.submit(&self.gpu.queue, encoder, &self.raster.packed_texture, &self.layout, &self.rect_staging, first))
     }
 
     /// Waits for a submission of [`BatchRenderer::submit_for_host`] and scores its views on
@@ -556,14 +407,6 @@ impl BatchRenderer {
         let Scoring::Host(host) = &mut self.scoring else {
             return Err(RenderError::Input("the renderer scores on the GPU".into()));
         };
-        let Readback { buffer, copies } = &host.readbacks[submitted.readback];
-        let out = &mut out[submitted.first..submitted.first + copies.len()];
-        if submitted.bytes == 0 {
-            out.fill(ChamferSum::default());
-            return Ok(());
-        }
-        let slice = buffer.slice(..submitted.bytes);
-        map_for_reading(&self.gpu.device, &slice, Some(submitted.index))?;
         let rules = TileRules {
             width: self.layout.tile_width,
             height: self.layout.tile_height,
@@ -571,13 +414,7 @@ impl BatchRenderer {
             depth_jump: self.depth_jump,
             tag: submitted.tag,
         };
-        // `score_views` has checked that the distance images were set.
-        let scored = slice.get_mapped_range().map(|bytes| {
-            host_scoring::score_views(&bytes, copies, self.cameras.len(), &host.distances, rules, host.threads, out)
-        });
-        // Unmapped whatever happened: a later submission copies into it again.
-        buffer.unmap();
-        scored.map_err(|e| RenderError::Readback(e.to_string()))
+        host.score(&self.gpu.device, submitted, rules, self.cameras.len(), out)
     }
 
     /// Uploads one distance image per camera (each clamped to 255 by [`DistanceImage`]), the
@@ -611,13 +448,7 @@ impl BatchRenderer {
             }
             // The host reads the images as they are (no margin), into buffers it keeps: the
             // online refinement sets dozens of them every frame.
-            Scoring::Host(host) => {
-                host.distances.resize_with(images.len(), Vec::new);
-                for (kept, image) in host.distances.iter_mut().zip(images) {
-                    kept.clear();
-                    kept.extend_from_slice(&image.data);
-                }
-            }
+            Scoring::Host(host) => host.set_distances(images),
         }
         self.distances_ready = true;
         Ok(())
@@ -663,7 +494,7 @@ impl BatchRenderer {
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
             self.set_tag(0);
             if let Scoring::Host(host) = &mut self.scoring {
-                host.tag = 0; // this pass's pixels carry no tag: the next scoring clears
+                host.mark_untagged(); // this pass's pixels carry no tag: the next scoring clears
             }
             self.encode_raster(&mut encoder, count, shaded, false);
             let extent = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
@@ -730,104 +561,6 @@ fn visible_runs<'a>(clusters: &'a [Cluster], in_view: &'a [bool]) -> impl Iterat
         }
         Some(run)
     })
-}
-
-/// The OpenCV pinhole projection of `camera` as a clip-space matrix: u = fx·x/z + cx with the
-/// pixel origin at the top-left corner, mapped to NDC x = 2u/W − 1, y = 1 − 2v/H, depth
-/// far·(z − near)/((far − near)·z), w = z. Made on the CPU once per view and part, so the
-/// vertex stage does one matrix product per vertex and nothing per camera.
-fn clip_from_camera(camera: &Intrinsics, near: f32, far: f32) -> Matrix4<f32> {
-    let (fx, fy, cx, cy) = (camera.fx as f32, camera.fy as f32, camera.cx as f32, camera.cy as f32);
-    let (w, h) = (camera.width as f32, camera.height as f32);
-    #[rustfmt::skip]
-    let m = Matrix4::new(
-        2.0 * fx / w, 0.0, 2.0 * cx / w - 1.0, 0.0,
-        0.0, -2.0 * fy / h, 1.0 - 2.0 * cy / h, 0.0,
-        0.0, 0.0, far / (far - near), -far * near / (far - near),
-        0.0, 0.0, 1.0, 0.0,
-    );
-    m
-}
-
-/// The pixel bounds (min, max) of the box `bounds` posed by `pose`, clipped at the near
-/// plane as the rasteriser clips it: its corners in front, and where its edges cross the
-/// plane. Empty (min > max) when all of it is behind.
-fn projected_box(
-    camera: &Intrinsics,
-    pose: &Isometry3<f32>,
-    (min, max): ([f32; 3], [f32; 3]),
-    near: f32,
-) -> ([f32; 2], [f32; 2]) {
-    let corners: [nalgebra::Point3<f32>; 8] = std::array::from_fn(|c| {
-        let pick = |axis: usize| if c & (1 << axis) == 0 { min[axis] } else { max[axis] };
-        pose * nalgebra::Point3::new(pick(0), pick(1), pick(2))
-    });
-    let (mut lo, mut hi) = ([f32::MAX; 2], [f32::MIN; 2]);
-    let mut include = |p: nalgebra::Point3<f32>| {
-        let u = camera.fx as f32 * p.x / p.z + camera.cx as f32;
-        let v = camera.fy as f32 * p.y / p.z + camera.cy as f32;
-        lo = [lo[0].min(u), lo[1].min(v)];
-        hi = [hi[0].max(u), hi[1].max(v)];
-    };
-    for (c, a) in corners.iter().enumerate() {
-        if a.z >= near {
-            include(*a);
-        }
-        for axis in 0..3 {
-            let b = corners[c | (1 << axis)];
-            if (a.z < near) != (b.z < near) {
-                include(a + (b - a) * ((near - a.z) / (b.z - a.z)));
-            }
-        }
-    }
-    (lo, hi)
-}
-
-/// The cameras as their tiles render them, after checking them: one image size for all,
-/// valid intrinsics, and the image with its margin within the adapter's texture limit. The
-/// tiles hold the image and its margin: the same cameras with the principal point moved in
-/// by the margin.
-fn tile_cameras(gpu: &Gpu, cameras: &[Intrinsics], options: &RendererOptions) -> Result<Vec<Intrinsics>, RenderError> {
-    let first = cameras.first().ok_or_else(|| RenderError::Input("at least one camera is needed".into()))?;
-    for (i, c) in cameras.iter().enumerate() {
-        if (c.width, c.height) != (first.width, first.height) {
-            return Err(RenderError::Input(format!(
-                "camera {i} is {}×{} but camera 0 is {}×{}; one renderer needs one image size",
-                c.width, c.height, first.width, first.height
-            )));
-        }
-        let finite = [c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite());
-        if !finite || c.fx <= 0.0 || c.fy <= 0.0 {
-            return Err(RenderError::Input(format!("camera {i} has invalid intrinsics {c:?}")));
-        }
-    }
-    let max = gpu.limits.max_texture_dimension_2d;
-    if first.width == 0 || first.height == 0 || first.width > max || first.height > max {
-        return Err(RenderError::Input(format!(
-            "image size {}×{} is outside 1..{max} pixels",
-            first.width, first.height
-        )));
-    }
-    if first.width.saturating_add(2 * options.margin_px) > max
-        || first.height.saturating_add(2 * options.margin_px) > max
-    {
-        return Err(RenderError::Input(format!("a margin of {} pixels makes the tiles too large", options.margin_px)));
-    }
-    let valid_planes = options.near_m > 0.0 && options.far_m > options.near_m && options.far_m.is_finite();
-    if !valid_planes || !(options.depth_edge_m >= 0.0) {
-        return Err(RenderError::Input(format!("invalid renderer options {options:?}")));
-    }
-    let m = options.margin_px;
-    Ok(cameras
-        .iter()
-        .map(|c| Intrinsics {
-            width: c.width + 2 * m,
-            height: c.height + 2 * m,
-            cx: c.cx + m as f64,
-            cy: c.cy + m as f64,
-            ..*c
-        })
-        .collect())
 }
 
 impl Scorer for BatchRenderer {

@@ -10,7 +10,180 @@
 
 use std::ops::Range;
 
-use crate::scoring::ChamferSum;
+use crate::RenderError;
+use crate::atlas::{AtlasLayout, tile_bytes};
+use crate::readback::{map_for_reading, padded_row_bytes};
+use crate::scoring::{ChamferSum, DistanceImage};
+
+/// Host scoring's state: the distance images (without the margin) and the two mapped buffers
+/// the views' rectangles are copied into, used in turn. Why two: while the host scores one
+/// submission, the adapter renders the next into the other (on a software adapter the
+/// rasteriser's queue thread and the scoring threads share the cores, and each alone leaves
+/// one idle for part of a submission).
+#[derive(Debug)]
+pub(crate) struct HostScoring {
+    distances: Vec<Vec<f32>>,
+    readbacks: [Readback; 2],
+    /// The readback the next submission copies into.
+    next_readback: usize,
+    threads: usize,
+    /// The tag of the latest submission since the atlas was cleared; 0: clear it first.
+    tag: u32,
+}
+
+/// A mapped buffer the views' rectangles are copied into, and where each lies in it.
+#[derive(Debug)]
+struct Readback {
+    buffer: wgpu::Buffer,
+    /// Per view of the submission copied into it: where its rectangle lies in `buffer`.
+    copies: Vec<RectCopy>,
+}
+
+/// A submission rendered and copied for host scoring, not yet scored.
+#[derive(Debug)]
+pub(crate) struct Submitted {
+    /// Its first view among those of the `score_views` call.
+    first: usize,
+    /// Which of the two readbacks it copied into, and how many bytes.
+    readback: usize,
+    bytes: u64,
+    /// The tag its pixels carry.
+    pub(crate) tag: u32,
+    index: wgpu::SubmissionIndex,
+}
+
+/// Host scoring clears the packed atlas only every `TAGS` submissions, not every one:
+/// submission `tag` (1 to `TAGS`) since the clear writes its tag into every pixel it draws,
+/// so the host reads older pixels as background. The depths are cleared every submission,
+/// so what a view scores never depends on what was drawn before it. Why: a software
+/// rasteriser clears at memory speed, and a clear of every tile (or of every view's
+/// rectangle, by a draw) cost about as much as drawing the arms (see docs/RESULTS.md).
+const TAGS: u32 = crate::edges::TAG_MASK;
+
+impl HostScoring {
+    /// The stage for `layout`: two readbacks, each large enough for every tile of a
+    /// submission, no distance images yet.
+    pub(crate) fn new(device: &wgpu::Device, layout: &AtlasLayout) -> HostScoring {
+        let readback = |label| Readback {
+            buffer: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: layout.capacity as u64 * tile_bytes(layout.tile_width, layout.tile_height),
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            copies: Vec::with_capacity(layout.capacity),
+        };
+        HostScoring {
+            distances: Vec::new(),
+            readbacks: [readback("view rectangles readback 0"), readback("view rectangles readback 1")],
+            next_readback: 0,
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            tag: 0,
+        }
+    }
+
+    /// The next submission's tag, and whether the packed atlas is kept (not cleared).
+    pub(crate) fn next_tag(&mut self) -> (u32, bool) {
+        let keep = (1..TAGS).contains(&self.tag);
+        self.tag = if keep { self.tag + 1 } else { 1 };
+        (self.tag, keep)
+    }
+
+    /// Copies each view's rectangle of the submission just encoded (`rects`, one per view:
+    /// the scissor it was drawn in, so everything around it is background) out of
+    /// `packed_texture` into the next readback, one after the other, and submits without
+    /// waiting. The views carry the tag of the latest [`HostScoring::next_tag`]; `first` is
+    /// the first view's place among those of the `score_views` call.
+    pub(crate) fn submit(
+        &mut self,
+        queue: &wgpu::Queue,
+        mut encoder: wgpu::CommandEncoder,
+        packed_texture: &wgpu::Texture,
+        layout: &AtlasLayout,
+        rects: &[[u32; 4]],
+        first: usize,
+    ) -> Submitted {
+        let tag = self.tag;
+        let readback = self.next_readback;
+        self.next_readback = 1 - readback;
+        let Readback { buffer, copies } = &mut self.readbacks[readback];
+        copies.clear();
+        let mut offset = 0u64;
+        for (view, &rect) in rects.iter().enumerate() {
+            let [x0, y0, x1, y1] = rect;
+            let pitch = padded_row_bytes((x1.saturating_sub(x0)) * 4);
+            let copy = RectCopy { offset, pitch, rect };
+            copies.push(copy);
+            if copy.is_empty() {
+                continue;
+            }
+            let origin = layout.origin(view);
+            encoder.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture: packed_texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d { x: origin.x + x0, y: origin.y + y0, z: 0 },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset,
+                        bytes_per_row: Some(pitch),
+                        rows_per_image: Some(y1 - y0),
+                    },
+                },
+                wgpu::Extent3d { width: x1 - x0, height: y1 - y0, depth_or_array_layers: 1 },
+            );
+            offset += pitch as u64 * (y1 - y0) as u64;
+        }
+        let index = queue.submit([encoder.finish()]);
+        Submitted { first, readback, bytes: offset, tag, index }
+    }
+
+    /// Waits for a submission of [`HostScoring::submit`] and scores its views on the CPU
+    /// cores by `rules` into their places of `out` (all the views of the `score_views` call),
+    /// a view's camera being its index modulo `cameras`.
+    pub(crate) fn score(
+        &self,
+        device: &wgpu::Device,
+        submitted: Submitted,
+        rules: TileRules,
+        cameras: usize,
+        out: &mut [ChamferSum],
+    ) -> Result<(), RenderError> {
+        let Readback { buffer, copies } = &self.readbacks[submitted.readback];
+        let out = &mut out[submitted.first..submitted.first + copies.len()];
+        if submitted.bytes == 0 {
+            out.fill(ChamferSum::default());
+            return Ok(());
+        }
+        let slice = buffer.slice(..submitted.bytes);
+        map_for_reading(device, &slice, Some(submitted.index))?;
+        // `score_views` has checked that the distance images were set.
+        let scored = slice
+            .get_mapped_range()
+            .map(|bytes| score_views(&bytes, copies, cameras, &self.distances, rules, self.threads, out));
+        // Unmapped whatever happened: a later submission copies into it again.
+        buffer.unmap();
+        scored.map_err(|e| RenderError::Readback(e.to_string()))
+    }
+
+    /// Keeps a copy of the distance images as they are (no margin), in buffers it keeps: the
+    /// online refinement sets dozens of them every frame.
+    pub(crate) fn set_distances(&mut self, images: &[DistanceImage]) {
+        self.distances.resize_with(images.len(), Vec::new);
+        for (kept, image) in self.distances.iter_mut().zip(images) {
+            kept.clear();
+            kept.extend_from_slice(&image.data);
+        }
+    }
+
+    /// The atlas was drawn without tags (images for people): the next submission clears it.
+    pub(crate) fn mark_untagged(&mut self) {
+        self.tag = 0;
+    }
+}
 
 /// Where one view's rectangle lies in the readback buffer, and where in its tile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

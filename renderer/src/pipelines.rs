@@ -4,9 +4,9 @@
 
 use wgpu::util::DeviceExt;
 
-use crate::RendererOptions;
 use crate::atlas::{AtlasLayout, tile_bytes};
 use crate::gpu_types::{GpuCamera, RasterParams, ScoreParams};
+use crate::options::RendererOptions;
 use crate::readback::padded_row_bytes;
 use crate::scene::Vertex;
 use bodyschema_model::Intrinsics;

@@ -3,6 +3,7 @@
 //! The maths lives in `bodyschema-calib`, the robot model in `bodyschema-model`.
 
 pub mod cli;
+pub mod frame_record;
 pub mod image_decode;
 pub mod loaded_robot;
 pub mod logging;

@@ -13,7 +13,8 @@ use bodyschema_model::{Camera, HandView, PartSet};
 use bodyschema_renderer::{BatchRenderer, Gpu, RendererOptions};
 use nalgebra::Point2;
 
-use crate::recording::{FrameRecord, Recording};
+use crate::frame_record::FrameRecord;
+use crate::recording::Recording;
 
 pub const BEFORE: [u8; 3] = [255, 64, 64];
 pub const AFTER: [u8; 3] = [64, 255, 96];

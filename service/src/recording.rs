@@ -13,6 +13,7 @@ use bodyschema_calib::vision::Image8;
 use bodyschema_model::{Intrinsics, RobotProfile};
 use serde::{Deserialize, Serialize};
 
+use crate::frame_record::FrameRecord;
 use crate::image_decode::SizeLimits;
 use crate::set_files::SetFiles;
 
@@ -52,17 +53,6 @@ pub struct CameraEntry {
 pub struct PortEntry {
     pub name: String,
     pub values: Vec<String>,
-}
-
-/// One line of `frames.jsonl`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FrameRecord {
-    pub index: usize,
-    pub timestamp: f64,
-    /// Encoder readings per port, degrees.
-    pub encoders: BTreeMap<String, Vec<f64>>,
-    /// Image file per camera, relative to the set.
-    pub images: BTreeMap<String, String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

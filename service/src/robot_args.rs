@@ -4,7 +4,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use bodyschema_model::{
-    BUNDLED_URDF, CameraSpec, Intrinsics, JointKind, LoadOptions, PackagePath, ProfileSpec, Robot, RobotProfile,
+    AttachSpec, BUNDLED_URDF, CameraSpec, Intrinsics, JointKind, LoadOptions, ModelError, PackagePath, ProfileSpec,
+    Robot, RobotProfile,
 };
 
 use crate::loaded_robot::LoadedRobot;
@@ -74,7 +75,6 @@ impl ConfigurationArgs {
     }
 }
 
-
 impl RobotArgs {
     /// The bundled robot with its own profile.
     pub fn bundled() -> RobotArgs {
@@ -124,6 +124,17 @@ impl RobotArgs {
         }
         Ok(LoadedRobot { robot, profile })
     }
+}
+
+/// The robot's kinematics with a profile's `[[attach]]` links and joints, without meshes.
+pub fn load_kinematics(
+    urdf: &Path,
+    package_path: &[String],
+    attachments: Vec<AttachSpec>,
+) -> Result<Robot, ModelError> {
+    let dirs: Vec<PathBuf> = package_path.iter().flat_map(|list| PackagePath::parse_list(list)).collect();
+    let options = LoadOptions { package_path: PackagePath::from_cli_and_env(&dirs), meshes: false, attachments };
+    Robot::load(urdf, &options)
 }
 
 fn parse_numbers(text: &str, count: usize, what: &str) -> Result<Vec<f64>> {

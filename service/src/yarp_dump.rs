@@ -13,7 +13,7 @@ use anyhow::{Context, Result, bail};
 use bodyschema_calib::vision::Image8;
 use serde::Deserialize;
 
-use crate::recording::FrameRecord;
+use crate::frame_record::FrameRecord;
 use crate::set_files::SetFiles;
 
 /// The largest layout file read (bytes).

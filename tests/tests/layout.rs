@@ -30,8 +30,13 @@ fn each_crate_depends_only_on_the_crates_below_it() {
         ("meshes/generator", &["bodyschema-model"][..]),
         (
             "service",
-            &["bodyschema-calib", "bodyschema-experiments", "bodyschema-model", "bodyschema-proto", "bodyschema-renderer"]
-                [..],
+            &[
+                "bodyschema-calib",
+                "bodyschema-experiments",
+                "bodyschema-model",
+                "bodyschema-proto",
+                "bodyschema-renderer",
+            ][..],
         ),
     ] {
         let found = workspace_dependencies(&root.join(folder).join("Cargo.toml"));
@@ -113,7 +118,7 @@ fn code_outside_tests(text: &str) -> Vec<(usize, String)> {
 
 /// `profile init` drafts a profile by the iCub ecosystem's naming conventions (neck_yaw,
 /// root_link, ...): guesses the user reviews, which the rest then reads from the profile.
-const DRAFTS_BY_NAMING_CONVENTION: &str = "service/src/cli/profile.rs";
+const DRAFTS_BY_NAMING_CONVENTION: &str = "service/src/cli/profile_init.rs";
 
 #[test]
 fn no_link_or_joint_name_of_the_bundled_robot_is_written_into_the_maths_or_the_service() {

@@ -15,8 +15,8 @@
 //!   exactly what the uninterrupted one does.
 
 use bodyschema_calib::estimation::{Calibrator, CalibratorSettings, FilterConfig, OnlineConfig};
-use bodyschema_experiments::{SetSettings, SetSimulator};
 use bodyschema_calib::vision::Image8;
+use bodyschema_experiments::{SetSettings, SetSimulator};
 use bodyschema_tests::{ArmScene, gpu};
 
 const TRUTH_DEG: [f64; 7] = [-10.0, -10.0, 6.0, -7.0, -1.0, -20.0, 7.0];

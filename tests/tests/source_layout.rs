@@ -19,16 +19,8 @@ const CRATE_SOURCES: &[&str] = &[
 ];
 
 /// Every folder whose `.rs` files are checked for their length (the crates' and their tests').
-const LENGTH_CHECKED: &[&str] = &[
-    "model",
-    "renderer",
-    "calib",
-    "experiments",
-    "service",
-    "proto",
-    "tests",
-    "meshes/generator",
-];
+const LENGTH_CHECKED: &[&str] =
+    &["model", "renderer", "calib", "experiments", "service", "proto", "tests", "meshes/generator"];
 
 /// The longest source file allowed, in lines.
 const MAX_LINES: usize = 700;
@@ -127,7 +119,12 @@ fn expand_use_tree(tree: &str) -> Vec<String> {
         }
     }
     parts.push(current);
-    parts.iter().filter(|p| !p.trim().is_empty()).flat_map(|p| expand_use_tree(p)).map(|p| format!("{prefix}{p}")).collect()
+    parts
+        .iter()
+        .filter(|p| !p.trim().is_empty())
+        .flat_map(|p| expand_use_tree(p))
+        .map(|p| format!("{prefix}{p}"))
+        .collect()
 }
 
 /// The module-relative paths a file's code names: its `use` trees and every `crate::…`,
@@ -263,8 +260,11 @@ fn circles(graph: &BTreeMap<ModulePath, BTreeSet<ModulePath>>) -> Vec<Vec<Module
         if placed.contains(module) || !reachable[module].contains(module) {
             continue;
         }
-        let circle: Vec<ModulePath> =
-            graph.keys().filter(|other| reachable[module].contains(*other) && reachable[*other].contains(module)).cloned().collect();
+        let circle: Vec<ModulePath> = graph
+            .keys()
+            .filter(|other| reachable[module].contains(*other) && reachable[*other].contains(module))
+            .cloned()
+            .collect();
         placed.extend(circle.iter().cloned());
         found.push(circle);
     }
@@ -286,7 +286,11 @@ fn no_module_imports_one_that_imports_it_back() {
             report.push(format!("{folder}: {}", names.join(" ⇄ ")));
         }
     }
-    assert!(report.is_empty(), "import circles (modules that import each other, directly or round):\n{}", report.join("\n"));
+    assert!(
+        report.is_empty(),
+        "import circles (modules that import each other, directly or round):\n{}",
+        report.join("\n")
+    );
 }
 
 #[test]
@@ -321,5 +325,9 @@ fn no_source_file_is_longer_than_700_lines() {
             }
         }
     }
-    assert!(long.is_empty(), "split these into files of one idea each (at most {MAX_LINES} lines):\n{}", long.join("\n"));
+    assert!(
+        long.is_empty(),
+        "split these into files of one idea each (at most {MAX_LINES} lines):\n{}",
+        long.join("\n")
+    );
 }

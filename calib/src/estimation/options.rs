@@ -119,7 +119,9 @@ impl CalibrationOptions {
     /// The calibrator's settings, or the first setting that cannot work.
     pub fn calibrator_settings(&self) -> Result<CalibratorSettings, OptionError> {
         let edges = EdgeOptions { canny_low: self.canny_low, canny_high: self.canny_high, ..EdgeOptions::default() };
-        let edges = edges.checked().or_else(|e| refuse("canny_low", format!("{}, canny_high {}: {e}", self.canny_low, self.canny_high)))?;
+        let edges = edges
+            .checked()
+            .or_else(|e| refuse("canny_low", format!("{}, canny_high {}: {e}", self.canny_low, self.canny_high)))?;
         in_range("truncate_px", self.truncate_px, 10_000.0)?;
         in_range("truncate_start_px", self.truncate_start_px, 10_000.0)?;
         in_range("lambda", self.lambda, 1000.0)?;
@@ -220,8 +222,13 @@ mod tests {
         assert_eq!(refused(CalibrationOptions { particles: 1, ..defaults }), "particles");
         assert_eq!(refused(CalibrationOptions { window_spacing: 0, ..defaults }), "window_spacing");
         assert_eq!(refused(CalibrationOptions { online_wide_downscale: 0, ..defaults }), "online_wide_downscale");
-        assert_eq!(refused(CalibrationOptions { online_frames: 4, online_frames_wide: Some(6), ..defaults }), "online_frames_wide");
+        assert_eq!(
+            refused(CalibrationOptions { online_frames: 4, online_frames_wide: Some(6), ..defaults }),
+            "online_frames_wide"
+        );
         // With the refinement off its settings do not matter.
-        assert!(CalibrationOptions { online_frames: 0, online_population: 0, ..defaults }.calibrator_settings().is_ok());
+        assert!(
+            CalibrationOptions { online_frames: 0, online_population: 0, ..defaults }.calibrator_settings().is_ok()
+        );
     }
 }

@@ -13,20 +13,20 @@ pub const DEFAULT_SCORING_TRIANGLES: usize = 3000;
 
 mod arms;
 mod attach;
+pub mod draft;
 mod gaze;
 
 pub use arms::{ArmProfile, ArmSimulation, ArmSpec, REFERENCE_OFFSETS_DEG, SimulationSpec};
 pub use attach::AttachSpec;
 pub use gaze::{GazeBoxSpec, GazeProfile, GazeSpec};
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use serde::Deserialize;
 
 use crate::error::ensure_finite;
-use crate::{Camera, EncoderMap, Intrinsics, JointOffsets, ModelError, Robot};
+use crate::{Camera, CouplingSpec, EncoderMap, Intrinsics, JointOffsets, ModelError, PortSpec, Robot};
 
 /// The profile file as written.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
@@ -92,27 +92,6 @@ pub struct CameraSpec {
     pub cx: f64,
     /// Principal point's y coordinate (pixels).
     pub cy: f64,
-}
-
-/// One encoder port: the names of the values it reports, in order. A name equal to a URDF
-/// joint drives that joint one to one; other names feed couplings; `_` ignores a slot.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PortSpec {
-    /// The port's name.
-    pub name: String,
-    /// The names of the port's values, in wire order.
-    pub values: Vec<String>,
-}
-
-/// A joint driven by a linear combination of port values: `joint = Σ gain · value`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CouplingSpec {
-    /// The URDF joint the coupling drives.
-    pub joint: String,
-    /// The gain of each port value in the sum, by value name.
-    pub terms: BTreeMap<String, f64>,
 }
 
 impl ProfileSpec {

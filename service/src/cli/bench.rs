@@ -160,7 +160,7 @@ fn fk(
 
     let report = json!({
         "benchmark": "fk",
-        "machine": machine(),
+        "machine": super::machine::machine(),
         "threads": rayon::current_num_threads(),
         "chain": format!("{} -> {}", chain.base(), chain.end()),
         "chain_joints": chain.len(),
@@ -185,21 +185,6 @@ fn rate(budget: Duration, mut f: impl FnMut(usize)) -> f64 {
         }
     }
     calls as f64 / start.elapsed().as_secs_f64()
-}
-
-/// The CPU model and core count, so every figure says where it was measured.
-pub(crate) fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|info| {
-            info.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|s| s.trim().to_owned())
-        })
-        .unwrap_or_else(|| std::env::consts::ARCH.to_owned());
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    format!("{cpu}, {cores} cores")
 }
 
 fn lwpr(samples: usize, meta: bool, seed: u64, runs: u64, json_path: &std::path::Path) -> Result<()> {
@@ -239,7 +224,7 @@ fn lwpr(samples: usize, meta: bool, seed: u64, runs: u64, json_path: &std::path:
                      "w_prune": config.w_prune, "penalty": config.penalty, "diag_only": true,
                      "meta": config.meta, "meta_rate": config.meta_rate,
                      "noise": "uniform ±0.05", "test": "noiseless 41×41 grid on [−1, 1]²"},
-        "machine": machine(),
+        "machine": super::machine::machine(),
     });
     crate::results::write_json(json_path, &report)
 }

@@ -116,7 +116,7 @@ pub(super) fn run(robot: &RobotArgs, arm: &str, settings: &Settings, json_path: 
         "backend": adapter.backend,
         "device_type": adapter.device_type,
         "scoring": format!("{:?}", renderer.scoring_place()).to_lowercase(),
-        "machine": super::bench::machine(),
+        "machine": super::machine::machine(),
         "width": width,
         "height": height,
         "triangles": renderer.triangles(),

@@ -283,7 +283,8 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
 
 /// The calibrator's settings from the flags, checked with errors that name the flags.
 fn checked_settings(args: &CalibrateArgs) -> Result<CalibratorSettings> {
-    let settings = args.options().calibrator_settings().map_err(|e| anyhow::anyhow!("{} {}", flag(e.setting), e.message))?;
+    let settings =
+        args.options().calibrator_settings().map_err(|e| anyhow::anyhow!("{} {}", flag(e.setting), e.message))?;
     for (flag, value) in
         [("--scoring-triangles", args.scoring_triangles), ("--filter-triangles", args.filter_triangles)]
     {

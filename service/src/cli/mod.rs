@@ -1,12 +1,16 @@
 //! Subcommands of `bodyschema`. Each writes its human-readable report to stdout and, with
 //! `--json FILE`, the same facts as JSON.
 
+mod arm_args;
 mod bench;
 mod bench_render;
 mod calibrate;
 mod evaluate;
+mod machine;
 mod model;
 mod profile;
+mod profile_check;
+mod profile_init;
 mod reach;
 mod reach_learn_arm;
 mod reach_strategy;

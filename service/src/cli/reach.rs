@@ -23,8 +23,8 @@ use serde_json::json;
 
 use bodyschema_calib::reach::ReachSetup;
 
+use super::arm_args::ArmArgs;
 use crate::map_slice::slice_png;
-use crate::robot_args::RobotArgs;
 
 const CHECKPOINTS: [usize; 4] = [25, 50, 200, 500];
 
@@ -45,22 +45,6 @@ pub enum ReachCommand {
     /// Online SOM motor map and open/closed-loop blending with the hand, or the hand and one
     /// eye, occluded (Gaskett and Cheng)
     Occlusion(super::reach_learn_arm::OcclusionArgs),
-}
-
-#[derive(Debug, clap::Args)]
-pub(super) struct ArmArgs {
-    #[command(flatten)]
-    pub(super) robot: RobotArgs,
-    /// The arm that reaches (a profile arm) [default: the profile's first]
-    #[arg(long, default_value = "")]
-    pub(super) arm: String,
-}
-
-impl ArmArgs {
-    pub(super) fn setup(&self) -> Result<ReachSetup> {
-        let loaded = self.robot.load(false)?;
-        ReachSetup::new(&loaded.robot, &loaded.profile, &self.arm).context("--arm")
-    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -226,7 +210,7 @@ fn learn(args: LearnArgs) -> Result<()> {
             "receptive_fields": map.receptive_fields(),
             "update_us": learnt.update_us,
             "query_us": learnt.query_us,
-            "machine": super::bench::machine(),
+            "machine": super::machine::machine(),
         });
         crate::results::write_json(path, &report)?;
     }
@@ -329,7 +313,7 @@ fn wholebody(args: WholebodyArgs) -> Result<()> {
             "k_bh": rows_of(&k),
             "gaze_per_body": rows_of(&body.gaze_per_body),
             "targets": rows,
-            "machine": super::bench::machine(),
+            "machine": super::machine::machine(),
         });
         crate::results::write_json(path, &report)?;
     }

@@ -23,7 +23,7 @@ use crate::plots::{Series, line_plot};
 #[derive(Debug, clap::Args)]
 pub struct LearnArmArgs {
     #[command(flatten)]
-    arm: super::reach::ArmArgs,
+    arm: super::arm_args::ArmArgs,
     /// Babbling samples the forward map learns from
     #[arg(long, default_value_t = 2168)]
     train: usize,
@@ -79,14 +79,14 @@ pub(super) fn run(args: LearnArmArgs) -> Result<()> {
     }
     if let Some(path) = &args.json {
         let extra = json!({ "seed": args.seed, "arm": setup.arm_name, "offsets_deg": offsets_deg });
-        crate::results::write_benchmark(path, &report, "reach-learn-arm", &super::bench::machine(), extra)?;
+        crate::results::write_benchmark(path, &report, "reach-learn-arm", &super::machine::machine(), extra)?;
     }
     Ok(())
 }
 
 /// The arm's setup and its true offsets: the profile's simulation offsets, else the
 /// calibration benchmark's reference offsets (degrees).
-fn arm_with_offsets(arm: &super::reach::ArmArgs) -> Result<(bodyschema_calib::reach::ReachSetup, Vec<f64>)> {
+fn arm_with_offsets(arm: &super::arm_args::ArmArgs) -> Result<(bodyschema_calib::reach::ReachSetup, Vec<f64>)> {
     let setup = arm.setup()?;
     let loaded = arm.robot.load(false)?;
     let spec = loaded.profile.arm(&setup.arm_name)?;
@@ -102,7 +102,7 @@ fn arm_with_offsets(arm: &super::reach::ArmArgs) -> Result<(bodyschema_calib::re
 #[derive(Debug, clap::Args)]
 pub struct OcclusionArgs {
     #[command(flatten)]
-    arm: super::reach::ArmArgs,
+    arm: super::arm_args::ArmArgs,
     /// Seconds of online SOM learning
     #[arg(long, default_value_t = 120.0)]
     learn_s: f64,
@@ -155,7 +155,7 @@ pub(super) fn run_occlusion(args: OcclusionArgs) -> Result<()> {
     }
     if let Some(path) = &args.json {
         let extra = json!({ "seed": args.seed, "arm": setup.arm_name, "offsets_deg": offsets_deg });
-        crate::results::write_benchmark(path, &report, "reach-occlusion", &super::bench::machine(), extra)?;
+        crate::results::write_benchmark(path, &report, "reach-occlusion", &super::machine::machine(), extra)?;
     }
     Ok(())
 }

@@ -107,7 +107,7 @@ pub(super) fn run(args: StrategyArgs) -> Result<()> {
     }
     if let Some(path) = &args.json {
         let extra = json!({ "seed": args.seed, "map_attempts": args.trials });
-        crate::results::write_benchmark(path, &report, "reach-strategy", &super::bench::machine(), extra)?;
+        crate::results::write_benchmark(path, &report, "reach-strategy", &super::machine::machine(), extra)?;
     }
     Ok(())
 }

@@ -7,8 +7,9 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use bodyschema_model::{ArmProfile, Camera, JointOffsets};
 
-use crate::recording::{FrameRecord, Recording, SetFormat};
+use crate::frame_record::FrameRecord;
 use crate::loaded_robot::LoadedRobot;
+use crate::recording::{Recording, SetFormat};
 use crate::robot_args::RobotArgs;
 
 /// How to read a recorded set.

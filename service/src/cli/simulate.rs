@@ -10,7 +10,8 @@ use anyhow::{Context, Result, bail};
 use bodyschema_experiments::{ReachPose, SetSettings, SetSimulator};
 use bodyschema_renderer::{AdapterChoice, Gpu};
 
-use crate::recording::{CameraEntry, FORMAT, FrameRecord, GroundTruth, Manifest, PortEntry, RecordingWriter, VERSION};
+use crate::frame_record::FrameRecord;
+use crate::recording::{CameraEntry, FORMAT, GroundTruth, Manifest, PortEntry, RecordingWriter, VERSION};
 use crate::robot_args::RobotArgs;
 
 #[derive(Debug, clap::Args)]

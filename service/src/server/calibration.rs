@@ -209,7 +209,8 @@ async fn observe(
     let mut session = handle.work.clone().lock_owned().await;
     let worker = state.clone();
     state
-        .jobs.on_gpu("the frame", move || {
+        .jobs
+        .on_gpu("the frame", move || {
             let _held = (queued, in_session);
             step(&worker, &handle, &mut session, decoded, timestamp)
         })
@@ -257,14 +258,16 @@ pub(crate) async fn open_session(
     let key: RendererKey = (profile.name.clone(), arm.name.clone(), stored.cameras.clone(), settings.window);
     let (worker, render_from, budget) = (entry.clone(), arm.render_from.clone(), profile.scoring_triangles());
     let parts = state
-        .jobs.on_cpu("preparing the session's meshes", move || {
+        .jobs
+        .on_cpu("preparing the session's meshes", move || {
             let parts = PartSet::below(&worker.loaded.robot, &cameras, &render_from).map_err(internal)?;
             Ok((parts.within_triangle_budget(budget), cameras))
         })
         .await?;
     let (worker, session_offsets) = (state.clone(), offsets.clone());
     let session = state
-        .jobs.on_gpu("creating the session", move || {
+        .jobs
+        .on_gpu("creating the session", move || {
             let (parts, cameras) = parts;
             let renderers = shared_renderers(&worker, key, &parts, &cameras, &settings)?;
             let calibrator =
@@ -428,7 +431,8 @@ impl FrameSource {
                 *next += 1;
                 let (recording, session_id) = (recording.clone(), session_id.clone());
                 state
-                    .jobs.on_cpu("reading the set", move || {
+                    .jobs
+                    .on_cpu("reading the set", move || {
                         let frame = replay_frame(&recording, k)?;
                         Ok(pb::StreamRequest { session_id, frame: Some(frame) })
                     })
@@ -522,7 +526,8 @@ impl Calibration for CalibrationService {
         let (profile, arm) = (robot.loaded.profile.clone(), handle.info.arm.clone());
         let recording = self
             .state
-            .jobs.on_cpu("reading the set", move || {
+            .jobs
+            .on_cpu("reading the set", move || {
                 if let Some(layout) = &layout {
                     sets.open(layout, 64 << 10).map_err(|e| {
                         if e.is_missing() { Status::not_found(format!("layout: {e}")) } else { invalid("layout", e) }
@@ -551,7 +556,8 @@ impl Calibration for CalibrationService {
         let mut session = handle.work.clone().lock_owned().await;
         let (worker, held) = (self.state.clone(), handle.clone());
         self.state
-            .jobs.on_cpu("resetting the session", move || {
+            .jobs
+            .on_cpu("resetting the session", move || {
                 session.calibrator.reset().map_err(internal)?;
                 session.last_frame_used = false;
                 session.stored_snapshot = Some(record(&worker, &held.info, &session, None)?);
@@ -574,7 +580,8 @@ impl Calibration for CalibrationService {
         self.state.database.run(move |store| store.delete_session(&row)).await?;
         let state = self.state.clone();
         self.state
-            .jobs.on_cpu("freeing renderers", move || {
+            .jobs
+            .on_cpu("freeing renderers", move || {
                 lock(&state.renderers)?.release_unused();
                 Ok(())
             })

@@ -8,8 +8,8 @@ use bodyschema_proto::v1::hand_pose_server::HandPose;
 use tonic::{Request, Response, Status};
 
 use super::convert::finite_pose;
-use super::kinematics::{Kinematics, Postures, camera_index, offsets_message};
 use super::jobs::Jobs;
+use super::kinematics::{Kinematics, Postures, camera_index, offsets_message};
 
 #[derive(Debug, Clone)]
 pub(crate) struct HandPoseService {

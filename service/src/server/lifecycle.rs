@@ -161,7 +161,8 @@ pub(crate) async fn resume_sessions(state: &Arc<CalibrationState>) -> Result<()>
             tracing::error!(session = %id, "the stored session does not load, moved to the quarantine table: {reason}");
             let key = id.clone();
             state
-                .database.run(move |store| store.quarantine_session(&key, &reason))
+                .database
+                .run(move |store| store.quarantine_session(&key, &reason))
                 .await
                 .map_err(|e| anyhow::anyhow!("{}", e.message()))?;
         }

@@ -355,22 +355,12 @@ async fn serve(
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
-        .add_service(
-            CalibrationServer::new(services.calibration.clone())
-                .max_decoding_message_size(limit),
-        )
-        .add_service(
-            ReachabilityServer::new(services.reachability.clone())
-                .max_decoding_message_size(limit),
-        )
+        .add_service(CalibrationServer::new(services.calibration.clone()).max_decoding_message_size(limit))
+        .add_service(ReachabilityServer::new(services.reachability.clone()).max_decoding_message_size(limit))
         .add_service(ReachServer::new(services.reach.clone()).max_decoding_message_size(limit))
-        .add_service(
-            ReachingServer::new(services.reaching.clone()).max_decoding_message_size(limit),
-        )
+        .add_service(ReachingServer::new(services.reaching.clone()).max_decoding_message_size(limit))
         .add_service(RobotServer::new(services.robot.clone()).max_decoding_message_size(limit))
-        .add_service(
-            HandPoseServer::new(services.hand_pose.clone()).max_decoding_message_size(limit),
-        )
+        .add_service(HandPoseServer::new(services.hand_pose.clone()).max_decoding_message_size(limit))
         .add_service(ServoServer::new(services.servo.clone()).max_decoding_message_size(limit));
     // The one line scripts wait for: the address actually bound (port 0 picks one).
     println!("listening on {address}");

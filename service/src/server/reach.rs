@@ -302,7 +302,8 @@ impl Reach for ReachService {
         let state = self.state.clone();
         let answer = self
             .state
-            .jobs.on_cpu("the selection", move || {
+            .jobs
+            .on_cpu("the selection", move || {
                 let robot = state.postures.robots.get(&request.robot, "robot")?;
                 let mut deciders = lock(&state.deciders)?;
                 let key = format!("{}\u{0}{}", robot.loaded.profile.name, request.decider);
@@ -347,7 +348,8 @@ impl Reach for ReachService {
                         let state = state.clone();
                         let result = state
                             .clone()
-                            .jobs.on_cpu("the reach step", move || {
+                            .jobs
+                            .on_cpu("the reach step", move || {
                                 let (robot, mut d) = match held {
                                     Some((robot, d)) => (robot, d),
                                     None => {

@@ -167,7 +167,8 @@ impl Reachability for ReachabilityService {
         // Off the async workers: where no field is active the map scans its attempts per gaze.
         let results = self
             .state
-            .jobs.on_cpu("the query", move || {
+            .jobs
+            .on_cpu("the query", move || {
                 let map = robot.arm_reach(&arm, "map.arm")?.1.map.read().map_err(|_| poisoned())?;
                 estimates(&map, &gazes)
             })
@@ -210,7 +211,8 @@ impl Reachability for ReachabilityService {
         let config = PrepareConfig { r_max, std_weight: confidence_weight, ..defaults };
         let answer = self
             .state
-            .jobs.on_cpu("the suggestion", move || {
+            .jobs
+            .on_cpu("the suggestion", move || {
                 let (_, reach) = robot.arm_reach(&arm, "map.arm")?;
                 let map = reach.map.read().map_err(|_| poisoned())?;
                 let estimate = map.estimate(&g).map_err(|e| map_error("gaze", e))?;
@@ -243,7 +245,8 @@ impl Reachability for ReachabilityService {
         }
         let png = self
             .state
-            .jobs.on_cpu("drawing the slice", move || {
+            .jobs
+            .on_cpu("drawing the slice", move || {
                 let map = robot.arm_reach(&arm, "map.arm")?.1.map.read().map_err(|_| poisoned())?;
                 crate::map_slice::slice_png(&map, pitch, tolerance)
                     .map(|(png, _)| png)
@@ -257,7 +260,8 @@ impl Reachability for ReachabilityService {
         let (robot, arm) = self.entry(Some(request.get_ref()))?;
         let answer = self
             .state
-            .jobs.on_cpu("saving the map", move || {
+            .jobs
+            .on_cpu("saving the map", move || {
                 let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
                 let json =
                     reach.map.read().map_err(|_| poisoned())?.to_json().map_err(|e| Status::internal(e.to_string()))?;
@@ -274,7 +278,8 @@ impl Reachability for ReachabilityService {
         let state = self.state.clone();
         let answer = self
             .state
-            .jobs.on_cpu("loading the map", move || {
+            .jobs
+            .on_cpu("loading the map", move || {
                 let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
                 let text = std::str::from_utf8(&request.json).map_err(|_| invalid("json", "not UTF-8 text"))?;
                 let map = ReachabilityMap::from_json(text).map_err(|e| invalid("json", e))?;
@@ -310,7 +315,8 @@ impl Reachability for ReachabilityService {
         let (robot, arm) = self.entry(Some(request.get_ref()))?;
         let answer = self
             .state
-            .jobs.on_cpu("describing the map", move || {
+            .jobs
+            .on_cpu("describing the map", move || {
                 let (entry, reach) = robot.arm_reach(&arm, "map.arm")?;
                 let map = reach.map.read().map_err(|_| poisoned())?;
                 Ok(info(&robot, entry, &map))

@@ -196,7 +196,8 @@ impl Reaching for ReachingService {
         let state = Arc::clone(&self.state);
         let answer = self
             .state
-            .jobs.on_cpu("the observation", move || {
+            .jobs
+            .on_cpu("the observation", move || {
                 let (entry, learnt) = learning(&robot, &arm)?;
                 let q = joints_rad(&request.arm_deg, learnt.joints.len(), "arm_deg", None)?;
                 let mut maps = learnt.maps.write().map_err(|_| poisoned())?;
@@ -239,7 +240,8 @@ impl Reaching for ReachingService {
         let state = Arc::clone(&self.state);
         let answer = self
             .state
-            .jobs.on_cpu("the perturbations", move || {
+            .jobs
+            .on_cpu("the perturbations", move || {
                 let (entry, learnt) = learning(&robot, &arm)?;
                 let n = learnt.joints.len();
                 let q = joints_rad(&request.arm_deg, n, "arm_deg", None)?;
@@ -279,7 +281,8 @@ impl Reaching for ReachingService {
         let source = source(request.source)?;
         let answer = self
             .state
-            .jobs.on_cpu("the open-loop posture", move || {
+            .jobs
+            .on_cpu("the open-loop posture", move || {
                 let (_, learnt) = learning(&robot, &arm)?;
                 let maps = learnt.maps.read().map_err(|_| poisoned())?;
                 let q = joints_rad(&request.arm_deg, learnt.joints.len(), "arm_deg", Some(maps.rest()))?;
@@ -306,7 +309,8 @@ impl Reaching for ReachingService {
         }
         let answer = self
             .state
-            .jobs.on_cpu("the blended step", move || {
+            .jobs
+            .on_cpu("the blended step", move || {
                 let (_, learnt) = learning(&robot, &arm)?;
                 let q = joints_rad(&request.arm_deg, learnt.joints.len(), "arm_deg", None)?;
                 let maps = learnt.maps.read().map_err(|_| poisoned())?;
@@ -326,7 +330,8 @@ impl Reaching for ReachingService {
         let (robot, arm) = arm_of(&self.state, Some(request.get_ref()))?;
         let answer = self
             .state
-            .jobs.on_cpu("saving the learnt maps", move || {
+            .jobs
+            .on_cpu("saving the learnt maps", move || {
                 let (entry, learnt) = learning(&robot, &arm)?;
                 let json = learnt
                     .maps
@@ -347,7 +352,8 @@ impl Reaching for ReachingService {
         let state = Arc::clone(&self.state);
         let answer = self
             .state
-            .jobs.on_cpu("loading the learnt maps", move || {
+            .jobs
+            .on_cpu("loading the learnt maps", move || {
                 let (entry, learnt) = learning(&robot, &arm)?;
                 let text = std::str::from_utf8(&request.json).map_err(|_| invalid("json", "not UTF-8 text"))?;
                 let maps = LearnedMaps::from_json(text).map_err(|e| invalid("json", e))?;
@@ -380,7 +386,8 @@ impl Reaching for ReachingService {
         let (robot, arm) = arm_of(&self.state, Some(request.get_ref()))?;
         let answer = self
             .state
-            .jobs.on_cpu("describing the learnt maps", move || {
+            .jobs
+            .on_cpu("describing the learnt maps", move || {
                 let (entry, learnt) = learning(&robot, &arm)?;
                 let maps = learnt.maps.read().map_err(|_| poisoned())?;
                 Ok(info(&robot, entry, learnt, &maps))

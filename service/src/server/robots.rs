@@ -80,7 +80,6 @@ impl ArmLearning {
     }
 }
 
-
 impl Robots {
     /// The server's one robot, served also to requests that name none.
     pub(crate) fn one(entry: RobotEntry) -> Robots {

@@ -9,9 +9,9 @@ use bodyschema_proto::v1::servo_server::Servo;
 use tonic::{Request, Response, Status};
 
 use super::convert::isometry;
-use super::status::{finite, invalid};
-use super::kinematics::{Kinematics, Postures, camera_index};
 use super::jobs::Jobs;
+use super::kinematics::{Kinematics, Postures, camera_index};
+use super::status::{finite, invalid};
 
 #[derive(Debug, Clone)]
 pub(crate) struct ServoService {
