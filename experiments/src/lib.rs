@@ -13,6 +13,7 @@ mod reach_pose;
 mod recorded_set;
 pub mod servo_experiment;
 pub mod strategy_experiment;
+mod strategy_report;
 mod tracking;
 
 pub use cameras::{CameraSimulator, SimError};

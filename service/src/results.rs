@@ -45,6 +45,10 @@ pub struct CalibrationResult {
     pub online_offsets_deg: DegreesByJoint,
     /// The particle filter's estimate after the last frame.
     pub filter_offsets_deg: DegreesByJoint,
+    /// The estimate published after the last frame as a gRPC session publishes it
+    /// (`CalibrationEstimate`): its offsets' spread, d̄ and the filter's confidence.
+    #[serde(default)]
+    pub published: Option<PublishedReport>,
     /// The online refinement after the last frame (none when it was off).
     pub online: Option<OnlineReport>,
     pub refine: Option<RefineReport>,
@@ -64,6 +68,19 @@ pub struct CalibrationResult {
     pub seconds_total: f64,
     /// One entry per frame, in the set's order.
     pub history: Vec<FrameReport>,
+}
+
+/// The estimate a calibration published after its last frame (before any offline pass).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PublishedReport {
+    /// "online" or "filter".
+    pub kind: String,
+    pub offsets_deg: DegreesByJoint,
+    /// Each offset's spread: the refinement's search spread or the particle cloud's.
+    pub std_deg: DegreesByJoint,
+    pub chamfer_px: f64,
+    pub confidence: f64,
+    pub refine_generations: usize,
 }
 
 /// The settings a calibration ran with.

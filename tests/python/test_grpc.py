@@ -132,16 +132,25 @@ class GrpcTest(unittest.TestCase):
         with open(result) as f:
             cli = json.load(f)
         self.assertEqual(last.frames_used, cli["frames_used"])
-        # The session publishes what the CLI's session published last: the refined estimate once
-        # the online refinement has run (6 used frames), the filter's before; the filter's also
-        # as filter_offsets.
-        kind = pb.ESTIMATE_KIND_REFINED if cli["estimate"] == "online" else pb.ESTIMATE_KIND_FILTER
-        self.assertEqual(last.kind, kind, cli["estimate"])
-        self.assertEqual({o.joint for o in last.offsets}, set(cli["online_offsets_deg"]))
+        # The session publishes what the CLI's session published last, bit for bit (both come
+        # from one calib::estimation::PublishedEstimate): the refined estimate once the online
+        # refinement has run (6 used frames), the filter's before; the filter's also as
+        # filter_offsets.
+        published = cli["published"]
+        kind = pb.ESTIMATE_KIND_REFINED if published["kind"] == "online" else pb.ESTIMATE_KIND_FILTER
+        self.assertEqual(last.kind, kind, published["kind"])
+        self.assertEqual(cli["estimate"], published["kind"])
+        self.assertEqual([o.joint for o in last.offsets], cli["joints"])
         for offset in last.offsets:
-            self.assertAlmostEqual(offset.offset_deg, cli["online_offsets_deg"][offset.joint], places=9, msg=offset.joint)
+            self.assertEqual(offset.offset_deg, published["offsets_deg"][offset.joint], offset.joint)
+            self.assertEqual(offset.offset_deg, cli["online_offsets_deg"][offset.joint], offset.joint)
+            self.assertEqual(offset.std_deg, published["std_deg"][offset.joint], offset.joint)
         for offset in last.filter_offsets:
-            self.assertAlmostEqual(offset.offset_deg, cli["filter_offsets_deg"][offset.joint], places=9, msg=offset.joint)
+            self.assertEqual(offset.offset_deg, cli["filter_offsets_deg"][offset.joint], offset.joint)
+            self.assertEqual(offset.std_deg, cli["std_deg"][offset.joint], offset.joint)
+        self.assertEqual(last.chamfer_px, published["chamfer_px"])
+        self.assertEqual(last.confidence, published["confidence"])
+        self.assertEqual(last.refine_generations, published["refine_generations"])
 
         # The server reads the same set from its own disk (under --sets-dir): the same estimate again.
         replayed = self.new_session()

@@ -331,3 +331,95 @@ fn no_source_file_is_longer_than_700_lines() {
         long.join("\n")
     );
 }
+
+/// The names a workspace's sources define: modules (files and folders), items and enum
+/// variants, and the messages, enums, services and calls of the `.proto` files.
+fn defined_names(root: &Path) -> BTreeSet<String> {
+    let mut names = BTreeSet::new();
+    let mut files = Vec::new();
+    for folder in CRATE_SOURCES {
+        files.extend(rust_files(&root.join(folder)));
+    }
+    for file in &files {
+        for part in file.strip_prefix(root).unwrap_or(file).iter() {
+            names.insert(part.to_string_lossy().trim_end_matches(".rs").to_owned());
+        }
+        let text = std::fs::read_to_string(file).expect("source");
+        for line in text.lines() {
+            let words: Vec<&str> =
+                line.split(|c: char| !(c.is_alphanumeric() || c == '_')).filter(|w| !w.is_empty()).collect();
+            for pair in words.windows(2) {
+                if ["fn", "struct", "enum", "trait", "type", "const", "static", "mod", "impl"].contains(&pair[0]) {
+                    names.insert(pair[1].to_owned());
+                }
+            }
+            // Enum variants and struct fields: `Name,`, `Name {`, `Name(` or `name:` leading a line.
+            let trimmed = line.trim_start().trim_start_matches("pub ").trim_start_matches("pub(crate) ");
+            let first: String = trimmed.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+            if !first.is_empty() && trimmed[first.len()..].starts_with([',', ' ', '(', ':', '{']) {
+                names.insert(first);
+            }
+        }
+    }
+    let mut stack = vec![root.join("proto")];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.extension().is_some_and(|e| e == "proto") {
+                let text = std::fs::read_to_string(&path).expect("proto");
+                for pair in text.split_whitespace().collect::<Vec<_>>().windows(2) {
+                    if ["message", "enum", "service", "rpc"].contains(&pair[0]) {
+                        names.insert(pair[1].split('(').next().unwrap_or("").to_owned());
+                    }
+                }
+            }
+        }
+    }
+    names
+}
+
+/// The code names a Markdown page cites in backticks: paths (`a::b::C`) and single
+/// CamelCase identifiers (types), each split into its segments.
+fn cited_code_names(text: &str) -> Vec<(String, Vec<String>)> {
+    let mut cited = Vec::new();
+    for (k, quoted) in text.split('`').enumerate() {
+        if k % 2 == 0 {
+            continue;
+        }
+        let is_path = quoted.contains("::");
+        let is_type = quoted.chars().next().is_some_and(|c| c.is_ascii_uppercase())
+            && quoted.chars().any(|c| c.is_ascii_lowercase())
+            && quoted.chars().all(|c| c.is_ascii_alphanumeric());
+        let plain = quoted.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':');
+        if !(plain && (is_path || is_type)) {
+            continue;
+        }
+        let segments: Vec<String> = quoted.split("::").filter(|s| !s.is_empty()).map(str::to_owned).collect();
+        cited.push((quoted.to_owned(), segments));
+    }
+    cited
+}
+
+#[test]
+fn every_code_name_architecture_md_cites_exists() {
+    let root = workspace_root();
+    let text = std::fs::read_to_string(root.join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
+    let names = defined_names(&root);
+    // The crates as the page names them.
+    let crates =
+        ["model", "renderer", "calib", "experiments", "service", "proto", "bodyschema_calib", "bodyschema_model"];
+    let mut missing = Vec::new();
+    let cited = cited_code_names(&text);
+    assert!(cited.len() > 30, "the page cites code: {}", cited.len());
+    for (quoted, segments) in cited {
+        for segment in &segments {
+            if !crates.contains(&segment.as_str()) && !names.contains(segment) {
+                missing.push(format!("`{quoted}`: no `{segment}` in the sources"));
+                break;
+            }
+        }
+    }
+    assert!(missing.is_empty(), "ARCHITECTURE.md cites names the code no longer has:\n{}", missing.join("\n"));
+}

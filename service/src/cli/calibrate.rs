@@ -18,7 +18,7 @@ use crate::progress::Progress;
 use crate::recording::Recording;
 use crate::results::{
     CalibrationResult, CalibrationSettingsReport, DegreesByJoint, FingertipsPx, FrameReport, HandInCamera,
-    OnlineReport, RefineReport, SearchReport, TipPixels,
+    OnlineReport, PublishedReport, RefineReport, SearchReport, TipPixels,
 };
 use crate::robot_args::RobotArgs;
 
@@ -232,15 +232,12 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let seconds_per_frame = start.elapsed().as_secs_f64() / recording.frames.len() as f64;
     let estimate = calibrator.estimate().context("no frame showed the hand: nothing was estimated")?.clone();
     let online = calibrator.online_estimate().cloned();
-    let published = calibrator.published_offsets().unwrap_or(&estimate.offsets).to_vec();
+    let now = calibrator.published();
+    let published = now.offsets.clone();
     let offline = if args.offline { Some(offline_pass(&mut calibrator, &args)?) } else { None };
     let refined = offline.as_ref().and_then(|o| o.refined.as_ref());
     let offsets = refined.map_or(&published, |p| &p.offsets);
-    let kind = match (refined, &online) {
-        (Some(_), _) => "offline",
-        (None, Some(_)) => "online",
-        (None, None) => "filter",
-    };
+    let kind = if refined.is_some() { "offline" } else { now.kind.name() };
     print_summary(&calibrator, &estimate, offsets, kind, seconds_per_frame);
     let names = set.offsets.names();
     let by_joint = |values: &[f64]| -> DegreesByJoint {
@@ -255,6 +252,14 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         estimate: kind.to_owned(),
         online_offsets_deg: by_joint(&published),
         filter_offsets_deg: by_joint(&estimate.offsets),
+        published: Some(PublishedReport {
+            kind: now.kind.name().to_owned(),
+            offsets_deg: by_joint(&now.offsets),
+            std_deg: by_joint(&now.std),
+            chamfer_px: now.chamfer_px,
+            confidence: now.confidence,
+            refine_generations: now.refine_generations,
+        }),
         online: online.as_ref().map(|o| OnlineReport {
             generations: o.generations,
             frames: o.frames,

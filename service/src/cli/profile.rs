@@ -18,12 +18,9 @@ pub enum ProfileCommand {
     Check(CheckArgs),
 }
 
-
-
 pub(super) fn run(command: ProfileCommand) -> Result<()> {
     match command {
         ProfileCommand::Init(args) => super::profile_init::init(args),
         ProfileCommand::Check(args) => super::profile_check::check(args),
     }
 }
-

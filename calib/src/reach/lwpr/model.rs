@@ -4,7 +4,6 @@
 use serde::{Deserialize, Serialize};
 
 use super::receptive_field::{Field, Scratch};
-use super::saved::VERSION;
 use super::{LwprConfig, LwprError};
 
 /// A trained model; serialises (versioned) and restores exactly.
@@ -18,6 +17,9 @@ pub struct Lwpr {
     #[serde(skip)]
     scratch: Scratch,
 }
+
+/// The model file format's version.
+pub(super) const VERSION: u32 = 1;
 
 /// A prediction and its predictive standard deviation (in output units).
 #[derive(Debug, Clone, Copy, PartialEq)]

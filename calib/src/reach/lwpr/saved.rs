@@ -1,11 +1,9 @@
 //! The model file: the model as versioned JSON, and the checks a model read from a file
 //! passes before use (sizes consistent with its inputs, statistics in range).
 
+use super::model::VERSION;
 use super::receptive_field::Field;
 use super::{Lwpr, LwprError};
-
-/// The model file format's version.
-pub(super) const VERSION: u32 = 1;
 
 /// The largest magnitude a field's statistic may have in a model read from a file: any
 /// product of two stays finite.
