@@ -148,6 +148,14 @@ impl EncoderMap {
         })
     }
 
+    /// [`EncoderMap::apply`], then every joint of `q` checked to be finite and within
+    /// ±[`crate::MAX_JOINT_VALUE`]: how measured encoders become joint positions, for recorded
+    /// sets and gRPC clients alike.
+    pub fn apply_measured(&self, robot: &Robot, port: &str, values_deg: &[f64], q: &mut [f64]) -> Result<(), ModelError> {
+        self.apply(port, values_deg, q)?;
+        robot.check_joint_range(q)
+    }
+
     /// Writes the joints a port drives into `q` from the port's values in degrees.
     /// Joints the port does not drive keep their value. Allocation-free.
     pub fn apply(&self, port: &str, values_deg: &[f64], q: &mut [f64]) -> Result<(), ModelError> {

@@ -61,6 +61,14 @@ pub enum ModelError {
         /// What is wrong with it.
         message: String,
     },
+    /// A joint value that measured encoders (couplings applied) put out of all reach.
+    #[error("joint '{joint}' comes out at {value} (not finite or beyond ±{})", crate::MAX_JOINT_VALUE)]
+    JointOutOfRange {
+        /// The joint.
+        joint: String,
+        /// Its value (radians or metres).
+        value: f64,
+    },
     /// The profile has no arm of this name.
     #[error("unknown arm '{name}' (the profile's arms: {known})")]
     UnknownArm {

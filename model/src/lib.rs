@@ -24,6 +24,11 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
+/// The largest joint value accepted from measured encoders (radians or metres), couplings
+/// applied: far beyond any joint's range, small enough that kinematics and their Jacobians
+/// stay finite.
+pub const MAX_JOINT_VALUE: f64 = 1e4;
+
 pub use camera::{Camera, Intrinsics};
 pub use chain::{Chain, express_in};
 pub use encoders::{CouplingSpec, EncoderMap, IGNORED_VALUE, PortSpec};
@@ -309,6 +314,13 @@ impl Robot {
                 if lo < hi { rng.random_range(lo..hi) } else { lo }
             })
             .collect()
+    }
+
+    /// Refuses joint positions beyond ±[`MAX_JOINT_VALUE`] or not finite, naming the joint.
+    pub fn check_joint_range(&self, q: &[f64]) -> Result<(), ModelError> {
+        let Some(v) = q.iter().position(|v| !(v.is_finite() && v.abs() <= MAX_JOINT_VALUE)) else { return Ok(()) };
+        let joint = self.joints().iter().find(|j| j.variable == Some(v)).map_or("?", |j| j.name.as_str());
+        Err(ModelError::JointOutOfRange { joint: joint.to_owned(), value: q[v] })
     }
 
     /// Fails unless `q` has one finite entry per joint variable; names the bad joint.

@@ -8,13 +8,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_calib::vision::{self, EdgeOptions, Image8};
+use bodyschema_calib::vision::{EdgeMap, Image8};
 use bodyschema_model::{Camera, HandView, PartSet};
 use bodyschema_renderer::{BatchRenderer, Gpu, RendererOptions};
 use nalgebra::Point2;
 
-use crate::frame_record::FrameRecord;
-use crate::recording::Recording;
 
 pub const BEFORE: [u8; 3] = [255, 64, 64];
 pub const AFTER: [u8; 3] = [64, 255, 96];
@@ -75,72 +73,70 @@ pub fn compose(views: &[OverlayView<'_>]) -> (u32, u32, Vec<u8>) {
 }
 
 /// Writes the overlay picture of a frame: a renderer of its own (one view per camera) and
-/// the pictures' folder.
+/// the pictures' folder. The images and their edges are the frame's as the calibration
+/// found them: nothing is read or detected again.
 #[derive(Debug)]
 pub struct OverlayWriter {
     dir: PathBuf,
     every: usize,
     renderer: BatchRenderer,
     poses: Vec<nalgebra::Isometry3<f32>>,
-    edge_options: EdgeOptions,
+}
+
+/// A frame's camera images and their edge maps, one per camera.
+#[derive(Debug, Clone, Copy)]
+pub struct FramePictures<'a> {
+    pub index: usize,
+    pub images: &'a [Image8],
+    pub edges: &'a [EdgeMap],
 }
 
 impl OverlayWriter {
     /// Pictures of every `every`-th frame into `dir`.
-    pub fn new(
-        dir: &Path,
-        every: usize,
-        gpu: Arc<Gpu>,
-        parts: &PartSet,
-        cameras: &[Camera],
-        edge_options: EdgeOptions,
-    ) -> Result<OverlayWriter> {
+    pub fn new(dir: &Path, every: usize, gpu: Arc<Gpu>, parts: &PartSet, cameras: &[Camera]) -> Result<OverlayWriter> {
         if every == 0 {
             bail!("--overlay-every must be at least 1");
         }
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
         let renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
-        Ok(OverlayWriter { dir: dir.to_owned(), every, renderer, poses: Vec::new(), edge_options })
+        Ok(OverlayWriter { dir: dir.to_owned(), every, renderer, poses: Vec::new() })
     }
 
-    /// The picture of `frame` (when its index is a multiple of `every`): the model at the
-    /// `measured` and `calibrated` joint positions, with the fingertips of `before` and `after`.
-    #[allow(clippy::too_many_arguments)]
+    /// Whether frame `index` gets a picture.
+    pub fn wants(&self, index: usize) -> bool {
+        index.is_multiple_of(self.every)
+    }
+
+    /// The picture of `frame` (when [`OverlayWriter::wants`] it): the model at the `measured`
+    /// and `calibrated` joint positions, with the fingertips of `before` and `after`.
     pub fn write(
         &mut self,
-        recording: &Recording,
-        frame: &FrameRecord,
+        frame: FramePictures<'_>,
         parts: &PartSet,
-        measured: &[f64],
-        calibrated: &[f64],
-        before: &[HandView],
-        after: &[HandView],
+        [measured, calibrated]: [&[f64]; 2],
+        [before, after]: [&[HandView]; 2],
     ) -> Result<()> {
-        if !frame.index.is_multiple_of(self.every) {
+        if !self.wants(frame.index) {
             return Ok(());
         }
         self.poses.clear();
         parts.push_hypothesis(measured, &mut self.poses)?;
         parts.push_hypothesis(calibrated, &mut self.poses)?;
         let rendered = self.renderer.render_images(&self.poses, false)?;
-        let cameras = recording.manifest.cameras.len();
-        let images: Vec<_> =
-            recording.manifest.cameras.iter().map(|c| recording.image(frame, c)).collect::<Result<_>>()?;
+        let cameras = frame.images.len();
         let edges: Vec<Vec<u8>> = rendered.iter().map(|v| v.edges()).collect();
-        let image_edges: Vec<Vec<u8>> = images
+        let image_edges: Vec<Vec<u8>> = frame
+            .edges
             .iter()
-            .zip(&recording.manifest.cameras)
-            .map(|(image, camera)| {
-                vision::edges(image, &self.edge_options)
-                    .with_context(|| format!("frame {}: camera '{}'", frame.index, camera.name))
-            })
+            .enumerate()
+            .map(|(c, e)| e.to_mask().with_context(|| format!("frame {}: camera {c}: a damaged edge map", frame.index)))
             .collect::<Result<_>>()?;
         let tips = |view: &HandView| view.tips.iter().flatten().copied().collect::<Vec<_>>();
         let tips: Vec<(Vec<_>, Vec<_>)> = before.iter().zip(after).map(|(b, a)| (tips(b), tips(a))).collect();
         let views: Vec<OverlayView<'_>> = (0..cameras)
             .map(|c| OverlayView {
-                image: &images[c],
+                image: &frame.images[c],
                 image_edges: &image_edges[c],
                 edges_before: &edges[c],
                 edges_after: &edges[cameras + c],

@@ -63,7 +63,7 @@ fn bad_input_gives_one_clear_error_line_and_a_failure_status() {
         (&["model", "info", "/nonexistent/robot.urdf"], "/nonexistent/robot.urdf"),
         (
             &["calibrate", ".", "--online-frames", "4", "--online-frames-wide", "6"],
-            "--online-frames-wide must be 1 to --online-frames (4), got 6",
+            "--online-frames-wide must be 1 to the online frames (4), got 6",
         ),
         (&["calibrate", ".", "--filter-triangles", "0"], "--filter-triangles must be at least 1 triangle, got 0"),
         (&["calibrate", ".", "--online-wide-downscale", "0"], "--online-wide-downscale must be 1 to 8, got 0"),
@@ -255,7 +255,7 @@ fn broken_recorded_sets_give_errors_naming_the_frame_and_field() {
     calibrate("camera 0 is 640×240");
     std::fs::write(set.join("manifest.json"), &manifest).expect("restore");
     let output = bodyschema(&["calibrate", &set_arg, "--canny-low", "100", "--canny-high", "50"]);
-    assert!(stderr(&output).contains("--canny-low 100, --canny-high 50"), "{}", stderr(&output));
+    assert!(stderr(&output).contains("--canny-low 100, canny_high 50"), "{}", stderr(&output));
     let output = bodyschema(&["calibrate", "/nonexistent/set"]);
     assert!(stderr(&output).contains("'/nonexistent/set': no such file or folder"), "{}", stderr(&output));
 }

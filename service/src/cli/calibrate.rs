@@ -13,7 +13,7 @@ use bodyschema_model::{HandGeometry, HandView, JointOffsets, PartSet};
 use bodyschema_renderer::{AdapterChoice, Gpu};
 
 use super::recorded_set::{SetArgs, SetRobot, measured_positions, set_robot};
-use crate::overlay::OverlayWriter;
+use crate::overlay::{FramePictures, OverlayWriter};
 use crate::progress::Progress;
 use crate::recording::Recording;
 use crate::results::{
@@ -224,7 +224,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let mut calibrator =
         Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
     let mut overlay = match &args.overlay {
-        Some(dir) => Some(OverlayWriter::new(dir, args.overlay_every, gpu, &parts, &set.cameras, settings.edges)?),
+        Some(dir) => Some(OverlayWriter::new(dir, args.overlay_every, gpu, &parts, &set.cameras)?),
         None => None,
     };
     let start = std::time::Instant::now();
@@ -364,6 +364,8 @@ fn filter_frames(
         let images: Vec<_> =
             recording.manifest.cameras.iter().map(|camera| recording.image(frame, camera)).collect::<Result<_>>()?;
         let edges = calibrator.frame_edges(&images).with_context(|| format!("frame {}", frame.index))?;
+        // The overlay draws the edges the calibration scored against.
+        let pictured = overlay.as_deref().is_some_and(|o| o.wants(frame.index)).then(|| edges.edges.clone());
         let outcome = calibrator.observe(measured.clone(), edges)?;
         if !outcome.used {
             tracing::info!(
@@ -376,8 +378,9 @@ fn filter_frames(
         let published = calibrator.published_offsets().unwrap_or(&zero);
         let calibrated_q = with_offsets(&set.offsets, &measured, published)?;
         let (before, after) = (geometry.views(&measured)?, geometry.views(&calibrated_q)?);
-        if let Some(overlay) = overlay.as_deref_mut() {
-            overlay.write(recording, frame, parts, &measured, &calibrated_q, &before, &after)?;
+        if let (Some(overlay), Some(edges)) = (overlay.as_deref_mut(), &pictured) {
+            let pictures = FramePictures { index: frame.index, images: &images, edges };
+            overlay.write(pictures, parts, [&measured, &calibrated_q], [&before, &after])?;
         }
         let online = calibrator.online_estimate().map(|o| o.offsets.as_slice());
         history.push(frame_report(frame.index, &outcome, estimate, online, set, &geometry, [&before, &after]));

@@ -87,7 +87,7 @@ pub(super) fn measured_positions(loaded: &LoadedRobot, frame: &FrameRecord) -> R
         loaded
             .profile
             .encoders
-            .apply(port, values, &mut q)
+            .apply_measured(&loaded.robot, port, values, &mut q)
             .with_context(|| format!("frame {}: encoders", frame.index))?;
     }
     Ok(q)

@@ -22,6 +22,7 @@ use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
 use super::convert::{image, positions};
+use crate::image_decode::SizeLimits;
 use super::database::Database;
 use super::filter_settings::settings;
 use super::jobs::Jobs;
@@ -106,36 +107,75 @@ fn session_cameras(robot: &RobotEntry, names: &[String]) -> Result<Vec<Camera>, 
     names.iter().map(|n| robot.loaded.profile.camera(n).cloned().map_err(internal)).collect()
 }
 
+/// A frame as the server receives it: from a client (encoded images on the wire), or from
+/// a recorded set on its disk (images decoded already, so not encoded and decoded again).
+enum FrameIn {
+    Wire(pb::StreamRequest),
+    Recorded { session_id: String, timestamp_s: f64, encoders: pb::Encoders, images: Vec<(String, Image8)> },
+}
+
+/// Checks that every image names a session camera, once, and returns, for each session
+/// camera, the index of its image.
+fn image_order<'a>(cameras: &[Camera], named: impl Iterator<Item = &'a str> + Clone) -> Result<Vec<usize>, Status> {
+    let names: Vec<&str> = named.collect();
+    for (k, given) in names.iter().enumerate() {
+        let field = format!("frame.images[{k}].camera");
+        if !cameras.iter().any(|c| c.name == *given) {
+            let known: Vec<&str> = cameras.iter().map(|c| c.name.as_str()).collect();
+            let why = format!("'{}' is not a camera of this session ({})", clip(given), known.join(", "));
+            return Err(invalid(&field, why));
+        }
+        if names[..k].contains(given) {
+            return Err(invalid(&field, format!("'{given}' has an image already")));
+        }
+    }
+    cameras
+        .iter()
+        .map(|camera| {
+            names
+                .iter()
+                .position(|n| *n == camera.name)
+                .ok_or_else(|| invalid("frame.images", format!("no image for camera '{}'", camera.name)))
+        })
+        .collect()
+}
+
 /// A frame's joint positions and images, one per session camera, decoded and checked.
 fn decode_frame(
     robot: &RobotEntry,
     cameras: &[Camera],
-    frame: &pb::Frame,
+    frame: FrameIn,
     max_pixels: u64,
 ) -> Result<(Vec<f64>, Vec<Image8>), Status> {
-    let q = positions(&robot.loaded, frame.encoders.as_ref(), "frame.encoders")?;
-    for (k, given) in frame.images.iter().enumerate() {
-        let field = format!("frame.images[{k}].camera");
-        if !cameras.iter().any(|c| c.name == given.camera) {
-            let names: Vec<&str> = cameras.iter().map(|c| c.name.as_str()).collect();
-            let why = format!("'{}' is not a camera of this session ({})", clip(&given.camera), names.join(", "));
-            return Err(invalid(&field, why));
+    match frame {
+        FrameIn::Wire(request) => {
+            let frame = request.frame.unwrap_or_default();
+            let q = positions(&robot.loaded, frame.encoders.as_ref(), "frame.encoders")?;
+            let order = image_order(cameras, frame.images.iter().map(|i| i.camera.as_str()))?;
+            let images = cameras
+                .iter()
+                .zip(order)
+                .map(|(camera, k)| {
+                    image(frame.images[k].image.as_ref(), camera, max_pixels, &format!("frame.images[{k}].image"))
+                })
+                .collect::<Result<_, _>>()?;
+            Ok((q, images))
         }
-        if frame.images[..k].iter().any(|i| i.camera == given.camera) {
-            return Err(invalid(&field, format!("'{}' has an image already", given.camera)));
+        FrameIn::Recorded { encoders, mut images, .. } => {
+            let q = positions(&robot.loaded, Some(&encoders), "frame.encoders")?;
+            let order = image_order(cameras, images.iter().map(|(name, _)| name.as_str()))?;
+            let mut ordered = Vec::with_capacity(cameras.len());
+            for (camera, k) in cameras.iter().zip(order) {
+                let image = std::mem::replace(&mut images[k].1, Image8 { width: 0, height: 0, channels: 1, data: Vec::new() });
+                let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
+                SizeLimits::for_camera(max_pixels, w, h)
+                    .check(image.width, image.height)
+                    .map_err(|e| invalid(&format!("frame.images[{k}].image"), format!("{e:#} ('{}')", camera.name)))?;
+                ordered.push(image);
+            }
+            Ok((q, ordered))
         }
     }
-    let mut images = Vec::with_capacity(cameras.len());
-    for camera in cameras {
-        let (k, given) = frame
-            .images
-            .iter()
-            .enumerate()
-            .find(|(_, i)| i.camera == camera.name)
-            .ok_or_else(|| invalid("frame.images", format!("no image for camera '{}'", camera.name)))?;
-        images.push(image(given.image.as_ref(), camera, max_pixels, &format!("frame.images[{k}].image"))?);
-    }
-    Ok((q, images))
 }
 
 /// Goes back to the filter as last stored (or the prior) after a frame that could not be saved.
@@ -189,23 +229,30 @@ fn step(
 /// frame's place in the server's queue, held until its work ends.
 async fn observe(
     state: &Arc<CalibrationState>,
-    request: pb::StreamRequest,
+    frame: FrameIn,
     queued: OwnedSemaphorePermit,
 ) -> Result<pb::CalibrationEstimate, Status> {
-    let handle = find_session(&state.sessions, &request.session_id, "session_id")?;
+    let session_id = match &frame {
+        FrameIn::Wire(request) => request.session_id.as_str(),
+        FrameIn::Recorded { session_id, .. } => session_id.as_str(),
+    };
+    let handle = find_session(&state.sessions, session_id, "session_id")?;
     let in_session = handle.queue.clone().try_acquire_owned().map_err(|_| {
         Status::resource_exhausted(format!(
             "session_id: the session has {} frames waiting already (the server's --max-session-queue)",
             state.limits.max_session_queue
         ))
     })?;
-    let frame = request.frame.ok_or_else(|| invalid("frame", "missing"))?;
-    let timestamp = finite("frame.timestamp_s", frame.timestamp_s)?;
+    let timestamp = match &frame {
+        FrameIn::Wire(request) => request.frame.as_ref().ok_or_else(|| invalid("frame", "missing"))?.timestamp_s,
+        FrameIn::Recorded { timestamp_s, .. } => *timestamp_s,
+    };
+    let timestamp = finite("frame.timestamp_s", timestamp)?;
     let robot = state.robots.get(&handle.info.robot, "robot")?;
     let cameras = session_cameras(&robot, &handle.info.cameras)?;
     let max_pixels = state.limits.max_image_pixels;
     let decoded =
-        state.jobs.on_cpu("decoding the frame", move || decode_frame(&robot, &cameras, &frame, max_pixels)).await?;
+        state.jobs.on_cpu("decoding the frame", move || decode_frame(&robot, &cameras, frame, max_pixels)).await?;
     let mut session = handle.work.clone().lock_owned().await;
     let worker = state.clone();
     state
@@ -370,8 +417,9 @@ fn set_status(field: &str, error: &anyhow::Error) -> Status {
     }
 }
 
-/// Frame `k` of a recorded set as a client would stream it (raw images, encoder ports).
-fn replay_frame(recording: &Recording, k: usize) -> Result<pb::Frame, Status> {
+/// Frame `k` of a recorded set for session `session_id`: its encoder ports and its images,
+/// decoded as they are read.
+fn replay_frame(recording: &Recording, k: usize, session_id: String) -> Result<FrameIn, Status> {
     let record = &recording.frames[k];
     let ports = record
         .encoders
@@ -384,20 +432,12 @@ fn replay_frame(recording: &Recording, k: usize) -> Result<pb::Frame, Status> {
             let status = set_status(&format!("path (frame {})", record.index), &e);
             Status::data_loss(status.message())
         })?;
-        images.push(pb::CameraImage {
-            camera: camera.name.clone(),
-            image: Some(pb::Image {
-                encoding: pb::image::Encoding::Raw8 as i32,
-                width: image.width,
-                height: image.height,
-                channels: image.channels,
-                data: image.data,
-            }),
-        });
+        images.push((camera.name.clone(), image));
     }
-    Ok(pb::Frame {
+    Ok(FrameIn::Recorded {
+        session_id,
         timestamp_s: record.timestamp,
-        encoders: Some(pb::Encoders { ports, joints_deg: Default::default() }),
+        encoders: pb::Encoders { ports, joints_deg: Default::default() },
         images,
     })
 }
@@ -416,13 +456,13 @@ impl FrameSource {
     async fn next(
         &mut self,
         state: &Arc<CalibrationState>,
-    ) -> Option<Result<(OwnedSemaphorePermit, pb::StreamRequest), Status>> {
+    ) -> Option<Result<(OwnedSemaphorePermit, FrameIn), Status>> {
         let permit = match state.frame_queue.clone().acquire_owned().await {
             Ok(permit) => permit,
             Err(_) => return Some(Err(shutting_down())),
         };
         let request = match self {
-            FrameSource::Client(requests) => requests.next().await?,
+            FrameSource::Client(requests) => requests.next().await?.map(FrameIn::Wire),
             FrameSource::Set { recording, session_id, next } => {
                 let k = *next;
                 if k >= recording.frames.len() {
@@ -432,10 +472,7 @@ impl FrameSource {
                 let (recording, session_id) = (recording.clone(), session_id.clone());
                 state
                     .jobs
-                    .on_cpu("reading the set", move || {
-                        let frame = replay_frame(&recording, k)?;
-                        Ok(pb::StreamRequest { session_id, frame: Some(frame) })
-                    })
+                    .on_cpu("reading the set", move || replay_frame(&recording, k, session_id))
                     .await
             }
         };

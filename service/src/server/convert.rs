@@ -11,12 +11,9 @@ use super::status::{clip, finite, invalid};
 use crate::image_decode::{SizeLimits, decode_jpeg, decode_png, decode_raw8};
 use crate::loaded_robot::LoadedRobot;
 
-/// The largest joint value accepted (radians or metres), encoders and couplings applied: far
-/// beyond any joint's range, small enough that kinematics and their Jacobians stay finite.
-const MAX_JOINT_VALUE: f64 = 1e4;
-
 /// Joint positions from home, then the ports, then the named joints (degrees on the wire);
-/// every resulting joint value (couplings applied) must be finite and within ±10⁴.
+/// every resulting joint value (couplings applied) must be finite and within
+/// ±[`bodyschema_model::MAX_JOINT_VALUE`].
 pub(crate) fn positions(
     loaded: &LoadedRobot,
     encoders: Option<&pb::Encoders>,
@@ -27,23 +24,19 @@ pub(crate) fn positions(
     let Some(encoders) = encoders else { return Ok(q) };
     for (k, reading) in encoders.ports.iter().enumerate() {
         let what = format!("{field}.ports[{k}]");
-        loaded.profile.encoders.apply(&reading.port, &reading.values_deg, &mut q).map_err(|e| invalid(&what, e))?;
-        check_joints(loaded, &q, &what)?;
+        loaded
+            .profile
+            .encoders
+            .apply_measured(robot, &reading.port, &reading.values_deg, &mut q)
+            .map_err(|e| invalid(&what, e))?;
     }
     for (name, value) in &encoders.joints_deg {
         let what = format!("{field}.joints_deg[{}]", clip(name));
         let v = robot.variable_index(name).map_err(|e| invalid(&what, e))?;
         q[v] = finite(&what, *value)?.to_radians();
     }
-    check_joints(loaded, &q, field)?;
+    robot.check_joint_range(&q).map_err(|e| invalid(field, e))?;
     Ok(q)
-}
-
-/// Refuses joint positions that are not finite or beyond ±[`MAX_JOINT_VALUE`], naming the joint.
-fn check_joints(loaded: &LoadedRobot, q: &[f64], field: &str) -> Result<(), Status> {
-    let Some(v) = q.iter().position(|v| !(v.is_finite() && v.abs() <= MAX_JOINT_VALUE)) else { return Ok(()) };
-    let joint = loaded.robot.joints().iter().find(|j| j.variable == Some(v)).map_or("?", |j| j.name.as_str());
-    Err(invalid(field, format!("joint '{joint}' comes out at {} (not finite or beyond ±{MAX_JOINT_VALUE})", q[v])))
 }
 
 /// Decodes an image and checks it against the camera's size and the server's pixel limit,
