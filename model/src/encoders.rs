@@ -151,7 +151,13 @@ impl EncoderMap {
     /// [`EncoderMap::apply`], then every joint of `q` checked to be finite and within
     /// ±[`crate::MAX_JOINT_VALUE`]: how measured encoders become joint positions, for recorded
     /// sets and gRPC clients alike.
-    pub fn apply_measured(&self, robot: &Robot, port: &str, values_deg: &[f64], q: &mut [f64]) -> Result<(), ModelError> {
+    pub fn apply_measured(
+        &self,
+        robot: &Robot,
+        port: &str,
+        values_deg: &[f64],
+        q: &mut [f64],
+    ) -> Result<(), ModelError> {
         self.apply(port, values_deg, q)?;
         robot.check_joint_range(q)
     }

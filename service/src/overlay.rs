@@ -13,7 +13,6 @@ use bodyschema_model::{Camera, HandView, PartSet};
 use bodyschema_renderer::{BatchRenderer, Gpu, RendererOptions};
 use nalgebra::Point2;
 
-
 pub const BEFORE: [u8; 3] = [255, 64, 64];
 pub const AFTER: [u8; 3] = [64, 255, 96];
 pub const IMAGE_EDGES: [u8; 3] = [70, 140, 255];

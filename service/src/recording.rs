@@ -129,6 +129,7 @@ impl Recording {
         tracing::info!(
             frames = dump.frames.len(),
             unmatched = dump.unmatched,
+            repeated = dump.repeated,
             malformed = dump.malformed.len(),
             folders = ?dump.folders,
             "read a yarpdatadumper dump"

@@ -1,10 +1,13 @@
 //! Recorded sets in the iCub ecosystem's `yarpdatadumper` layout: one folder per port, each
 //! with `info.log` and `data.log`. Numeric ports (`head`, `rightArm`, `torso`) have lines
 //! `<count> <timestamp> <v1> <v2> …`; image ports have lines `<count> <timestamp> <file>`
-//! (optionally followed by a tag such as `[rgb]`) with PPM/PGM or PNG files in the port's
-//! folder. Frames pair each left image with the nearest right image and the nearest sample
-//! of every encoder port, within a tolerance; what cannot be paired is skipped and counted,
-//! and malformed lines are skipped and reported, not fatal.
+//! (with tags such as `[rgb]` or a type such as `Image:ppm` or `Image:png` before or after
+//! the file) with PPM/PGM or PNG files in the port's folder. The packet count may be `-1`
+//! (writers that do not count). Frames pair each left image with the nearest right image and
+//! the nearest sample of every encoder port, within a tolerance; a frame whose pictures are
+//! the same as the frame before (a simulator re-sending its last picture while the arm stands
+//! still) is one frame, not many; what cannot be paired is skipped and counted, and
+//! malformed lines are skipped and reported, not fatal.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -113,7 +116,7 @@ fn read_port(folder: &Path, files: &SetFiles) -> Result<(Vec<Entry>, Vec<String>
             malformed.push(bad("fewer than three fields (count, timestamp, data)"));
             continue;
         }
-        if tokens[0].parse::<u64>().is_err() {
+        if tokens[0].parse::<i64>().is_err() {
             malformed.push(bad("the first field is not a packet count"));
             continue;
         }
@@ -146,6 +149,8 @@ pub struct YarpDump {
     pub frames: Vec<FrameRecord>,
     /// Left images without a right image or an encoder sample within the tolerance.
     pub unmatched: usize,
+    /// Frames dropped because both their pictures were the frame before's, byte for byte.
+    pub repeated: usize,
     /// Lines skipped as malformed (file:line: why).
     pub malformed: Vec<String>,
     /// The folders used: camera or port name → folder.
@@ -240,9 +245,10 @@ pub fn read_dump(
         }
     }
     malformed.extend(rejected);
-    let image_file = |folder: &str, entry: &Entry| format!("{folder}/{}", entry.tokens[0]);
+    let image_file = |folder: &str, entry: &Entry| format!("{folder}/{}", image_token(&entry.tokens));
     let mut frames = Vec::new();
     let mut unmatched = 0;
+    let (mut repeated, mut last_pictures) = (0, None);
     for l in &lefts {
         let Some(r) = nearest(&rights, l.timestamp, layout.tolerance_s) else {
             unmatched += 1;
@@ -258,17 +264,48 @@ pub fn read_dump(
             unmatched += 1;
             continue;
         }
+        let (left_file, right_file) = (image_file(&left, l), image_file(&right, r));
+        let pictures = Some([picture_digest(dir, &left_file, files), picture_digest(dir, &right_file, files)]);
+        // A file that cannot be read is not a repeat: reading the frame says what is wrong.
+        if pictures.is_some_and(|p| p.iter().all(Option::is_some)) && pictures == last_pictures {
+            repeated += 1;
+            continue;
+        }
+        last_pictures = pictures;
         frames.push(FrameRecord {
             index: frames.len(),
             timestamp: l.timestamp,
             encoders: values,
-            images: BTreeMap::from([
-                (cameras[0].to_owned(), image_file(&left, l)),
-                (cameras[1].to_owned(), image_file(&right, r)),
-            ]),
+            images: BTreeMap::from([(cameras[0].to_owned(), left_file), (cameras[1].to_owned(), right_file)]),
         });
     }
-    Ok(YarpDump { frames, unmatched, malformed, folders })
+    Ok(YarpDump { frames, unmatched, repeated, malformed, folders })
+}
+
+/// The file of an image port's line: the first field named like an image file (`.ppm`,
+/// `.pgm`, `.png`), so that type tags before or after it (`[rgb]`, `Image:ppm`) are passed
+/// over; the first field when none is.
+fn image_token(tokens: &[String]) -> &str {
+    let is_image = |t: &&String| {
+        let lower = t.to_ascii_lowercase();
+        [".ppm", ".pgm", ".png"].iter().any(|e| lower.ends_with(e)) && !lower.starts_with('[')
+    };
+    tokens.iter().find(is_image).or(tokens.first()).map_or("", String::as_str)
+}
+
+/// The length and a digest of a picture file's bytes (`None` when it cannot be read), to tell
+/// a re-sent picture from a new one.
+fn picture_digest(dir: &Path, file: &str, files: &SetFiles) -> Option<(u64, u64)> {
+    use std::hash::Hasher as _;
+    use std::io::Read as _;
+    let path = SetFiles::join(dir, file).ok()?;
+    let (mut opened, _) = files.open(&path, u64::MAX).ok()?;
+    let mut bytes = Vec::new();
+    opened.read_to_end(&mut bytes).ok()?;
+    // SipHash with fixed keys: the same bytes give the same digest in every run.
+    let mut hasher = std::hash::DefaultHasher::new();
+    hasher.write(&bytes);
+    Some((bytes.len() as u64, hasher.finish()))
 }
 
 /// A binary PPM (P6, RGB) or PGM (P5, gray), 8-bit, as yarpdatadumper writes them, of at
@@ -360,5 +397,43 @@ mod tests {
             error.contains("not a binary PPM") && !error.contains("P3"),
             "the file's bytes are not echoed: {error}"
         );
+    }
+
+    #[test]
+    fn counts_of_minus_one_type_tags_and_re_sent_pictures_read_as_other_tools_write_them() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path();
+        let (mut left, mut right, mut head, mut arm) = (String::new(), String::new(), String::new(), String::new());
+        // Six pictures per camera, sent as a simulator does: 0 and 1 twice each (the arm still),
+        // then 2; the lines carry a count of -1 and a type tag before or after the file.
+        for (k, picture) in [0u8, 0, 1, 1, 1, 2].iter().enumerate() {
+            let t = 10.0 + k as f64 * 0.1;
+            left += &format!("-1 {t:.3} Image:ppm {k:08}.ppm\n");
+            right += &format!("-1 {t:.3} {k:08}.ppm [Image:ppm]\n");
+            for side in ["left", "right"] {
+                std::fs::create_dir_all(d.join(side)).expect("dir");
+                ppm(&d.join(format!("{side}/{k:08}.ppm")), 4, 3, 40 * picture);
+            }
+            head += &format!("-1 {t:.3} -25.0 0.0 -20.0 -10.0 0.0 5.0\n");
+            arm += &format!("-1 {t:.3} {}\n", vec!["1.0"; 16].join(" "));
+        }
+        write(&d.join("left/data.log"), &left);
+        write(&d.join("right/data.log"), &right);
+        write(&d.join("head/data.log"), &head);
+        write(&d.join("rightArm/data.log"), &arm);
+        let files = SetFiles::anywhere();
+        let ports = BTreeMap::from([("head".to_owned(), 6), ("right_arm".to_owned(), 16)]);
+        let required = ["head".to_owned(), "right_arm".to_owned()];
+        let dump = read_dump(d, &YarpLayout::default(), &ports, &required, ["left", "right"], &files).expect("dump");
+        assert!(dump.malformed.is_empty(), "a count of -1 is a count: {:?}", dump.malformed);
+        assert_eq!(dump.frames.len(), 3, "one frame per distinct picture");
+        assert_eq!(dump.repeated, 3);
+        let files_of = |f: &FrameRecord| (f.images["left"].clone(), f.images["right"].clone());
+        assert_eq!(files_of(&dump.frames[0]), ("left/00000000.ppm".into(), "right/00000000.ppm".into()));
+        assert_eq!(files_of(&dump.frames[1]), ("left/00000002.ppm".into(), "right/00000002.ppm".into()));
+        assert_eq!(files_of(&dump.frames[2]), ("left/00000005.ppm".into(), "right/00000005.ppm".into()));
+        assert_eq!(dump.frames.iter().map(|f| f.index).collect::<Vec<_>>(), [0, 1, 2]);
+        assert_eq!(image_token(&["[rgb]".into(), "a.PNG".into()]), "a.PNG");
+        assert_eq!(image_token(&["frame".into()]), "frame", "no image name: the first field, as before");
     }
 }

@@ -22,7 +22,6 @@ use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
 use super::convert::{image, positions};
-use crate::image_decode::SizeLimits;
 use super::database::Database;
 use super::filter_settings::settings;
 use super::jobs::Jobs;
@@ -32,6 +31,7 @@ use super::robots::{RobotEntry, Robots};
 use super::sessions::{Published, Session, SessionHandle, SessionTable, find_session};
 use super::status::{clip, finite, internal, invalid, lock, shutting_down};
 use super::store::{self, SessionProgress};
+use crate::image_decode::SizeLimits;
 use crate::recording::{Recording, SetFormat};
 use crate::set_files::SetFiles;
 
@@ -166,7 +166,8 @@ fn decode_frame(
             let order = image_order(cameras, images.iter().map(|(name, _)| name.as_str()))?;
             let mut ordered = Vec::with_capacity(cameras.len());
             for (camera, k) in cameras.iter().zip(order) {
-                let image = std::mem::replace(&mut images[k].1, Image8 { width: 0, height: 0, channels: 1, data: Vec::new() });
+                let image =
+                    std::mem::replace(&mut images[k].1, Image8 { width: 0, height: 0, channels: 1, data: Vec::new() });
                 let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
                 SizeLimits::for_camera(max_pixels, w, h)
                     .check(image.width, image.height)
@@ -453,10 +454,7 @@ enum FrameSource {
 impl FrameSource {
     /// The next request: its place in the server's frame queue is taken first, so a client
     /// is read from only when the server can hold its frame.
-    async fn next(
-        &mut self,
-        state: &Arc<CalibrationState>,
-    ) -> Option<Result<(OwnedSemaphorePermit, FrameIn), Status>> {
+    async fn next(&mut self, state: &Arc<CalibrationState>) -> Option<Result<(OwnedSemaphorePermit, FrameIn), Status>> {
         let permit = match state.frame_queue.clone().acquire_owned().await {
             Ok(permit) => permit,
             Err(_) => return Some(Err(shutting_down())),
@@ -470,10 +468,7 @@ impl FrameSource {
                 }
                 *next += 1;
                 let (recording, session_id) = (recording.clone(), session_id.clone());
-                state
-                    .jobs
-                    .on_cpu("reading the set", move || replay_frame(&recording, k, session_id))
-                    .await
+                state.jobs.on_cpu("reading the set", move || replay_frame(&recording, k, session_id)).await
             }
         };
         Some(request.map(|r| (permit, r)))
