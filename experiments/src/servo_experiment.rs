@@ -309,8 +309,10 @@ pub fn run(
         calibrator_settings.with_scoring_budget(profile.scoring_triangles(), profile.filter_triangles),
     )?;
     warm_up(robot, profile, &pose, &world, &mut cameras, &mut calibrator, s, progress)?;
-    // The servo uses the estimate as the calibrator publishes it after each frame.
-    let mut beta = calibrator.published_offsets().map_or(vec![0.0; joints.len()], <[f64]>::to_vec);
+    // The servo uses the offsets the calibrator publishes after each frame: the estimate once
+    // the validation gate passed it, the prior (zeros) before.
+    let in_force = calibrator.published().offsets;
+    let mut beta = if in_force.is_empty() { vec![0.0; joints.len()] } else { in_force };
     let mut closed_loop = Vec::new();
     let mut trace = Vec::new();
     // β̂ as the servo sees it follows the calibrator's at most this fast, so a new estimate
@@ -399,8 +401,9 @@ impl ClosedLoopReach<'_> {
             self.calibrator.observe(measured.clone(), frame)?;
             progress(1);
             steps += 1;
-            if let Some(published) = self.calibrator.published_offsets() {
-                self.beta.copy_from_slice(published);
+            let in_force = self.calibrator.published().offsets;
+            if in_force.len() == self.beta.len() {
+                self.beta.copy_from_slice(&in_force);
             }
             for (b_servo, b) in self.beta_servo.iter_mut().zip(self.beta.iter()) {
                 *b_servo += (b - *b_servo).clamp(-max_beta_step, max_beta_step);

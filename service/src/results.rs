@@ -35,8 +35,18 @@ pub struct CalibrationResult {
     pub version: u32,
     /// The calibrated joints, in the filter's order.
     pub joints: Vec<String>,
-    /// The result: which estimate it is says `estimate`.
+    /// The offsets in force: the estimate (which one says `estimate`) when `state` is
+    /// "converged", else the prior (zero offsets).
     pub offsets_deg: DegreesByJoint,
+    /// "converged" (the estimate beat the prior on frames it was not fitted to, beyond the
+    /// noise) or "not_converged" (the prior stays in force; `reason` says why).
+    #[serde(default = "converged")]
+    pub state: String,
+    #[serde(default)]
+    pub reason: Option<String>,
+    /// The validation gate's evidence.
+    #[serde(default)]
+    pub validation: ValidationReport,
     /// What `offsets_deg` is: "online" (the online refinement's last estimate), "offline"
     /// (after the offline search and refinement) or "filter" (the filter's alone).
     pub estimate: String,
@@ -70,12 +80,31 @@ pub struct CalibrationResult {
     pub history: Vec<FrameReport>,
 }
 
+fn converged() -> String {
+    "converged".into()
+}
+
+/// The validation gate's evidence: validated frames, and the mean of prior d̄ − estimate d̄
+/// over them with its standard error (pixels).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ValidationReport {
+    pub frames: usize,
+    pub gain_px: f64,
+    pub noise_px: f64,
+}
+
 /// The estimate a calibration published after its last frame (before any offline pass).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PublishedReport {
     /// "online" or "filter".
     pub kind: String,
+    /// "converged" or "not_converged", and why not.
+    pub state: String,
+    pub reason: Option<String>,
+    /// In force: the estimate when converged, else the prior (zero offsets).
     pub offsets_deg: DegreesByJoint,
+    /// The estimate, in force or not.
+    pub candidate_offsets_deg: DegreesByJoint,
     /// Each offset's spread: the refinement's search spread or the particle cloud's.
     pub std_deg: DegreesByJoint,
     pub chamfer_px: f64,

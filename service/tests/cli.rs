@@ -606,3 +606,55 @@ fn reach_strategy_chooses_as_the_oracle_does_and_holds_a_boundary_target() {
         assert_eq!((picture.width, picture.height), (900, 540));
     }
 }
+
+/// Runs `calibrate` on `set` with a small filter, returning the exit status and the result.
+fn calibrate_small(set: &std::path::Path, out: &std::path::Path, strict: bool) -> (bool, serde_json::Value) {
+    let (set, out) = (set.to_str().expect("utf-8"), out.to_str().expect("utf-8"));
+    let mut args = vec!["calibrate", set, "--out", out, "--particles", "60", "--kept-frames", "16"];
+    if strict {
+        args.push("--strict");
+    }
+    let output = bodyschema(&args);
+    let result = serde_json::from_str(&std::fs::read_to_string(out).expect("the result is written")).expect("JSON");
+    (output.status.success(), result)
+}
+
+#[test]
+fn the_validation_gate_keeps_the_prior_where_there_is_nothing_to_calibrate_and_publishes_a_real_fit() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let simulate = |name: &str, offsets: &[&str]| {
+        let set = dir.path().join(name);
+        let mut args = vec!["simulate", "--out", set.to_str().expect("utf-8"), "--frames", "16", "--seed", "2"];
+        args.extend_from_slice(offsets);
+        assert!(bodyschema(&args).status.success());
+        set
+    };
+    // Built to be ambiguous: the true offsets are zero, so the prior is the truth and no
+    // estimate can beat it on the frames it was not fitted to.
+    let zeros = "r_shoulder_pitch=0,r_shoulder_roll=0,r_shoulder_yaw=0,r_elbow=0,r_wrist_prosup=0,r_wrist_pitch=0,r_wrist_yaw=0";
+    let nothing = simulate("zero", &["--offsets", zeros]);
+    let (ok, result) = calibrate_small(&nothing, &dir.path().join("zero.json"), false);
+    assert!(ok, "without --strict a kept prior is no failure");
+    assert_eq!(result["state"], "not_converged", "{}", result["reason"]);
+    assert!(result["reason"].as_str().is_some_and(|r| !r.is_empty()));
+    let in_force = result["offsets_deg"].as_object().expect("offsets");
+    assert!(in_force.values().all(|v| v.as_f64() == Some(0.0)), "the prior stays in force: {in_force:?}");
+    assert!(
+        result["online_offsets_deg"].as_object().expect("candidate").values().any(|v| v.as_f64() != Some(0.0)),
+        "the estimate itself is still reported"
+    );
+    let (ok, _) = calibrate_small(&nothing, &dir.path().join("zero-strict.json"), true);
+    assert!(!ok, "--strict fails when the prior stays in force");
+
+    // The bundled robot's default offsets (up to 20°): the estimate beats the prior clearly.
+    let offsets = simulate("offsets", &[]);
+    let (ok, result) = calibrate_small(&offsets, &dir.path().join("offsets.json"), true);
+    assert!(ok, "converged: --strict passes");
+    assert_eq!(result["state"], "converged");
+    assert!(result["reason"].is_null());
+    assert!(
+        result["validation"]["gain_px"].as_f64().expect("gain")
+            > 2.0 * result["validation"]["noise_px"].as_f64().expect("noise")
+    );
+    assert_eq!(result["offsets_deg"], result["online_offsets_deg"], "the estimate is in force");
+}

@@ -143,7 +143,7 @@ class GrpcTest(unittest.TestCase):
         self.assertEqual([o.joint for o in last.offsets], cli["joints"])
         for offset in last.offsets:
             self.assertEqual(offset.offset_deg, published["offsets_deg"][offset.joint], offset.joint)
-            self.assertEqual(offset.offset_deg, cli["online_offsets_deg"][offset.joint], offset.joint)
+            self.assertEqual(offset.offset_deg, cli["offsets_deg"][offset.joint], offset.joint)
             self.assertEqual(offset.std_deg, published["std_deg"][offset.joint], offset.joint)
         for offset in last.filter_offsets:
             self.assertEqual(offset.offset_deg, cli["filter_offsets_deg"][offset.joint], offset.joint)
@@ -151,13 +151,19 @@ class GrpcTest(unittest.TestCase):
         self.assertEqual(last.chamfer_px, published["chamfer_px"])
         self.assertEqual(last.confidence, published["confidence"])
         self.assertEqual(last.refine_generations, published["refine_generations"])
+        state = pb.CALIBRATION_STATE_CONVERGED if published["state"] == "converged" else pb.CALIBRATION_STATE_NOT_CONVERGED
+        self.assertEqual((last.state, last.reason), (state, published["reason"] or ""))
+        self.assertEqual(cli["state"], published["state"])
+        for offset in last.candidate_offsets:
+            self.assertEqual(offset.offset_deg, published["candidate_offsets_deg"][offset.joint], offset.joint)
+            self.assertEqual(offset.offset_deg, cli["online_offsets_deg"][offset.joint], offset.joint)
 
         # The server reads the same set from its own disk (under --sets-dir): the same estimate again.
         replayed = self.new_session()
         answers = list(self.stubs.calibration.Replay(pb.ReplayRequest(session_id=replayed.session_id,
                                                                       path="set")))
         self.assertEqual(len(answers), len(self.records))
-        self.assertEqual(list(answers[-1].offsets), list(last.offsets))
+        self.assertEqual(list(answers[-1].candidate_offsets), list(last.candidate_offsets))
         self.expect(grpc.StatusCode.NOT_FOUND, "path", self.stubs.calibration.Replay,
                     pb.ReplayRequest(session_id=replayed.session_id, path="no/such/set"))
         self.expect(grpc.StatusCode.INVALID_ARGUMENT, "path", self.stubs.calibration.Replay,
@@ -183,7 +189,15 @@ class GrpcTest(unittest.TestCase):
         self.assertEqual(hand.camera, "left")
         self.assertEqual(hand.raw, raw_only.raw)
         self.assertEqual(len(hand.offsets), 7)
-        self.assertNotEqual(hand.raw, hand.calibrated, "the estimate moves the hand")
+        estimate = self.stubs.calibration.GetEstimate(pb.SessionRef(session_id=session_id))
+        # Six frames are too few to validate the estimate against the prior: the prior (zero
+        # offsets) stays in force, for HandPose and Servo too, and the estimate says why.
+        self.assertEqual(estimate.state, pb.CALIBRATION_STATE_NOT_CONVERGED)
+        self.assertIn("too few frames", estimate.reason)
+        self.assertTrue(all(o.offset_deg == 0.0 for o in estimate.offsets))
+        self.assertTrue(any(o.offset_deg != 0.0 for o in estimate.candidate_offsets))
+        self.assertTrue(all(o.offset_deg == 0.0 for o in hand.offsets))
+        self.assertEqual(hand.raw, hand.calibrated, "the prior stays in force")
         self.assertEqual(len(hand.fingertips), 6, "three fingertips in each of two cameras")
         self.assertGreater(hand.calibrated.z_m, 0.1, "the hand is in front of the eye")
 
@@ -567,7 +581,7 @@ class GrpcTest(unittest.TestCase):
         by_seed = {}
         for seed, answers in results.values():
             self.assertEqual([a.frames for a in answers], [1, 2])
-            offsets = [(o.joint, o.offset_deg) for o in answers[-1].offsets]
+            offsets = [(o.joint, o.offset_deg) for o in answers[-1].candidate_offsets]
             by_seed.setdefault(seed, []).append(offsets)
         # The same seed and frames give the same estimate however the sessions interleave.
         for seed, runs in by_seed.items():

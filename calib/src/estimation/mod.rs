@@ -14,6 +14,7 @@ mod published;
 mod refine;
 #[cfg(test)]
 mod test_scenes;
+mod validation;
 mod window;
 
 pub use bodyschema_renderer::{ChamferSum, DistanceImage};
@@ -30,4 +31,5 @@ pub use options::{CalibrationOptions, OptionError};
 pub use particle_scoring::ParticleScoring;
 pub use published::{PublishedEstimate, PublishedKind};
 pub use refine::{RefineConfig, Refined, refine};
+pub use validation::{CalibrationState, ValidatedFrame, Validation, ValidationConfig, Verdict};
 pub use window::{FrameWindow, WindowFrame};

@@ -3,7 +3,7 @@
 //! at fault, made into the [`CalibratorSettings`] the calibrator runs with. The CLI and the
 //! server only say how they name each setting (a flag, a field).
 
-use super::{CalibratorSettings, FilterConfig, OnlineConfig};
+use super::{CalibratorSettings, FilterConfig, OnlineConfig, ValidationConfig};
 use crate::vision::EdgeOptions;
 
 /// The settings of a calibration, in the units a user gives them (degrees, pixels, counts).
@@ -192,6 +192,7 @@ impl CalibrationOptions {
                 wide_downscale: self.online_wide_downscale,
                 ..OnlineConfig::default()
             },
+            validation: ValidationConfig::default(),
         })
     }
 }

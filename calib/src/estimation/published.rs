@@ -1,7 +1,7 @@
 //! The estimate a calibration publishes after each frame — the one the CLI writes, a gRPC
 //! session answers with and stores, servoing corrects the arm with — assembled in one place.
 
-use super::{Calibrator, Estimate};
+use super::{CalibrationState, Calibrator, Estimate, Verdict};
 
 /// Which estimator the published offsets come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -27,8 +27,14 @@ impl PublishedKind {
 pub struct PublishedEstimate {
     /// Which estimator the offsets come from.
     pub kind: PublishedKind,
-    /// The offsets (radians), one per calibrated joint; empty before the first used frame.
+    /// The offsets in force (radians), one per calibrated joint: the estimate once the
+    /// validation gate passed it (`verdict.state` converged), else the prior (zero offsets);
+    /// empty before the first used frame.
     pub offsets: Vec<f64>,
+    /// The calibration's estimate, whether in force or not.
+    pub candidate: Vec<f64>,
+    /// The validation gate's verdict on `candidate`.
+    pub verdict: Verdict,
     /// Each offset's spread (radians): the refinement's search spread or the particle cloud's.
     pub std: Vec<f64>,
     /// d̄ of the estimate (pixels): over the frames the refinement's last generation scored,
@@ -44,7 +50,7 @@ pub struct PublishedEstimate {
 
 impl Calibrator {
     /// The estimate this calibration publishes now: the online refinement's once it has run,
-    /// the filter's before.
+    /// the filter's before, in force once the validation gate passed it.
     pub fn published(&self) -> PublishedEstimate {
         let filter = self.estimate().cloned();
         let online = self.online_estimate();
@@ -53,9 +59,16 @@ impl Calibrator {
             (None, Some(f)) => (PublishedKind::Filter, f.offsets.clone(), f.std.clone(), f.chamfer_px),
             (None, None) => (PublishedKind::Filter, Vec::new(), Vec::new(), 0.0),
         };
+        let verdict = self.verdict();
+        let in_force = match verdict.state {
+            CalibrationState::Converged => offsets.clone(),
+            CalibrationState::NotConverged => vec![0.0; offsets.len()],
+        };
         PublishedEstimate {
             kind,
-            offsets,
+            offsets: in_force,
+            candidate: offsets,
+            verdict,
             std,
             chamfer_px,
             confidence: filter.as_ref().map_or(0.0, |f| f.confidence),

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use bodyschema_calib::estimation::{
-    CalibrationOptions, Calibrator, CalibratorSettings, Estimate, RefineConfig, Refined, WideSearch,
+    CalibrationOptions, CalibrationState, Calibrator, CalibratorSettings, Estimate, RefineConfig, Refined, WideSearch,
 };
 use bodyschema_model::{HandGeometry, HandView, JointOffsets, PartSet};
 use bodyschema_renderer::{AdapterChoice, Gpu};
@@ -18,7 +18,7 @@ use crate::progress::Progress;
 use crate::recording::Recording;
 use crate::results::{
     CalibrationResult, CalibrationSettingsReport, DegreesByJoint, FingertipsPx, FrameReport, HandInCamera,
-    OnlineReport, PublishedReport, RefineReport, SearchReport, TipPixels,
+    OnlineReport, PublishedReport, RefineReport, SearchReport, TipPixels, ValidationReport,
 };
 use crate::robot_args::RobotArgs;
 
@@ -126,6 +126,10 @@ pub struct CalibrateArgs {
     /// the scoring budget divided by --filter-downscale]
     #[arg(long, value_name = "N")]
     filter_triangles: Option<usize>,
+    /// Fail (exit status 1, after writing the result) when the estimate did not pass the
+    /// validation gate and the prior stays in force
+    #[arg(long)]
+    strict: bool,
     /// Frames scored together: the newest and the last ones the hand was seen in
     #[arg(long, default_value_t = CalibrationOptions::default().window)]
     window: usize,
@@ -233,12 +237,23 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let estimate = calibrator.estimate().context("no frame showed the hand: nothing was estimated")?.clone();
     let online = calibrator.online_estimate().cloned();
     let now = calibrator.published();
-    let published = now.offsets.clone();
+    let candidate = now.candidate.clone();
     let offline = if args.offline { Some(offline_pass(&mut calibrator, &args)?) } else { None };
     let refined = offline.as_ref().and_then(|o| o.refined.as_ref());
-    let offsets = refined.map_or(&published, |p| &p.offsets);
+    let best = refined.map_or(&candidate, |p| &p.offsets);
     let kind = if refined.is_some() { "offline" } else { now.kind.name() };
-    print_summary(&calibrator, &estimate, offsets, kind, seconds_per_frame);
+    // The gate judged the run's estimates on frames they were not fitted to; the offline
+    // pass refines the same basin, so it is in force exactly when they are.
+    let converged = now.verdict.state == CalibrationState::Converged;
+    let offsets = if converged { best.clone() } else { vec![0.0; best.len()] };
+    print_summary(&calibrator, &estimate, best, kind, seconds_per_frame);
+    match &now.verdict.reason {
+        None => println!("converged: the estimate is in force"),
+        Some(reason) => {
+            tracing::warn!("not converged, the prior (zero offsets) stays in force: {reason}");
+            println!("not converged, the prior (zero offsets) stays in force: {reason}");
+        }
+    }
     let names = set.offsets.names();
     let by_joint = |values: &[f64]| -> DegreesByJoint {
         names.iter().cloned().zip(values.iter().map(|v| v.to_degrees())).collect()
@@ -248,13 +263,23 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         format,
         version,
         joints: names.to_vec(),
-        offsets_deg: by_joint(offsets),
+        offsets_deg: by_joint(&offsets),
+        state: now.verdict.state.name().to_owned(),
+        reason: now.verdict.reason.clone(),
+        validation: ValidationReport {
+            frames: now.verdict.frames,
+            gain_px: now.verdict.gain_px,
+            noise_px: now.verdict.noise_px,
+        },
         estimate: kind.to_owned(),
-        online_offsets_deg: by_joint(&published),
+        online_offsets_deg: by_joint(&candidate),
         filter_offsets_deg: by_joint(&estimate.offsets),
         published: Some(PublishedReport {
             kind: now.kind.name().to_owned(),
+            state: now.verdict.state.name().to_owned(),
+            reason: now.verdict.reason.clone(),
             offsets_deg: by_joint(&now.offsets),
+            candidate_offsets_deg: by_joint(&now.candidate),
             std_deg: by_joint(&now.std),
             chamfer_px: now.chamfer_px,
             confidence: now.confidence,
@@ -283,7 +308,15 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         seconds_total: command_started.elapsed().as_secs_f64(),
         history,
     };
-    crate::results::write_json(&args.out, &result)
+    crate::results::write_json(&args.out, &result)?;
+    if args.strict && !converged {
+        anyhow::bail!(
+            "--strict: not converged ({}); {} holds the prior",
+            now.verdict.reason.as_deref().unwrap_or(""),
+            args.out.display()
+        );
+    }
+    Ok(())
 }
 
 /// The calibrator's settings from the flags, checked with errors that name the flags.

@@ -10,7 +10,9 @@
 use std::pin::Pin;
 use std::sync::{Arc, Mutex};
 
-use bodyschema_calib::estimation::{Calibrator, CalibratorRenderers, CalibratorSettings, PublishedKind};
+use bodyschema_calib::estimation::{
+    CalibrationState, Calibrator, CalibratorRenderers, CalibratorSettings, PublishedKind,
+};
 use bodyschema_calib::vision::Image8;
 use bodyschema_model::{Camera, JointOffsets, PartSet};
 use bodyschema_proto::v1 as pb;
@@ -37,13 +39,13 @@ use crate::set_files::SetFiles;
 
 #[derive(Debug, Clone)]
 pub(crate) struct CalibrationService {
-    pub(crate) state: Arc<CalibrationState>,
+    pub(crate) state: Arc<CalibrationServiceState>,
 }
 
 /// What the calibration sessions need: the robots, the sessions and the database they share
 /// with the other services, the renderers and the recorded sets they alone use.
 #[derive(Debug)]
-pub(crate) struct CalibrationState {
+pub(crate) struct CalibrationServiceState {
     pub(crate) robots: Arc<Robots>,
     pub(crate) sessions: Arc<Mutex<SessionTable>>,
     pub(crate) jobs: Arc<Jobs>,
@@ -98,6 +100,15 @@ fn published(id: &str, session: &Session) -> Published {
         kind: kind as i32,
         filter_offsets: now.filter.as_ref().map(|f| joint_offsets(&f.offsets, &f.std)).unwrap_or_default(),
         refine_generations: now.refine_generations as u64,
+        state: match now.verdict.state {
+            CalibrationState::Converged => pb::CalibrationState::Converged,
+            CalibrationState::NotConverged => pb::CalibrationState::NotConverged,
+        } as i32,
+        reason: now.verdict.reason.clone().unwrap_or_default(),
+        candidate_offsets: joint_offsets(&now.candidate, &now.std),
+        validation_frames: now.verdict.frames as u64,
+        validation_gain_px: now.verdict.gain_px,
+        validation_noise_px: now.verdict.noise_px,
     };
     Published { estimate: message, offsets: now.offsets }
 }
@@ -194,7 +205,7 @@ fn roll_back(session: &mut Session, before: (bool, f64)) {
 /// The filter step and the save of one decoded frame; on any failure the session goes back
 /// to where it was.
 fn step(
-    state: &CalibrationState,
+    state: &CalibrationServiceState,
     handle: &SessionHandle,
     session: &mut Session,
     (q, images): (Vec<f64>, Vec<Image8>),
@@ -229,7 +240,7 @@ fn step(
 /// One frame of a stream: checked and decoded, then scored on the GPU in turn. `queued` is the
 /// frame's place in the server's queue, held until its work ends.
 async fn observe(
-    state: &Arc<CalibrationState>,
+    state: &Arc<CalibrationServiceState>,
     frame: FrameIn,
     queued: OwnedSemaphorePermit,
 ) -> Result<pb::CalibrationEstimate, Status> {
@@ -269,7 +280,7 @@ async fn observe(
 /// cameras and filter settings resolved, so a restart rebuilds the same session), going on
 /// from `progress` when it is resumed.
 pub(crate) async fn open_session(
-    state: &Arc<CalibrationState>,
+    state: &Arc<CalibrationServiceState>,
     request: &pb::CreateSessionRequest,
     id: String,
     progress: Option<SessionProgress>,
@@ -361,7 +372,7 @@ fn resumed(mut calibrator: Calibrator, progress: Option<SessionProgress>) -> Res
 
 /// The renderers for `key`, shared when there are some, else made within the renderer budget.
 fn shared_renderers(
-    state: &CalibrationState,
+    state: &CalibrationServiceState,
     key: RendererKey,
     parts: &PartSet,
     cameras: &[Camera],
@@ -383,7 +394,7 @@ fn shared_renderers(
 /// Saves the session's calibrator state and counters, and `published` when it is an
 /// estimate; returns the snapshot as stored.
 fn record(
-    state: &CalibrationState,
+    state: &CalibrationServiceState,
     info: &pb::Session,
     session: &Session,
     published: Option<&pb::CalibrationEstimate>,
@@ -454,7 +465,10 @@ enum FrameSource {
 impl FrameSource {
     /// The next request: its place in the server's frame queue is taken first, so a client
     /// is read from only when the server can hold its frame.
-    async fn next(&mut self, state: &Arc<CalibrationState>) -> Option<Result<(OwnedSemaphorePermit, FrameIn), Status>> {
+    async fn next(
+        &mut self,
+        state: &Arc<CalibrationServiceState>,
+    ) -> Option<Result<(OwnedSemaphorePermit, FrameIn), Status>> {
         let permit = match state.frame_queue.clone().acquire_owned().await {
             Ok(permit) => permit,
             Err(_) => return Some(Err(shutting_down())),
@@ -480,7 +494,7 @@ type EstimateStream = Pin<Box<dyn Stream<Item = Result<pb::CalibrationEstimate, 
 /// One estimate per request, in order, until the requests end or one fails: gRPC has one
 /// status per call, so an error ends the call (the session stays as it was). When the server
 /// shuts down, a stream waiting for its next request ends with UNAVAILABLE.
-fn answer_each(state: Arc<CalibrationState>, mut source: FrameSource) -> EstimateStream {
+fn answer_each(state: Arc<CalibrationServiceState>, mut source: FrameSource) -> EstimateStream {
     let (sender, receiver) = tokio::sync::mpsc::channel(1);
     tokio::spawn(async move {
         let mut shutdown = state.jobs.shutdown.clone();

@@ -15,7 +15,7 @@ use bodyschema_model::HandGeometry;
 use bodyschema_proto::v1 as pb;
 use prost::Message;
 
-use super::calibration::CalibrationState;
+use super::calibration::CalibrationServiceState;
 use super::robots::{ArmEntry, ArmLearning, ArmReach, RobotEntry};
 use super::status::lock;
 use super::store::{Store, StoredSession};
@@ -130,7 +130,7 @@ pub(crate) fn robot_entry(args: &RobotArgs, store: &mut Store) -> Result<RobotEn
 }
 
 /// Rebuilds one stored session in its reserved place.
-async fn resume_session(state: &Arc<CalibrationState>, row: StoredSession) -> Result<(), String> {
+async fn resume_session(state: &Arc<CalibrationServiceState>, row: StoredSession) -> Result<(), String> {
     let request = pb::CreateSessionRequest::decode(row.request.as_slice())
         .map_err(|e| format!("its creation request does not decode: {e}"))?;
     let slot =
@@ -148,7 +148,7 @@ async fn resume_session(state: &Arc<CalibrationState>, row: StoredSession) -> Re
 /// it was. At most `--max-sessions` come back (the others stay stored for a later start);
 /// one that cannot come back (its robot is no longer served, its state does not load or no
 /// longer fits the limits) is moved to the quarantine table and named in the log.
-pub(crate) async fn resume_sessions(state: &Arc<CalibrationState>) -> Result<()> {
+pub(crate) async fn resume_sessions(state: &Arc<CalibrationServiceState>) -> Result<()> {
     let stored = state.database.run(|store| store.sessions()).await.map_err(|e| anyhow::anyhow!("{}", e.message()))?;
     let max = state.limits.max_sessions;
     for (k, row) in stored.into_iter().enumerate() {

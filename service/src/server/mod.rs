@@ -43,7 +43,7 @@ use prost::Message;
 use tokio::sync::Semaphore;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 
-use self::calibration::{CalibrationService, CalibrationState};
+use self::calibration::{CalibrationService, CalibrationServiceState};
 use self::connections::ConnectionLimits;
 use self::database::Database;
 use self::hand_pose::HandPoseService;
@@ -254,7 +254,7 @@ pub fn run(args: ServeArgs) -> Result<()> {
     let postures = Postures { robots: robots.clone(), sessions: sessions.clone() };
     let services = Services {
         calibration: CalibrationService {
-            state: Arc::new(CalibrationState {
+            state: Arc::new(CalibrationServiceState {
                 robots: robots.clone(),
                 sessions,
                 jobs: jobs.clone(),

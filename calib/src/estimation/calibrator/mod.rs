@@ -10,7 +10,8 @@ use bodyschema_renderer::{AdapterReport, BatchRenderer, ChamferSum, DistanceImag
 
 use super::{
     Estimate, FilterConfig, FilterError, FrameOutcome, FrameWindow, OnlineConfig, OnlineEstimate, OnlineRefiner,
-    ParticleFilter, ParticleScoring, RefineConfig, Refined, WindowFrame, charged_mean, refine,
+    ParticleFilter, ParticleScoring, RefineConfig, Refined, ValidatedFrame, Validation, ValidationConfig, Verdict,
+    WindowFrame, charged_mean, refine,
 };
 use crate::settings::first_not_positive;
 use crate::vision::{self, EdgeMap, EdgeOptions, Image8, VisionError};
@@ -84,6 +85,8 @@ pub struct CalibratorSettings {
     pub filter_triangles: Option<usize>,
     /// The refinement after every used frame over a sample of the kept frames.
     pub online: OnlineConfig,
+    /// The gate an estimate passes before it is published.
+    pub validation: ValidationConfig,
 }
 
 impl Default for CalibratorSettings {
@@ -101,6 +104,7 @@ impl Default for CalibratorSettings {
             filter_downscale: 2,
             filter_triangles: None,
             online: OnlineConfig::default(),
+            validation: ValidationConfig::default(),
         }
     }
 }
@@ -137,6 +141,8 @@ pub struct Calibrator {
     kept: Vec<WindowFrame>,
     keep_every: usize,
     online: OnlineRefiner,
+    /// The validation gate's evidence.
+    validation: Validation,
 }
 
 /// One frame's edges and their truncated distance transforms, one per camera: what
@@ -186,6 +192,8 @@ pub struct CalibratorRenderers {
     pub filter: SharedRenderer,
     /// The online refinement's; `None` when the refinement is off.
     pub online: Option<OnlineRenderers>,
+    /// The validation gate's: the prior and the estimate in every camera at full resolution.
+    pub validation: SharedRenderer,
 }
 
 /// The online refinement's renderers, each of its frames × cameras.
@@ -196,6 +204,9 @@ pub struct OnlineRenderers {
     /// At 1/[`OnlineConfig::wide_downscale`] of the resolution, for the search while it is wide.
     pub wide: SharedRenderer,
 }
+
+/// What the validation gate scores on each frame: the prior and the estimate.
+const VALIDATED: [&str; 2] = ["prior", "estimate"];
 
 /// A renderer several calibrators can share: each frame takes it for its scoring, so the
 /// sessions of a server use one set of GPU buffers per camera layout.
@@ -280,7 +291,12 @@ impl Calibrator {
         } else {
             None
         };
-        Ok(CalibratorRenderers { filter, online })
+        // One frame in every camera, scored with each of the validated offsets.
+        let intrinsics: Vec<Intrinsics> = cameras.iter().map(|c| c.intrinsics).collect();
+        let options =
+            RendererOptions { max_views_per_submission: VALIDATED.len() * intrinsics.len(), ..scoring_options(1) };
+        let validation = Arc::new(Mutex::new(BatchRenderer::new(gpu.clone(), &parts.meshes, &intrinsics, options)?));
+        Ok(CalibratorRenderers { filter, online, validation })
     }
 
     /// Pixels of the render atlases that [`Calibrator::renderers_for`] makes (views per
@@ -300,7 +316,7 @@ impl Calibrator {
                 pixels += views * tile(downscale, scoring_options(downscale).margin_px);
             }
         }
-        pixels
+        pixels + (VALIDATED.len() * cameras.len()) as u64 * tile(1, scoring_options(1).margin_px)
     }
 
     /// A calibrator with a renderer of its own (see [`Calibrator::renderer_for`]).
@@ -359,7 +375,9 @@ impl Calibrator {
             None => None,
         };
         let filter_made = renderers.filter.lock().map_err(|_| CalibratorError::RendererPoisoned)?.intrinsics().to_vec();
-        if filter_made != expected || online_made != online_expected {
+        let validation_made = intrinsics_of(&renderers.validation)?;
+        let validation_expected: Vec<Intrinsics> = cameras.iter().map(|c| c.intrinsics).collect();
+        if filter_made != expected || online_made != online_expected || validation_made != validation_expected {
             return Err(CalibratorError::Input(
                 "the renderers were made for other cameras, window or refinement than this calibrator's".into(),
             ));
@@ -377,6 +395,7 @@ impl Calibrator {
             scoring: ParticleScoring::default(),
             kept: Vec::new(),
             online,
+            validation: Validation::default(),
         })
     }
 
@@ -387,6 +406,7 @@ impl Calibrator {
         self.online.reset();
         self.kept.clear();
         self.keep_every = self.settings.keep_every;
+        self.validation = Validation::default();
         Ok(())
     }
 
@@ -486,6 +506,11 @@ impl Calibrator {
     /// runs its generations.
     pub fn observe(&mut self, measured: Vec<f64>, frame: FrameEdges) -> Result<FrameOutcome> {
         let (full, newest) = self.window_frames(measured, frame)?;
+        // Scored before the calibration sees the frame: evidence it was not fitted to.
+        let validated = match self.published_offsets().map(<[f64]>::to_vec) {
+            Some(estimate) => Some(self.validate(&full, &estimate)?),
+            None => None,
+        };
         let slots = self.window.with_newest(&newest);
         let cap = self.distance_cap();
         self.filter.set_missing_edge_px(cap);
@@ -500,6 +525,9 @@ impl Calibrator {
         // The renderer is free for other calibrators from here.
         drop((slots, guard));
         if outcome.used {
+            if let Some(validated) = validated {
+                self.validation.push(validated, &self.settings.validation);
+            }
             if self.keep_every > 0 && (self.filter.frames_used() - 1).is_multiple_of(self.keep_every) {
                 self.kept.push(full);
                 if self.kept.len() > self.settings.keep_at_most.max(1) {
@@ -515,6 +543,32 @@ impl Calibrator {
             self.refine_online(cap)?;
         }
         Ok(outcome)
+    }
+
+    /// The charged d̄ of the prior (zero offsets) and of `estimate` on `frame`, at full
+    /// resolution and the fine distance cap: the validation gate's evidence.
+    fn validate(&mut self, frame: &WindowFrame, estimate: &[f64]) -> Result<ValidatedFrame> {
+        let cap = self.settings.truncate_px;
+        let distances: Vec<DistanceImage> = frame.distances.iter().map(|d| d.clone().truncated(cap as f32)).collect();
+        let mut renderer = self.renderers.validation.lock().map_err(|_| CalibratorError::RendererPoisoned)?;
+        renderer.set_distances(&distances)?;
+        let candidates = [vec![0.0; self.offsets.len()], estimate.to_vec()].concat();
+        let mut sums = [ChamferSum::default(); VALIDATED.len()];
+        self.scoring.score(&mut *renderer, &self.parts, &self.offsets, &[frame], &candidates, &mut sums)?;
+        // Charged against each other: the one with more of the hand out of view, or less of
+        // it in view, pays for what it does not show.
+        let typical = (
+            sums.iter().map(|s| s.edge_pixels).fold(0.0, f64::max),
+            sums.iter().map(|s| s.edge_pixels - s.visible_pixels).fold(f64::INFINITY, f64::min),
+        );
+        let fraction = self.settings.filter.missing_edge_fraction;
+        let [prior_px, estimate_px] = sums.map(|s| charged_mean(&s, typical, cap, fraction));
+        Ok(ValidatedFrame { prior_px, estimate_px })
+    }
+
+    /// The validation gate's verdict on the estimate published now.
+    pub fn verdict(&self) -> Verdict {
+        self.validation.verdict(&self.settings.validation)
     }
 
     /// The frame at full resolution (kept for the refinement) and at the filter's (for the

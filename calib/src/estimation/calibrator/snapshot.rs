@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{Calibrator, CalibratorError, FrameEdges, Result};
+use crate::estimation::Validation;
 use crate::estimation::{FilterSnapshot, OnlineSnapshot, ParticleFilter, WindowFrame};
 use crate::vision::EdgeMap;
 
@@ -30,6 +31,9 @@ pub struct CalibratorSnapshot {
     pub window: Vec<SavedFrame>,
     /// The kept frames, oldest first.
     pub kept: Vec<SavedFrame>,
+    /// The validation gate's evidence (none in states saved before the gate).
+    #[serde(default)]
+    pub validation: Validation,
 }
 
 fn saved(frame: &WindowFrame) -> SavedFrame {
@@ -45,6 +49,7 @@ impl Calibrator {
             keep_every: self.keep_every,
             window: self.window.recent().map(saved).collect(),
             kept: self.kept.iter().map(saved).collect(),
+            validation: self.validation.clone(),
         }
     }
 
@@ -84,8 +89,11 @@ impl Calibrator {
         if snapshot.keep_every == 0 && !kept.is_empty() {
             return Err(CalibratorError::Input("calibrator state: frames kept with keep_every 0".into()));
         }
-        (self.filter, self.online, self.window, self.kept, self.keep_every) =
-            (filter, online, window, kept, snapshot.keep_every);
+        if snapshot.validation.frames().len() > self.settings.validation.frames.max(1) {
+            return Err(CalibratorError::Input("calibrator state: more validated frames than the gate keeps".into()));
+        }
+        (self.filter, self.online, self.window, self.kept, self.keep_every, self.validation) =
+            (filter, online, window, kept, snapshot.keep_every, snapshot.validation);
         Ok(())
     }
 }
