@@ -4,7 +4,8 @@
 # within ±15°. Prints one JSON object (per-run figures and their summary) on stdout: the
 # result's final estimate (the online one unless CALIBRATE_FLAGS has --offline) and, under
 # "online", the last estimate the session published, each scored by `evaluate`, and the
-# wall time of each calibration (seconds_total).
+# wall time of each calibration (seconds_total), and whether the validation gate put the
+# estimate in force ("state": converged; not_converged keeps the prior, scored as such).
 #
 #   scripts/bench-calibration.sh [--urdf FILE] [--profile FILE] [--arm NAME]
 #                                [SEEDS (default "1 2 3 4 5")] [FRAMES (default 60)]
@@ -67,7 +68,8 @@ runs = []
 for d in sys.argv[1:]:
     e = json.load(open(f"{d}/evaluation.json")); r = json.load(open(f"{d}/result.json"))
     o = json.load(open(f"{d}/evaluation-online.json"))
-    runs.append({"set": d, "estimate": r["estimate"], "seconds_total": r["seconds_total"],
+    runs.append({"set": d, "estimate": r["estimate"], "state": r.get("state"), "reason": r.get("reason"),
+                 "seconds_total": r["seconds_total"],
                  "median_abs_error_deg": e["median_abs_error_deg"], "max_abs_error_deg": e["max_abs_error_deg"],
                  "hand_position_error_mm": e["hand_position_error_mm"],
                  "online": {k: o[k] for k in ["median_abs_error_deg", "max_abs_error_deg", "hand_position_error_mm", "abs_error_deg"]},
@@ -88,6 +90,7 @@ cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.start
 print(json.dumps({"benchmark": "calibration", "machine": f"{cpu}, {os.cpu_count()} cores", "runs": runs,
                   "summary": {k: summary(k) for k in keys + ["seconds_per_frame", "seconds_total"]},
                   "online_summary": {k: summary(k, lambda r: r["online"]) for k in keys},
+                  "converged": sum(r["state"] == "converged" for r in runs),
                   "targets_met": sum(met), "online_targets_met": sum(meets(r["online"]) for r in runs), "of": len(met)}, indent=1))
 PY
 cat "$out"
