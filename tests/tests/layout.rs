@@ -117,8 +117,9 @@ fn code_outside_tests(text: &str) -> Vec<(usize, String)> {
 }
 
 /// `profile init` drafts a profile by the iCub ecosystem's naming conventions (neck_yaw,
-/// root_link, ...): guesses the user reviews, which the rest then reads from the profile.
-const DRAFTS_BY_NAMING_CONVENTION: &str = "service/src/cli/profile_init.rs";
+/// root_link, ...): guesses the user reviews, which the rest then reads from the profile;
+/// `profile check` names the profile's own keys, which are iCub's joint names (`gaze.neck_yaw`).
+const NAMES_PROFILE_KEYS: [&str; 2] = ["service/src/cli/profile_init.rs", "service/src/cli/profile_check.rs"];
 
 #[test]
 fn no_link_or_joint_name_of_the_bundled_robot_is_written_into_the_maths_or_the_service() {
@@ -139,7 +140,11 @@ fn no_link_or_joint_name_of_the_bundled_robot_is_written_into_the_maths_or_the_s
                 stack.push(path);
                 continue;
             }
-            if path.extension().is_none_or(|e| e != "rs") || path.ends_with(DRAFTS_BY_NAMING_CONVENTION) {
+            // A module's tests in a file of their own (`tests.rs`) are test code too.
+            if path.extension().is_none_or(|e| e != "rs")
+                || path.ends_with("tests.rs")
+                || NAMES_PROFILE_KEYS.iter().any(|f| path.ends_with(f))
+            {
                 continue;
             }
             let text = std::fs::read_to_string(&path).expect("source");

@@ -161,6 +161,13 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
         println!("{name:<20} {:>10.3} {:>10.3} {:>10.3}", truth[i].to_degrees(), estimate[i].to_degrees(), errors[i]);
     }
     println!("median |error| {median:.3}°, max {max:.3}°");
+    if matches!(args.estimate, Which::Final) && result.state != "converged" {
+        println!(
+            "the result is {}: what is scored is the prior it kept ({})",
+            result.state,
+            result.reason.as_deref().unwrap_or("no reason given")
+        );
+    }
     println!("hand position error {:.2} mm calibrated, {:.2} mm uncalibrated", hand.calibrated_mm, hand.raw_mm);
     println!("fingertip reprojection {:.2} px calibrated, {:.2} px uncalibrated", hand.calibrated_px, hand.raw_px);
     if let Some(path) = args.json {
