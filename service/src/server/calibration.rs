@@ -127,7 +127,7 @@ enum FrameIn {
 
 /// Checks that every image names a session camera, once, and returns, for each session
 /// camera, the index of its image.
-fn image_order<'a>(cameras: &[Camera], named: impl Iterator<Item = &'a str> + Clone) -> Result<Vec<usize>, Status> {
+fn image_order<'a>(cameras: &[Camera], named: impl Iterator<Item = &'a str>) -> Result<Vec<usize>, Status> {
     let names: Vec<&str> = named.collect();
     for (k, given) in names.iter().enumerate() {
         let field = format!("frame.images[{k}].camera");
@@ -172,13 +172,14 @@ fn decode_frame(
                 .collect::<Result<_, _>>()?;
             Ok((q, images))
         }
-        FrameIn::Recorded { encoders, mut images, .. } => {
+        FrameIn::Recorded { encoders, images, .. } => {
             let q = positions(&robot.loaded, Some(&encoders), "frame.encoders")?;
             let order = image_order(cameras, images.iter().map(|(name, _)| name.as_str()))?;
+            // Each image is named once (image_order checks), so each is taken once.
+            let mut images: Vec<Option<Image8>> = images.into_iter().map(|(_, image)| Some(image)).collect();
             let mut ordered = Vec::with_capacity(cameras.len());
             for (camera, k) in cameras.iter().zip(order) {
-                let image =
-                    std::mem::replace(&mut images[k].1, Image8 { width: 0, height: 0, channels: 1, data: Vec::new() });
+                let image = images[k].take().ok_or_else(|| invalid("frame.images", "an image is named twice"))?;
                 let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
                 SizeLimits::for_camera(max_pixels, w, h)
                     .check(image.width, image.height)
