@@ -643,6 +643,13 @@ fn the_validation_gate_keeps_the_prior_where_there_is_nothing_to_calibrate_and_p
         result["online_offsets_deg"].as_object().expect("candidate").values().any(|v| v.as_f64() != Some(0.0)),
         "the estimate itself is still reported"
     );
+    let output = bodyschema(&[
+        "evaluate",
+        nothing.to_str().expect("utf-8"),
+        dir.path().join("zero.json").to_str().expect("utf-8"),
+    ]);
+    let report = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success() && report.contains("the result is not_converged"), "{report}");
     let (ok, _) = calibrate_small(&nothing, &dir.path().join("zero-strict.json"), true);
     assert!(!ok, "--strict fails when the prior stays in force");
 
@@ -657,4 +664,15 @@ fn the_validation_gate_keeps_the_prior_where_there_is_nothing_to_calibrate_and_p
             > 2.0 * result["validation"]["noise_px"].as_f64().expect("noise")
     );
     assert_eq!(result["offsets_deg"], result["online_offsets_deg"], "the estimate is in force");
+}
+
+#[test]
+fn logs_to_a_pipe_carry_no_colour_codes() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let set = dir.path().join("set");
+    let output = bodyschema(&["simulate", "--out", set.to_str().expect("utf-8"), "--frames", "1"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let log = stderr(&output);
+    assert!(log.contains("INFO"), "the command logs: {log}");
+    assert!(!log.contains('\u{1b}'), "stderr is a pipe here, so no ANSI escapes: {log:?}");
 }

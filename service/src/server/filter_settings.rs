@@ -81,9 +81,7 @@ fn check_sizes(options: &CalibrationOptions, limits: &Limits, cameras: usize) ->
             ),
         ));
     }
-    if spacing == 0 {
-        return Err(invalid("filter.window_spacing", "must be at least 1"));
-    }
+    // A spacing of 0 keeps nothing here; `CalibrationOptions` refuses it, naming the field.
     let kept = (window - 1).saturating_mul(spacing);
     if kept > limits.max_window_frames {
         return Err(invalid(
