@@ -43,14 +43,19 @@ if ! command -v cargo >/dev/null; then
   exit 1
 fi
 
-# The Python client test's virtual environment, rebuilt when the pins change.
+# The Python virtual environments, each rebuilt when its pins change: the gRPC client's test
+# (.venv-python, tests/python/requirements.txt) and the foreign-image benchmark's renderer
+# (.venv-foreign, scripts/foreign/requirements.txt: PyBullet, NumPy, Pillow).
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-venv="$root/.venv-python"
-requirements="$root/tests/python/requirements.txt"
-if ! cmp -s "$requirements" "$venv/requirements.installed" 2>/dev/null; then
-  echo "install-deps: installing the Python client's packages into .venv-python" >&2
-  rm -rf "$venv"
-  /usr/bin/python3 -m venv "$venv"
-  "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$requirements"
-  cp "$requirements" "$venv/requirements.installed"
-fi
+venv_with() { # FOLDER REQUIREMENTS
+  local venv="$root/$1" requirements="$root/$2"
+  if ! cmp -s "$requirements" "$venv/requirements.installed" 2>/dev/null; then
+    echo "install-deps: installing $2 into $1" >&2
+    rm -rf "$venv"
+    /usr/bin/python3 -m venv "$venv"
+    "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$requirements"
+    cp "$requirements" "$venv/requirements.installed"
+  fi
+}
+venv_with .venv-python tests/python/requirements.txt
+venv_with .venv-foreign scripts/foreign/requirements.txt

@@ -105,8 +105,15 @@ pub struct PublishedReport {
     pub offsets_deg: DegreesByJoint,
     /// The estimate, in force or not.
     pub candidate_offsets_deg: DegreesByJoint,
-    /// Each offset's spread: the refinement's search spread or the particle cloud's.
+    /// Each offset's standard deviation; `std_source` says from what: "kept_frames" (the
+    /// frames' disagreement: ±1.96 std is the 95 % interval), "search_spread" or "particles".
     pub std_deg: DegreesByJoint,
+    #[serde(default)]
+    pub std_source: String,
+    /// The root mean square of `std_deg` when it comes from the kept frames: smaller is
+    /// better; null before the first intervals.
+    #[serde(default)]
+    pub expected_error_deg: Option<f64>,
     pub chamfer_px: f64,
     pub confidence: f64,
     pub refine_generations: usize,

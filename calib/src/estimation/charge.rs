@@ -24,15 +24,24 @@ pub(crate) fn typical_counts(sums: &[ChamferSum]) -> (f64, f64) {
 /// image, uncharged, scores the worst.
 pub fn charged_mean(sum: &ChamferSum, typical: (f64, f64), charge_px: f64, fraction: f64) -> f64 {
     let worst = DistanceImage::MAX as f64;
+    match charged_terms(sum, typical, charge_px, fraction) {
+        Some((distance, pixels)) => (distance / pixels).min(worst),
+        None => worst,
+    }
+}
+
+/// The two sums of [`charged_mean`]: Σ distances with the charges, and the pixels they are
+/// over (charged ones included); `None` when the hypothesis shows no edge in the image.
+pub(crate) fn charged_terms(sum: &ChamferSum, typical: (f64, f64), charge_px: f64, fraction: f64) -> Option<(f64, f64)> {
     let outside = sum.edge_pixels - sum.visible_pixels;
     let moved_out = (outside - typical.1).max(0.0);
     let hidden = (fraction * typical.0 - sum.edge_pixels).max(0.0);
     let charged = moved_out + hidden;
     let pixels = sum.visible_pixels + charged;
     if sum.visible_pixels <= 0.0 || pixels <= 0.0 {
-        return worst;
+        return None;
     }
-    ((sum.weighted + charged * charge_px) / pixels).min(worst)
+    Some((sum.weighted + charged * charge_px, pixels))
 }
 #[cfg(test)]
 mod tests {

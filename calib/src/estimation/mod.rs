@@ -7,6 +7,7 @@ mod calibrator;
 mod charge;
 pub mod cmaes;
 mod filter;
+pub mod intervals;
 mod online;
 mod options;
 mod particle_scoring;
@@ -29,7 +30,7 @@ pub use filter::{
 pub use online::{OnlineConfig, OnlineEstimate, OnlineRefiner, OnlineSnapshot};
 pub use options::{CalibrationOptions, OptionError};
 pub use particle_scoring::ParticleScoring;
-pub use published::{PublishedEstimate, PublishedKind};
+pub use published::{PublishedEstimate, PublishedKind, StdSource};
 pub use refine::{RefineConfig, Refined, refine};
 pub use validation::{CalibrationState, ValidatedFrame, Validation, ValidationConfig, Verdict};
 pub use window::{FrameWindow, WindowFrame};

@@ -1,7 +1,7 @@
 //! The estimate a calibration publishes after each frame — the one the CLI writes, a gRPC
 //! session answers with and stores, servoing corrects the arm with — assembled in one place.
 
-use super::{CalibrationState, Calibrator, Estimate, Verdict};
+use super::{CalibrationState, Calibrator, Estimate, Verdict, intervals};
 
 /// Which estimator the published offsets come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,6 +22,29 @@ impl PublishedKind {
     }
 }
 
+/// Where a published estimate's standard deviations come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StdSource {
+    /// The sandwich intervals over the kept frames: the 95 % interval is ±1.96 std.
+    KeptFrames,
+    /// The online refinement's search spread (before the first intervals): a step size, not
+    /// an uncertainty.
+    SearchSpread,
+    /// The particle cloud's spread.
+    Particles,
+}
+
+impl StdSource {
+    /// The name result files use.
+    pub fn name(self) -> &'static str {
+        match self {
+            StdSource::KeptFrames => "kept_frames",
+            StdSource::SearchSpread => "search_spread",
+            StdSource::Particles => "particles",
+        }
+    }
+}
+
 /// What a calibration publishes now.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PublishedEstimate {
@@ -35,8 +58,16 @@ pub struct PublishedEstimate {
     pub candidate: Vec<f64>,
     /// The validation gate's verdict on `candidate`.
     pub verdict: Verdict,
-    /// Each offset's spread (radians): the refinement's search spread or the particle cloud's.
+    /// Each offset's standard deviation (radians): from the kept frames' disagreement
+    /// ([`Calibrator::intervals`]) once computed, else the refinement's search spread or the
+    /// particle cloud's (`std_source` says which).
     pub std: Vec<f64>,
+    /// Where `std` comes from.
+    pub std_source: StdSource,
+    /// The root mean square of `std` (degrees) when it comes from the kept frames
+    /// ([`intervals::expected_error_deg`]): one figure that ranks estimates by how far off
+    /// they are likely to be; `None` before the first intervals.
+    pub expected_error_deg: Option<f64>,
     /// d̄ of the estimate (pixels): over the frames the refinement's last generation scored,
     /// or over the filter's last window.
     pub chamfer_px: f64,
@@ -54,10 +85,16 @@ impl Calibrator {
     pub fn published(&self) -> PublishedEstimate {
         let filter = self.estimate().cloned();
         let online = self.online_estimate();
-        let (kind, offsets, std, chamfer_px) = match (online, &filter) {
-            (Some(o), _) => (PublishedKind::Online, o.offsets.clone(), o.spread.clone(), o.chamfer_px),
-            (None, Some(f)) => (PublishedKind::Filter, f.offsets.clone(), f.std.clone(), f.chamfer_px),
-            (None, None) => (PublishedKind::Filter, Vec::new(), Vec::new(), 0.0),
+        let (kind, offsets, (std, std_source), chamfer_px) = match (online, &filter) {
+            (Some(o), _) => {
+                let std = match self.intervals() {
+                    Some(i) => (i.to_vec(), StdSource::KeptFrames),
+                    None => (o.spread.clone(), StdSource::SearchSpread),
+                };
+                (PublishedKind::Online, o.offsets.clone(), std, o.chamfer_px)
+            }
+            (None, Some(f)) => (PublishedKind::Filter, f.offsets.clone(), (f.std.clone(), StdSource::Particles), f.chamfer_px),
+            (None, None) => (PublishedKind::Filter, Vec::new(), (Vec::new(), StdSource::Particles), 0.0),
         };
         let verdict = self.verdict();
         let in_force = match verdict.state {
@@ -69,7 +106,9 @@ impl Calibrator {
             offsets: in_force,
             candidate: offsets,
             verdict,
+            expected_error_deg: (std_source == StdSource::KeptFrames).then(|| intervals::expected_error_deg(&std)),
             std,
+            std_source,
             chamfer_px,
             confidence: filter.as_ref().map_or(0.0, |f| f.confidence),
             refine_generations: online.map_or(0, |o| o.generations),

@@ -8,6 +8,8 @@ use std::sync::Arc;
 use bodyschema_model::{Camera, Intrinsics, JointOffsets, ModelError, PartSet};
 use bodyschema_renderer::{AdapterReport, BatchRenderer, ChamferSum, DistanceImage, Gpu, RenderError};
 
+use super::charge::charged_terms;
+use super::intervals::{self, FrameTerms};
 use super::{
     Estimate, FilterConfig, FilterError, FrameOutcome, FrameWindow, OnlineConfig, OnlineEstimate, OnlineRefiner,
     ParticleFilter, ParticleScoring, RefineConfig, Refined, ValidatedFrame, Validation, ValidationConfig, Verdict,
@@ -146,7 +148,14 @@ pub struct Calibrator {
     online: OnlineRefiner,
     /// The validation gate's evidence.
     validation: Validation,
+    /// Each offset's standard deviation (radians) from the kept frames
+    /// ([`intervals::offset_std`]), updated every [`INTERVALS_EVERY`] used frames.
+    intervals: Option<Vec<f64>>,
 }
+
+/// Used frames between updates of the intervals: each update scores the kept frames at
+/// 1 + n(n + 3)/2 offsets (36 for 7 joints).
+const INTERVALS_EVERY: usize = 10;
 
 /// One frame's edges and their truncated distance transforms, one per camera: what
 /// [`Calibrator::observe`] takes.
@@ -266,6 +275,7 @@ impl Calibrator {
             kept: Vec::new(),
             online,
             validation: Validation::default(),
+            intervals: None,
         })
     }
 
@@ -277,6 +287,7 @@ impl Calibrator {
         self.kept.clear();
         self.keep_every = self.settings.keep_every;
         self.validation = Validation::default();
+        self.intervals = None;
         Ok(())
     }
 
@@ -411,6 +422,9 @@ impl Calibrator {
             }
             self.window.push(newest);
             self.refine_online(cap)?;
+            if self.filter.frames_used().is_multiple_of(INTERVALS_EVERY) {
+                self.update_intervals()?;
+            }
         }
         Ok(outcome)
     }
@@ -434,6 +448,48 @@ impl Calibrator {
         let fraction = self.settings.filter.missing_edge_fraction;
         let [prior_px, estimate_px] = sums.map(|s| charged_mean(&s, typical, cap, fraction));
         Ok(ValidatedFrame { prior_px, estimate_px })
+    }
+
+    /// The intervals of the estimate published now, from the kept frames at full resolution
+    /// and the fine cap (frames where it shows no edge in the image left out); the prior's
+    /// spread bounds them.
+    fn update_intervals(&mut self) -> Result<()> {
+        let Some(estimate) = self.published_offsets().map(<[f64]>::to_vec) else { return Ok(()) };
+        if self.kept.len() < 2 {
+            return Ok(());
+        }
+        let cap = self.settings.truncate_px;
+        let points = intervals::design(&estimate);
+        let mut renderer = self.kept_renderer(cap)?;
+        let frames: Vec<&WindowFrame> = self.kept.iter().collect();
+        let mut per_frame = vec![ChamferSum::default(); points.len() * frames.len()];
+        self.scoring.score(&mut renderer, &self.parts, &self.offsets, &frames, &points.concat(), &mut per_frame)?;
+        let sums: Vec<&[ChamferSum]> = per_frame.chunks_exact(frames.len()).collect();
+        let fraction = self.settings.filter.missing_edge_fraction;
+        let centre = sums[0];
+        let terms: Option<Vec<Vec<FrameTerms>>> = sums
+            .iter()
+            .map(|point| {
+                (0..frames.len())
+                    .filter(|&f| centre[f].visible_pixels > 0.0)
+                    .map(|f| {
+                        // Charged against the estimate's own view of the frame.
+                        let typical = (centre[f].edge_pixels, centre[f].edge_pixels - centre[f].visible_pixels);
+                        let (distance, pixels) = charged_terms(&point[f], typical, cap, fraction)?;
+                        Some(FrameTerms { distance, pixels })
+                    })
+                    .collect()
+            })
+            .collect();
+        let prior_std = self.settings.filter.initial_spread_deg.to_radians();
+        self.intervals = terms.and_then(|t| intervals::offset_std(&t, estimate.len(), prior_std));
+        Ok(())
+    }
+
+    /// Each offset's standard deviation (radians) from the kept frames' disagreement, as last
+    /// updated (every 10 used frames); `None` before the first update.
+    pub fn intervals(&self) -> Option<&[f64]> {
+        self.intervals.as_deref()
     }
 
     /// The validation gate's verdict on the estimate published now.

@@ -34,6 +34,9 @@ pub struct CalibratorSnapshot {
     /// The validation gate's evidence (none in states saved before the gate).
     #[serde(default)]
     pub validation: Validation,
+    /// The intervals as last updated (none in states saved before them).
+    #[serde(default)]
+    pub intervals: Option<Vec<f64>>,
 }
 
 fn saved(frame: &WindowFrame) -> SavedFrame {
@@ -50,6 +53,7 @@ impl Calibrator {
             window: self.window.recent().map(saved).collect(),
             kept: self.kept.iter().map(saved).collect(),
             validation: self.validation.clone(),
+            intervals: self.intervals.clone(),
         }
     }
 
@@ -92,8 +96,11 @@ impl Calibrator {
         if snapshot.validation.frames().len() > self.settings.validation.frames.max(1) {
             return Err(CalibratorError::Input("calibrator state: more validated frames than the gate keeps".into()));
         }
-        (self.filter, self.online, self.window, self.kept, self.keep_every, self.validation) =
-            (filter, online, window, kept, snapshot.keep_every, snapshot.validation);
+        if snapshot.intervals.as_ref().is_some_and(|i| i.len() != self.offsets.len() || i.iter().any(|v| !v.is_finite())) {
+            return Err(CalibratorError::Input("calibrator state: intervals not one finite value per joint".into()));
+        }
+        (self.filter, self.online, self.window, self.kept, self.keep_every, self.validation, self.intervals) =
+            (filter, online, window, kept, snapshot.keep_every, snapshot.validation, snapshot.intervals);
         Ok(())
     }
 }
