@@ -29,7 +29,9 @@ import math
 import os
 import shutil
 import sys
+import tempfile
 import tomllib
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pybullet as pb
@@ -62,6 +64,61 @@ def rotation_rpy(roll, pitch, yaw):
     return rz @ ry @ rx
 
 
+def write_upper_body(urdf, camera_links, arm_links, package_path, out):
+    """A copy of `urdf` with the visuals of the upper body only: the subtree of the arms'
+    first common ancestor (the chest), less the head that carries the cameras (the parent of
+    the cameras' first common ancestor, and all below it); its mesh paths made absolute
+    (`package://PACKAGE/...` found in the `package_path` folders). A real eye camera does not
+    see its own head, and the legs are out of view; TinyRenderer does not clip, and a
+    triangle that reaches behind the camera close to its plane takes minutes to fill."""
+    tree = ET.parse(urdf)
+    root = tree.getroot()
+    parent_of = {j.find("child").get("link"): j.find("parent").get("link") for j in root.findall("joint")}
+    children = {}
+    for child, parent in parent_of.items():
+        children.setdefault(parent, []).append(child)
+
+    def ancestors(link):
+        chain = [link]
+        while chain[-1] in parent_of:
+            chain.append(parent_of[chain[-1]])
+        return chain
+
+    def common_ancestor(links):
+        chains = [ancestors(link) for link in links]
+        return next(link for link in chains[0] if all(link in c for c in chains))
+
+    def subtree(top):
+        found, stack = set(), [top]
+        while stack:
+            link = stack.pop()
+            found.add(link)
+            stack.extend(children.get(link, []))
+        return found
+
+    shown = subtree(common_ancestor(arm_links)) if arm_links else {l.get("name") for l in root.findall("link")}
+    if camera_links:
+        top = common_ancestor(camera_links)
+        shown -= subtree(parent_of.get(top, top))
+    folder = os.path.dirname(os.path.abspath(urdf))
+    for link in root.findall("link"):
+        if link.get("name") not in shown:
+            # PyBullet draws a link without a visual by its collision shape: both go.
+            for element in link.findall("visual") + link.findall("collision"):
+                link.remove(element)
+        for mesh in link.iter("mesh"):
+            name = mesh.get("filename", "")
+            if name.startswith("package://"):
+                relative = name[len("package://"):]
+                found = [os.path.join(p, relative) for p in package_path if os.path.exists(os.path.join(p, relative))]
+                if not found:
+                    sys.exit(f"render_set: {name} (link {link.get('name')}) is in none of the package folders {package_path}")
+                mesh.set("filename", os.path.abspath(found[0]))
+            elif not os.path.isabs(name):
+                mesh.set("filename", os.path.join(folder, name))
+    tree.write(out)
+
+
 def pose_matrix(position, quaternion):
     m = np.eye(4)
     m[:3, :3] = np.array(pb.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
@@ -73,10 +130,13 @@ class Robot:
     """The URDF as PyBullet loads it, driven by the profile's ports and couplings."""
 
     def __init__(self, urdf, package_path, profile):
-        for folder in package_path:
-            pb.setAdditionalSearchPath(folder)
-        with c_output_silenced():
-            self.body = pb.loadURDF(urdf, useFixedBase=True, flags=pb.URDF_USE_MATERIAL_COLORS_FROM_MTL)
+        cameras = [c["link"] for c in profile.get("cameras", [])]
+        arms = [a["render_from"][0] for a in profile.get("arms", []) if a.get("render_from")]
+        with tempfile.TemporaryDirectory() as folder:
+            upper_body = os.path.join(folder, "robot.urdf")
+            write_upper_body(urdf, cameras, arms, package_path, upper_body)
+            with c_output_silenced():
+                self.body = pb.loadURDF(upper_body, useFixedBase=True, flags=pb.URDF_USE_MATERIAL_COLORS_FROM_MTL)
         self.joint_index, self.link_index = {}, {}
         root = pb.getBodyInfo(self.body)[0].decode()
         self.link_index[root] = -1
@@ -309,8 +369,12 @@ def main():
                         "link_from_camera": link_from_camera @ error, "rotation_error_deg": rotation_error,
                         "intrinsics": intrinsics})
 
+    # An arm whose port the set does not record rests in its profile posture, not at zero
+    # (pyCub's zero lifts the arm into the face).
+    resting = {j: v for a in profile["arms"] for j, v in zip(a["joints"], a.get("rest_deg", []))}
+
     def true_joints(frame):
-        joints = robot.joint_values_deg(frame["encoders"])
+        joints = {**resting, **robot.joint_values_deg(frame["encoders"])}
         for name, offset in offsets.items():
             joints[name] = joints.get(name, 0.0) + offset
         for name, error in finger_error.items():
