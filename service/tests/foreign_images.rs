@@ -35,6 +35,7 @@ fn run_slice(configurations: &str) -> Vec<Value> {
     let sets: Vec<Value> = lines.iter().filter(|v| v.get("set").is_some()).cloned().collect();
     for set in &sets {
         assert!(set.get("error").is_none(), "a set did not run: {set}");
+        eprintln!("{set}");
     }
     sets
 }
@@ -68,6 +69,7 @@ fn a_fixed_seed_set_of_each_image_configuration_is_calibrated_or_keeps_the_prior
                 assert!(number(set, "inside_95") >= 6.0, "{name}: the intervals miss the true errors: {set}");
             }
         }
+    }
     // The 95 % intervals hold the true errors of these sets' joints.
     let inside: f64 = sets.iter().map(|s| number(s, "inside_95")).sum();
     let intervals: f64 = sets.iter().map(|s| number(s, "intervals")).sum();
