@@ -153,9 +153,12 @@ pub struct Calibrator {
     intervals: Option<Vec<f64>>,
 }
 
-/// Used frames between updates of the intervals: each update scores the kept frames at
-/// 1 + n(n + 3)/2 offsets (36 for 7 joints).
-const INTERVALS_EVERY: usize = 10;
+/// Used frames between updates of the intervals, and the most kept frames an update scores
+/// (spread over all that are kept): an update scores them at 1 + n(n + 3)/2 offsets (36 for
+/// 7 joints), so every 10 frames over all 40 kept frames would add about 15 % to a frame's
+/// time on two CPU cores (measured: 0.29 → 0.34 s), every 20 over at most 20 about 5 %.
+const INTERVALS_EVERY: usize = 20;
+const INTERVAL_FRAMES: usize = 20;
 
 /// One frame's edges and their truncated distance transforms, one per camera: what
 /// [`Calibrator::observe`] takes.
@@ -450,9 +453,9 @@ impl Calibrator {
         Ok(ValidatedFrame { prior_px, estimate_px })
     }
 
-    /// The intervals of the estimate published now, from the kept frames at full resolution
-    /// and the fine cap (frames where it shows no edge in the image left out); the prior's
-    /// spread bounds them.
+    /// The intervals of the estimate published now, from at most [`INTERVAL_FRAMES`] of the
+    /// kept frames at full resolution and the fine cap (frames where it shows no edge in the
+    /// image left out); the prior's spread bounds them.
     fn update_intervals(&mut self) -> Result<()> {
         let Some(estimate) = self.published_offsets().map(<[f64]>::to_vec) else { return Ok(()) };
         if self.kept.len() < 2 {
@@ -460,8 +463,9 @@ impl Calibrator {
         }
         let cap = self.settings.truncate_px;
         let points = intervals::design(&estimate);
-        let mut renderer = self.kept_renderer(cap)?;
-        let frames: Vec<&WindowFrame> = self.kept.iter().collect();
+        let every = self.kept.len().div_ceil(INTERVAL_FRAMES);
+        let frames: Vec<&WindowFrame> = self.kept.iter().step_by(every).collect();
+        let mut renderer = self.frames_renderer(&frames, cap)?;
         let mut per_frame = vec![ChamferSum::default(); points.len() * frames.len()];
         self.scoring.score(&mut renderer, &self.parts, &self.offsets, &frames, &points.concat(), &mut per_frame)?;
         let sums: Vec<&[ChamferSum]> = per_frame.chunks_exact(frames.len()).collect();
@@ -487,7 +491,7 @@ impl Calibrator {
     }
 
     /// Each offset's standard deviation (radians) from the kept frames' disagreement, as last
-    /// updated (every 10 used frames); `None` before the first update.
+    /// updated (every 20 used frames); `None` before the first update.
     pub fn intervals(&self) -> Option<&[f64]> {
         self.intervals.as_deref()
     }
@@ -615,10 +619,15 @@ impl Calibrator {
 
     /// A renderer of the kept frames with their distances capped at `cap` pixels.
     fn kept_renderer(&self, cap: f64) -> Result<BatchRenderer> {
-        let intrinsics: Vec<_> = self.kept.iter().flat_map(|_| self.cameras.iter().map(|c| c.intrinsics)).collect();
+        self.frames_renderer(&self.kept.iter().collect::<Vec<_>>(), cap)
+    }
+
+    /// A renderer of `frames` with their distances capped at `cap` pixels.
+    fn frames_renderer(&self, frames: &[&WindowFrame], cap: f64) -> Result<BatchRenderer> {
+        let intrinsics: Vec<_> = frames.iter().flat_map(|_| self.cameras.iter().map(|c| c.intrinsics)).collect();
         let mut renderer = BatchRenderer::new(self.gpu.clone(), &self.parts.meshes, &intrinsics, scoring_options(1))?;
         let distances: Vec<DistanceImage> =
-            self.kept.iter().flat_map(|f| f.distances.iter().map(|d| d.clone().truncated(cap as f32))).collect();
+            frames.iter().flat_map(|f| f.distances.iter().map(|d| d.clone().truncated(cap as f32))).collect();
         renderer.set_distances(&distances)?;
         Ok(renderer)
     }
