@@ -110,10 +110,6 @@ pub struct PublishedReport {
     pub std_deg: DegreesByJoint,
     #[serde(default)]
     pub std_source: String,
-    /// The root mean square of `std_deg` when it comes from the kept frames: smaller is
-    /// better; null before the first intervals.
-    #[serde(default)]
-    pub expected_error_deg: Option<f64>,
     pub chamfer_px: f64,
     pub confidence: f64,
     pub refine_generations: usize,

@@ -152,7 +152,6 @@ class GrpcTest(unittest.TestCase):
         self.assertEqual(last.confidence, published["confidence"])
         self.assertEqual(last.refine_generations, published["refine_generations"])
         self.assertEqual(last.std_source, published["std_source"])
-        self.assertEqual(last.expected_error_deg, published["expected_error_deg"] or 0.0)
         state = pb.CALIBRATION_STATE_CONVERGED if published["state"] == "converged" else pb.CALIBRATION_STATE_NOT_CONVERGED
         self.assertEqual((last.state, last.reason), (state, published["reason"] or ""))
         self.assertEqual(cli["state"], published["state"])

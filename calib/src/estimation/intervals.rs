@@ -133,17 +133,6 @@ pub fn offset_std(terms: &[Vec<FrameTerms>], joints: usize, prior_std: f64) -> O
     Some((0..n).map(|i| covariance[(i, i)].max(0.0).sqrt().min(prior_std)).collect())
 }
 
-/// One figure for how good an estimate is likely to be (degrees): the root mean square of
-/// its offsets' standard deviations, what its joints' errors would be on average if the
-/// intervals hold. Smaller is better; it ranks sets by their true hand error on the
-/// foreign-image benchmark (docs/RESULTS.md).
-pub fn expected_error_deg(std: &[f64]) -> f64 {
-    if std.is_empty() {
-        return 0.0;
-    }
-    (std.iter().map(|s| s.to_degrees().powi(2)).sum::<f64>() / std.len() as f64).sqrt()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -211,6 +200,5 @@ mod tests {
         assert!(std[0] < 0.02, "{std:?}");
         assert_eq!(std[1], 0.3);
         assert_eq!(offset_std(&terms_of(&centres[..1], [1.0, 1.0]), 2, 0.3), None);
-        assert!((expected_error_deg(&[1f64.to_radians(), 7f64.to_radians()]) - 5.0).abs() < 1e-9);
     }
 }

@@ -1,7 +1,7 @@
 //! The estimate a calibration publishes after each frame — the one the CLI writes, a gRPC
 //! session answers with and stores, servoing corrects the arm with — assembled in one place.
 
-use super::{CalibrationState, Calibrator, Estimate, Verdict, intervals};
+use super::{CalibrationState, Calibrator, Estimate, Verdict};
 
 /// Which estimator the published offsets come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -64,10 +64,6 @@ pub struct PublishedEstimate {
     pub std: Vec<f64>,
     /// Where `std` comes from.
     pub std_source: StdSource,
-    /// The root mean square of `std` (degrees) when it comes from the kept frames
-    /// ([`intervals::expected_error_deg`]): one figure that ranks estimates by how far off
-    /// they are likely to be; `None` before the first intervals.
-    pub expected_error_deg: Option<f64>,
     /// d̄ of the estimate (pixels): over the frames the refinement's last generation scored,
     /// or over the filter's last window.
     pub chamfer_px: f64,
@@ -106,7 +102,6 @@ impl Calibrator {
             offsets: in_force,
             candidate: offsets,
             verdict,
-            expected_error_deg: (std_source == StdSource::KeptFrames).then(|| intervals::expected_error_deg(&std)),
             std,
             std_source,
             chamfer_px,

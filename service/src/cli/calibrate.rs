@@ -282,7 +282,6 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
             candidate_offsets_deg: by_joint(&now.candidate),
             std_deg: by_joint(&now.std),
             std_source: now.std_source.name().to_owned(),
-            expected_error_deg: now.expected_error_deg,
             chamfer_px: now.chamfer_px,
             confidence: now.confidence,
             refine_generations: now.refine_generations,

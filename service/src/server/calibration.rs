@@ -109,7 +109,6 @@ fn published(id: &str, session: &Session) -> Published {
         validation_frames: now.verdict.frames as u64,
         validation_gain_px: now.verdict.gain_px,
         std_source: now.std_source.name().to_owned(),
-        expected_error_deg: now.expected_error_deg.unwrap_or(0.0),
         validation_noise_px: now.verdict.noise_px,
     };
     Published { estimate: message, offsets: now.offsets }
