@@ -73,5 +73,8 @@ fn a_fixed_seed_set_of_each_image_configuration_is_calibrated_or_keeps_the_prior
     // The 95 % intervals hold the true errors of these sets' joints.
     let inside: f64 = sets.iter().map(|s| number(s, "inside_95")).sum();
     let intervals: f64 = sets.iter().map(|s| number(s, "intervals")).sum();
-    assert!(intervals == 28.0 && inside / intervals >= 0.85, "{inside} of {intervals} true errors inside the 95 % intervals");
+    assert!(
+        intervals == 28.0 && inside / intervals >= 0.85,
+        "{inside} of {intervals} true errors inside the 95 % intervals"
+    );
 }

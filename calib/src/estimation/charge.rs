@@ -32,7 +32,12 @@ pub fn charged_mean(sum: &ChamferSum, typical: (f64, f64), charge_px: f64, fract
 
 /// The two sums of [`charged_mean`]: Σ distances with the charges, and the pixels they are
 /// over (charged ones included); `None` when the hypothesis shows no edge in the image.
-pub(crate) fn charged_terms(sum: &ChamferSum, typical: (f64, f64), charge_px: f64, fraction: f64) -> Option<(f64, f64)> {
+pub(crate) fn charged_terms(
+    sum: &ChamferSum,
+    typical: (f64, f64),
+    charge_px: f64,
+    fraction: f64,
+) -> Option<(f64, f64)> {
     let outside = sum.edge_pixels - sum.visible_pixels;
     let moved_out = (outside - typical.1).max(0.0);
     let hidden = (fraction * typical.0 - sum.edge_pixels).max(0.0);

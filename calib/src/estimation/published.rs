@@ -89,7 +89,9 @@ impl Calibrator {
                 };
                 (PublishedKind::Online, o.offsets.clone(), std, o.chamfer_px)
             }
-            (None, Some(f)) => (PublishedKind::Filter, f.offsets.clone(), (f.std.clone(), StdSource::Particles), f.chamfer_px),
+            (None, Some(f)) => {
+                (PublishedKind::Filter, f.offsets.clone(), (f.std.clone(), StdSource::Particles), f.chamfer_px)
+            }
             (None, None) => (PublishedKind::Filter, Vec::new(), (Vec::new(), StdSource::Particles), 0.0),
         };
         let verdict = self.verdict();

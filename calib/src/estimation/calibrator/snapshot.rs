@@ -96,7 +96,11 @@ impl Calibrator {
         if snapshot.validation.frames().len() > self.settings.validation.frames.max(1) {
             return Err(CalibratorError::Input("calibrator state: more validated frames than the gate keeps".into()));
         }
-        if snapshot.intervals.as_ref().is_some_and(|i| i.len() != self.offsets.len() || i.iter().any(|v| !v.is_finite())) {
+        if snapshot
+            .intervals
+            .as_ref()
+            .is_some_and(|i| i.len() != self.offsets.len() || i.iter().any(|v| !v.is_finite()))
+        {
             return Err(CalibratorError::Input("calibrator state: intervals not one finite value per joint".into()));
         }
         (self.filter, self.online, self.window, self.kept, self.keep_every, self.validation, self.intervals) =
