@@ -25,9 +25,10 @@ pub(crate) const RIGHT_ARM: [&str; 7] = [
 /// The bundled robot for the unit tests, kinematics only, with its profile.
 #[cfg(test)]
 pub(crate) fn bundled_for_tests() -> (bodyschema_model::Robot, bodyschema_model::RobotProfile) {
-    use bodyschema_model::{BUNDLED_URDF, LoadOptions, PackagePath, Robot, RobotProfile};
+    use bodyschema_model::{BUNDLED_URDF, LoadOptions, PackagePath, ProfileSpec, Robot, RobotProfile};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let options = LoadOptions { package_path: PackagePath::default(), meshes: false, attachments: Vec::new() };
+    let spec = ProfileSpec::load(&root.join("meshes/icub-like/profile.toml")).expect("its profile");
+    let options = LoadOptions { package_path: PackagePath::default(), meshes: false, attachments: spec.attachments() };
     let robot = Robot::load(&root.join(BUNDLED_URDF), &options).expect("the bundled robot loads");
     let profile = RobotProfile::load(&root.join("meshes/icub-like/profile.toml"), &robot).expect("its profile");
     (robot, profile)

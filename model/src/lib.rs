@@ -41,7 +41,8 @@ pub use package_path::PackagePath;
 pub use profile::draft as profile_draft;
 pub use profile::{
     ArmProfile, ArmSimulation, ArmSpec, AttachSpec, CameraSpec, DEFAULT_SCORING_TRIANGLES, GazeBoxSpec, GazeProfile,
-    GazeSpec, ProfileSpec, REFERENCE_OFFSETS_DEG, RobotProfile, SimulationSpec,
+    GazeSpec, HeadCalibration, HeadCalibrationSpec, ProfileSpec, REFERENCE_OFFSETS_DEG, RobotProfile, SimulationSpec,
+    camera_rotation_joints,
 };
 pub use urdf::LoadOptions;
 

@@ -110,7 +110,7 @@ impl RobotArgs {
         // The profile first: its [[attach]] links and joints are part of the robot.
         let profile_path = self.profile.clone().or_else(|| RobotProfile::beside(&urdf));
         let spec = profile_path.as_deref().map(ProfileSpec::load).transpose()?;
-        let attachments = spec.as_ref().map(|s| s.attach.clone()).unwrap_or_default();
+        let attachments = spec.as_ref().map(ProfileSpec::attachments).unwrap_or_default();
         let options = LoadOptions { package_path: PackagePath::from_cli_and_env(&dirs), meshes, attachments };
         let robot = Robot::load(&urdf, &options)?;
         let mut profile = match (&spec, &profile_path) {

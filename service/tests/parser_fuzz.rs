@@ -72,7 +72,8 @@ fn extreme_numbers(base: String) -> impl Strategy<Value = String> {
 }
 
 fn bundled_robot() -> Robot {
-    let options = LoadOptions { package_path: PackagePath::default(), meshes: false, attachments: Vec::new() };
+    let spec = ProfileSpec::load(&repo().join("meshes/icub-like/profile.toml")).expect("the bundled profile");
+    let options = LoadOptions { package_path: PackagePath::default(), meshes: false, attachments: spec.attachments() };
     Robot::load(&bundled_urdf(), &options).expect("the bundled robot")
 }
 

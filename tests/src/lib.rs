@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
 use bodyschema_experiments::ReachPose;
-use bodyschema_model::{LoadOptions, PackagePath, PartSet, Robot, RobotProfile};
+use bodyschema_model::{LoadOptions, PackagePath, PartSet, ProfileSpec, Robot, RobotProfile};
 use bodyschema_renderer::{AdapterChoice, BatchRenderer, Gpu, RendererOptions, ViewImages};
 use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
@@ -17,10 +17,13 @@ pub fn workspace_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The bundled iCub-like robot, kinematics only or with meshes.
+/// The bundled iCub-like robot, kinematics only or with meshes, with its profile's
+/// attachments (the cameras' rotation joints).
 pub fn bundled_robot(meshes: bool) -> Robot {
     let urdf = workspace_root().join(bodyschema_model::BUNDLED_URDF);
-    let options = LoadOptions { package_path: PackagePath::default(), meshes, attachments: Vec::new() };
+    let spec = ProfileSpec::load(&workspace_root().join("meshes/icub-like/profile.toml"))
+        .unwrap_or_else(|e| panic!("the bundled profile must read: {e}"));
+    let options = LoadOptions { package_path: PackagePath::default(), meshes, attachments: spec.attachments() };
     Robot::load(&urdf, &options).unwrap_or_else(|e| panic!("the bundled robot must load: {e}"))
 }
 

@@ -27,7 +27,7 @@ fn descriptions() -> PathBuf {
 fn load(urdf: PathBuf, profile: &str, meshes: bool) -> (Robot, RobotProfile) {
     let profile_path = workspace_root().join("meshes/profiles").join(profile);
     let spec = ProfileSpec::load(&profile_path).unwrap_or_else(|e| panic!("{e}"));
-    let options = LoadOptions { package_path: PackagePath::default(), meshes, attachments: spec.attach.clone() };
+    let options = LoadOptions { package_path: PackagePath::default(), meshes, attachments: spec.attachments() };
     let robot = Robot::load(&urdf, &options).unwrap_or_else(|e| panic!("{e}"));
     let profile = RobotProfile::from_spec(&spec, &robot, Some(&profile_path)).unwrap_or_else(|e| panic!("{e}"));
     (robot, profile)

@@ -47,6 +47,7 @@ fn write_profile(out: &mut String) -> std::fmt::Result {
     writeln!(out, "torso = {}", list(&["torso_yaw", "torso_pitch", "torso_roll"].map(String::from)))?;
     write_filter_budget(out)?;
     write_gaze(out)?;
+    write_head_calibration(out)?;
     for side in [RIGHT, LEFT] {
         write_arm(out, &side)?;
     }
@@ -136,6 +137,19 @@ fn write_gaze(out: &mut String) -> std::fmt::Result {
         }
     }
     Ok(())
+}
+
+/// What `--calibrate-head` estimates with an arm's offsets: the eye joints' offsets (the
+/// pans are what version and vergence drive) and each camera's rotation in its eye.
+fn write_head_calibration(out: &mut String) -> std::fmt::Result {
+    writeln!(out)?;
+    writeln!(out, "# [head_calibration]: what `calibrate --calibrate-head` estimates with the arm's offsets: the")?;
+    writeln!(out, "#   offsets of these head joints and, with camera_rotations, each camera's rotation in its")?;
+    writeln!(out, "#   link (joints CAMERA_camera_rx, _ry, _rz about its x, y, z axes), within ± max_offset_deg.")?;
+    writeln!(out, "[head_calibration]")?;
+    writeln!(out, "joints = {}", list(&["eyes_tilt", "l_eye_pan", "r_eye_pan"].map(String::from)))?;
+    writeln!(out, "camera_rotations = true")?;
+    writeln!(out, "max_offset_deg = 5.0")
 }
 
 /// The head's port values of the simulator's reach pose for each arm: neck pitch, roll, yaw,

@@ -15,10 +15,12 @@ mod arms;
 mod attach;
 pub mod draft;
 mod gaze;
+mod head;
 
 pub use arms::{ArmProfile, ArmSimulation, ArmSpec, REFERENCE_OFFSETS_DEG, SimulationSpec};
 pub use attach::AttachSpec;
 pub use gaze::{GazeBoxSpec, GazeProfile, GazeSpec};
+pub use head::{HeadCalibration, HeadCalibrationSpec, camera_rotation_joints};
 
 use std::path::{Path, PathBuf};
 
@@ -65,6 +67,8 @@ pub struct ProfileSpec {
     /// The joints driven by combinations of port values.
     #[serde(default)]
     pub couplings: Vec<CouplingSpec>,
+    /// The head parameters `--calibrate-head` estimates with an arm's offsets.
+    pub head_calibration: Option<HeadCalibrationSpec>,
 }
 
 /// A camera on `link`; `xyz` (m) and `rpy_deg` place its optical frame in the link
@@ -100,6 +104,21 @@ impl ProfileSpec {
         let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: path.to_owned(), source })?;
         toml::from_str(&text).map_err(|e| ModelError::Profile { path: path.to_owned(), message: e.to_string() })
     }
+
+    /// Whether the profile adds a rotation joint triple to each camera.
+    pub fn rotates_cameras(&self) -> bool {
+        self.head_calibration.as_ref().is_some_and(|h| h.camera_rotations)
+    }
+
+    /// The links and joints to load the robot with: `[[attach]]`, then, when
+    /// `[head_calibration]` estimates the cameras' rotations, each camera's rotation joints.
+    pub fn attachments(&self) -> Vec<AttachSpec> {
+        let mut attachments = self.attach.clone();
+        if self.rotates_cameras() {
+            attachments.extend(head::camera_mounts(&self.cameras));
+        }
+        attachments
+    }
 }
 
 /// A profile checked against its robot: every link, joint and value name resolved.
@@ -128,6 +147,8 @@ pub struct RobotProfile {
     /// Triangles at most of one arm's meshes for the particle filter, if the profile sets
     /// a budget.
     pub filter_triangles: Option<usize>,
+    /// The head parameters `--calibrate-head` estimates, if the profile names any.
+    pub head_calibration: Option<HeadCalibration>,
 }
 
 impl RobotProfile {
@@ -157,6 +178,7 @@ impl RobotProfile {
             torso: Vec::new(),
             scoring_triangles: None,
             filter_triangles: None,
+            head_calibration: None,
         }
     }
 
@@ -242,9 +264,16 @@ impl RobotProfile {
             torso: spec.torso.clone(),
             scoring_triangles: spec.scoring_triangles,
             filter_triangles: spec.filter_triangles,
+            head_calibration: None,
         };
+        if let Some(head) = &spec.head_calibration {
+            let checked = HeadCalibration::from_spec(head, robot, &spec.cameras).map_err(in_profile)?;
+            profile.head_calibration = Some(checked);
+        }
         for (k, camera) in spec.cameras.iter().enumerate() {
-            profile.add_camera(camera, robot).map_err(arms::at(&format!("cameras[{k}]"))).map_err(in_profile)?;
+            // A rotated camera hangs from the last of its rotation joints.
+            let camera = if spec.rotates_cameras() { head::mounted(camera) } else { camera.clone() };
+            profile.add_camera(&camera, robot).map_err(arms::at(&format!("cameras[{k}]"))).map_err(in_profile)?;
         }
         if let Some(gaze) = &profile.gaze {
             for (key, name) in [("gaze.left_camera", &gaze.left_camera), ("gaze.right_camera", &gaze.right_camera)] {

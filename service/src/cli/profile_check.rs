@@ -116,12 +116,12 @@ fn parse_profile(text: &str) -> Result<ProfileSpec, String> {
 
 /// The URDF with the profile's `[[attach]]`; on failure the key at fault and the error.
 fn load_checked_robot(args: &CheckArgs, spec: &ProfileSpec) -> Result<Robot, (String, ModelError)> {
-    load_kinematics(&args.urdf, &args.package_path, spec.attach.clone()).map_err(|error| {
+    load_kinematics(&args.urdf, &args.package_path, spec.attachments()).map_err(|error| {
         if let ModelError::Invalid { key, message } = error {
             return (key.clone(), ModelError::Invalid { key, message });
         }
         let urdf_alone_loads = load_kinematics(&args.urdf, &args.package_path, Vec::new()).is_ok();
-        let key = if !spec.attach.is_empty() && urdf_alone_loads { "attach" } else { "urdf" };
+        let key = if !spec.attachments().is_empty() && urdf_alone_loads { "attach" } else { "urdf" };
         (key.to_owned(), error)
     })
 }
@@ -422,6 +422,18 @@ fn summary(robot: &Robot, profile: &RobotProfile, path: &Path) -> String {
     out += &format!("  ports:   {}\n", if ports.is_empty() { "none".into() } else { ports.join(", ") });
     if let Some(gaze) = &profile.gaze {
         out += &format!("  gaze:    {}\n", gaze.joints.join(", "));
+    }
+    if let Some(head) = &profile.head_calibration {
+        let rotated = if head.rotated_cameras.is_empty() {
+            String::new()
+        } else {
+            format!(" and the rotations of cameras {}", head.rotated_cameras.join(", "))
+        };
+        let joints = if head.joints.is_empty() { "no joints".to_owned() } else { head.joints.join(", ") };
+        out += &format!(
+            "  head calibration (--calibrate-head): offsets of {joints}{rotated}, within ±{}°\n",
+            head.max_offset_deg
+        );
     }
     out
 }
