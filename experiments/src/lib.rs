@@ -19,5 +19,5 @@ mod tracking;
 pub use cameras::{CameraSimulator, SimError};
 pub use images::{Babbling, camera_image, cluttered_background};
 pub use reach_pose::ReachPose;
-pub use recorded_set::{SetSettings, SetSimulator, SimulatedFrame};
+pub use recorded_set::{HeadMotion, SetSettings, SetSimulator, SimulatedFrame};
 pub use tracking::HandTracking;

@@ -237,7 +237,12 @@ pub struct EvaluationReport {
     /// The estimate scored: "online" (the last one published frame by frame), "offline"
     /// (after the offline pass) or "filter" (the filter's alone).
     pub estimate: String,
+    /// The arm's joints.
     pub abs_error_deg: DegreesByJoint,
+    /// The head parameters the set's truth or the result has (the result's 0 where it did
+    /// not estimate one); empty when neither has any.
+    #[serde(default)]
+    pub head_abs_error_deg: DegreesByJoint,
     pub median_abs_error_deg: f64,
     pub max_abs_error_deg: f64,
     pub hand_position_error_mm: f64,

@@ -32,6 +32,8 @@ fn simulated_frames(scene: &ArmScene) -> Vec<(Vec<f64>, Vec<Image8>)> {
     let settings = SetSettings {
         arm: String::new(),
         truth_deg: TRUTH_DEG.to_vec(),
+        head_truth_deg: Vec::new(),
+        head_motion: Default::default(),
         links_from: Vec::new(),
         clutter: 0.3,
         noise: 3.0,

@@ -46,10 +46,26 @@ enum Which {
     Online,
 }
 
-/// Each joint's absolute error (degrees) after every frame of a result's history, of the
-/// estimate published after it (the online refinement's, else the filter's); frames
-/// before the first estimate have none.
-fn error_history(result: &CalibrationResult, truth: &[f64], what: &Path) -> Result<Vec<(usize, Option<Vec<f64>>)>> {
+/// Each arm joint's absolute error (degrees) after every frame of a result's history, of
+/// the estimate published after it (the online refinement's, else the filter's); frames
+/// before the first estimate have none. `truth` is by joint (radians); the history's
+/// vectors are in the order of the result's `joints`.
+fn error_history(
+    result: &CalibrationResult,
+    names: &[String],
+    truth: &[f64],
+    what: &Path,
+) -> Result<Vec<(usize, Option<Vec<f64>>)>> {
+    let slots: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            result
+                .joints
+                .iter()
+                .position(|j| j == n)
+                .with_context(|| format!("{}: joints has no '{n}'", what.display()))
+        })
+        .collect::<Result<_>>()?;
     result
         .history
         .iter()
@@ -57,14 +73,14 @@ fn error_history(result: &CalibrationResult, truth: &[f64], what: &Path) -> Resu
         .map(|(i, entry)| {
             let errors = match entry.online_offsets_deg.as_ref().or(entry.offsets_deg.as_ref()) {
                 None => None,
-                Some(values) if values.len() == truth.len() => {
-                    Some(values.iter().zip(truth).map(|(v, t)| (v - t.to_degrees()).abs()).collect())
+                Some(values) if values.len() == result.joints.len() => {
+                    Some(slots.iter().zip(truth).map(|(&k, t)| (values[k] - t.to_degrees()).abs()).collect())
                 }
                 Some(values) => bail!(
                     "{}: history entry {i} has {} offsets for {} joints",
                     what.display(),
                     values.len(),
-                    truth.len()
+                    result.joints.len()
                 ),
             };
             Ok((entry.frame, errors))
@@ -134,8 +150,9 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
     let recording = args.set.open(&args.dir, &args.robot)?;
     let set = set_robot(&recording, &args.robot, &args.set.arm, false)?;
     let names = set.offsets.names().to_vec();
-    let truth = Recording::ground_truth(&args.dir)?;
-    let truth = offsets_from(&truth.offsets_deg, &names, &args.dir.join("ground_truth.json"))?;
+    let truth_file = Recording::ground_truth(&args.dir)?;
+    let truth_path = args.dir.join("ground_truth.json");
+    let truth = offsets_from(&truth_file.offsets_deg, &names, &truth_path)?;
     let result: CalibrationResult = crate::results::read(&args.result)?;
     let chosen = match args.estimate {
         Which::Final => &result.offsets_deg,
@@ -143,8 +160,18 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
     };
     let estimate = offsets_from(chosen, &names, &args.result)?;
     let errors: Vec<f64> = estimate.iter().zip(&truth).map(|(e, t)| (e - t).abs().to_degrees()).collect();
+    // The head parameters the truth or the result has beyond the arm's joints: the result's
+    // 0 where it did not estimate one (the prior), the truth's 0 where the set has none.
+    let head_names = head_parameters(&set, &truth_file.offsets_deg, chosen, &names);
+    let value = |map: &std::collections::BTreeMap<String, f64>, n: &String| {
+        map.get(n).copied().filter(|v| v.is_finite()).unwrap_or(0.0).to_radians()
+    };
+    let head_truth: Vec<f64> = head_names.iter().map(|n| value(&truth_file.offsets_deg, n)).collect();
+    let head_estimate: Vec<f64> = head_names.iter().map(|n| value(chosen, n)).collect();
+    let head_errors: Vec<f64> =
+        head_estimate.iter().zip(&head_truth).map(|(e, t)| (e - t).abs().to_degrees()).collect();
     if args.csv.is_some() || args.plot.is_some() {
-        let history = error_history(&result, &truth, &args.result)?;
+        let history = error_history(&result, &names, &truth, &args.result)?;
         write_error_history(&history, &errors, &names, args.csv.as_deref(), args.plot.as_deref())?;
     }
     let mut sorted = errors.clone();
@@ -155,12 +182,25 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
         (sorted[sorted.len() / 2 - 1] + sorted[sorted.len() / 2]) / 2.0
     };
     let max = sorted.last().copied().unwrap_or(0.0);
-    let hand = hand_errors(&recording, &set, &truth, &estimate)?;
+    let all_names: Vec<String> = names.iter().chain(&head_names).cloned().collect();
+    let all_offsets = bodyschema_model::JointOffsets::new(&set.loaded.robot, &all_names)
+        .with_context(|| format!("{}: a joint of the truth or the result is not in the robot", truth_path.display()))?;
+    let all_truth: Vec<f64> = truth.iter().chain(&head_truth).copied().collect();
+    let all_estimate: Vec<f64> = estimate.iter().chain(&head_estimate).copied().collect();
+    let hand = hand_errors(&recording, &set, &all_offsets, &all_truth, &all_estimate)?;
     println!("{:<20} {:>10} {:>10} {:>10}", "joint", "true [°]", "found [°]", "error [°]");
     for (i, name) in names.iter().enumerate() {
         println!("{name:<20} {:>10.3} {:>10.3} {:>10.3}", truth[i].to_degrees(), estimate[i].to_degrees(), errors[i]);
     }
-    println!("median |error| {median:.3}°, max {max:.3}°");
+    println!("median |error| {median:.3}°, max {max:.3}° (the arm's joints)");
+    if !head_names.is_empty() {
+        println!("{:<20} {:>10} {:>10} {:>10}", "head parameter", "true [°]", "found [°]", "error [°]");
+        for (i, name) in head_names.iter().enumerate() {
+            let found =
+                if chosen.contains_key(name) { format!("{:.3}", head_estimate[i].to_degrees()) } else { "–".into() };
+            println!("{name:<20} {:>10.3} {found:>10} {:>10.3}", head_truth[i].to_degrees(), head_errors[i]);
+        }
+    }
     if matches!(args.estimate, Which::Final) && result.state != "converged" {
         println!(
             "the result is {}: what is scored is the prior it kept ({})",
@@ -181,6 +221,7 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
                 Which::Online => "filter".to_owned(),
             },
             abs_error_deg: names.iter().cloned().zip(errors.iter().copied()).collect(),
+            head_abs_error_deg: head_names.iter().cloned().zip(head_errors.iter().copied()).collect(),
             median_abs_error_deg: median,
             max_abs_error_deg: max,
             hand_position_error_mm: hand.calibrated_mm,
@@ -203,7 +244,34 @@ struct HandErrors {
     raw_px: f64,
 }
 
-fn hand_errors(recording: &Recording, set: &SetRobot, truth: &[f64], estimate: &[f64]) -> Result<HandErrors> {
+/// The head parameters beyond the arm's joints `arm` that the truth or the result name: the
+/// profile's head parameters first, in its order, then any other joint, by name.
+fn head_parameters(
+    set: &SetRobot,
+    truth: &std::collections::BTreeMap<String, f64>,
+    result: &std::collections::BTreeMap<String, f64>,
+    arm: &[String],
+) -> Vec<String> {
+    let named = |n: &String| !arm.contains(n) && (truth.contains_key(n) || result.contains_key(n));
+    let profile = set.loaded.profile.head_calibration.as_ref().map(|h| h.parameters()).unwrap_or_default();
+    let mut names: Vec<String> = profile.iter().filter(|n| named(n)).cloned().collect();
+    for n in truth.keys().chain(result.keys()) {
+        if named(n) && !names.contains(n) {
+            names.push(n.clone());
+        }
+    }
+    names
+}
+
+/// `offsets` are the arm's joints and the head parameters; `truth` and `estimate` one
+/// value (radians) per joint of them.
+fn hand_errors(
+    recording: &Recording,
+    set: &SetRobot,
+    offsets: &bodyschema_model::JointOffsets,
+    truth: &[f64],
+    estimate: &[f64],
+) -> Result<HandErrors> {
     let robot = &set.loaded.robot;
     let camera = set.cameras.first().context("the set has no camera")?;
     let hand = Chain::from_camera(robot, camera, &set.arm.hand)?;
@@ -213,7 +281,7 @@ fn hand_errors(recording: &Recording, set: &SetRobot, truth: &[f64], estimate: &
     let (mut hand_mm, mut hand_raw_mm, mut tip_px, mut tip_raw_px) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for frame in &recording.frames {
         let measured = measured_positions(&set.loaded, frame)?;
-        let with = |beta: &[f64]| super::calibrate::with_offsets(&set.offsets, &measured, beta);
+        let with = |beta: &[f64]| super::calibrate::with_offsets(offsets, &measured, beta);
         let (real, calibrated, raw) = (with(truth)?, with(estimate)?, with(&zero)?);
         let position = |q: &[f64]| -> Result<nalgebra::Vector3<f64>> { Ok(hand.forward(q)?.translation.vector) };
         hand_mm.push((position(&calibrated)? - position(&real)?).norm() * 1000.0);

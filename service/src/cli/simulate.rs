@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
-use bodyschema_experiments::{ReachPose, SetSettings, SetSimulator};
+use bodyschema_experiments::{HeadMotion, ReachPose, SetSettings, SetSimulator};
 use bodyschema_renderer::{AdapterChoice, Gpu};
 
 use crate::frame_record::FrameRecord;
@@ -40,6 +40,130 @@ pub struct SimulateArgs {
     /// Links rendered (these and everything below) [default: the arm's render_from]
     #[arg(long = "links-from")]
     links_from: Vec<String>,
+    /// True offsets of head parameters, degrees: NAME=DEG,... where NAME is a joint of the
+    /// profile's [head_calibration] or a value of the head's port that drives them (e.g.
+    /// eyes_version, eyes_vergence)
+    #[arg(long, value_name = "NAME=DEG,...")]
+    head_offsets: Option<String>,
+    /// A camera's true rotation in its link, degrees about its x, y, z axes (the profile's
+    /// [head_calibration] must have camera_rotations); repeatable
+    #[arg(long, value_name = "CAMERA=RX,RY,RZ")]
+    camera_rotation_deg: Vec<String>,
+    /// How the head moves: track (it fixates the hand), still (it holds the first
+    /// fixation), scan (it fixates the hand with a slow sweep of the neck on top)
+    #[arg(long, value_enum, default_value_t = HeadMotionArg::Track)]
+    head_motion: HeadMotionArg,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum HeadMotionArg {
+    /// The head fixates the hand in every frame
+    Track,
+    /// The head holds the first frame's fixation
+    Still,
+    /// The head fixates the hand with a slow sweep of the neck on top
+    Scan,
+}
+
+impl From<HeadMotionArg> for HeadMotion {
+    fn from(motion: HeadMotionArg) -> HeadMotion {
+        match motion {
+            HeadMotionArg::Track => HeadMotion::Track,
+            HeadMotionArg::Still => HeadMotion::Still,
+            HeadMotionArg::Scan => HeadMotion::Scan,
+        }
+    }
+}
+
+/// The head parameters' true offsets (degrees, by joint of the model) from `--head-offsets`
+/// and `--camera-rotation-deg`, in the order of the profile's head parameters.
+fn head_truth_deg(
+    head_offsets: Option<&str>,
+    camera_rotations: &[String],
+    loaded: &crate::loaded_robot::LoadedRobot,
+    pose: &ReachPose,
+) -> Result<Vec<(String, f64)>> {
+    if head_offsets.is_none() && camera_rotations.is_empty() {
+        return Ok(Vec::new());
+    }
+    let (robot, profile) = (&loaded.robot, &loaded.profile);
+    let head = profile.head_calibration.as_ref().with_context(|| {
+        "--head-offsets, --camera-rotation-deg: the robot profile has no [head_calibration] naming the head's parameters"
+    })?;
+    let parameters = head.parameters();
+    let mut truth: BTreeMap<String, f64> = BTreeMap::new();
+    for item in head_offsets.unwrap_or("").split(',').filter(|s| !s.trim().is_empty()) {
+        let (name, value) =
+            item.split_once('=').with_context(|| format!("--head-offsets: '{item}' is not NAME=DEG"))?;
+        let name = name.trim();
+        let v: f64 =
+            value.trim().parse().with_context(|| format!("--head-offsets {name}: '{value}' is not a number"))?;
+        if !v.is_finite() {
+            bail!("--head-offsets {name}: {v} is not finite");
+        }
+        if head.joints.iter().any(|j| j == name) {
+            *truth.entry(name.to_owned()).or_default() += v;
+            continue;
+        }
+        // A value of the head's port: the joints it drives, through the profile's couplings.
+        let port = profile.gaze()?.port.clone().context("the profile's [gaze] names no port")?;
+        let values = profile.encoders.port_values(&port)?;
+        let Some(slot) = values.iter().position(|n| n == name) else {
+            bail!(
+                "--head-offsets: '{name}' is neither a joint of [head_calibration] ({}) nor a value of the head's port '{port}' ({})",
+                head.joints.join(", "),
+                values.join(", ")
+            );
+        };
+        let mut at = pose.simulation.pose_deg.get(&port).cloned().unwrap_or_else(|| vec![0.0; values.len()]);
+        let (mut before, mut after) = (robot.home_positions(), robot.home_positions());
+        profile.encoders.apply(&port, &at, &mut before)?;
+        at[slot] += v;
+        profile.encoders.apply(&port, &at, &mut after)?;
+        for (k, joint) in robot.variable_names().enumerate() {
+            // Rounded to a nano-degree: the couplings' gains are given in decimals.
+            let moved = ((after[k] - before[k]).to_degrees() * 1e9).round() / 1e9;
+            if moved == 0.0 {
+                continue;
+            }
+            if !head.joints.iter().any(|j| j == joint) {
+                bail!("--head-offsets {name}: it drives joint '{joint}', which [head_calibration] does not estimate");
+            }
+            *truth.entry(joint.to_owned()).or_default() += moved;
+        }
+    }
+    for item in camera_rotations {
+        let (camera, angles) =
+            item.split_once('=').with_context(|| format!("--camera-rotation-deg: '{item}' is not CAMERA=RX,RY,RZ"))?;
+        let camera = camera.trim();
+        if !head.rotated_cameras.iter().any(|c| c == camera) {
+            bail!(
+                "--camera-rotation-deg: camera '{camera}' has no rotation joints (the profile's [head_calibration] rotates: {})",
+                if head.rotated_cameras.is_empty() { "none".to_owned() } else { head.rotated_cameras.join(", ") }
+            );
+        }
+        let angles: Vec<f64> = angles
+            .split(',')
+            .map(|a| {
+                a.trim()
+                    .parse::<f64>()
+                    .with_context(|| format!("--camera-rotation-deg {camera}: '{a}' is not a number"))
+            })
+            .collect::<Result<_>>()?;
+        if angles.len() != 3 || angles.iter().any(|a| !a.is_finite()) {
+            bail!("--camera-rotation-deg {camera}: needs three finite angles RX,RY,RZ (degrees)");
+        }
+        for (joint, angle) in bodyschema_model::camera_rotation_joints(camera).into_iter().zip(angles) {
+            *truth.entry(joint).or_default() += angle;
+        }
+    }
+    if let Some((name, v)) = truth.iter().find(|(_, v)| v.abs() > head.max_offset_deg) {
+        tracing::warn!(
+            "the true offset of {name} ({v:.2}°) is beyond the head's bound (±{}°): a calibration cannot find it",
+            head.max_offset_deg
+        );
+    }
+    Ok(parameters.into_iter().filter_map(|p| truth.get(&p).map(|v| (p.clone(), *v))).collect())
 }
 
 /// The true offsets (degrees) of the arm's joints: `--offsets` when given, else the
@@ -76,9 +200,12 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
     let (robot, profile) = (&loaded.robot, &loaded.profile);
     let pose = ReachPose::new(profile, &args.arm).context("--arm")?;
     let truth_deg = true_offsets_deg(args.offsets.as_deref(), &pose)?;
+    let head_truth_deg = head_truth_deg(args.head_offsets.as_deref(), &args.camera_rotation_deg, &loaded, &pose)?;
     let settings = SetSettings {
         arm: pose.arm.name.clone(),
-        truth_deg: truth_deg.clone(),
+        truth_deg,
+        head_truth_deg,
+        head_motion: args.head_motion.into(),
         links_from: args.links_from.clone(),
         clutter: args.clutter,
         noise: args.noise,
@@ -131,7 +258,7 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
         progress.inc(1);
     }
     progress.finish();
-    let truth_file = GroundTruth { offsets_deg: joints.iter().cloned().zip(truth_deg.iter().copied()).collect() };
+    let truth_file = GroundTruth { offsets_deg: simulator.truth_deg().into_iter().collect() };
     let path = args.out.join("ground_truth.json");
     std::fs::write(&path, serde_json::to_string_pretty(&truth_file)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))?;
