@@ -1,12 +1,36 @@
 //! A robot as the commands and the server hold it once loaded: its model and its profile.
 
-use bodyschema_model::{Joint, JointKind, Robot, RobotProfile};
+use bodyschema_model::{Joint, JointKind, JointOffsets, Robot, RobotProfile};
 
 /// A loaded robot with its profile.
 #[derive(Debug)]
 pub struct LoadedRobot {
     pub robot: Robot,
     pub profile: RobotProfile,
+}
+
+impl LoadedRobot {
+    /// The joints calibrated when the head is calibrated too: `arm` (the arm's joints), then
+    /// the profile's head parameters ([head_calibration]), with each one's prior width as a
+    /// fraction of the arm's (`arm_bound_deg`, the settings' bound of an offset): 1 for the
+    /// arm's joints, the head's bound over the arm's for the head's.
+    pub fn with_head(&self, arm: &[String], arm_bound_deg: f64) -> anyhow::Result<(JointOffsets, Vec<f64>)> {
+        let head = self.profile.head_calibration.as_ref().ok_or_else(|| {
+            anyhow::anyhow!(
+                "the robot profile has no [head_calibration]: it names no head parameters to calibrate \
+                 (see meshes/icub-like/profile.toml)"
+            )
+        })?;
+        let parameters = head.parameters();
+        if let Some(shared) = parameters.iter().find(|p| arm.contains(p)) {
+            anyhow::bail!("[head_calibration] names '{shared}', which is one of the arm's joints");
+        }
+        let joints: Vec<String> = arm.iter().chain(&parameters).cloned().collect();
+        let offsets = JointOffsets::new(&self.robot, &joints)?;
+        let ratio = (head.max_offset_deg / arm_bound_deg).min(1.0);
+        let scale = arm.iter().map(|_| 1.0).chain(parameters.iter().map(|_| ratio)).collect();
+        Ok((offsets, scale))
+    }
 }
 
 /// A joint's limits at the edge: degrees (metres for prismatic joints); `None` where the

@@ -243,6 +243,13 @@ pub struct EvaluationReport {
     /// not estimate one); empty when neither has any.
     #[serde(default)]
     pub head_abs_error_deg: DegreesByJoint,
+    /// Per camera: the mean angle over the frames between its true orientation (in the
+    /// profile's base frame, eye encoders' and mounting errors together) and the calibrated
+    /// one; and with no offsets.
+    #[serde(default)]
+    pub camera_orientation_error_deg: DegreesByJoint,
+    #[serde(default)]
+    pub uncalibrated_camera_orientation_error_deg: DegreesByJoint,
     pub median_abs_error_deg: f64,
     pub max_abs_error_deg: f64,
     pub hand_position_error_mm: f64,
@@ -250,6 +257,18 @@ pub struct EvaluationReport {
     pub fingertip_reprojection_px: f64,
     pub uncalibrated_fingertip_reprojection_px: f64,
     pub frames: usize,
+    /// With `--score`: the charged d̄ over the set's images of the truth, the estimate and
+    /// the prior (pixels).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chamfer_px: Option<ImageScores>,
+}
+
+/// How well offsets explain a set's images: charged d̄ (pixels) over all its frames.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ImageScores {
+    pub truth: f64,
+    pub estimate: f64,
+    pub prior: f64,
 }
 
 /// The report of `bodyschema servo-sim`: the paper's Table I.

@@ -61,7 +61,8 @@ pub struct Cma {
     cmu: f64,
     damps: f64,
     chi_n: f64,
-    bound: f64,
+    /// Variable i is kept within ± bounds[i]: the config's bound times its scale.
+    bounds: Vec<f64>,
     rng: ChaCha8Rng,
     mean: DVector<f64>,
     sigma: f64,
@@ -81,7 +82,14 @@ impl Cma {
     /// A run around `mean` with the step size `config.initial_sigma` (`population`, `bound`
     /// and `seed` from `config` too).
     pub fn new(mean: &[f64], config: &CmaConfig) -> Cma {
+        Cma::scaled(mean, config, &vec![1.0; mean.len()])
+    }
+
+    /// Like [`Cma::new`], with variable i's initial spread and bound `scale[i]` times the
+    /// config's (variables of different prior widths; a scale of 1 everywhere is `new`).
+    pub fn scaled(mean: &[f64], config: &CmaConfig, scale: &[f64]) -> Cma {
         let n = mean.len();
+        let scale: Vec<f64> = (0..n).map(|i| scale.get(i).copied().unwrap_or(1.0)).collect();
         let lambda = if config.population > 0 { config.population } else { 4 + (3.0 * (n as f64).ln()) as usize };
         let mu = lambda / 2;
         // Recombination weights, log-decreasing, normalised.
@@ -103,18 +111,18 @@ impl Cma {
             chi_n: nf.sqrt() * (1.0 - 1.0 / (4.0 * nf) + 1.0 / (21.0 * nf * nf)),
             weights,
             mueff,
-            bound: config.bound,
+            bounds: scale.iter().map(|s| config.bound * s).collect(),
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             mean: DVector::from_column_slice(mean),
             sigma: config.initial_sigma,
-            covariance: DMatrix::identity(n, n),
+            covariance: DMatrix::from_diagonal(&DVector::from_iterator(n, scale.iter().map(|s| s * s))),
             pc: DVector::zeros(n),
             ps: DVector::zeros(n),
             generations: 0,
             candidates: vec![0.0; lambda * n],
             injected: vec![false; lambda],
             basis: DMatrix::identity(n, n),
-            scales: DVector::from_element(n, 1.0),
+            scales: DVector::from_column_slice(&scale),
         }
     }
 
@@ -161,8 +169,8 @@ impl Cma {
         for k in 0..self.lambda {
             let z = DVector::from_fn(n, |_, _| standard_normal(&mut self.rng));
             let x = &self.mean + (&bd * z) * self.sigma;
-            for (slot, v) in self.candidates[k * n..(k + 1) * n].iter_mut().zip(x.iter()) {
-                *slot = v.clamp(-self.bound, self.bound);
+            for ((slot, v), bound) in self.candidates[k * n..(k + 1) * n].iter_mut().zip(x.iter()).zip(&self.bounds) {
+                *slot = v.clamp(-bound, *bound);
             }
         }
         self.injected.iter_mut().for_each(|i| *i = false);
@@ -179,8 +187,8 @@ impl Cma {
         if k >= self.lambda || x.len() != n {
             return;
         }
-        for (slot, v) in self.candidates[k * n..(k + 1) * n].iter_mut().zip(x) {
-            *slot = v.clamp(-self.bound, self.bound);
+        for ((slot, v), bound) in self.candidates[k * n..(k + 1) * n].iter_mut().zip(x).zip(&self.bounds) {
+            *slot = v.clamp(-bound, *bound);
         }
         self.injected[k] = true;
     }
@@ -276,9 +284,10 @@ impl Cma {
         }
     }
 
-    /// A run with `config`'s population and bound in the state `snapshot`; `None` when its
-    /// sizes do not agree or it holds values that are not finite.
-    pub fn restore(config: &CmaConfig, snapshot: &CmaSnapshot) -> Option<Cma> {
+    /// A run with `config`'s population and bound (times `scale`, as [`Cma::scaled`]) in the
+    /// state `snapshot`; `None` when its sizes do not agree or it holds values that are not
+    /// finite.
+    pub fn restore(config: &CmaConfig, scale: &[f64], snapshot: &CmaSnapshot) -> Option<Cma> {
         let n = snapshot.mean.len();
         let sizes = n > 0 && snapshot.covariance.len() == n * n && snapshot.pc.len() == n && snapshot.ps.len() == n;
         let values = [&snapshot.mean, &snapshot.covariance, &snapshot.pc, &snapshot.ps];
@@ -286,7 +295,7 @@ impl Cma {
         if !(sizes && finite && snapshot.sigma > 0.0) {
             return None;
         }
-        let mut cma = Cma::new(&snapshot.mean, config);
+        let mut cma = Cma::scaled(&snapshot.mean, config, scale);
         cma.sigma = snapshot.sigma;
         cma.covariance = DMatrix::from_row_slice(n, n, &snapshot.covariance);
         cma.pc = DVector::from_column_slice(&snapshot.pc);
@@ -300,16 +309,18 @@ impl Cma {
     }
 }
 
-/// Minimises `objective` from `start`. `objective` gets candidates (candidate-major, one
+/// Minimises `objective` from `start`, variable i's initial spread and bound `scale[i]`
+/// times the config's ([`Cma::scaled`]). `objective` gets candidates (candidate-major, one
 /// after the other) and fills one value per candidate; lower is better. Errors of the
 /// objective are passed on.
 pub fn minimise<E>(
     start: &[f64],
     config: &CmaConfig,
+    scale: &[f64],
     mut objective: impl FnMut(&[f64], &mut [f64]) -> Result<(), E>,
 ) -> Result<CmaResult, E> {
     let n = start.len();
-    let mut cma = Cma::new(start, config);
+    let mut cma = Cma::scaled(start, config, scale);
     let mut first = [0.0];
     objective(start, &mut first)?;
     let mut result = CmaResult { best: start.to_vec(), value: first[0], generations: 0, evaluations: 1 };
@@ -354,7 +365,7 @@ mod tests {
         };
         let config =
             CmaConfig { population: 0, initial_sigma: 0.2, min_sigma: 1e-7, generations: 2000, bound: 1.0, seed: 3 };
-        let result = minimise(&[0.0; 7], &config, batch(f, 7)).expect("runs");
+        let result = minimise(&[0.0; 7], &config, &[], batch(f, 7)).expect("runs");
         for (a, b) in result.best.iter().zip(&target) {
             assert!((a - b).abs() < 1e-4, "{:?}", result.best);
         }
@@ -370,7 +381,7 @@ mod tests {
         };
         let config =
             CmaConfig { population: 16, initial_sigma: 0.2, min_sigma: 1e-4, generations: 500, bound: 1.0, seed: 1 };
-        let result = minimise(&[0.0; 4], &config, batch(f, 4)).expect("runs");
+        let result = minimise(&[0.0; 4], &config, &[], batch(f, 4)).expect("runs");
         assert!(result.best.iter().all(|v| (v - 0.35).abs() < 0.01), "{:?}", result.best);
     }
 
@@ -387,7 +398,7 @@ mod tests {
         for _ in 0..5 {
             generation(&mut original);
         }
-        let mut restored = Cma::restore(&config, &original.snapshot()).expect("restores");
+        let mut restored = Cma::restore(&config, &[], &original.snapshot()).expect("restores");
         for _ in 0..5 {
             generation(&mut original);
             generation(&mut restored);
@@ -395,7 +406,7 @@ mod tests {
         assert_eq!(restored.snapshot(), original.snapshot());
         let mut broken = original.snapshot();
         broken.pc.pop();
-        assert!(Cma::restore(&config, &broken).is_none());
+        assert!(Cma::restore(&config, &[], &broken).is_none());
     }
 
     #[test]
@@ -403,8 +414,8 @@ mod tests {
         let f = |x: &[f64]| x.iter().map(|v| (v - 5.0).powi(2)).sum::<f64>();
         let config =
             CmaConfig { population: 0, initial_sigma: 0.5, min_sigma: 1e-6, generations: 300, bound: 1.0, seed: 9 };
-        let a = minimise(&[0.0; 3], &config, batch(f, 3)).expect("runs");
-        let b = minimise(&[0.0; 3], &config, batch(f, 3)).expect("runs");
+        let a = minimise(&[0.0; 3], &config, &[], batch(f, 3)).expect("runs");
+        let b = minimise(&[0.0; 3], &config, &[], batch(f, 3)).expect("runs");
         assert_eq!(a, b);
         assert!(a.best.iter().all(|v| (v - 1.0).abs() < 1e-3), "pushed against the bound: {:?}", a.best);
     }

@@ -27,14 +27,15 @@ pub const STEP_DEG: f64 = 0.5;
 pub const FLAT_CURVATURE: f64 = 1e-4;
 
 /// The offsets at which the kept frames are scored, in order: the estimate, then
-/// +h and −h along each joint, then +h along each pair of joints (i < j).
-pub fn design(estimate: &[f64]) -> Vec<Vec<f64>> {
+/// +h and −h along each joint, then +h along each pair of joints (i < j); joint i's h is
+/// `scale[i]` times [`STEP_DEG`] (its prior's width relative to the arm's; 1 when missing).
+pub fn design(estimate: &[f64], scale: &[f64]) -> Vec<Vec<f64>> {
     let h = STEP_DEG.to_radians();
     let n = estimate.len();
     let moved = |steps: &[(usize, f64)]| {
         let mut theta = estimate.to_vec();
         for &(i, s) in steps {
-            theta[i] += s * h;
+            theta[i] += s * h * scale.get(i).copied().unwrap_or(1.0);
         }
         theta
     };
@@ -61,11 +62,14 @@ pub struct FrameTerms {
 }
 
 /// The standard deviation (radians) of each offset, from the frames' terms at the design
-/// points (`terms[point][frame]`, points in [`design`]'s order), bounded by the prior's
-/// spread `prior_std` (radians). `None` with fewer than two frames, terms of the wrong shape,
-/// or a point showing no pixel.
-pub fn offset_std(terms: &[Vec<FrameTerms>], joints: usize, prior_std: f64) -> Option<Vec<f64>> {
-    let n = joints;
+/// points (`terms[point][frame]`, points in [`design`]'s order with the same `scale`, one
+/// per joint), bounded by the prior's spread: `prior_std` (radians) times the joint's scale.
+/// `None` with fewer than two frames, terms of the wrong shape, or a point showing no pixel.
+///
+/// The algebra runs in scaled offsets (each divided by its scale), where every prior has
+/// the same width: a direction is flat against the others, and gets the prior, in those.
+pub fn offset_std(terms: &[Vec<FrameTerms>], scale: &[f64], prior_std: f64) -> Option<Vec<f64>> {
+    let n = scale.len();
     let frames = terms.first()?.len();
     if frames < 2 || terms.len() != 1 + 2 * n + n * n.saturating_sub(1) / 2 || terms.iter().any(|t| t.len() != frames) {
         return None;
@@ -130,7 +134,7 @@ pub fn offset_std(terms: &[Vec<FrameTerms>], joints: usize, prior_std: f64) -> O
         }
     }
     let covariance = &inverse * spread * &inverse + &inverse * (2.0 * standard_error) + flat;
-    Some((0..n).map(|i| covariance[(i, i)].max(0.0).sqrt().min(prior_std)).collect())
+    Some((0..n).map(|i| covariance[(i, i)].max(0.0).sqrt().min(prior_std) * scale[i]).collect())
 }
 
 #[cfg(test)]
@@ -140,7 +144,7 @@ mod tests {
     /// Frames with W_f = 1 + Σ_i a_i (θ_i − c_fi)² over one pixel each: D is their mean, its
     /// curvature 2a_i, and the estimate (θ = 0, the mean of the c_f) has the variance of a mean.
     fn terms_of(centres: &[[f64; 2]], weights: [f64; 2]) -> Vec<Vec<FrameTerms>> {
-        design(&[0.0, 0.0])
+        design(&[0.0, 0.0], &[])
             .iter()
             .map(|theta| {
                 centres
@@ -164,7 +168,7 @@ mod tests {
             })
             .collect();
         for weights in [[1.0, 1.0], [50.0, 0.2]] {
-            let std = offset_std(&terms_of(&centres, weights), 2, 0.5).unwrap();
+            let std = offset_std(&terms_of(&centres, weights), &[1.0; 2], 0.5).unwrap();
             // Each frame's own d̄ at θ = 0: 1 + a_0 c_0² + a_1 c_1², the same for all: SE 0.
             let sampling = |spread_deg: f64| spread_deg.to_radians() * (8.0f64 / 7.0).sqrt() / 8f64.sqrt();
             let expected = [sampling(1.0), sampling(0.1)];
@@ -184,7 +188,7 @@ mod tests {
                     .collect()
             })
             .collect();
-        let std = offset_std(&levels, 2, 0.5).unwrap();
+        let std = offset_std(&levels, &[1.0; 2], 0.5).unwrap();
         let own_sd = (0..6).map(|f| (0.2 * f as f64 - 0.5f64).powi(2)).sum::<f64>().sqrt() / 5f64.sqrt();
         let standard_error = own_sd / 6f64.sqrt();
         for (i, a) in [100.0f64, 1.0].iter().enumerate() {
@@ -196,9 +200,9 @@ mod tests {
     #[test]
     fn a_direction_the_frames_do_not_curve_gets_the_prior_spread() {
         let centres = [[0.01, 0.0], [-0.01, 0.0], [0.02, 0.0]];
-        let std = offset_std(&terms_of(&centres, [1.0, 0.0]), 2, 0.3).unwrap();
+        let std = offset_std(&terms_of(&centres, [1.0, 0.0]), &[1.0; 2], 0.3).unwrap();
         assert!(std[0] < 0.02, "{std:?}");
         assert_eq!(std[1], 0.3);
-        assert_eq!(offset_std(&terms_of(&centres[..1], [1.0, 1.0]), 2, 0.3), None);
+        assert_eq!(offset_std(&terms_of(&centres[..1], [1.0, 1.0]), &[1.0; 2], 0.3), None);
     }
 }

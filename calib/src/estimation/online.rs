@@ -207,6 +207,9 @@ fn one() -> usize {
 #[derive(Debug, Clone)]
 pub struct OnlineRefiner {
     config: OnlineConfig,
+    /// Each offset's prior width relative to `max_offset_deg` and the initial step (empty:
+    /// 1 for every offset); see [`OnlineRefiner::set_prior_scale`].
+    scale: Vec<f64>,
     cma: Option<Cma>,
     /// The search's best in its last generation, which competes in the next.
     best: Option<OnlineEstimate>,
@@ -311,7 +314,7 @@ impl OnlineRefiner {
     pub fn restore(&mut self, snapshot: OnlineSnapshot, joints: usize) -> Result<(), FilterError> {
         let cma = match &snapshot.search {
             Some(search) => Some(
-                Cma::restore(&cma_config(&self.config, snapshot.narrowed), search)
+                Cma::restore(&cma_config(&self.config, snapshot.narrowed), &self.scale, search)
                     .filter(|c| c.mean().len() == joints)
                     .ok_or_else(|| FilterError::Input("the saved online refinement does not fit the session".into()))?,
             ),
@@ -336,7 +339,22 @@ impl OnlineRefiner {
     /// A refinement that has not started: it starts on the first frame kept.
     pub fn new(config: OnlineConfig) -> Result<OnlineRefiner, FilterError> {
         config.check()?;
-        Ok(OnlineRefiner { config, cma: None, best: None, recent: Vec::new(), narrowed: false, estimate: None })
+        Ok(OnlineRefiner {
+            config,
+            scale: Vec::new(),
+            cma: None,
+            best: None,
+            recent: Vec::new(),
+            narrowed: false,
+            estimate: None,
+        })
+    }
+
+    /// Each offset's prior width as a fraction of the arm joints' (its bound and initial step
+    /// are `scale[i]` times `max_offset_deg` and `initial_step_deg`): head parameters are
+    /// offsets of a few degrees where an arm's may be tens. Set before the first frame.
+    pub fn set_prior_scale(&mut self, scale: Vec<f64>) {
+        self.scale = scale;
     }
 
     /// The settings.
@@ -395,7 +413,8 @@ impl OnlineRefiner {
         let j = filter_offsets.len();
         let slots = config.frames;
         let turn = self.best.as_ref().map_or(0, |e| e.generations);
-        let cma = self.cma.get_or_insert_with(|| Cma::new(filter_offsets, &cma_config(&config, false)));
+        let scale = &self.scale;
+        let cma = self.cma.get_or_insert_with(|| Cma::scaled(filter_offsets, &cma_config(&config, false), scale));
         // The frames of the slots' distance images (indices into `kept`) and whether they
         // were set on the narrow scorer, as last set.
         let mut layout: Option<(bool, Vec<usize>)> = None;
@@ -410,7 +429,7 @@ impl OnlineRefiner {
             if narrow && !self.narrowed {
                 // From here on the narrow layout: the same search with its own population.
                 self.narrowed = true;
-                *cma = Cma::restore(&cma_config(&config, true), &cma.snapshot())
+                *cma = Cma::restore(&cma_config(&config, true), scale, &cma.snapshot())
                     .ok_or_else(|| FilterError::Input("the online search's state is not finite".into()))?;
             }
             let count = if self.narrowed { slots } else { config.frames_wide.min(slots) };

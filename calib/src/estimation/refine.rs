@@ -79,7 +79,8 @@ const LINE_STEPS: [f64; 6] = [0.25, 0.5, 1.0, 2.0, 4.0, 8.0];
 /// Fills one sum per candidate (candidate-major offsets), added over all the frames scored.
 type Score<'a> = dyn FnMut(&[f64], &mut [ChamferSum]) -> Result<(), FilterError> + 'a;
 
-/// Minimises d̄ over many frames at once from `start`: a CMA-ES stage (when
+/// Minimises d̄ over many frames at once from `start`, offset i's bound and steps `scale[i]`
+/// times the config's (empty: 1 for every offset): a CMA-ES stage (when
 /// `config.population` and `config.generations` are not 0), then a pattern search along
 /// the joints' axes and `extra_directions` (when `config.iterations` is not 0). `score`
 /// fills one sum per candidate (candidate-major offsets), added over all the frames it scores.
@@ -93,6 +94,7 @@ pub fn refine(
     start: &[f64],
     extra_directions: &[Vec<f64>],
     config: &RefineConfig,
+    scale: &[f64],
     mut score: impl FnMut(&[f64], &mut [ChamferSum]) -> Result<(), FilterError>,
 ) -> Result<Refined, FilterError> {
     let j = start.len();
@@ -110,16 +112,21 @@ pub fn refine(
     if extra_directions.iter().any(|d| d.len() != j || d.iter().any(|v| !v.is_finite())) {
         return Err(FilterError::Input(format!("refinement directions need {j} finite values each")));
     }
+    let scale: Vec<f64> = (0..j).map(|k| scale.get(k).copied().unwrap_or(1.0)).collect();
+    if scale.iter().any(|s| !(*s > 0.0 && s.is_finite())) {
+        return Err(FilterError::Input(format!("refinement scales must be positive and finite, got {scale:?}")));
+    }
     let mut first = vec![ChamferSum::default(); 1];
     score(start, &mut first)?;
     let typical = typical_counts(&first);
     let start_chamfer_px = charged_mean(&first[0], typical, config.missing_edge_px, config.missing_edge_fraction);
     let (x, fx, generations) = if config.population > 0 && config.generations > 0 {
-        cma_stage(start, typical, config, &mut score)?
+        cma_stage(start, typical, config, &scale, &mut score)?
     } else {
         (start.to_vec(), start_chamfer_px, 0)
     };
-    let (offsets, chamfer_px, iterations) = pattern_search(x, fx, extra_directions, typical, config, &mut score)?;
+    let (offsets, chamfer_px, iterations) =
+        pattern_search(x, fx, extra_directions, typical, config, &scale, &mut score)?;
     Ok(Refined { offsets, start_chamfer_px, chamfer_px, generations, iterations })
 }
 
@@ -129,6 +136,7 @@ fn cma_stage(
     start: &[f64],
     typical: (f64, f64),
     config: &RefineConfig,
+    scale: &[f64],
     score: &mut Score<'_>,
 ) -> Result<(Vec<f64>, f64, usize), FilterError> {
     let cma = super::cmaes::CmaConfig {
@@ -140,7 +148,7 @@ fn cma_stage(
         seed: config.seed,
     };
     let mut sums = Vec::new();
-    let found = super::cmaes::minimise(start, &cma, |candidates, values| {
+    let found = super::cmaes::minimise(start, &cma, scale, |candidates, values: &mut [f64]| {
         sums.resize(values.len(), ChamferSum::default());
         score(candidates, &mut sums)?;
         let reference = if config.charge_against_population { typical_counts(&sums) } else { typical };
@@ -162,12 +170,13 @@ fn pattern_search(
     extra_directions: &[Vec<f64>],
     typical: (f64, f64),
     config: &RefineConfig,
+    scale: &[f64],
     score: &mut Score<'_>,
 ) -> Result<(Vec<f64>, f64, usize), FilterError> {
     let j = x.len();
-    // The joints' axes, then the extra directions (unit length).
+    // The joints' axes (each as long as its scale), then the extra directions (unit length).
     let mut directions: Vec<Vec<f64>> =
-        (0..j).map(|k| (0..j).map(|i| if i == k { 1.0 } else { 0.0 }).collect()).collect();
+        (0..j).map(|k| (0..j).map(|i| if i == k { scale[k] } else { 0.0 }).collect()).collect();
     for d in extra_directions {
         let norm = d.iter().map(|v| v * v).sum::<f64>().sqrt();
         if norm > 0.0 {
@@ -175,7 +184,8 @@ fn pattern_search(
         }
     }
     let charged = |s: &ChamferSum| charged_mean(s, typical, config.missing_edge_px, config.missing_edge_fraction);
-    let bound = config.max_offset_deg.to_radians();
+    let bounds: Vec<f64> = scale.iter().map(|s| config.max_offset_deg.to_radians() * s).collect();
+    let within = |k: usize, v: f64| v.clamp(-bounds[k], bounds[k]);
     let mut step = config.initial_step_deg.to_radians();
     let mut iterations = 0;
     let mut sums = Vec::new();
@@ -185,19 +195,25 @@ fn pattern_search(
         let mut candidates = Vec::with_capacity((probes + LINE_STEPS.len()) * j);
         for d in &directions {
             for sign in [1.0, -1.0] {
-                candidates.extend(x.iter().zip(d).map(|(v, di)| (v + sign * step * di).clamp(-bound, bound)));
+                candidates.extend(x.iter().zip(d).enumerate().map(|(k, (v, di))| within(k, v + sign * step * di)));
             }
         }
         sums.resize(probes, ChamferSum::default());
         score(&candidates, &mut sums)?;
         let mut values: Vec<f64> = sums.iter().map(charged).collect();
-        // The descent direction from the joints' own axes (central differences).
+        // The descent direction from the joints' own axes (central differences over the
+        // scaled axes, so the direction is the scaled gradient).
         let gradient: Vec<f64> = (0..j).map(|k| (values[2 * k] - values[2 * k + 1]) / (2.0 * step)).collect();
         let norm = gradient.iter().map(|g| g * g).sum::<f64>().sqrt();
         if norm > 0.0 {
             let line_start = candidates.len();
             for t in LINE_STEPS {
-                candidates.extend(x.iter().zip(&gradient).map(|(v, g)| (v - t * step * g / norm).clamp(-bound, bound)));
+                candidates.extend(
+                    x.iter()
+                        .zip(&gradient)
+                        .enumerate()
+                        .map(|(k, (v, g))| within(k, v - t * step * scale[k] * g / norm)),
+                );
             }
             sums.resize(LINE_STEPS.len(), ChamferSum::default());
             score(&candidates[line_start..], &mut sums)?;
@@ -206,7 +222,10 @@ fn pattern_search(
         let (best, f_best) =
             values.iter().copied().enumerate().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((0, f64::INFINITY));
         if f_best < fx {
-            x.iter_mut().zip(&candidates[best * j..(best + 1) * j]).for_each(|(v, c)| *v = c.clamp(-bound, bound));
+            x.iter_mut()
+                .zip(&candidates[best * j..(best + 1) * j])
+                .enumerate()
+                .for_each(|(k, (v, c))| *v = within(k, *c));
             fx = f_best;
         } else {
             step *= 0.5;
@@ -235,7 +254,7 @@ mod tests {
             assert!(estimate.confidence > 0.3, "confidence {}", estimate.confidence);
             assert_eq!(filter.frames_used(), 60);
             let refined =
-                refine(&estimate.offsets, &filter.principal_axes(), &RefineConfig::default(), synthetic(true))
+                refine(&estimate.offsets, &filter.principal_axes(), &RefineConfig::default(), &[], synthetic(true))
                     .expect("refine");
             for (joint, (b, t)) in refined.offsets.iter().zip(TRUTH_DEG).enumerate() {
                 assert!(
@@ -267,11 +286,11 @@ mod tests {
         };
         let start = [-4.0f64.to_radians(), -12.0f64.to_radians(), 0.0];
         let axis = vec![1.0, 1.0, 0.0];
-        let refined = refine(&start, &[axis], &RefineConfig::default(), valley).expect("refine");
+        let refined = refine(&start, &[axis], &RefineConfig::default(), &[], valley).expect("refine");
         for (b, t) in refined.offsets.iter().zip([4.0, -4.0, 1.0]) {
             assert!((b.to_degrees() - t).abs() < 0.1, "{:.3}° vs {t}°", b.to_degrees());
         }
-        assert!(refine(&start, &[vec![1.0]], &RefineConfig::default(), valley).is_err(), "a short direction");
+        assert!(refine(&start, &[vec![1.0]], &RefineConfig::default(), &[], valley).is_err(), "a short direction");
     }
 
     #[test]
@@ -295,13 +314,13 @@ mod tests {
         };
         // The start shows every edge (refinement charges against its start's).
         let start = [-1.0f64.to_radians(), 0.5f64.to_radians()];
-        let refined = refine(&start, &[], &RefineConfig::default(), turning).expect("refine");
+        let refined = refine(&start, &[], &RefineConfig::default(), &[], turning).expect("refine");
         for b in &refined.offsets {
             assert!(b.to_degrees().abs() < 0.1, "every edge the start shows is charged: {:.3}°", b.to_degrees());
         }
         // Charged only below half the start's edges, the hand turns its faint edges away.
         let lenient = RefineConfig { missing_edge_fraction: 0.5, ..RefineConfig::default() };
-        let hidden = refine(&start, &[], &lenient, turning).expect("refine");
+        let hidden = refine(&start, &[], &lenient, &[], turning).expect("refine");
         assert!(hidden.offsets[0].to_degrees() > 4.0, "{:.3}°", hidden.offsets[0].to_degrees());
     }
 
@@ -333,7 +352,7 @@ mod tests {
                 charge_against_population,
                 ..RefineConfig::default()
             };
-            let found = refine(&start, &[], &config, scene).expect("search");
+            let found = refine(&start, &[], &config, &[], scene).expect("search");
             found.offsets.iter().zip(TRUTH_DEG).map(|(b, t)| (b.to_degrees() - t).abs()).fold(0.0, f64::max)
         };
         // Charged against the start, which hides the hand itself, hiding costs nothing.

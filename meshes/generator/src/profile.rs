@@ -139,15 +139,21 @@ fn write_gaze(out: &mut String) -> std::fmt::Result {
     Ok(())
 }
 
-/// What `--calibrate-head` estimates with an arm's offsets: the eye joints' offsets (the
-/// pans are what version and vergence drive) and each camera's rotation in its eye.
+/// What `--calibrate-head` estimates with an arm's offsets: each camera's rotation in its
+/// eye. Not the eye joints' offsets as well: an eye pan turns its camera about the camera's
+/// own vertical axis, which is what the camera's rotation about y does, so the images pin
+/// down only their sum (and the tilt's nearly only its sum with the cameras' x rotations).
+/// The cameras' rotations take up an eye encoder's zero error at the poses recorded.
 fn write_head_calibration(out: &mut String) -> std::fmt::Result {
     writeln!(out)?;
-    writeln!(out, "# [head_calibration]: what `calibrate --calibrate-head` estimates with the arm's offsets: the")?;
-    writeln!(out, "#   offsets of these head joints and, with camera_rotations, each camera's rotation in its")?;
-    writeln!(out, "#   link (joints CAMERA_camera_rx, _ry, _rz about its x, y, z axes), within ± max_offset_deg.")?;
+    writeln!(out, "# [head_calibration]: what `calibrate --calibrate-head` estimates with the arm's offsets: each")?;
+    writeln!(out, "#   camera's rotation in its link (joints CAMERA_camera_rx, _ry, _rz about its x, y, z axes)")?;
+    writeln!(out, "#   and the offsets of `joints` (head joints), within ± max_offset_deg. The eye joints are not")?;
+    writeln!(out, "#   listed: an eye pan turns its camera as the camera's rotation about y does, and the tilt")?;
+    writeln!(out, "#   nearly as the cameras' rotations about x do, so the images pin down only the sums; the")?;
+    writeln!(out, "#   cameras' rotations take up the eye encoders' zero errors at the recorded poses.")?;
     writeln!(out, "[head_calibration]")?;
-    writeln!(out, "joints = {}", list(&["eyes_tilt", "l_eye_pan", "r_eye_pan"].map(String::from)))?;
+    writeln!(out, "joints = []")?;
     writeln!(out, "camera_rotations = true")?;
     writeln!(out, "max_offset_deg = 5.0")
 }

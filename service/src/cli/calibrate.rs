@@ -130,6 +130,10 @@ pub struct CalibrateArgs {
     /// validation gate and the prior stays in force
     #[arg(long)]
     strict: bool,
+    /// Calibrate the head too: the profile's [head_calibration] parameters (eye offsets,
+    /// the cameras' rotations) are estimated with the arm's offsets
+    #[arg(long)]
+    calibrate_head: bool,
     /// Frames scored together: the newest and the last ones the hand was seen in
     #[arg(long, default_value_t = CalibrationOptions::default().window)]
     window: usize,
@@ -210,7 +214,13 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     if recording.frames.is_empty() {
         anyhow::bail!("{}: the set has no frames", args.dir.display());
     }
-    let set = set_robot(&recording, &args.robot, &args.set.arm, true)?;
+    let mut set = set_robot(&recording, &args.robot, &args.set.arm, true)?;
+    let mut prior_scale = vec![1.0; set.offsets.len()];
+    if args.calibrate_head {
+        let arm = set.offsets.names().to_vec();
+        (set.offsets, prior_scale) =
+            set.loaded.with_head(&arm, settings.filter.max_offset_deg).context("--calibrate-head")?;
+    }
     let budget = args.scoring_triangles.unwrap_or_else(|| set.loaded.profile.scoring_triangles());
     let full = PartSet::below(&set.loaded.robot, &set.cameras, &recording.manifest.rendered_links_from)?;
     let full_triangles = full.triangles();
@@ -226,7 +236,8 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let filter_budget = args.filter_triangles.or(set.loaded.profile.filter_triangles);
     let settings = settings.with_scoring_budget(budget, filter_budget);
     let mut calibrator =
-        Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?;
+        Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?
+            .with_prior_scale(prior_scale)?;
     let mut overlay = match &args.overlay {
         Some(dir) => Some(OverlayWriter::new(dir, args.overlay_every, gpu, &parts, &set.cameras)?),
         None => None,

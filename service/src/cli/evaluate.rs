@@ -27,6 +27,11 @@ pub struct EvaluateArgs {
     estimate: Which,
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Also score the truth, the estimate and the prior against the set's images (charged
+    /// d̄ at full resolution over every frame, as the calibration scores): whether a miss is
+    /// the search's (the truth fits better) or the likelihood's (the estimate fits better)
+    #[arg(long)]
+    score: bool,
     /// Each joint's absolute error against frames, from the result's history, as CSV
     #[arg(long, value_name = "FILE")]
     csv: Option<PathBuf>,
@@ -148,7 +153,8 @@ fn offsets_from(degrees: &std::collections::BTreeMap<String, f64>, names: &[Stri
 
 pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
     let recording = args.set.open(&args.dir, &args.robot)?;
-    let set = set_robot(&recording, &args.robot, &args.set.arm, false)?;
+    // Meshes only to render the set's images with --score.
+    let set = set_robot(&recording, &args.robot, &args.set.arm, args.score)?;
     let names = set.offsets.names().to_vec();
     let truth_file = Recording::ground_truth(&args.dir)?;
     let truth_path = args.dir.join("ground_truth.json");
@@ -208,7 +214,26 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
             result.reason.as_deref().unwrap_or("no reason given")
         );
     }
+    let scores = if args.score {
+        let candidates = [all_truth.clone(), all_estimate.clone(), vec![0.0; all_truth.len()]];
+        Some(image_scores(&recording, &set, &all_offsets, &candidates)?)
+    } else {
+        None
+    };
+    if let Some([truth_px, estimate_px, prior_px]) = scores {
+        println!(
+            "d̄ over the set's images: truth {truth_px:.4} px, estimate {estimate_px:.4} px, prior {prior_px:.4} px ({})",
+            if truth_px < estimate_px {
+                "the truth fits better: a search miss"
+            } else {
+                "the estimate fits better: the likelihood prefers it"
+            }
+        );
+    }
     println!("hand position error {:.2} mm calibrated, {:.2} mm uncalibrated", hand.calibrated_mm, hand.raw_mm);
+    for (camera, calibrated, raw) in &hand.camera_deg {
+        println!("camera {camera}: orientation {calibrated:.3}° from the true one calibrated, {raw:.3}° uncalibrated");
+    }
     println!("fingertip reprojection {:.2} px calibrated, {:.2} px uncalibrated", hand.calibrated_px, hand.raw_px);
     if let Some(path) = args.json {
         let (format, version) = crate::results::header::<EvaluationReport>();
@@ -222,6 +247,12 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
             },
             abs_error_deg: names.iter().cloned().zip(errors.iter().copied()).collect(),
             head_abs_error_deg: head_names.iter().cloned().zip(head_errors.iter().copied()).collect(),
+            camera_orientation_error_deg: hand.camera_deg.iter().map(|(c, e, _)| (c.clone(), *e)).collect(),
+            uncalibrated_camera_orientation_error_deg: hand
+                .camera_deg
+                .iter()
+                .map(|(c, _, e)| (c.clone(), *e))
+                .collect(),
             median_abs_error_deg: median,
             max_abs_error_deg: max,
             hand_position_error_mm: hand.calibrated_mm,
@@ -229,6 +260,7 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
             fingertip_reprojection_px: hand.calibrated_px,
             uncalibrated_fingertip_reprojection_px: hand.raw_px,
             frames: recording.frames.len(),
+            chamfer_px: scores.map(|[truth, estimate, prior]| crate::results::ImageScores { truth, estimate, prior }),
         };
         crate::results::write_json(&path, &report)?;
     }
@@ -242,6 +274,36 @@ struct HandErrors {
     raw_mm: f64,
     calibrated_px: f64,
     raw_px: f64,
+    /// Per camera: the mean angle (degrees) between its true orientation in the profile's
+    /// base frame and the one calibrated, and the one with no offsets.
+    camera_deg: Vec<(String, f64, f64)>,
+}
+
+/// The charged d̄ of each candidate (offsets of `offsets`' joints) over all the set's frames.
+fn image_scores(
+    recording: &Recording,
+    set: &SetRobot,
+    offsets: &bodyschema_model::JointOffsets,
+    candidates: &[Vec<f64>; 3],
+) -> Result<[f64; 3]> {
+    use bodyschema_calib::estimation::{Calibrator, CalibratorSettings, WindowFrame};
+    let gpu = std::sync::Arc::new(bodyschema_renderer::Gpu::new(bodyschema_renderer::AdapterChoice::from_env()?)?);
+    let loaded = &set.loaded;
+    let budget = loaded.profile.scoring_triangles();
+    let parts = bodyschema_model::PartSet::below(&loaded.robot, &set.cameras, &recording.manifest.rendered_links_from)?
+        .within_triangle_budget(budget);
+    let settings = CalibratorSettings::default().with_scoring_budget(budget, loaded.profile.filter_triangles);
+    let mut calibrator = Calibrator::new(gpu, parts, set.cameras.clone(), offsets.clone(), settings)?;
+    let mut frames = Vec::new();
+    for frame in &recording.frames {
+        let measured = measured_positions(&set.loaded, frame)?;
+        let images: Vec<_> =
+            recording.manifest.cameras.iter().map(|camera| recording.image(frame, camera)).collect::<Result<_>>()?;
+        let edges = calibrator.frame_edges(&images).with_context(|| format!("frame {}", frame.index))?;
+        frames.push(WindowFrame { measured, distances: edges.distances, edges: Vec::new() });
+    }
+    let scores = calibrator.score_frames(&frames, candidates)?;
+    Ok([scores[0], scores[1], scores[2]])
 }
 
 /// The head parameters beyond the arm's joints `arm` that the truth or the result name: the
@@ -279,12 +341,23 @@ fn hand_errors(
         set.arm.fingertips.iter().map(|t| Chain::from_camera(robot, camera, t)).collect::<Result<_, _>>()?;
     let zero = vec![0.0; truth.len()];
     let (mut hand_mm, mut hand_raw_mm, mut tip_px, mut tip_raw_px) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let base = &set.loaded.profile.base;
+    let views: Vec<Chain> = set.cameras.iter().map(|c| Chain::from_camera(robot, c, base)).collect::<Result<_, _>>()?;
+    let mut camera_sums = vec![(0.0, 0.0); views.len()];
     for frame in &recording.frames {
         let measured = measured_positions(&set.loaded, frame)?;
         let with = |beta: &[f64]| super::calibrate::with_offsets(offsets, &measured, beta);
         let (real, calibrated, raw) = (with(truth)?, with(estimate)?, with(&zero)?);
         let position = |q: &[f64]| -> Result<nalgebra::Vector3<f64>> { Ok(hand.forward(q)?.translation.vector) };
         hand_mm.push((position(&calibrated)? - position(&real)?).norm() * 1000.0);
+        for (view, sums) in views.iter().zip(&mut camera_sums) {
+            let turned = |q: &[f64]| -> Result<f64> {
+                let (a, b) = (view.forward(&real)?.rotation, view.forward(q)?.rotation);
+                Ok(a.angle_to(&b).to_degrees())
+            };
+            sums.0 += turned(&calibrated)?;
+            sums.1 += turned(&raw)?;
+        }
         hand_raw_mm.push((position(&raw)? - position(&real)?).norm() * 1000.0);
         for tip in &tips {
             let project = |q: &[f64]| -> Result<Option<nalgebra::Point2<f64>>> {
@@ -302,5 +375,14 @@ fn hand_errors(
         raw_mm: mean(&hand_raw_mm),
         calibrated_px: mean(&tip_px),
         raw_px: mean(&tip_raw_px),
+        camera_deg: set
+            .cameras
+            .iter()
+            .zip(camera_sums)
+            .map(|(c, (calibrated, raw))| {
+                let n = recording.frames.len().max(1) as f64;
+                (c.name.clone(), calibrated / n, raw / n)
+            })
+            .collect(),
     })
 }

@@ -40,9 +40,8 @@ pub struct SimulateArgs {
     /// Links rendered (these and everything below) [default: the arm's render_from]
     #[arg(long = "links-from")]
     links_from: Vec<String>,
-    /// True offsets of head parameters, degrees: NAME=DEG,... where NAME is a joint of the
-    /// profile's [head_calibration] or a value of the head's port that drives them (e.g.
-    /// eyes_version, eyes_vergence)
+    /// True offsets of the head's encoders, degrees: NAME=DEG,... where NAME is a value of
+    /// the head's port (e.g. eyes_tilt, eyes_version, eyes_vergence) or a joint they drive
     #[arg(long, value_name = "NAME=DEG,...")]
     head_offsets: Option<String>,
     /// A camera's true rotation in its link, degrees about its x, y, z axes (the profile's
@@ -87,10 +86,8 @@ fn head_truth_deg(
         return Ok(Vec::new());
     }
     let (robot, profile) = (&loaded.robot, &loaded.profile);
-    let head = profile.head_calibration.as_ref().with_context(|| {
-        "--head-offsets, --camera-rotation-deg: the robot profile has no [head_calibration] naming the head's parameters"
-    })?;
-    let parameters = head.parameters();
+    let head = profile.head_calibration.as_ref();
+    let parameters = head.map(|h| h.parameters()).unwrap_or_default();
     let mut truth: BTreeMap<String, f64> = BTreeMap::new();
     for item in head_offsets.unwrap_or("").split(',').filter(|s| !s.trim().is_empty()) {
         let (name, value) =
@@ -101,45 +98,52 @@ fn head_truth_deg(
         if !v.is_finite() {
             bail!("--head-offsets {name}: {v} is not finite");
         }
-        if head.joints.iter().any(|j| j == name) {
-            *truth.entry(name.to_owned()).or_default() += v;
-            continue;
-        }
-        // A value of the head's port: the joints it drives, through the profile's couplings.
+        // A value of the head's port: the joints it drives, through the profile's couplings;
+        // or a joint one of its values drives.
         let port = profile.gaze()?.port.clone().context("the profile's [gaze] names no port")?;
         let values = profile.encoders.port_values(&port)?;
-        let Some(slot) = values.iter().position(|n| n == name) else {
-            bail!(
-                "--head-offsets: '{name}' is neither a joint of [head_calibration] ({}) nor a value of the head's port '{port}' ({})",
-                head.joints.join(", "),
-                values.join(", ")
-            );
-        };
-        let mut at = pose.simulation.pose_deg.get(&port).cloned().unwrap_or_else(|| vec![0.0; values.len()]);
-        let (mut before, mut after) = (robot.home_positions(), robot.home_positions());
-        profile.encoders.apply(&port, &at, &mut before)?;
-        at[slot] += v;
-        profile.encoders.apply(&port, &at, &mut after)?;
-        for (k, joint) in robot.variable_names().enumerate() {
+        let at = pose.simulation.pose_deg.get(&port).cloned().unwrap_or_else(|| vec![0.0; values.len()]);
+        let driven = |slot: usize, by: f64| -> Result<Vec<(String, f64)>> {
+            let mut moved_at = at.clone();
+            moved_at[slot] += by;
+            let (mut before, mut after) = (robot.home_positions(), robot.home_positions());
+            profile.encoders.apply(&port, &at, &mut before)?;
+            profile.encoders.apply(&port, &moved_at, &mut after)?;
             // Rounded to a nano-degree: the couplings' gains are given in decimals.
-            let moved = ((after[k] - before[k]).to_degrees() * 1e9).round() / 1e9;
-            if moved == 0.0 {
-                continue;
+            Ok(robot
+                .variable_names()
+                .enumerate()
+                .map(|(k, joint)| (joint.to_owned(), ((after[k] - before[k]).to_degrees() * 1e9).round() / 1e9))
+                .filter(|(_, moved)| *moved != 0.0)
+                .collect())
+        };
+        let moved = match values.iter().position(|n| n == name) {
+            Some(slot) => driven(slot, v)?,
+            None => {
+                let is_driven =
+                    (0..values.len()).any(|slot| driven(slot, 1.0).is_ok_and(|m| m.iter().any(|(j, _)| j == name)));
+                if !is_driven {
+                    bail!(
+                        "--head-offsets: '{name}' is neither a value of the head's port '{port}' ({}) nor a joint they drive",
+                        values.join(", ")
+                    );
+                }
+                vec![(name.to_owned(), v)]
             }
-            if !head.joints.iter().any(|j| j == joint) {
-                bail!("--head-offsets {name}: it drives joint '{joint}', which [head_calibration] does not estimate");
-            }
-            *truth.entry(joint.to_owned()).or_default() += moved;
+        };
+        for (joint, offset) in moved {
+            *truth.entry(joint).or_default() += offset;
         }
     }
     for item in camera_rotations {
         let (camera, angles) =
             item.split_once('=').with_context(|| format!("--camera-rotation-deg: '{item}' is not CAMERA=RX,RY,RZ"))?;
         let camera = camera.trim();
-        if !head.rotated_cameras.iter().any(|c| c == camera) {
+        let rotated = head.map(|h| h.rotated_cameras.clone()).unwrap_or_default();
+        if !rotated.iter().any(|c| c == camera) {
             bail!(
-                "--camera-rotation-deg: camera '{camera}' has no rotation joints (the profile's [head_calibration] rotates: {})",
-                if head.rotated_cameras.is_empty() { "none".to_owned() } else { head.rotated_cameras.join(", ") }
+                "--camera-rotation-deg: camera '{camera}' has no rotation joints (the profile's [head_calibration] with camera_rotations = true rotates: {})",
+                if rotated.is_empty() { "none".to_owned() } else { rotated.join(", ") }
             );
         }
         let angles: Vec<f64> = angles
@@ -157,13 +161,19 @@ fn head_truth_deg(
             *truth.entry(joint).or_default() += angle;
         }
     }
-    if let Some((name, v)) = truth.iter().find(|(_, v)| v.abs() > head.max_offset_deg) {
+    if let Some(head) = head
+        && let Some((name, v)) = truth.iter().find(|(_, v)| v.abs() > head.max_offset_deg)
+    {
         tracing::warn!(
             "the true offset of {name} ({v:.2}°) is beyond the head's bound (±{}°): a calibration cannot find it",
             head.max_offset_deg
         );
     }
-    Ok(parameters.into_iter().filter_map(|p| truth.get(&p).map(|v| (p.clone(), *v))).collect())
+    // The profile's head parameters in its order, then the other head joints by name.
+    let mut ordered: Vec<(String, f64)> =
+        parameters.iter().filter_map(|p| truth.get(p).map(|v| (p.clone(), *v))).collect();
+    ordered.extend(truth.iter().filter(|(j, _)| !parameters.contains(j)).map(|(j, v)| (j.clone(), *v)));
+    Ok(ordered)
 }
 
 /// The true offsets (degrees) of the arm's joints: `--offsets` when given, else the

@@ -135,6 +135,8 @@ pub struct Calibrator {
     parts: PartSet,
     cameras: Vec<Camera>,
     offsets: JointOffsets,
+    /// Each joint's prior width as a fraction of the settings' (see [`Calibrator::with_prior_scale`]).
+    prior_scale: Vec<f64>,
     settings: CalibratorSettings,
     filter: ParticleFilter,
     window: FrameWindow,
@@ -186,8 +188,9 @@ pub struct WideSearch {
     pub adopted: bool,
 }
 
-/// A filter at its prior and an empty frame window.
-fn prior(settings: &CalibratorSettings, joints: usize) -> Result<(ParticleFilter, FrameWindow)> {
+/// A filter at its prior (each joint's width `scale` times the settings') and an empty
+/// frame window.
+fn prior(settings: &CalibratorSettings, scale: &[f64]) -> Result<(ParticleFilter, FrameWindow)> {
     // The missing-edge charge follows the distance cap, set before each frame (`observe`).
     // Edge pixels are counted at the filter's resolution: an outline's length in pixels
     // shrinks with it.
@@ -195,7 +198,7 @@ fn prior(settings: &CalibratorSettings, joints: usize) -> Result<(ParticleFilter
         min_edge_pixels: settings.filter.min_edge_pixels / settings.filter_downscale.max(1) as f64,
         ..settings.filter
     };
-    let filter = ParticleFilter::new(config, joints)?;
+    let filter = ParticleFilter::with_prior_scale(config, scale.to_vec())?;
     let window = FrameWindow::new(settings.window, settings.window_spacing)?;
     Ok((filter, window))
 }
@@ -242,7 +245,8 @@ impl Calibrator {
         if settings.filter_triangles == Some(0) {
             return Err(CalibratorError::Settings("filter_triangles must be at least 1".into()));
         }
-        let (filter, window) = prior(&settings, offsets.len())?;
+        let prior_scale = vec![1.0; offsets.len()];
+        let (filter, window) = prior(&settings, &prior_scale)?;
         let online = OnlineRefiner::new(OnlineConfig { seed: settings.filter.seed, ..settings.online })?;
         let expected = window_intrinsics(&cameras, &settings);
         let online_expected = (settings.online.frames > 0 && settings.keep_every > 0).then(|| {
@@ -269,6 +273,7 @@ impl Calibrator {
             parts,
             cameras,
             offsets,
+            prior_scale,
             keep_every: settings.keep_every,
             settings,
             filter,
@@ -282,10 +287,37 @@ impl Calibrator {
         })
     }
 
+    /// This calibrator with joint i's prior (the filter's initial spread, bound and noise,
+    /// the refinements' bound and first steps, the intervals' ceiling) `scale[i]` times the
+    /// settings': head parameters of a few degrees beside an arm's tens. Before the first
+    /// frame only.
+    pub fn with_prior_scale(mut self, scale: Vec<f64>) -> Result<Calibrator> {
+        if scale.len() != self.offsets.len() {
+            return Err(CalibratorError::Settings(format!(
+                "prior scales: {} for {} joints",
+                scale.len(),
+                self.offsets.len()
+            )));
+        }
+        if self.filter.frames_used() + self.filter.frames_skipped() > 0 {
+            return Err(CalibratorError::Input("the prior's scales are set before the first frame".into()));
+        }
+        (self.filter, self.window) = prior(&self.settings, &scale)?;
+        self.online.set_prior_scale(scale.clone());
+        self.prior_scale = scale;
+        Ok(self)
+    }
+
+    /// Each joint's prior width as a fraction of the settings' (1 for every joint unless
+    /// [`Calibrator::with_prior_scale`] set them).
+    pub fn prior_scale(&self) -> &[f64] {
+        &self.prior_scale
+    }
+
     /// Starts again from the prior: the filter, the window and the kept frames are cleared,
     /// the settings and the renderer kept.
     pub fn reset(&mut self) -> Result<()> {
-        (self.filter, self.window) = prior(&self.settings, self.offsets.len())?;
+        (self.filter, self.window) = prior(&self.settings, &self.prior_scale)?;
         self.online.reset();
         self.kept.clear();
         self.keep_every = self.settings.keep_every;
@@ -462,7 +494,7 @@ impl Calibrator {
             return Ok(());
         }
         let cap = self.settings.truncate_px;
-        let points = intervals::design(&estimate);
+        let points = intervals::design(&estimate, &self.prior_scale);
         let every = self.kept.len().div_ceil(INTERVAL_FRAMES);
         let frames: Vec<&WindowFrame> = self.kept.iter().step_by(every).collect();
         let mut renderer = self.frames_renderer(&frames, cap)?;
@@ -486,7 +518,7 @@ impl Calibrator {
             })
             .collect();
         let prior_std = self.settings.filter.initial_spread_deg.to_radians();
-        self.intervals = terms.and_then(|t| intervals::offset_std(&t, estimate.len(), prior_std));
+        self.intervals = terms.and_then(|t| intervals::offset_std(&t, &self.prior_scale, prior_std));
         Ok(())
     }
 
@@ -617,6 +649,28 @@ impl Calibrator {
         Ok(Some(self.descend(&start, &axes, config, self.settings.truncate_px)?))
     }
 
+    /// The charged d̄ (full resolution, the fine cap) of each of `candidates` over `frames`
+    /// (the frames' distances as [`Calibrator::frame_edges`] makes them), each charged
+    /// against the candidate that shows the most edges: how well offsets explain images
+    /// they may not have been fitted to, e.g. the truth's against an estimate's.
+    pub fn score_frames(&mut self, frames: &[WindowFrame], candidates: &[Vec<f64>]) -> Result<Vec<f64>> {
+        if frames.is_empty() || candidates.is_empty() {
+            return Ok(Vec::new());
+        }
+        let cap = self.settings.truncate_px;
+        let frames: Vec<&WindowFrame> = frames.iter().collect();
+        let mut renderer = self.frames_renderer(&frames, cap)?;
+        let flat: Vec<f64> = candidates.concat();
+        let mut per_frame = vec![ChamferSum::default(); candidates.len() * frames.len()];
+        self.scoring.score(&mut renderer, &self.parts, &self.offsets, &frames, &flat, &mut per_frame)?;
+        let sums: Vec<ChamferSum> = per_frame.chunks_exact(frames.len()).map(ChamferSum::total).collect();
+        let outside = |s: &ChamferSum| s.edge_pixels - s.visible_pixels;
+        let shown = sums.iter().map(|s| s.edge_pixels).fold(0.0, f64::max);
+        let beyond = sums.iter().map(outside).fold(f64::INFINITY, f64::min);
+        let fraction = self.settings.filter.missing_edge_fraction;
+        Ok(sums.iter().map(|s| charged_mean(s, (shown, beyond), cap, fraction)).collect())
+    }
+
     /// A renderer of the kept frames with their distances capped at `cap` pixels.
     fn kept_renderer(&self, cap: f64) -> Result<BatchRenderer> {
         self.frames_renderer(&self.kept.iter().collect::<Vec<_>>(), cap)
@@ -649,7 +703,7 @@ impl Calibrator {
         let config = RefineConfig { missing_edge_px: cap, seed: self.settings.filter.seed, ..*config };
         let (scoring, parts, offsets) = (&mut self.scoring, &self.parts, &self.offsets);
         let mut per_frame = Vec::new();
-        let refined = refine(start, axes, &config, |candidates, out| {
+        let refined = refine(start, axes, &config, &self.prior_scale, |candidates, out: &mut [ChamferSum]| {
             per_frame.resize(out.len() * frames.len(), ChamferSum::default());
             scoring.score(&mut renderer, parts, offsets, &frames, candidates, &mut per_frame)?;
             for (sum, views) in out.iter_mut().zip(per_frame.chunks_exact(frames.len())) {

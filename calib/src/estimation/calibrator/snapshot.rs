@@ -78,13 +78,20 @@ impl Calibrator {
                 self.offsets.len()
             )));
         }
+        if filter.prior_scale() != self.prior_scale.as_slice() {
+            return Err(CalibratorError::Input(format!(
+                "the saved state's prior scales {:?} are not the session's {:?}",
+                filter.prior_scale(),
+                self.prior_scale
+            )));
+        }
         let mut online = self.online.clone();
         online.restore(snapshot.online, self.offsets.len())?;
         let frame = |saved: SavedFrame| -> Result<(WindowFrame, WindowFrame)> {
             let distances = self.distances_of(&saved.edges)?;
             self.window_frames(saved.measured, FrameEdges { edges: saved.edges, distances })
         };
-        let mut window = super::prior(&self.settings, self.offsets.len())?.1;
+        let mut window = super::prior(&self.settings, &self.prior_scale)?.1;
         // Pushed oldest first, so the newest ends up in front.
         for saved in snapshot.window.into_iter().rev() {
             window.push(frame(saved)?.1);

@@ -58,6 +58,9 @@ pub struct FrameOutcome {
 pub struct ParticleFilter {
     config: FilterConfig,
     joints: usize,
+    /// Each joint's prior width (initial spread, bound, artificial noise) as a fraction of
+    /// the settings': 1 for an arm's joints, less for head parameters of a few degrees.
+    scale: Vec<f64>,
     /// M × joints offsets, particle-major (radians).
     particles: Vec<f64>,
     log_weights: Vec<f64>,
@@ -84,16 +87,28 @@ fn window_sums(per_slot: &[ChamferSum], slots: usize) -> Vec<ChamferSum> {
 impl ParticleFilter {
     /// A filter at its prior: M particles of `joints` offsets drawn around 0 with the initial spread.
     pub fn new(config: FilterConfig, joints: usize) -> Result<ParticleFilter, FilterError> {
+        ParticleFilter::with_prior_scale(config, vec![1.0; joints])
+    }
+
+    /// Like [`ParticleFilter::new`], joint i's initial spread, bound and artificial noise
+    /// being `scale[i]` times the settings' (one joint per entry).
+    pub fn with_prior_scale(config: FilterConfig, scale: Vec<f64>) -> Result<ParticleFilter, FilterError> {
         config.check()?;
+        let joints = scale.len();
         if joints == 0 {
             return Err(FilterError::Config("no joints to calibrate".into()));
         }
+        if scale.iter().any(|s| !(*s > 0.0 && s.is_finite())) {
+            return Err(FilterError::Config(format!("prior scales must be positive and finite, got {scale:?}")));
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         let spread = config.initial_spread_deg.to_radians();
-        let particles = (0..config.particles * joints).map(|_| spread * standard_normal(&mut rng)).collect();
+        let particles =
+            (0..config.particles * joints).map(|k| spread * scale[k % joints] * standard_normal(&mut rng)).collect();
         Ok(ParticleFilter {
             config,
             joints,
+            scale,
             particles,
             log_weights: vec![0.0; config.particles],
             noise_rad: config.noise_start_deg.to_radians(),
@@ -124,6 +139,12 @@ impl ParticleFilter {
     /// Number of joints whose offsets are estimated.
     pub fn joints(&self) -> usize {
         self.joints
+    }
+
+    /// Each joint's prior width as a fraction of the settings' (see
+    /// [`ParticleFilter::with_prior_scale`]).
+    pub fn prior_scale(&self) -> &[f64] {
+        &self.scale
     }
 
     /// The offsets of particle m (radians).
@@ -264,9 +285,9 @@ impl ParticleFilter {
                     let centre = if h > 0.0 { shrink * particle[r] + (1.0 - shrink) * mean[r] } else { particle[r] };
                     let noise: f64 = match &jitter {
                         Some(l) => (0..=r).map(|c| l[(r, c)] * z[c]).sum(),
-                        None => self.noise_rad * z[r],
+                        None => self.noise_rad * self.scale[r] * z[r],
                     };
-                    particle[r] = (centre + noise).clamp(-bound, bound);
+                    particle[r] = (centre + noise).clamp(-bound * self.scale[r], bound * self.scale[r]);
                 }
             }
         }
@@ -293,7 +314,11 @@ impl ParticleFilter {
         let spread = self.config.initial_spread_deg.to_radians();
         let bound = self.config.max_offset_deg.to_radians();
         let mut candidates = self.particles.clone();
-        candidates.extend((0..(n - m) * j).map(|_| (spread * standard_normal(&mut self.rng)).clamp(-bound, bound)));
+        let scale = &self.scale;
+        candidates.extend((0..(n - m) * j).map(|k| {
+            let s = scale[k % j];
+            (spread * s * standard_normal(&mut self.rng)).clamp(-bound * s, bound * s)
+        }));
         let mut per_slot = vec![ChamferSum::default(); n * slots];
         score(&candidates, &mut per_slot)?;
         let sums = window_sums(&per_slot, slots);
@@ -337,11 +362,13 @@ impl ParticleFilter {
             for c in 0..r {
                 covariance[(c, r)] = covariance[(r, c)];
             }
-            largest = largest.max(h * h * covariance[(r, r)]);
+            // Against the schedule's noise for this joint's prior width.
+            largest = largest.max(h * h * covariance[(r, r)] / (self.scale[r] * self.scale[r]));
         }
         let cap = self.noise_rad * self.noise_rad;
-        let scale = if largest > cap { cap / largest } else { 1.0 };
-        let shaped = covariance * (h * h * scale) + nalgebra::DMatrix::identity(j, j) * floor;
+        let shrink = if largest > cap { cap / largest } else { 1.0 };
+        let floors = nalgebra::DVector::from_iterator(j, self.scale.iter().map(|s| floor * s * s));
+        let shaped = covariance * (h * h * shrink) + nalgebra::DMatrix::from_diagonal(&floors);
         shaped.cholesky().map(|c| c.l())
     }
 

@@ -38,6 +38,9 @@ pub struct FilterSnapshot {
     /// The normalised weights of the last cycle (empty before the first); the cloud's
     /// principal axes are weighted by them.
     pub weights: Vec<f64>,
+    /// Each joint's prior width relative to the settings' (empty: 1 for every joint).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub prior_scale: Vec<f64>,
 }
 impl ParticleFilter {
     /// The state as JSON: the [`FilterSnapshot`], the one save format.
@@ -69,6 +72,7 @@ impl ParticleFilter {
             frames_used: self.frames_used,
             frames_skipped: self.frames_skipped,
             weights: self.weights.clone(),
+            prior_scale: if self.scale.iter().all(|s| *s == 1.0) { Vec::new() } else { self.scale.clone() },
         }
     }
 
@@ -81,6 +85,10 @@ impl ParticleFilter {
         }
         if !(snapshot.weights.is_empty() || snapshot.weights.len() == m) {
             return Err(FilterError::Input("snapshot weights do not match its particle count".into()));
+        }
+        let scale = if snapshot.prior_scale.is_empty() { vec![1.0; snapshot.joints] } else { snapshot.prior_scale };
+        if scale.len() != snapshot.joints || scale.iter().any(|s| !(*s > 0.0 && s.is_finite())) {
+            return Err(FilterError::Input("snapshot prior scales do not match its joints or are not positive".into()));
         }
         let finite = |v: &f64| v.is_finite();
         if !(snapshot.particles.iter().chain(&snapshot.log_weights).chain(&snapshot.weights).all(finite)
@@ -96,6 +104,7 @@ impl ParticleFilter {
         Ok(ParticleFilter {
             config: snapshot.config,
             joints: snapshot.joints,
+            scale,
             particles: snapshot.particles,
             log_weights: snapshot.log_weights,
             noise_rad: snapshot.noise_rad,
