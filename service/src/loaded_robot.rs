@@ -13,8 +13,9 @@ impl LoadedRobot {
     /// The joints calibrated when the head is calibrated too: `arm` (the arm's joints), then
     /// the profile's head parameters ([head_calibration]), with each one's prior width as a
     /// fraction of the arm's (`arm_bound_deg`, the settings' bound of an offset): 1 for the
-    /// arm's joints, the head's bound over the arm's for the head's.
-    pub fn with_head(&self, arm: &[String], arm_bound_deg: f64) -> anyhow::Result<(JointOffsets, Vec<f64>)> {
+    /// arm's joints, the head's bound over the arm's for the head's; and the filter's, which
+    /// leaves the head to the refinements (0).
+    pub fn with_head(&self, arm: &[String], arm_bound_deg: f64) -> anyhow::Result<HeadPrior> {
         let head = self.profile.head_calibration.as_ref().ok_or_else(|| {
             anyhow::anyhow!(
                 "the robot profile has no [head_calibration]: it names no head parameters to calibrate \
@@ -29,8 +30,18 @@ impl LoadedRobot {
         let offsets = JointOffsets::new(&self.robot, &joints)?;
         let ratio = (head.max_offset_deg / arm_bound_deg).min(1.0);
         let scale = arm.iter().map(|_| 1.0).chain(parameters.iter().map(|_| ratio)).collect();
-        Ok((offsets, scale))
+        let filter_scale = arm.iter().map(|_| 1.0).chain(parameters.iter().map(|_| 0.0)).collect();
+        Ok(HeadPrior { offsets, scale, filter_scale })
     }
+}
+
+/// The offsets a head-calibrating run estimates and their priors' widths
+/// ([`bodyschema_calib::estimation::Calibrator::with_prior_scale`]).
+#[derive(Debug, Clone)]
+pub struct HeadPrior {
+    pub offsets: JointOffsets,
+    pub scale: Vec<f64>,
+    pub filter_scale: Vec<f64>,
 }
 
 /// A joint's limits at the edge: degrees (metres for prismatic joints); `None` where the

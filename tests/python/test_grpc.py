@@ -223,6 +223,31 @@ class GrpcTest(unittest.TestCase):
         self.assertEqual(error.exception.code(), code, error.exception.details())
         self.assertIn(text, error.exception.details())
 
+    def test_a_session_that_calibrates_the_head_publishes_what_the_cli_finds(self):
+        pb = self.stubs.pb
+        session = self.stubs.calibration.CreateSession(
+            pb.CreateSessionRequest(filter=pb.FilterParameters(**FILTER), calibrate_head=True))
+        cameras = [f"{c}_camera_{a}" for c in ["left", "right"] for a in ["rx", "ry", "rz"]]
+        self.assertEqual(list(session.joints)[7:], cameras, "the head's parameters follow the arm's joints")
+        requests = (pb.StreamRequest(session_id=session.session_id, frame=client.frame_message(pb, self.set_dir, r))
+                    for r in self.records)
+        last = list(self.stubs.calibration.Stream(requests))[-1]
+        result = os.path.join(self.tmp.name, "result-head.json")
+        subprocess.run([BINARY, "calibrate", self.set_dir, "--out", result, "--particles", "40", "--seed", "3",
+                        "--window", "2", "--calibrate-head"],
+                       check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        with open(result) as f:
+            cli = json.load(f)
+        self.assertEqual([o.joint for o in last.offsets], cli["joints"])
+        self.assertEqual(list(session.joints), cli["joints"])
+        for offset in last.offsets:
+            self.assertEqual(offset.offset_deg, cli["published"]["offsets_deg"][offset.joint], offset.joint)
+            self.assertEqual(offset.std_deg, cli["published"]["std_deg"][offset.joint], offset.joint)
+        # The head's prior is ±5°: no camera is turned further, whatever six frames say.
+        for offset in last.candidate_offsets:
+            if offset.joint in cameras:
+                self.assertLessEqual(abs(offset.offset_deg), 5.0, offset.joint)
+
     def test_bad_inputs_are_answered_with_the_field_they_concern(self):
         pb, calibration = self.stubs.pb, self.stubs.calibration
         session = self.new_session()

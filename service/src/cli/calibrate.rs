@@ -215,11 +215,11 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
         anyhow::bail!("{}: the set has no frames", args.dir.display());
     }
     let mut set = set_robot(&recording, &args.robot, &args.set.arm, true)?;
-    let mut prior_scale = vec![1.0; set.offsets.len()];
+    let (mut prior_scale, mut filter_scale) = (vec![1.0; set.offsets.len()], vec![1.0; set.offsets.len()]);
     if args.calibrate_head {
         let arm = set.offsets.names().to_vec();
-        (set.offsets, prior_scale) =
-            set.loaded.with_head(&arm, settings.filter.max_offset_deg).context("--calibrate-head")?;
+        let head = set.loaded.with_head(&arm, settings.filter.max_offset_deg).context("--calibrate-head")?;
+        (set.offsets, prior_scale, filter_scale) = (head.offsets, head.scale, head.filter_scale);
     }
     let budget = args.scoring_triangles.unwrap_or_else(|| set.loaded.profile.scoring_triangles());
     let full = PartSet::below(&set.loaded.robot, &set.cameras, &recording.manifest.rendered_links_from)?;
@@ -237,7 +237,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let settings = settings.with_scoring_budget(budget, filter_budget);
     let mut calibrator =
         Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?
-            .with_prior_scale(prior_scale)?;
+            .with_prior_scale(prior_scale, filter_scale)?;
     let mut overlay = match &args.overlay {
         Some(dir) => Some(OverlayWriter::new(dir, args.overlay_every, gpu, &parts, &set.cameras)?),
         None => None,

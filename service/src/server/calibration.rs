@@ -290,8 +290,8 @@ pub(crate) async fn open_session(
     let entry = state.robots.get(&request.robot, "robot")?;
     let (robot, profile) = (&entry.loaded.robot, &entry.loaded.profile);
     let arm = profile.arm(&request.arm).map_err(|e| Status::not_found(format!("arm: {e}")))?;
-    let joints: Vec<String> = if request.joints.is_empty() { arm.joints.clone() } else { request.joints.clone() };
-    let offsets = JointOffsets::new(robot, &joints).map_err(|e| invalid("joints", e))?;
+    let arm_joints: Vec<String> = if request.joints.is_empty() { arm.joints.clone() } else { request.joints.clone() };
+    let mut offsets = JointOffsets::new(robot, &arm_joints).map_err(|e| invalid("joints", e))?;
     let cameras: Vec<Camera> = if request.cameras.is_empty() {
         profile.cameras.clone()
     } else {
@@ -309,12 +309,22 @@ pub(crate) async fn open_session(
     }
     let (filter, settings) = settings(request.filter.as_ref(), &state.limits, cameras.len())?;
     let settings = settings.with_scoring_budget(profile.scoring_triangles(), profile.filter_triangles);
+    let (mut prior_scale, mut filter_scale) = (vec![1.0; offsets.len()], vec![1.0; offsets.len()]);
+    if request.calibrate_head {
+        let head = entry
+            .loaded
+            .with_head(&arm_joints, settings.filter.max_offset_deg)
+            .map_err(|e| Status::failed_precondition(format!("calibrate_head: {e:#}")))?;
+        (offsets, prior_scale, filter_scale) = (head.offsets, head.scale, head.filter_scale);
+    }
+    let joints = offsets.names().to_vec();
     let stored = pb::CreateSessionRequest {
         robot: profile.name.clone(),
-        joints: joints.clone(),
+        joints: arm_joints,
         cameras: cameras.iter().map(|c| c.name.clone()).collect(),
         filter: Some(filter),
         arm: arm.name.clone(),
+        calibrate_head: request.calibrate_head,
     };
     let key: RendererKey = (profile.name.clone(), arm.name.clone(), stored.cameras.clone(), settings.window);
     let (worker, render_from, budget) = (entry.clone(), arm.render_from.clone(), profile.scoring_triangles());
@@ -333,6 +343,7 @@ pub(crate) async fn open_session(
             let renderers = shared_renderers(&worker, key, &parts, &cameras, &settings)?;
             let calibrator =
                 Calibrator::with_renderers(worker.gpu.clone(), renderers, parts, cameras, session_offsets, settings)
+                    .and_then(|c| c.with_prior_scale(prior_scale, filter_scale))
                     .map_err(internal)?;
             resumed(calibrator, progress)
         })

@@ -137,6 +137,8 @@ pub struct Calibrator {
     offsets: JointOffsets,
     /// Each joint's prior width as a fraction of the settings' (see [`Calibrator::with_prior_scale`]).
     prior_scale: Vec<f64>,
+    /// The same for the filter (0: held at 0).
+    filter_scale: Vec<f64>,
     settings: CalibratorSettings,
     filter: ParticleFilter,
     window: FrameWindow,
@@ -273,6 +275,7 @@ impl Calibrator {
             parts,
             cameras,
             offsets,
+            filter_scale: prior_scale.clone(),
             prior_scale,
             keep_every: settings.keep_every,
             settings,
@@ -287,24 +290,31 @@ impl Calibrator {
         })
     }
 
-    /// This calibrator with joint i's prior (the filter's initial spread, bound and noise,
-    /// the refinements' bound and first steps, the intervals' ceiling) `scale[i]` times the
-    /// settings': head parameters of a few degrees beside an arm's tens. Before the first
-    /// frame only.
-    pub fn with_prior_scale(mut self, scale: Vec<f64>) -> Result<Calibrator> {
-        if scale.len() != self.offsets.len() {
+    /// This calibrator with joint i's prior (the refinements' bound and first steps, the
+    /// intervals' ceiling) `scale[i]` times the settings', and the filter's (initial spread,
+    /// bound, noise) `filter_scale[i]` times: head parameters of a few degrees beside an
+    /// arm's tens. A filter scale of 0 leaves a joint to the refinements: the filter finds
+    /// the arm's basin, where a camera turned at random in every particle would blur it.
+    /// Before the first frame only.
+    pub fn with_prior_scale(mut self, scale: Vec<f64>, filter_scale: Vec<f64>) -> Result<Calibrator> {
+        let joints = self.offsets.len();
+        if scale.len() != joints || filter_scale.len() != joints {
             return Err(CalibratorError::Settings(format!(
-                "prior scales: {} for {} joints",
+                "prior scales: {} and {} for {joints} joints",
                 scale.len(),
-                self.offsets.len()
+                filter_scale.len()
             )));
+        }
+        if scale.iter().any(|s| !(*s > 0.0 && s.is_finite())) {
+            return Err(CalibratorError::Settings(format!("prior scales must be positive and finite, got {scale:?}")));
         }
         if self.filter.frames_used() + self.filter.frames_skipped() > 0 {
             return Err(CalibratorError::Input("the prior's scales are set before the first frame".into()));
         }
-        (self.filter, self.window) = prior(&self.settings, &scale)?;
+        (self.filter, self.window) = prior(&self.settings, &filter_scale)?;
         self.online.set_prior_scale(scale.clone());
         self.prior_scale = scale;
+        self.filter_scale = filter_scale;
         Ok(self)
     }
 
@@ -317,7 +327,7 @@ impl Calibrator {
     /// Starts again from the prior: the filter, the window and the kept frames are cleared,
     /// the settings and the renderer kept.
     pub fn reset(&mut self) -> Result<()> {
-        (self.filter, self.window) = prior(&self.settings, &self.prior_scale)?;
+        (self.filter, self.window) = prior(&self.settings, &self.filter_scale)?;
         self.online.reset();
         self.kept.clear();
         self.keep_every = self.settings.keep_every;

@@ -91,15 +91,18 @@ impl ParticleFilter {
     }
 
     /// Like [`ParticleFilter::new`], joint i's initial spread, bound and artificial noise
-    /// being `scale[i]` times the settings' (one joint per entry).
+    /// being `scale[i]` times the settings' (one joint per entry). A scale of 0 holds the
+    /// joint at 0: the filter does not estimate it (a refinement may).
     pub fn with_prior_scale(config: FilterConfig, scale: Vec<f64>) -> Result<ParticleFilter, FilterError> {
         config.check()?;
         let joints = scale.len();
         if joints == 0 {
             return Err(FilterError::Config("no joints to calibrate".into()));
         }
-        if scale.iter().any(|s| !(*s > 0.0 && s.is_finite())) {
-            return Err(FilterError::Config(format!("prior scales must be positive and finite, got {scale:?}")));
+        if scale.iter().any(|s| !(*s >= 0.0 && s.is_finite())) || scale.iter().all(|s| *s == 0.0) {
+            return Err(FilterError::Config(format!(
+                "prior scales must be finite and ≥ 0, one at least > 0, got {scale:?}"
+            )));
         }
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         let spread = config.initial_spread_deg.to_radians();
@@ -362,12 +365,17 @@ impl ParticleFilter {
             for c in 0..r {
                 covariance[(c, r)] = covariance[(r, c)];
             }
-            // Against the schedule's noise for this joint's prior width.
-            largest = largest.max(h * h * covariance[(r, r)] / (self.scale[r] * self.scale[r]));
+            // Against the schedule's noise for this joint's prior width (a held joint's cloud
+            // is a point).
+            if self.scale[r] > 0.0 {
+                largest = largest.max(h * h * covariance[(r, r)] / (self.scale[r] * self.scale[r]));
+            }
         }
         let cap = self.noise_rad * self.noise_rad;
         let shrink = if largest > cap { cap / largest } else { 1.0 };
-        let floors = nalgebra::DVector::from_iterator(j, self.scale.iter().map(|s| floor * s * s));
+        // A held joint gets the floor too, so that the factor exists; its bound of 0 undoes it.
+        let floors =
+            nalgebra::DVector::from_iterator(j, self.scale.iter().map(|s| if *s > 0.0 { floor * s * s } else { floor }));
         let shaped = covariance * (h * h * shrink) + nalgebra::DMatrix::from_diagonal(&floors);
         shaped.cholesky().map(|c| c.l())
     }

@@ -87,8 +87,8 @@ impl ParticleFilter {
             return Err(FilterError::Input("snapshot weights do not match its particle count".into()));
         }
         let scale = if snapshot.prior_scale.is_empty() { vec![1.0; snapshot.joints] } else { snapshot.prior_scale };
-        if scale.len() != snapshot.joints || scale.iter().any(|s| !(*s > 0.0 && s.is_finite())) {
-            return Err(FilterError::Input("snapshot prior scales do not match its joints or are not positive".into()));
+        if scale.len() != snapshot.joints || scale.iter().any(|s| !(*s >= 0.0 && s.is_finite())) {
+            return Err(FilterError::Input("snapshot prior scales do not match its joints or are negative".into()));
         }
         let finite = |v: &f64| v.is_finite();
         if !(snapshot.particles.iter().chain(&snapshot.log_weights).chain(&snapshot.weights).all(finite)
