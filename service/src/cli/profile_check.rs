@@ -167,6 +167,10 @@ fn check_names(spec: &ProfileSpec, robot: &Robot, report: &mut Report) {
         }
     }
     joints.extend(spec.torso.iter().enumerate().map(|(k, j)| (format!("torso[{k}]"), j.as_str())));
+    if let Some(head) = &spec.head_calibration {
+        joints
+            .extend(head.joints.iter().enumerate().map(|(k, j)| (format!("head_calibration.joints[{k}]"), j.as_str())));
+    }
     joints.extend(
         spec.calibrated_joints.iter().enumerate().map(|(k, j)| (format!("calibrated_joints[{k}]"), j.as_str())),
     );

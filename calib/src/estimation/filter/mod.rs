@@ -374,8 +374,10 @@ impl ParticleFilter {
         let cap = self.noise_rad * self.noise_rad;
         let shrink = if largest > cap { cap / largest } else { 1.0 };
         // A held joint gets the floor too, so that the factor exists; its bound of 0 undoes it.
-        let floors =
-            nalgebra::DVector::from_iterator(j, self.scale.iter().map(|s| if *s > 0.0 { floor * s * s } else { floor }));
+        let floors = nalgebra::DVector::from_iterator(
+            j,
+            self.scale.iter().map(|s| if *s > 0.0 { floor * s * s } else { floor }),
+        );
         let shaped = covariance * (h * h * shrink) + nalgebra::DMatrix::from_diagonal(&floors);
         shaped.cholesky().map(|c| c.l())
     }
