@@ -410,6 +410,19 @@ mod tests {
     }
 
     #[test]
+    fn a_scaled_variable_starts_narrower_and_keeps_its_own_bound() {
+        // The optimum at (0.5, 0.5): the first variable reaches it, the second's bound of
+        // 0.2 (scale 0.2) holds it at 0.2; its first generation's spread is a fifth of the other's.
+        let config =
+            CmaConfig { population: 12, initial_sigma: 0.3, min_sigma: 1e-6, generations: 300, bound: 1.0, seed: 2 };
+        let f = |x: &[f64]| (x[0] - 0.5).powi(2) + (x[1] - 0.5).powi(2);
+        let found = minimise(&[0.0, 0.0], &config, &[1.0, 0.2], batch(f, 2)).expect("runs");
+        assert!((found.best[0] - 0.5).abs() < 1e-3 && (found.best[1] - 0.2).abs() < 1e-9, "{:?}", found.best);
+        let spread = Cma::scaled(&[0.0, 0.0], &config, &[1.0, 0.2]).spread();
+        assert!((spread[1] / spread[0] - 0.2).abs() < 1e-12, "{spread:?}");
+    }
+
+    #[test]
     fn the_same_seed_gives_the_same_result_and_bounds_hold() {
         let f = |x: &[f64]| x.iter().map(|v| (v - 5.0).powi(2)).sum::<f64>();
         let config =

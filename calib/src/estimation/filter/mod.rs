@@ -525,6 +525,32 @@ mod tests {
     }
 
     #[test]
+    fn a_joint_of_prior_scale_zero_is_held_and_a_narrow_one_kept_within_its_bound() {
+        // Joint 6 (true offset 7°) held at 0, joint 5 (true −20°) within a sixth of the
+        // bound (±5°): the filter fits the others around them and never leaves the bounds.
+        let scale = vec![1.0, 1.0, 1.0, 1.0, 1.0, 1.0 / 6.0, 0.0];
+        let mut filter = ParticleFilter::with_prior_scale(FilterConfig::default(), scale.clone()).expect("filter");
+        for _ in 0..30 {
+            filter.step(1, synthetic(true)).expect("step");
+        }
+        let bound = FilterConfig::default().max_offset_deg.to_radians() / 6.0;
+        for m in 0..filter.config().particles {
+            assert_eq!(filter.particle(m)[6], 0.0, "particle {m}: the held joint moved");
+            assert!(filter.particle(m)[5].abs() <= bound + 1e-12, "particle {m}: beyond the narrow bound");
+        }
+        let estimate = filter.estimate().expect("estimate");
+        assert_eq!(estimate.offsets[6], 0.0);
+        let narrow = estimate.offsets[5].to_degrees();
+        assert!((-5.0..-3.5).contains(&narrow), "toward the truth, within the bound: {narrow}°");
+        assert_eq!(ParticleFilter::from_json(&filter.to_json().expect("json")).expect("restored").prior_scale(), scale);
+        assert!(
+            ParticleFilter::with_prior_scale(FilterConfig::default(), vec![0.0; 3]).is_err(),
+            "nothing to estimate"
+        );
+        assert!(ParticleFilter::with_prior_scale(FilterConfig::default(), vec![1.0, -1.0]).is_err());
+    }
+
+    #[test]
     fn frames_without_the_hand_are_skipped_and_change_nothing() {
         let mut filter = run(FilterConfig::default(), 3);
         let before = filter.snapshot();
