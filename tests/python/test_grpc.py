@@ -232,6 +232,7 @@ class GrpcTest(unittest.TestCase):
         requests = (pb.StreamRequest(session_id=session.session_id, frame=client.frame_message(pb, self.set_dir, r))
                     for r in self.records)
         last = list(self.stubs.calibration.Stream(requests))[-1]
+        self.stubs.calibration.DeleteSession(pb.SessionRef(session_id=session.session_id))
         result = os.path.join(self.tmp.name, "result-head.json")
         subprocess.run([BINARY, "calibrate", self.set_dir, "--out", result, "--particles", "40", "--seed", "3",
                         "--window", "2", "--calibrate-head"],
