@@ -14,6 +14,7 @@ import itertools
 import json
 import os
 import platform
+import shlex
 import statistics
 import subprocess
 import sys
@@ -83,7 +84,8 @@ def one_set(args, robot_name, robot, configuration, arm, offsets_kind, repeat, s
     run([sys.executable, os.path.join(HERE, "render_set.py"), source, foreign, "--truth", truth,
          "--urdf", robot["urdf"], "--profile", robot["profile"], "--package-path", robot["package_path"],
          "--configuration", configuration, "--seed", str(seed)], log)
-    calibrate = [args.bodyschema, "calibrate", foreign, *common, "--profile", robot["profile"], "--out", result]
+    calibrate = [args.bodyschema, "calibrate", foreign, *common, "--profile", robot["profile"], "--out", result,
+                 *shlex.split(args.calibrate_flags)]
     if robot["package_path"]:
         calibrate += ["--package-path", robot["package_path"]]
     started = time.monotonic()
@@ -137,6 +139,7 @@ def main():
     parser.add_argument("--repeats", type=int, default=1, help="sets per combination (other seeds)")
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--first-seed", type=int, default=1)
+    parser.add_argument("--calibrate-flags", default="", help="more flags for `bodyschema calibrate`, e.g. --calibrate-head")
     args = parser.parse_args()
 
     all_robots = robots(args.descriptions)

@@ -431,6 +431,10 @@ mod tests {
             uncalibrated_fingertip_reprojection_px: 9.0,
             frames: 3,
             estimate: "online".into(),
+            head_abs_error_deg: BTreeMap::from([("left_camera_rx".to_owned(), 0.1)]),
+            camera_orientation_error_deg: BTreeMap::from([("left".to_owned(), 0.2)]),
+            uncalibrated_camera_orientation_error_deg: BTreeMap::from([("left".to_owned(), 1.0)]),
+            chamfer_px: Some(ImageScores { truth: 1.2, estimate: 1.3, prior: 4.0 }),
         }
     }
 

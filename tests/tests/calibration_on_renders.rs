@@ -82,14 +82,20 @@ fn a_short_run_on_rendered_frames_moves_the_estimate_towards_the_true_offsets() 
     all_frames.set_distance_images(&all).expect("distances");
     let frames: Vec<&WindowFrame> = kept.iter().collect();
     let mut per_frame = Vec::new();
-    let refined = refine(&estimate.offsets, &filter.principal_axes(), &RefineConfig::default(), |candidates, out| {
-        per_frame.resize(out.len() * frames.len(), ChamferSum::default());
-        scoring.score(&mut all_frames, &scene.parts, &offsets, &frames, candidates, &mut per_frame)?;
-        for (sum, views) in out.iter_mut().zip(per_frame.chunks_exact(frames.len())) {
-            *sum = ChamferSum::total(views);
-        }
-        Ok(())
-    })
+    let refined = refine(
+        &estimate.offsets,
+        &filter.principal_axes(),
+        &RefineConfig::default(),
+        &[],
+        |candidates, out: &mut [ChamferSum]| {
+            per_frame.resize(out.len() * frames.len(), ChamferSum::default());
+            scoring.score(&mut all_frames, &scene.parts, &offsets, &frames, candidates, &mut per_frame)?;
+            for (sum, views) in out.iter_mut().zip(per_frame.chunks_exact(frames.len())) {
+                *sum = ChamferSum::total(views);
+            }
+            Ok(())
+        },
+    )
     .expect("refine");
     let (before, filtered, after) = (error_deg(&[0.0; 7]), error_deg(&estimate.offsets), error_deg(&refined.offsets));
     eprintln!("offset error {before:.1}° at the start, {filtered:.1}° after the filter, {after:.1}° refined");
