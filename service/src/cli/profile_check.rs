@@ -62,8 +62,8 @@ pub(super) fn check(args: CheckArgs) -> Result<()> {
             return report.finish(&args.profile);
         }
     };
-    let robot = match load_checked_robot(&args, &spec) {
-        Ok(robot) => robot,
+    let (robot, mounted) = match load_checked_robot(&args, &spec) {
+        Ok(loaded) => loaded,
         Err((key, error)) => {
             report.problem(&key, error);
             return report.finish(&args.profile);
@@ -72,6 +72,14 @@ pub(super) fn check(args: CheckArgs) -> Result<()> {
     check_names(&spec, &robot, &mut report);
     check_ports(&spec, &robot, &mut report);
     check_boxes_and_torso(&spec, &mut report);
+    if !mounted {
+        // The cameras' rotation joints hang from the cameras' links: a link not in the URDF
+        // (named above) leaves them nowhere to hang, and nothing more can be checked.
+        report.problems.push(
+            "head_calibration.camera_rotations: the cameras' rotation joints cannot be added while a camera's link is unknown".into(),
+        );
+        return report.finish(&args.profile);
+    }
     let profile = match RobotProfile::from_spec(&spec, &robot, Some(&args.profile)) {
         Ok(profile) => profile,
         Err(error) => {
@@ -91,7 +99,7 @@ pub(super) fn check(args: CheckArgs) -> Result<()> {
     }
     check_gaze(&robot, &profile, &mut report);
     if report.problems.is_empty() {
-        print!("{}", summary(&robot, &profile, &args.profile));
+        print!("{}", summary(&robot, &profile, &spec, &args.profile));
     }
     report.finish(&args.profile)?;
     println!("profile OK");
@@ -114,9 +122,18 @@ fn parse_profile(text: &str) -> Result<ProfileSpec, String> {
     })
 }
 
-/// The URDF with the profile's `[[attach]]`; on failure the key at fault and the error.
-fn load_checked_robot(args: &CheckArgs, spec: &ProfileSpec) -> Result<Robot, (String, ModelError)> {
-    load_kinematics(&args.urdf, &args.package_path, spec.attachments()).map_err(|error| {
+/// The URDF with the profile's `[[attach]]` and the cameras' rotation joints, and whether
+/// those could be added (a camera on an unknown link leaves them out, for the names to be
+/// checked); on failure the key at fault and the error.
+fn load_checked_robot(args: &CheckArgs, spec: &ProfileSpec) -> Result<(Robot, bool), (String, ModelError)> {
+    let with_mounts = load_kinematics(&args.urdf, &args.package_path, spec.attachments());
+    if with_mounts.is_err()
+        && spec.rotates_cameras()
+        && let Ok(robot) = load_kinematics(&args.urdf, &args.package_path, spec.attach.clone())
+    {
+        return Ok((robot, false));
+    }
+    with_mounts.map(|robot| (robot, true)).map_err(|error| {
         if let ModelError::Invalid { key, message } = error {
             return (key.clone(), ModelError::Invalid { key, message });
         }
@@ -398,7 +415,7 @@ fn check_boxes_and_torso(spec: &ProfileSpec, report: &mut Report) {
 }
 
 /// Arms, cameras, ports and gaze of a sound profile, in a few lines.
-fn summary(robot: &Robot, profile: &RobotProfile, path: &Path) -> String {
+fn summary(robot: &Robot, profile: &RobotProfile, spec: &ProfileSpec, path: &Path) -> String {
     let mut out = format!("profile '{}' ({}) for robot '{}'\n", profile.name, path.display(), robot.name());
     let arms: Vec<String> = profile
         .arms
@@ -415,7 +432,12 @@ fn summary(robot: &Robot, profile: &RobotProfile, path: &Path) -> String {
     let cameras: Vec<String> = profile
         .cameras
         .iter()
-        .map(|c| format!("{} on {} {}x{}", c.name, robot.links()[c.link].name, c.intrinsics.width, c.intrinsics.height))
+        .map(|c| {
+            // The link the profile puts it on (a rotated camera hangs from its rotation joints).
+            let declared = spec.cameras.iter().find(|s| s.name == c.name).map(|s| s.link.as_str());
+            let link = declared.unwrap_or(&robot.links()[c.link].name);
+            format!("{} on {link} {}x{}", c.name, c.intrinsics.width, c.intrinsics.height)
+        })
         .collect();
     out += &format!("  cameras: {}\n", if cameras.is_empty() { "none".into() } else { cameras.join(", ") });
     let ports: Vec<String> = profile
