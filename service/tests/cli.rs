@@ -52,8 +52,11 @@ fn model_fk_reports_the_hand_in_the_left_camera_and_where_it_projects() {
         serde_json::from_str(&std::fs::read_to_string(&json_path).expect("written")).expect("JSON");
     let z = fk["position_m"][2].as_f64().expect("z");
     assert!(z > 0.1 && z < 0.6, "the hand is in front of the camera: z = {z}");
-    // Camera -> hand runs up through the eye pan, tilt and neck (5) and down the arm (7).
-    assert_eq!(fk["joints"].as_array().expect("joints").len(), 12);
+    // Camera -> hand runs up through the camera's three rotation joints (the profile's
+    // [head_calibration]), the eye pan, tilt and neck (5) and down the arm (7).
+    let joints: Vec<&str> = fk["joints"].as_array().expect("joints").iter().filter_map(|j| j.as_str()).collect();
+    assert_eq!(joints.len(), 15, "{joints:?}");
+    assert_eq!(joints[..3], ["left_camera_rz", "left_camera_ry", "left_camera_rx"], "{joints:?}");
     assert_eq!(fk["jacobian"].as_array().expect("rows").len(), 6);
 }
 
