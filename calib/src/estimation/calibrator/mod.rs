@@ -138,8 +138,6 @@ pub struct Calibrator {
     offsets: JointOffsets,
     /// Each joint's prior width as a fraction of the settings' (see [`Calibrator::with_prior_scale`]).
     prior_scale: Vec<f64>,
-    /// The same for the filter (0: held at 0).
-    filter_scale: Vec<f64>,
     settings: CalibratorSettings,
     filter: ParticleFilter,
     window: FrameWindow,
@@ -260,7 +258,6 @@ impl Calibrator {
             parts,
             cameras,
             offsets,
-            filter_scale: prior_scale.clone(),
             prior_scale,
             keep_every: settings.keep_every,
             settings,
@@ -299,7 +296,6 @@ impl Calibrator {
         (self.filter, self.window) = prior(&self.settings, &filter_scale)?;
         self.online.set_prior_scale(scale.clone());
         self.prior_scale = scale;
-        self.filter_scale = filter_scale;
         Ok(self)
     }
 
@@ -312,7 +308,9 @@ impl Calibrator {
     /// Starts again from the prior: the filter, the window and the kept frames are cleared,
     /// the settings and the renderer kept.
     pub fn reset(&mut self) -> Result<()> {
-        (self.filter, self.window) = prior(&self.settings, &self.filter_scale)?;
+        // The filter's scales are its own (`ParticleFilter::prior_scale`).
+        let filter_scale = self.filter.prior_scale().to_vec();
+        (self.filter, self.window) = prior(&self.settings, &filter_scale)?;
         self.online.reset();
         self.kept.clear();
         self.keep_every = self.settings.keep_every;

@@ -78,11 +78,11 @@ impl Calibrator {
                 self.offsets.len()
             )));
         }
-        if filter.prior_scale() != self.filter_scale.as_slice() {
+        if filter.prior_scale() != self.filter.prior_scale() {
             return Err(CalibratorError::Input(format!(
                 "the saved state's prior scales {:?} are not the session's {:?}",
                 filter.prior_scale(),
-                self.filter_scale
+                self.filter.prior_scale()
             )));
         }
         let mut online = self.online.clone();
@@ -91,7 +91,7 @@ impl Calibrator {
             let distances = self.distances_of(&saved.edges)?;
             self.window_frames(saved.measured, FrameEdges { edges: saved.edges, distances })
         };
-        let mut window = super::prior(&self.settings, &self.filter_scale)?.1;
+        let mut window = super::prior(&self.settings, filter.prior_scale())?.1;
         // Pushed oldest first, so the newest ends up in front.
         for saved in snapshot.window.into_iter().rev() {
             window.push(frame(saved)?.1);
