@@ -10,6 +10,8 @@ set -euo pipefail
 # fonts-dejavu-core: the typeface of the PNG plots' labels.
 # python3-venv: the Python gRPC client's test runs in .venv-python (packages pinned in
 # tests/python/requirements.txt, from PyPI).
+# chromium + chromium-driver: the live view's browser test opens rerun's web viewer (served by
+# `bodyschema serve --viewer`) headless, on SwiftShader's software GL.
 packages=(
   build-essential pkg-config
   clang libclang-dev
@@ -17,6 +19,7 @@ packages=(
   libvulkan1 mesa-vulkan-drivers
   fonts-dejavu-core
   python3 python3-venv
+  chromium chromium-driver
 )
 
 missing=()

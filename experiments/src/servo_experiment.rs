@@ -124,6 +124,11 @@ pub struct TraceSample {
     pub true_translation_m: f64,
     /// The commanded joint velocities (rad/s), in [`ServoExperiment::joints`] order.
     pub velocities: Vec<f64>,
+    /// In the camera's frame (m): the real hand, the hand where the calibrated kinematics
+    /// put it, and the grasp pose's position.
+    pub real_hand_m: [f64; 3],
+    pub believed_hand_m: [f64; 3],
+    pub goal_m: [f64; 3],
 }
 
 /// What the experiment found.
@@ -413,11 +418,16 @@ impl ClosedLoopReach<'_> {
             let command = servo::servo_step(self.model, &believed, goal, self.config)?;
             if let Some(trace) = self.trace.as_deref_mut() {
                 let real_hand = self.model.camera_from_hand(&self.world.real(&measured)?)?;
+                let believed_hand = self.model.camera_from_hand(&believed)?;
+                let at = |pose: &Isometry3<f64>| pose.translation.vector.into();
                 trace.push(TraceSample {
                     time_s: (steps - 1) as f64 * self.config.period_s,
                     error: command.error,
                     true_translation_m: servo::pose_error(goal, &real_hand).fixed_rows::<3>(0).norm(),
                     velocities: command.velocities.clone(),
+                    real_hand_m: at(&real_hand),
+                    believed_hand_m: at(&believed_hand),
+                    goal_m: at(goal),
                 });
             }
             let settled = self.beta_servo.iter().zip(self.beta.iter()).all(|(a, b)| (a - b).abs() < 1e-9);

@@ -5,6 +5,7 @@
 pub mod cli;
 pub mod frame_record;
 pub mod image_decode;
+pub mod live_view;
 pub mod loaded_robot;
 pub mod logging;
 pub mod map_slice;

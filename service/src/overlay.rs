@@ -78,8 +78,36 @@ pub fn compose(views: &[OverlayView<'_>]) -> (u32, u32, Vec<u8>) {
 pub struct OverlayWriter {
     dir: PathBuf,
     every: usize,
+    outlines: ModelOutlines,
+}
+
+/// The model's outline as each camera sees it at some joint configurations: a renderer of
+/// its own, one view per camera (the overlay pictures and the live view draw these).
+#[derive(Debug)]
+pub struct ModelOutlines {
     renderer: BatchRenderer,
     poses: Vec<nalgebra::Isometry3<f32>>,
+    cameras: usize,
+}
+
+impl ModelOutlines {
+    pub fn new(gpu: Arc<Gpu>, parts: &PartSet, cameras: &[Camera]) -> Result<ModelOutlines> {
+        let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
+        let renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+        Ok(ModelOutlines { renderer, poses: Vec::new(), cameras: cameras.len() })
+    }
+
+    /// Per configuration, per camera: the model's edge map at the camera's size (non-zero on
+    /// an edge).
+    pub fn render(&mut self, parts: &PartSet, configurations: &[&[f64]]) -> Result<Vec<Vec<Vec<u8>>>> {
+        self.poses.clear();
+        for q in configurations {
+            parts.push_hypothesis(q, &mut self.poses)?;
+        }
+        let rendered = self.renderer.render_images(&self.poses, false)?;
+        let edges: Vec<Vec<u8>> = rendered.iter().map(|v| v.edges()).collect();
+        Ok(edges.chunks(self.cameras.max(1)).map(|c| c.to_vec()).collect())
+    }
 }
 
 /// A frame's camera images and their edge maps, one per camera.
@@ -97,9 +125,7 @@ impl OverlayWriter {
             bail!("--overlay-every must be at least 1");
         }
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
-        let renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
-        Ok(OverlayWriter { dir: dir.to_owned(), every, renderer, poses: Vec::new() })
+        Ok(OverlayWriter { dir: dir.to_owned(), every, outlines: ModelOutlines::new(gpu, parts, cameras)? })
     }
 
     /// Whether frame `index` gets a picture.
@@ -119,12 +145,8 @@ impl OverlayWriter {
         if !self.wants(frame.index) {
             return Ok(());
         }
-        self.poses.clear();
-        parts.push_hypothesis(measured, &mut self.poses)?;
-        parts.push_hypothesis(calibrated, &mut self.poses)?;
-        let rendered = self.renderer.render_images(&self.poses, false)?;
+        let outlines = self.outlines.render(parts, &[measured, calibrated])?;
         let cameras = frame.images.len();
-        let edges: Vec<Vec<u8>> = rendered.iter().map(|v| v.edges()).collect();
         let image_edges: Vec<Vec<u8>> = frame
             .edges
             .iter()
@@ -137,8 +159,8 @@ impl OverlayWriter {
             .map(|c| OverlayView {
                 image: &frame.images[c],
                 image_edges: &image_edges[c],
-                edges_before: &edges[c],
-                edges_after: &edges[cameras + c],
+                edges_before: &outlines[0][c],
+                edges_after: &outlines[1][c],
                 tips_before: &tips[c].0,
                 tips_after: &tips[c].1,
             })

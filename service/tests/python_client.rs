@@ -3,7 +3,9 @@
 //! - `tests/python/test_grpc.py`, the Python gRPC client's end-to-end test;
 //! - `tests/python/test_adversarial.py`, the adversarial suite of issue 23: hostile inputs of
 //!   every class, each answered with its status code while health answers within 1 s and the
-//!   server's peak RSS stays within the suite's budget.
+//!   server's peak RSS stays within the suite's budget;
+//! - `tests/python/test_viewer.py`, the live view: `serve --viewer` and a streamed session,
+//!   opened in headless Chromium.
 
 use std::path::Path;
 use std::process::Command;
@@ -40,4 +42,9 @@ fn the_python_client_test_passes_against_the_real_server() {
 #[test]
 fn the_server_survives_the_adversarial_suite() {
     run_python_suite("tests/python/test_adversarial.py");
+}
+
+#[test]
+fn a_browser_shows_a_streamed_session_in_the_servers_viewer() {
+    run_python_suite("tests/python/test_viewer.py");
 }

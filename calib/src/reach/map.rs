@@ -339,6 +339,11 @@ impl ReachabilityMap {
         })
     }
 
+    /// The gaze box it covers: (lower, upper), radians.
+    pub fn gaze_box(&self) -> ([f64; 3], [f64; 3]) {
+        (self.lower, self.upper)
+    }
+
     /// The attempts learnt from, in the order they came.
     pub fn attempts(&self) -> &[Attempt] {
         &self.attempts

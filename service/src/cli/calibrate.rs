@@ -13,6 +13,7 @@ use bodyschema_model::{HandGeometry, HandView, JointOffsets, PartSet};
 use bodyschema_renderer::{AdapterChoice, Gpu};
 
 use super::recorded_set::{SetArgs, SetRobot, measured_positions, set_robot};
+use crate::live_view::{CalibrationView, RerunArgs, ViewedFrame};
 use crate::overlay::{FramePictures, OverlayWriter};
 use crate::progress::Progress;
 use crate::recording::Recording;
@@ -141,6 +142,8 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = CalibrationOptions::default().window_spacing)]
     window_spacing: usize,
     #[command(flatten)]
+    rerun: RerunArgs,
+    #[command(flatten)]
     robot: RobotArgs,
 }
 
@@ -210,6 +213,7 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let command_started = std::time::Instant::now();
     // Bad flags fail before the set is read.
     let settings = checked_settings(&args)?;
+    args.rerun.check()?;
     let recording = args.set.open(&args.dir, &args.robot)?;
     if recording.frames.is_empty() {
         anyhow::bail!("{}: the set has no frames", args.dir.display());
@@ -238,12 +242,14 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let mut calibrator =
         Calibrator::new(gpu.clone(), parts.clone(), set.cameras.clone(), set.offsets.clone(), settings)?
             .with_prior_scale(prior_scale, filter_scale)?;
+    let gpu_for_view = gpu.clone();
     let mut overlay = match &args.overlay {
         Some(dir) => Some(OverlayWriter::new(dir, args.overlay_every, gpu, &parts, &set.cameras)?),
         None => None,
     };
+    let mut view = live_view(&args.rerun, &recording, &set, gpu_for_view, &parts)?;
     let start = std::time::Instant::now();
-    let history = filter_frames(&recording, &set, &mut calibrator, overlay.as_mut(), &parts)?;
+    let history = filter_frames(&recording, &set, &mut calibrator, overlay.as_mut(), view.as_mut(), &parts)?;
     let seconds_per_frame = start.elapsed().as_secs_f64() / recording.frames.len() as f64;
     let estimate = calibrator.estimate().context("no frame showed the hand: nothing was estimated")?.clone();
     let online = calibrator.online_estimate().cloned();
@@ -258,6 +264,9 @@ pub(super) fn calibrate(args: CalibrateArgs) -> Result<()> {
     let converged = now.verdict.state == CalibrationState::Converged;
     let offsets = if converged { best.clone() } else { vec![0.0; best.len()] };
     print_summary(&calibrator, &estimate, best, kind, seconds_per_frame);
+    if let Some(view) = &view {
+        view.finish(now.verdict.state.name(), now.verdict.reason.as_deref());
+    }
     match &now.verdict.reason {
         None => println!("converged: the estimate is in force"),
         Some(reason) => {
@@ -392,12 +401,36 @@ fn timed<T, E>(work: impl FnOnce() -> Result<T, E>) -> Result<(T, f64), E> {
     Ok((value, start.elapsed().as_secs_f64()))
 }
 
-/// The filter over every frame of the set, with its overlay pictures; one report per frame.
+/// The live view `--rerun`/`--rerun-connect` ask for, with the true offsets when the set is
+/// simulated (drawn, never given to the calibrator).
+fn live_view(
+    args: &RerunArgs,
+    recording: &Recording,
+    set: &SetRobot,
+    gpu: Arc<Gpu>,
+    parts: &PartSet,
+) -> Result<Option<CalibrationView>> {
+    let Some(view) = args.open("bodyschema_calibrate")? else { return Ok(None) };
+    let geometry = HandGeometry::new(&set.loaded.robot, &set.cameras, &set.arm.hand, &set.arm.fingertips)?;
+    let view = CalibrationView::new(view, gpu, parts, &set.cameras, geometry, set.offsets.clone())?;
+    let truth = Recording::ground_truth(&recording.dir).ok().map(|truth| {
+        let degrees = |name: &String| truth.offsets_deg.get(name).copied().unwrap_or(0.0);
+        set.offsets.names().iter().map(|n| degrees(n).to_radians()).collect()
+    });
+    Ok(Some(match truth {
+        Some(truth) => view.with_truth(truth),
+        None => view,
+    }))
+}
+
+/// The filter over every frame of the set, with its overlay pictures and live view; one
+/// report per frame.
 fn filter_frames(
     recording: &Recording,
     set: &SetRobot,
     calibrator: &mut Calibrator,
     mut overlay: Option<&mut OverlayWriter>,
+    mut view: Option<&mut CalibrationView>,
     parts: &PartSet,
 ) -> Result<Vec<FrameReport>> {
     let geometry = HandGeometry::new(&set.loaded.robot, &set.cameras, &set.arm.hand, &set.arm.fingertips)?;
@@ -409,9 +442,21 @@ fn filter_frames(
         let images: Vec<_> =
             recording.manifest.cameras.iter().map(|camera| recording.image(frame, camera)).collect::<Result<_>>()?;
         let edges = calibrator.frame_edges(&images).with_context(|| format!("frame {}", frame.index))?;
-        // The overlay draws the edges the calibration scored against.
-        let pictured = overlay.as_deref().is_some_and(|o| o.wants(frame.index)).then(|| edges.edges.clone());
+        // The overlay and the live view draw the edges the calibration scored against.
+        let pictured =
+            (view.is_some() || overlay.as_deref().is_some_and(|o| o.wants(frame.index))).then(|| edges.edges.clone());
         let outcome = calibrator.observe(measured.clone(), edges)?;
+        if let (Some(view), Some(edges)) = (view.as_deref_mut(), &pictured) {
+            let viewed = ViewedFrame {
+                index: frame.index as u64,
+                time_s: frame.timestamp,
+                images: &images,
+                edges,
+                measured: &measured,
+                outcome: &outcome,
+            };
+            view.frame(viewed, calibrator)?;
+        }
         if !outcome.used {
             tracing::info!(
                 frame = frame.index,

@@ -66,6 +66,8 @@ pub struct LearnArgs {
     /// Write every training attempt as CSV (yaw, pitch, vergence in degrees, R, reached)
     #[arg(long, value_name = "FILE")]
     attempts_csv: Option<PathBuf>,
+    #[command(flatten)]
+    rerun: crate::live_view::RerunArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -162,6 +164,7 @@ fn learn(args: LearnArgs) -> Result<()> {
     if args.trials == 0 || args.test < 2 {
         bail!("--trials must be at least 1 and --test at least 2");
     }
+    args.rerun.check()?;
     let bench = args.arm.setup()?;
     let mut test_rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0x7e57);
     let mut test = Vec::with_capacity(args.test);
@@ -185,6 +188,10 @@ fn learn(args: LearnArgs) -> Result<()> {
         100.0 * reachable,
         map.receptive_fields()
     );
+    if let Some(view) = args.rerun.open("bodyschema_reach_learn")? {
+        let checkpoints: Vec<(usize, f64)> = learnt.nmse_after.iter().map(|(k, v)| (*k, *v)).collect();
+        crate::live_view::log_reach_map(&view, map, &checkpoints)?;
+    }
     if let Some(path) = &args.map_out {
         std::fs::write(path, map.to_json()?).with_context(|| format!("cannot write {}", path.display()))?;
     }

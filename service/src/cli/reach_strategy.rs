@@ -45,6 +45,8 @@ pub struct StrategyArgs {
     /// Write the sweep's plots (chosen strategy and costs over time) into this folder
     #[arg(long, value_name = "DIR")]
     plots: Option<PathBuf>,
+    #[command(flatten)]
+    rerun: crate::live_view::RerunArgs,
 }
 
 /// The acceptance's targets, printed beside the measured figures.
@@ -63,6 +65,7 @@ pub(super) fn run(args: StrategyArgs) -> Result<()> {
     if !(args.hold_s.is_finite() && args.hold_s > 0.0) {
         anyhow::bail!("--hold-s must be a positive number of seconds");
     }
+    args.rerun.check()?;
     let loaded = args.robot.load(false)?;
     let names: Vec<String> = loaded
         .profile
@@ -101,6 +104,9 @@ pub(super) fn run(args: StrategyArgs) -> Result<()> {
     let mut experiment = StrategyExperiment::new(&arms, config, strategy)?;
     let report = experiment.run(|stage| eprintln!("reach strategy: {stage}"))?;
     print_report(&report);
+    if let Some(view) = args.rerun.open("bodyschema_reach_strategy")? {
+        crate::live_view::log_strategy_sweep(&view, &report.strategies, &report.sweep);
+    }
     if let Some(dir) = &args.plots {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         plot_sweep(&report, dir)?;

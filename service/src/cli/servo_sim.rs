@@ -12,6 +12,7 @@ use bodyschema_experiments::servo_experiment::{self, ReachResult, ServoExperimen
 use bodyschema_renderer::{AdapterChoice, Gpu};
 
 use super::simulate::true_offsets_deg;
+use crate::live_view::RerunArgs;
 use crate::results::{ServoSimReport, ServoSummary};
 use crate::robot_args::RobotArgs;
 
@@ -49,6 +50,8 @@ pub struct ServoSimArgs {
     max_steps: usize,
     #[arg(long, default_value_t = 0.3)]
     clutter: f64,
+    #[command(flatten)]
+    rerun: RerunArgs,
 }
 
 pub(super) fn run(args: ServoSimArgs) -> Result<()> {
@@ -62,6 +65,7 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
     if args.max_steps == 0 {
         bail!("--max-steps must be at least 1");
     }
+    args.rerun.check()?;
     let started = std::time::Instant::now();
     let loaded = args.robot.load(true)?;
     let (robot, profile) = (&loaded.robot, &loaded.profile);
@@ -85,7 +89,11 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
     let experiment = servo_experiment::run(gpu, robot, profile, &settings, &mut |n| progress.inc(n))?;
     progress.finish();
 
-    print_table(&experiment.open_loop, &experiment.closed_loop);
+    let table = table(&experiment.open_loop, &experiment.closed_loop);
+    print!("{table}");
+    if let Some(view) = args.rerun.open("bodyschema_servo_sim")? {
+        crate::live_view::log_servo(&view, args.trace_pose, &experiment.trace, &experiment.joints, &table);
+    }
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     write_trace(&args.out, args.trace_pose, &experiment.trace, &experiment.joints)?;
     if let Some(path) = &args.json {
@@ -111,11 +119,18 @@ pub(super) fn run(args: ServoSimArgs) -> Result<()> {
 }
 
 /// Table I of the paper: per pose, thumb, index and mean fingertip errors, open and closed loop.
-fn print_table(open: &[ReachResult], closed: &[ReachResult]) {
-    println!("{:<6} {:>27}   {:>27}", "", "open loop [mm]", "closed loop [mm]");
-    println!("{:<6} {:>8} {:>8} {:>9}   {:>8} {:>8} {:>9}", "pose", "thumb", "index", "mean", "thumb", "index", "mean");
+fn table(open: &[ReachResult], closed: &[ReachResult]) -> String {
+    use std::fmt::Write;
+    let mut text = String::new();
+    let _ = writeln!(text, "{:<6} {:>27}   {:>27}", "", "open loop [mm]", "closed loop [mm]");
+    let _ = writeln!(
+        text,
+        "{:<6} {:>8} {:>8} {:>9}   {:>8} {:>8} {:>9}",
+        "pose", "thumb", "index", "mean", "thumb", "index", "mean"
+    );
     for (k, (o, c)) in open.iter().zip(closed).enumerate() {
-        println!(
+        let _ = writeln!(
+            text,
             "{:<6} {:>8.1} {:>8.1} {:>9.1}   {:>8.1} {:>8.1} {:>9.1}{}",
             k + 1,
             o.thumb_mm,
@@ -129,7 +144,8 @@ fn print_table(open: &[ReachResult], closed: &[ReachResult]) {
     }
     let (om, os) = crate::results::mean_std(&open.iter().map(ReachResult::mean_mm).collect::<Vec<_>>());
     let (cm, cs) = crate::results::mean_std(&closed.iter().map(ReachResult::mean_mm).collect::<Vec<_>>());
-    println!("{:<6} {:>27}   {:>27}", "mean", format!("{om:.1} ± {os:.1}"), format!("{cm:.1} ± {cs:.1}"));
+    let _ = writeln!(text, "{:<6} {:>27}   {:>27}", "mean", format!("{om:.1} ± {os:.1}"), format!("{cm:.1} ± {cs:.1}"));
+    text
 }
 
 /// The traced reach as CSV and two PNG plots (the paper's figure 2).

@@ -18,6 +18,8 @@ use crate::robot_args::RobotArgs;
 pub struct SimulateArgs {
     #[command(flatten)]
     robot: RobotArgs,
+    #[command(flatten)]
+    rerun: crate::live_view::RerunArgs,
     /// Output folder of the recorded set
     #[arg(long)]
     out: PathBuf,
@@ -206,6 +208,7 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
     if args.frames == 0 {
         bail!("--frames must be at least 1");
     }
+    args.rerun.check()?;
     let loaded = args.robot.load(true)?;
     let (robot, profile) = (&loaded.robot, &loaded.profile);
     let pose = ReachPose::new(profile, &args.arm).context("--arm")?;
@@ -253,6 +256,7 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
             .collect::<Result<_>>()?,
         frames: args.frames,
     };
+    let view = args.rerun.open("bodyschema_simulate")?;
     let mut writer = RecordingWriter::create(&args.out, &manifest)?;
     let progress = crate::progress::Progress::new(args.frames as u64, "frames", "simulating");
     for t in 0..args.frames {
@@ -263,6 +267,9 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
             crate::png_out::write_rgb(&writer.dir().join(&file), image.width, image.height, &image.data)?;
             images.insert(camera.name.clone(), file);
         }
+        if let Some(view) = &view {
+            crate::live_view::log_simulated_frame(view, t as u64, t as f64 * 0.1, &profile.cameras, &frame);
+        }
         let record = FrameRecord { index: t, timestamp: t as f64 * 0.1, encoders: frame.encoders, images };
         writer.add_frame(&record)?;
         progress.inc(1);
@@ -272,6 +279,11 @@ pub(super) fn run(args: SimulateArgs) -> Result<()> {
     let path = args.out.join("ground_truth.json");
     std::fs::write(&path, serde_json::to_string_pretty(&truth_file)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))?;
+    if let Some(view) = &view {
+        let truth: String = truth_file.offsets_deg.iter().map(|(joint, deg)| format!("{joint}: {deg:.3}°\n")).collect();
+        view.log_static("truth", &rerun::TextDocument::new(format!("true offsets\n\n{truth}")));
+        view.flush();
+    }
     println!("wrote {} frames to {} (true offsets in ground_truth.json)", args.frames, args.out.display());
     Ok(())
 }

@@ -14,7 +14,7 @@ use bodyschema_calib::estimation::{
     CalibrationState, Calibrator, CalibratorRenderers, CalibratorSettings, PublishedKind,
 };
 use bodyschema_calib::vision::Image8;
-use bodyschema_model::{Camera, JointOffsets, PartSet};
+use bodyschema_model::{ArmProfile, Camera, HandGeometry, JointOffsets, PartSet};
 use bodyschema_proto::v1 as pb;
 use bodyschema_proto::v1::calibration_server::Calibration;
 use bodyschema_renderer::Gpu;
@@ -34,6 +34,7 @@ use super::sessions::{Published, Session, SessionHandle, SessionTable, find_sess
 use super::status::{clip, finite, internal, invalid, lock, shutting_down};
 use super::store::{self, SessionProgress};
 use crate::image_decode::SizeLimits;
+use crate::live_view::{CalibrationView, ViewedFrame, ViewerServer};
 use crate::recording::{Recording, SetFormat};
 use crate::set_files::SetFiles;
 
@@ -60,6 +61,8 @@ pub(crate) struct CalibrationServiceState {
     /// Frames held by the server (read from a client or a set, waiting or in work).
     pub(crate) frame_queue: Arc<Semaphore>,
     pub(crate) limits: Limits,
+    /// `--viewer`: where every session shows what it does; `None`: off.
+    pub(crate) viewer: Option<Arc<ViewerServer>>,
 }
 
 /// Every frame goes through the filter, used or skipped.
@@ -215,13 +218,22 @@ fn step(
 ) -> Result<pb::CalibrationEstimate, Status> {
     let frame = session.calibrator.frame_edges(&images).map_err(|e| invalid("frame.images", e))?;
     let before = (session.last_frame_used, session.last_timestamp_s);
-    let outcome = match session.calibrator.observe(q, frame) {
+    let viewed_edges = session.view.is_some().then(|| frame.edges.clone());
+    let outcome = match session.calibrator.observe(q.clone(), frame) {
         Ok(outcome) => outcome,
         Err(e) => {
             roll_back(session, before);
             return Err(internal(e));
         }
     };
+    let index = frames_seen(session).saturating_sub(1);
+    if let (Some(view), Some(edges)) = (session.view.as_mut(), &viewed_edges) {
+        let viewed = ViewedFrame { index, time_s: timestamp, images: &images, edges, measured: &q, outcome: &outcome };
+        // The view is for people: a frame it cannot draw is still calibrated.
+        if let Err(e) = view.frame(viewed, &session.calibrator) {
+            tracing::warn!(session = %handle.info.session_id, "the viewer could not draw a frame: {e:#}");
+        }
+    }
     (session.last_frame_used, session.last_timestamp_s) = (outcome.used, timestamp);
     let now = published(&handle.info.session_id, session);
     let estimate = (!now.estimate.offsets.is_empty()).then_some(&now.estimate);
@@ -335,17 +347,21 @@ pub(crate) async fn open_session(
             Ok((parts.within_triangle_budget(budget), cameras))
         })
         .await?;
-    let (worker, session_offsets) = (state.clone(), offsets.clone());
+    let (worker, session_offsets, view_id) = (state.clone(), offsets.clone(), (id.clone(), arm.clone(), entry.clone()));
     let session = state
         .jobs
         .on_gpu("creating the session", move || {
             let (parts, cameras) = parts;
             let renderers = shared_renderers(&worker, key, &parts, &cameras, &settings)?;
+            let view = match &worker.viewer {
+                Some(viewer) => Some(session_view(viewer, &worker, &view_id, &parts, &cameras, &session_offsets)?),
+                None => None,
+            };
             let calibrator =
                 Calibrator::with_renderers(worker.gpu.clone(), renderers, parts, cameras, session_offsets, settings)
                     .and_then(|c| c.with_prior_scale(prior_scale, filter_scale))
                     .map_err(internal)?;
-            resumed(calibrator, progress)
+            Ok(Session { view, ..resumed(calibrator, progress)? })
         })
         .await?;
     let info = pb::Session {
@@ -370,7 +386,13 @@ pub(crate) async fn open_session(
 /// A new session's work state, going on from `progress` when it is resumed.
 fn resumed(mut calibrator: Calibrator, progress: Option<SessionProgress>) -> Result<Session, Status> {
     let Some(progress) = progress else {
-        return Ok(Session { calibrator, last_frame_used: false, last_timestamp_s: 0.0, stored_snapshot: None });
+        return Ok(Session {
+            calibrator,
+            last_frame_used: false,
+            last_timestamp_s: 0.0,
+            stored_snapshot: None,
+            view: None,
+        });
     };
     if let Some(snapshot) = &progress.filter_snapshot {
         calibrator.restore(snapshot).map_err(|e| invalid("filter_snapshot", e))?;
@@ -380,7 +402,21 @@ fn resumed(mut calibrator: Calibrator, progress: Option<SessionProgress>) -> Res
         last_frame_used: progress.last_frame_used,
         last_timestamp_s: finite("last_timestamp_s", progress.last_timestamp_s)?,
         stored_snapshot: progress.filter_snapshot,
+        view: None,
     })
+}
+
+/// The viewer's view of session `id` on `arm`.
+fn session_view(
+    viewer: &ViewerServer,
+    state: &CalibrationServiceState,
+    (id, arm, robot): &(String, ArmProfile, Arc<RobotEntry>),
+    parts: &PartSet,
+    cameras: &[Camera],
+    offsets: &JointOffsets,
+) -> Result<CalibrationView, Status> {
+    let geometry = HandGeometry::new(&robot.loaded.robot, cameras, &arm.hand, &arm.fingertips).map_err(internal)?;
+    viewer.calibration(id, state.gpu.clone(), parts, cameras, geometry, offsets.clone()).map_err(internal)
 }
 
 /// The renderers for `key`, shared when there are some, else made within the renderer budget.

@@ -58,6 +58,7 @@ use self::robot::RobotService;
 use self::robots::Robots;
 use self::servo::ServoService;
 use self::sessions::SessionTable;
+use crate::live_view::{ViewerArgs, ViewerServer};
 use crate::robot_args::RobotArgs;
 use crate::set_files::SetFiles;
 
@@ -146,6 +147,8 @@ pub struct ServeArgs {
     /// Largest file Replay reads from a set (bytes)
     #[arg(long, default_value_t = crate::set_files::DEFAULT_MAX_FILE_BYTES)]
     max_set_file_bytes: u64,
+    #[command(flatten)]
+    viewer: ViewerArgs,
 }
 
 impl ServeArgs {
@@ -226,6 +229,7 @@ pub fn run(args: ServeArgs) -> Result<()> {
     args.check()?;
     let tls = tls_config(&args)?;
     let token = token(&args)?;
+    args.viewer.check(args.listen, args.insecure, token.is_some())?;
     std::fs::create_dir_all(&args.data_dir)
         .with_context(|| format!("cannot create --data-dir {}", args.data_dir.display()))?;
     // Held until the process ends: a second server on the folder is refused.
@@ -244,6 +248,11 @@ pub fn run(args: ServeArgs) -> Result<()> {
     store.put_robot(&name, &robot::describe(&entry).encode_to_vec())?;
     let gpu = Arc::new(Gpu::new(AdapterChoice::from_env()?)?);
     tracing::info!(robot = %name, adapter = %gpu.report, "loaded");
+    let viewer = ViewerServer::start(&args.viewer, args.listen, args.insecure, token.is_some())?.map(Arc::new);
+    if let Some(viewer) = &viewer {
+        // Printed, like the gRPC address, for people and scripts to open.
+        println!("viewer at {}", viewer.url());
+    }
     let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
     let (stop, stopping) = tokio::sync::watch::channel(false);
     let limits = args.limits();
@@ -264,6 +273,7 @@ pub fn run(args: ServeArgs) -> Result<()> {
                 sets,
                 frame_queue: Arc::new(Semaphore::new(args.max_queued_frames)),
                 limits,
+                viewer,
             }),
         },
         reachability: ReachabilityService {

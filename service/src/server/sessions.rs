@@ -7,6 +7,8 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use bodyschema_calib::estimation::Calibrator;
+
+use crate::live_view::CalibrationView;
 use bodyschema_model::JointOffsets;
 use bodyschema_proto::v1 as pb;
 use tokio::sync::Semaphore;
@@ -23,6 +25,8 @@ pub(crate) struct Session {
     pub(crate) last_timestamp_s: f64,
     /// The filter as last stored: what a frame whose saving fails goes back to.
     pub(crate) stored_snapshot: Option<String>,
+    /// `serve --viewer`: the session as the viewer shows it.
+    pub(crate) view: Option<CalibrationView>,
 }
 
 /// What the session last published: read without waiting for a frame in work.
