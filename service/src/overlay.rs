@@ -93,7 +93,10 @@ pub struct ModelOutlines {
 impl ModelOutlines {
     pub fn new(gpu: Arc<Gpu>, parts: &PartSet, cameras: &[Camera]) -> Result<ModelOutlines> {
         let intrinsics: Vec<_> = cameras.iter().map(|c| c.intrinsics).collect();
-        let renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, RendererOptions::default())?;
+        // An atlas for the two configurations drawn (before and after), not the scoring's
+        // hundreds of views: its memory and its clear at every submission scale with it.
+        let options = RendererOptions { max_views_per_submission: 2 * cameras.len().max(1), ..Default::default() };
+        let renderer = BatchRenderer::new(gpu, &parts.meshes, &intrinsics, options)?;
         Ok(ModelOutlines { renderer, poses: Vec::new(), cameras: cameras.len() })
     }
 

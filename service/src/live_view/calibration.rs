@@ -2,7 +2,7 @@
 //!
 //! | path | what |
 //! |---|---|
-//! | `cameras/<camera>` | the camera image (its children are drawn over it) |
+//! | `cameras/<camera>` | the camera image in gray, as the calibration sees it (its children are drawn over it) |
 //! | `cameras/<camera>/edges` | its edges, the ones the score measures distances to (blue points) |
 //! | `cameras/<camera>/model/uncalibrated`, `…/calibrated` | the model's outline at the encoders' angles (red) and with the estimate now published (green) |
 //! | `particles/<joint>` | the particle cloud's histogram of the joint's offset (degrees) |
@@ -221,14 +221,9 @@ impl CalibrationView {
     }
 }
 
-/// A gray or RGB image as rerun's.
+/// The image in gray, as the calibration sees it (a third of an RGB picture's bytes).
 pub(super) fn image_archetype(image: &Image8) -> rerun::Image {
-    let size = [image.width, image.height];
-    if image.channels == 3 {
-        rerun::Image::from_rgb24(image.data.clone(), size)
-    } else {
-        rerun::Image::from_l8(image.to_gray(), size)
-    }
+    rerun::Image::from_l8(image.to_gray(), [image.width, image.height])
 }
 
 /// The non-zero pixels of a mask `width` wide as points at the pixels' centres.

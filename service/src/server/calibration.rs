@@ -23,9 +23,9 @@ use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
-use super::convert::{image, positions};
 use super::database::Database;
 use super::filter_settings::settings;
+use super::frame_in::{FrameIn, decode_frame};
 use super::jobs::Jobs;
 use super::limits::Limits;
 use super::renderer_cache::{RendererCache, RendererKey, calibrator_renderer_bytes};
@@ -33,7 +33,6 @@ use super::robots::{RobotEntry, Robots};
 use super::sessions::{Published, Session, SessionHandle, SessionTable, find_session};
 use super::status::{clip, finite, internal, invalid, lock, shutting_down};
 use super::store::{self, SessionProgress};
-use crate::image_decode::SizeLimits;
 use crate::live_view::{CalibrationView, ViewedFrame, ViewerServer};
 use crate::recording::{Recording, SetFormat};
 use crate::set_files::SetFiles;
@@ -120,79 +119,6 @@ fn published(id: &str, session: &Session) -> Published {
 /// The session's cameras, by the names it was made with.
 fn session_cameras(robot: &RobotEntry, names: &[String]) -> Result<Vec<Camera>, Status> {
     names.iter().map(|n| robot.loaded.profile.camera(n).cloned().map_err(internal)).collect()
-}
-
-/// A frame as the server receives it: from a client (encoded images on the wire), or from
-/// a recorded set on its disk (images decoded already, so not encoded and decoded again).
-enum FrameIn {
-    Wire(pb::StreamRequest),
-    Recorded { session_id: String, timestamp_s: f64, encoders: pb::Encoders, images: Vec<(String, Image8)> },
-}
-
-/// Checks that every image names a session camera, once, and returns, for each session
-/// camera, the index of its image.
-fn image_order<'a>(cameras: &[Camera], named: impl Iterator<Item = &'a str>) -> Result<Vec<usize>, Status> {
-    let names: Vec<&str> = named.collect();
-    for (k, given) in names.iter().enumerate() {
-        let field = format!("frame.images[{k}].camera");
-        if !cameras.iter().any(|c| c.name == *given) {
-            let known: Vec<&str> = cameras.iter().map(|c| c.name.as_str()).collect();
-            let why = format!("'{}' is not a camera of this session ({})", clip(given), known.join(", "));
-            return Err(invalid(&field, why));
-        }
-        if names[..k].contains(given) {
-            return Err(invalid(&field, format!("'{given}' has an image already")));
-        }
-    }
-    cameras
-        .iter()
-        .map(|camera| {
-            names
-                .iter()
-                .position(|n| *n == camera.name)
-                .ok_or_else(|| invalid("frame.images", format!("no image for camera '{}'", camera.name)))
-        })
-        .collect()
-}
-
-/// A frame's joint positions and images, one per session camera, decoded and checked.
-fn decode_frame(
-    robot: &RobotEntry,
-    cameras: &[Camera],
-    frame: FrameIn,
-    max_pixels: u64,
-) -> Result<(Vec<f64>, Vec<Image8>), Status> {
-    match frame {
-        FrameIn::Wire(request) => {
-            let frame = request.frame.unwrap_or_default();
-            let q = positions(&robot.loaded, frame.encoders.as_ref(), "frame.encoders")?;
-            let order = image_order(cameras, frame.images.iter().map(|i| i.camera.as_str()))?;
-            let images = cameras
-                .iter()
-                .zip(order)
-                .map(|(camera, k)| {
-                    image(frame.images[k].image.as_ref(), camera, max_pixels, &format!("frame.images[{k}].image"))
-                })
-                .collect::<Result<_, _>>()?;
-            Ok((q, images))
-        }
-        FrameIn::Recorded { encoders, images, .. } => {
-            let q = positions(&robot.loaded, Some(&encoders), "frame.encoders")?;
-            let order = image_order(cameras, images.iter().map(|(name, _)| name.as_str()))?;
-            // Each image is named once (image_order checks), so each is taken once.
-            let mut images: Vec<Option<Image8>> = images.into_iter().map(|(_, image)| Some(image)).collect();
-            let mut ordered = Vec::with_capacity(cameras.len());
-            for (camera, k) in cameras.iter().zip(order) {
-                let image = images[k].take().ok_or_else(|| invalid("frame.images", "an image is named twice"))?;
-                let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
-                SizeLimits::for_camera(max_pixels, w, h)
-                    .check(image.width, image.height)
-                    .map_err(|e| invalid(&format!("frame.images[{k}].image"), format!("{e:#} ('{}')", camera.name)))?;
-                ordered.push(image);
-            }
-            Ok((q, ordered))
-        }
-    }
 }
 
 /// Goes back to the filter as last stored (or the prior) after a frame that could not be saved.

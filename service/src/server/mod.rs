@@ -9,6 +9,7 @@ mod connections;
 mod convert;
 mod database;
 mod filter_settings;
+mod frame_in;
 mod hand_pose;
 mod jobs;
 mod kinematics;
