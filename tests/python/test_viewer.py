@@ -1,5 +1,5 @@
 """The live view in a real browser: `bodyschema serve --viewer` on free loopback ports, a
-simulated set streamed through a Calibration session, then rerun's web viewer (served by the
+simulated set streamed through a Calibration session and a Servo step, then rerun's web viewer (served by the
 binary itself) opened in headless Chromium through chromedriver, on SwiftShader's software GL.
 The test reads the viewer's own state through its page handle (the WebHandle rerun's
 index.html starts, caught as it starts): a recording is open, it is the server's, its `frame`
@@ -190,6 +190,15 @@ class ViewerTest(unittest.TestCase):
                     for r in self.records)
         estimates = list(self.stubs.calibration.Stream(requests))
         self.assertEqual(len(estimates), FRAMES)
+        # A servo step with the viewer on: shown under /servo/<session>/, answered as without it.
+        frame = client.frame_message(pb, self.set_dir, self.records[-1])
+        hand = self.stubs.hand.Get(pb.HandPoseRequest(session_id=session.session_id, encoders=frame.encoders))
+        desired = pb.Pose()
+        desired.CopyFrom(hand.calibrated)
+        desired.z_m -= 0.05
+        step = self.stubs.servo.Step(pb.ServoStepRequest(session_id=session.session_id, encoders=frame.encoders,
+                                                         desired=desired))
+        self.assertAlmostEqual(step.translation_error_m, 0.05, delta=1e-6)
 
         # The page itself, served by the binary (not downloaded).
         with urllib.request.urlopen(self.viewer.split("?")[0], timeout=60) as page:

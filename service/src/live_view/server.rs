@@ -1,6 +1,7 @@
 //! `serve --viewer`: rerun's web viewer (served from the binary itself: the `rerun` crate
 //! carries it, nothing is downloaded) and the rerun gRPC proxy it reads from, on the next
-//! port. Every calibration session logs under `/sessions/<id>/`. Bounded twice: pictures at
+//! port. Every calibration session logs under `/sessions/<id>/`, servo steps under
+//! `/servo/<session>/`. Bounded twice: pictures at
 //! most `--viewer-images-per-second` per session, and the proxy's buffer at
 //! `--viewer-memory` bytes (the oldest data goes first; a viewer that connects late sees the
 //! newest).
@@ -35,6 +36,10 @@ pub struct ViewerArgs {
 /// The hosted viewer and the stream every session logs to.
 pub struct ViewerServer {
     stream: RecordingStream,
+    /// The servo steps' `time`: seconds since the viewer started.
+    started: std::time::Instant,
+    /// Servo steps logged so far (their `frame`).
+    servo_steps: std::sync::atomic::AtomicU64,
     picture_interval: Duration,
     /// Dropping it stops the web server.
     _web: re_web_viewer_server::WebViewerServer,
@@ -112,6 +117,8 @@ impl ViewerServer {
         tracing::info!(url = %url, "viewer");
         Ok(Some(ViewerServer {
             stream,
+            started: std::time::Instant::now(),
+            servo_steps: std::sync::atomic::AtomicU64::new(0),
             picture_interval: Duration::from_secs_f64(1.0 / args.viewer_images_per_second),
             _web: web,
             url,
@@ -136,6 +143,26 @@ impl ViewerServer {
         let view = LiveView::new(self.stream.clone(), &format!("sessions/{id}"));
         Ok(CalibrationView::new(view, gpu, parts, cameras, geometry, offsets)?
             .with_picture_interval(self.picture_interval))
+    }
+}
+
+impl ViewerServer {
+    /// One `Servo.Step` under `servo/<key>/` (`key`: the session, or `raw`): the hand on the
+    /// calibrated kinematics and the desired position in the camera (m), and the step's
+    /// errors; `frame` counts the server's servo steps, `time` is seconds since it started.
+    pub fn servo_step(&self, key: &str, hand_m: [f64; 3], goal_m: [f64; 3], errors: (f64, f64)) {
+        let view = LiveView::new(self.stream.clone(), &format!("servo/{key}"));
+        let step = self.servo_steps.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        view.at_frame(step, self.started.elapsed().as_secs_f64());
+        let point = |p: [f64; 3]| [p[0] as f32, p[1] as f32, p[2] as f32];
+        let radius = rerun::Radius::new_ui_points(6.0);
+        view.log(
+            "hand",
+            &rerun::Points3D::new([point(hand_m)]).with_colors([crate::overlay::AFTER]).with_radii([radius]),
+        );
+        view.log("goal", &rerun::Points3D::new([point(goal_m)]).with_colors([[255, 255, 255]]).with_radii([radius]));
+        view.log("error/translation_m", &rerun::Scalars::single(errors.0));
+        view.log("error/rotation_deg", &rerun::Scalars::single(errors.1));
     }
 }
 

@@ -274,7 +274,7 @@ pub fn run(args: ServeArgs) -> Result<()> {
                 sets,
                 frame_queue: Arc::new(Semaphore::new(args.max_queued_frames)),
                 limits,
-                viewer,
+                viewer: viewer.clone(),
             }),
         },
         reachability: ReachabilityService {
@@ -297,7 +297,7 @@ pub fn run(args: ServeArgs) -> Result<()> {
         },
         robot: RobotService { robots: robots.clone(), jobs: jobs.clone(), gpu },
         hand_pose: HandPoseService { postures: postures.clone(), jobs: jobs.clone() },
-        servo: ServoService { postures, jobs: jobs.clone() },
+        servo: ServoService { postures, jobs: jobs.clone(), viewer: viewer.clone() },
     };
     let runtime =
         tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start the runtime")?;

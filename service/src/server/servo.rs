@@ -12,25 +12,32 @@ use super::convert::isometry;
 use super::jobs::Jobs;
 use super::kinematics::{Kinematics, Postures, camera_index};
 use super::status::{finite, invalid};
+use crate::live_view::ViewerServer;
 
 #[derive(Debug, Clone)]
 pub(crate) struct ServoService {
     pub(crate) postures: Postures,
     pub(crate) jobs: Arc<Jobs>,
+    /// `--viewer`: where each step is shown; `None`: off.
+    pub(crate) viewer: Option<Arc<ViewerServer>>,
 }
 
 #[tonic::async_trait]
 impl Servo for ServoService {
     async fn step(&self, request: Request<pb::ServoStepRequest>) -> Result<Response<pb::ServoStepResponse>, Status> {
         let request = request.into_inner();
-        let postures = self.postures.clone();
-        let answer = self.jobs.on_cpu("the servo step", move || step(&postures, &request)).await?;
+        let (postures, viewer) = (self.postures.clone(), self.viewer.clone());
+        let answer = self.jobs.on_cpu("the servo step", move || step(&postures, &request, viewer.as_deref())).await?;
         Ok(Response::new(answer))
     }
 }
 
 /// One servo step as the request asks; a step whose numbers are not finite is refused.
-fn step(postures: &Postures, request: &pb::ServoStepRequest) -> Result<pb::ServoStepResponse, Status> {
+fn step(
+    postures: &Postures,
+    request: &pb::ServoStepRequest,
+    viewer: Option<&ViewerServer>,
+) -> Result<pb::ServoStepResponse, Status> {
     use pb::servo_step_response::Status as StepStatus;
     let k = Kinematics::of(postures, &request.session_id, &request.robot, &request.arm, request.encoders.as_ref())?;
     let camera = camera_index(&k.robot, &request.camera)?;
@@ -60,11 +67,21 @@ fn step(postures: &Postures, request: &pb::ServoStepRequest) -> Result<pb::Servo
         StepStatus::AtLimits
     };
     let e = command.error;
+    let translation_error_m = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+    let rotation_error_deg = (e[3] * e[3] + e[4] * e[4] + e[5] * e[5]).sqrt().to_degrees();
+    if let Some(viewer) = viewer
+        && let Ok(hand) = model.camera_from_hand(&k.calibrated)
+    {
+        let key = if request.session_id.is_empty() { "raw" } else { request.session_id.as_str() };
+        let at = |v: &nalgebra::Vector3<f64>| [v.x, v.y, v.z];
+        let (hand, goal) = (at(&hand.translation.vector), at(&desired.translation.vector));
+        viewer.servo_step(key, hand, goal, (translation_error_m, rotation_error_deg));
+    }
     Ok(pb::ServoStepResponse {
         status: status as i32,
         joint_velocities_deg_s: names.iter().cloned().zip(command.velocities.iter().map(|v| v.to_degrees())).collect(),
-        translation_error_m: (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt(),
-        rotation_error_deg: (e[3] * e[3] + e[4] * e[4] + e[5] * e[5]).sqrt().to_degrees(),
+        translation_error_m,
+        rotation_error_deg,
         joints_held_at_limits: held,
     })
 }
