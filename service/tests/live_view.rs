@@ -108,6 +108,10 @@ fn rerun_flags_are_checked_before_the_set_is_read() {
     let output = bodyschema(&["calibrate", "no-such-set", "--rerun-connect", "http://example.invalid"]);
     assert!(!output.status.success());
     assert!(stderr(&output).contains("--rerun-connect"), "{}", stderr(&output));
+    // No viewer there: refused at once, not waited for at the end of the run.
+    let output = bodyschema(&["calibrate", "no-such-set", "--rerun-connect", "rerun+http://127.0.0.1:1/proxy"]);
+    assert!(!output.status.success());
+    assert!(stderr(&output).contains("nothing listens there"), "{}", stderr(&output));
 }
 
 #[test]

@@ -71,6 +71,13 @@ impl RerunArgs {
             if !proxy {
                 anyhow::bail!("--rerun-connect {address}: not a rerun viewer's address (rerun+http://HOST:PORT/proxy)");
             }
+            // rerun's client waits for its viewer without end: one that is not there would
+            // hold the command at its last frame.
+            if !listening(address) {
+                anyhow::bail!(
+                    "--rerun-connect {address}: nothing listens there; start the viewer first (`rerun`, or `bodyschema serve --viewer`)"
+                );
+            }
         }
         Ok(())
     }
@@ -97,18 +104,45 @@ impl RerunArgs {
     }
 }
 
+/// Whether something accepts a TCP connection at the host and port of a rerun address
+/// (`rerun+http://HOST:PORT/...`) within two seconds.
+fn listening(address: &str) -> bool {
+    use std::net::ToSocketAddrs;
+    let rest = address.split_once("://").map_or(address, |(_, rest)| rest);
+    let host_port = rest.split('/').next().unwrap_or_default();
+    let Ok(addresses) = host_port.to_socket_addrs() else { return false };
+    addresses.into_iter().any(|a| std::net::TcpStream::connect_timeout(&a, std::time::Duration::from_secs(2)).is_ok())
+}
+
+/// How long the end of a command waits for its viewer to take what is buffered.
+const FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(20);
+
 /// A rerun stream and the entity root this view logs under.
 #[derive(Debug)]
 pub struct LiveView {
     stream: RecordingStream,
     root: String,
     warned: AtomicBool,
+    /// A flush that timed out: the stream is not dropped (rerun's client would wait for its
+    /// viewer without end), it goes with the process.
+    stuck: AtomicBool,
+}
+
+impl Drop for LiveView {
+    fn drop(&mut self) {
+        if self.stuck.load(Ordering::Relaxed) {
+            // One more reference that is never released keeps the stream's blocking drop
+            // from running.
+            std::mem::forget(self.stream.clone());
+        }
+    }
 }
 
 impl LiveView {
     /// Logs under `root` (no leading or trailing `/`; empty: the recording's root).
     pub fn new(stream: RecordingStream, root: &str) -> LiveView {
-        LiveView { stream, root: root.trim_matches('/').to_owned(), warned: AtomicBool::new(false) }
+        let root = root.trim_matches('/').to_owned();
+        LiveView { stream, root, warned: AtomicBool::new(false), stuck: AtomicBool::new(false) }
     }
 
     /// The full entity path of `path` under this view's root.
@@ -138,10 +172,11 @@ impl LiveView {
         self.log("log", &rerun::TextLog::new(text.into()).with_level(level));
     }
 
-    /// Writes out what is buffered (the end of a command).
+    /// Writes out what is buffered (the end of a command), waiting at most [`FLUSH_TIMEOUT`].
     pub fn flush(&self) {
-        if let Err(e) = self.stream.flush_blocking() {
-            tracing::warn!("the live view could not write all it was given: {e}");
+        if let Err(e) = self.stream.flush_with_timeout(FLUSH_TIMEOUT) {
+            tracing::warn!("the live view could not deliver all it was given (the results are written): {e}");
+            self.stuck.store(true, Ordering::Relaxed);
         }
     }
 
