@@ -33,6 +33,9 @@ fn hand_radius() -> rerun::Radius {
     rerun::Radius::new_ui_points(6.0)
 }
 
+/// Points of the hand's path drawn at most (the latest ones).
+const HAND_PATH_POINTS: usize = 300;
+
 /// Bins of a joint's particle histogram.
 const HISTOGRAM_BINS: usize = 24;
 
@@ -206,6 +209,10 @@ impl CalibrationView {
         );
         self.view
             .log("hand/calibrated", &rerun::Points3D::new([after]).with_colors([AFTER]).with_radii([hand_radius()]));
+        // A server session may run for hours: the path shown is the latest stretch of it.
+        if self.hand_path.len() == HAND_PATH_POINTS {
+            self.hand_path.remove(0);
+        }
         self.hand_path.push(after);
         self.view.log("hand/calibrated_path", &rerun::LineStrips3D::new([self.hand_path.clone()]).with_colors([AFTER]));
         if let Some(truth) = &self.truth {
